@@ -1,0 +1,19 @@
+"""piezoloop: model, observe and control hysteretic piezoelectric actuators.
+
+Implements Flores & Rakotondrabe, "Robust Nonlinear Control for a
+Piezoelectric Actuator in a Robotic Hand Using Only Position Measurements",
+IEEE Control Systems Letters 6, 2022 (eqs. (1)-(21)). Units: µm, V, s.
+"""
+
+from .params import (
+    DISTURBANCES, TABLE_I, BoucWenClassWarning, Disturbance, Gains, InitialConditions,
+    PiezoloopError, PlantParams, Reference, boundedness_class, load_params,
+)
+from .simulate import Result, Scenario, make_scenario, run, simulate
+
+__all__ = [
+    "DISTURBANCES", "TABLE_I", "BoucWenClassWarning", "Disturbance", "Gains",
+    "InitialConditions", "PiezoloopError", "PlantParams", "Reference", "Result", "Scenario",
+    "boundedness_class", "load_params", "make_scenario", "run", "simulate",
+]
+__version__ = "0.1.0"

@@ -1,0 +1,303 @@
+"""Parameter packs, the paper's Table I, validation and the boundedness class.
+
+Notation: eq. (1) of Flores & Rakotondrabe (2021). ``d_p`` in µm/V,
+``A_bw`` in µm/V, ``B_bw`` and ``G_bw`` in 1/V, ``tau`` in s.
+"""
+
+import math
+import tomllib
+import warnings
+from pathlib import Path
+from typing import NamedTuple
+
+import numpy as np
+
+from . import _kernels as K
+
+
+class PiezoloopError(ValueError):
+    """Bad input from a user: the CLI prints it as one ``error:`` line."""
+
+
+class BoucWenClassWarning(UserWarning):
+    """A Bouc-Wen set outside the bounded class of Ikhouane and Rodellar."""
+
+
+class PlantParams(NamedTuple):
+    """Hammerstein plant of eq. (1): Bouc-Wen (1a) feeding (1b).
+
+    Parameters
+    ----------
+    d_p : float
+        Piezoelectric coefficient, initial slope (µm/V).
+    A_bw : float
+        Hysteresis amplitude (µm/V).
+    B_bw, G_bw : float
+        Hysteresis shape (1/V).
+    tau : float
+        Time constant of (1b), s; ``A = -1/tau``, ``B = 1/tau``.
+    """
+
+    d_p: float
+    A_bw: float
+    B_bw: float
+    G_bw: float
+    tau: float = 1e-3
+
+    @property
+    def A(self):
+        """Pole of (1b), 1/s."""
+        return -1.0 / self.tau
+
+    @property
+    def B(self):
+        """Input gain of (1b), 1/s."""
+        return 1.0 / self.tau
+
+    def to_array(self):
+        return np.array([self.d_p, self.A_bw, self.B_bw, self.G_bw, self.tau], dtype=float)
+
+
+TABLE_I = {
+    1: PlantParams(d_p=1.0773, A_bw=0.40648, B_bw=0.00833, G_bw=0.00833),
+    2: PlantParams(d_p=1.6, A_bw=0.9, B_bw=0.008, G_bw=0.0),
+    3: PlantParams(d_p=10.0, A_bw=0.4297, B_bw=0.03438, G_bw=-0.002865),
+    4: PlantParams(d_p=0.2, A_bw=0.2, B_bw=-0.002, G_bw=0.04),
+}
+"""Table I of the paper, with tau = 0.001 s (Section V)."""
+
+
+class Gains(NamedTuple):
+    """Controller and observer gains.
+
+    Parameters
+    ----------
+    k_1, k_2 : float
+        Gains of law (12)/(21) (published controller).
+    kappa_1 : float
+        Gain of the virtual control (8), 1/s (both controllers).
+    theta : float
+        Observer parameter of (3)-(4), 1/s.
+    kappa_I : float
+        Integral gain of the corrected outer loop, 1/s^2.
+    lambda_ : float
+        Rate of the corrected inner loop, 1/s.
+    b_min : float
+        Floor on the estimated input gain dv/du of the corrected law, µm/V.
+    h_sat : float
+        Saturation of h_hat seen by the laws (Remark 1), µm; 0 disables it.
+    """
+
+    k_1: float = 20.0
+    k_2: float = 15.0
+    kappa_1: float = 500.0
+    theta: float = 100.0
+    kappa_I: float = 62500.0
+    lambda_: float = 5000.0
+    b_min: float = 1e-2
+    h_sat: float = 0.0
+
+
+class InitialConditions(NamedTuple):
+    """Initial plant and observer states (µm) and voltage (V).
+
+    The paper (Section V): plant ``[x, h] = [3, -2]``, observer at zero.
+    """
+
+    x: float = 3.0
+    h: float = -2.0
+    x_hat: float = 0.0
+    h_hat: float = 0.0
+    u: float = 0.0
+
+    def to_state(self):
+        z = np.zeros(K.N_STATE)
+        z[K.Z_X], z[K.Z_H] = self.x, self.h
+        z[K.Z_X_HAT], z[K.Z_H_HAT] = self.x_hat, self.h_hat
+        z[K.Z_U] = self.u
+        return z
+
+
+class Reference(NamedTuple):
+    """Sinusoidal reference ``y_d = offset + amplitude sin(2 pi f t + phase)``.
+
+    The paper's: 80 µm at 0.1 Hz.
+    """
+
+    amplitude: float = 80.0
+    frequency: float = 0.1
+    offset: float = 0.0
+    phase: float = 0.0
+
+    def to_array(self):
+        return np.array([self.amplitude, self.frequency, self.offset, self.phase], dtype=float)
+
+
+class Disturbance(NamedTuple):
+    """``delta_x(t)`` and ``delta_h(t)`` as offset + amplitude sin(omega t + phase).
+
+    ``delta_x`` enters (1b) and ``delta_h`` enters (1a), so both are rates
+    (µm/s) in the equations although the paper quotes them in µm.
+    """
+
+    x_offset: float = 0.0
+    x_amplitude: float = 0.0
+    x_omega: float = 0.0
+    x_phase: float = 0.0
+    h_offset: float = 0.0
+    h_amplitude: float = 0.0
+    h_omega: float = 0.0
+    h_phase: float = 0.0
+
+    def to_array(self):
+        return np.array(self, dtype=float)
+
+    def __call__(self, t):
+        """(delta_x, delta_h) at times ``t``."""
+        t = np.asarray(t, dtype=float)
+        dx = self.x_offset + self.x_amplitude * np.sin(self.x_omega * t + self.x_phase)
+        dh = self.h_offset + self.h_amplitude * np.sin(self.h_omega * t + self.h_phase)
+        return dx, dh
+
+
+DISTURBANCES = {
+    "none": Disturbance(),
+    "paper": Disturbance(x_offset=30.0, h_amplitude=25.0, h_omega=1.0),
+}
+"""Section V: none, or delta_x = 30 and delta_h = 25 sin(t)."""
+
+
+def _finite(name, value):
+    try:
+        value = float(value)
+    except (TypeError, ValueError):
+        raise PiezoloopError(f"{name} must be a number, got {value!r}") from None
+    if not math.isfinite(value):
+        raise PiezoloopError(f"{name} must be finite, got {value}")
+    return value
+
+
+def validate_plant(p):
+    """Check a plant pack; returns it with floats. Raises PiezoloopError."""
+    vals = {name: _finite(name, getattr(p, name)) for name in PlantParams._fields}
+    if vals["tau"] <= 0.0:
+        raise PiezoloopError(
+            f"tau must be > 0 (got {vals['tau']}): B = 1/tau would be infinite or negative, "
+            "and with B = 0 the system is unobservable (Lemma 1)")
+    return PlantParams(**vals)
+
+
+def validate_gains(g, controller):
+    """Check gains for a controller; raises PiezoloopError naming the parameter."""
+    vals = {name: _finite(name, getattr(g, name)) for name in Gains._fields}
+    if vals["theta"] <= 0.0:
+        raise PiezoloopError(f"theta must be > 0 (got {vals['theta']}): S of eq. (3) is "
+                             "positive definite only for theta > 0")
+    if vals["h_sat"] < 0.0:
+        raise PiezoloopError(f"h_sat must be >= 0 (got {vals['h_sat']}); 0 disables it")
+    if controller == "corrected":
+        if vals["b_min"] <= 0.0:
+            raise PiezoloopError(f"b_min must be > 0 (got {vals['b_min']}): it is the divisor "
+                                 "floor of the corrected law")
+        for name in ("kappa_1", "lambda_"):
+            if vals[name] <= 0.0:
+                raise PiezoloopError(f"{name.rstrip('_')} must be > 0 (got {vals[name]})")
+        if vals["kappa_I"] < 0.0:
+            raise PiezoloopError(f"kappa_I must be >= 0 (got {vals['kappa_I']})")
+    return Gains(**vals)
+
+
+def check_law_divisors(model, controller):
+    """Reject parameters that put a zero in a divisor of the chosen law."""
+    if controller == "published" and model.A_bw == 0.0:
+        raise PiezoloopError("A_bw must be nonzero for the published law: eq. (21) divides by A_bw")
+
+
+def boundedness_class(p):
+    """Classify a Bouc-Wen set against Ikhouane and Rodellar's bounded class.
+
+    Returns
+    -------
+    dict
+        ``bounded`` (bool): whether A_bw > 0, B_bw + G_bw > 0 and
+        B_bw - G_bw >= 0 all hold; ``h_bound`` (µm/V * V): the bound
+        ``A_bw / (B_bw + G_bw)`` on |h| reached from |h(0)| below it, or None;
+        ``violations``: the conditions that fail; ``warning``: what can happen.
+
+    Notes
+    -----
+    For the classical model (n = 1) with A_bw > 0, B_bw + G_bw > 0 and
+    B_bw - G_bw >= 0, |h(t)| <= max(|h(0)|, A_bw/(B_bw + G_bw)) for every
+    input (Ikhouane & Rodellar, "On the hysteretic Bouc-Wen model", Nonlinear
+    Dyn. 42, 2005). With B_bw - G_bw < 0, a branch on which u_dot and h have
+    opposite signs has slope dh/du = A_bw - (G_bw - B_bw)|h|, which turns
+    negative once |h| > A_bw/(G_bw - B_bw): h then runs away as u grows,
+    although the input is bounded.
+    """
+    A_bw, B_bw, G_bw = float(p.A_bw), float(p.B_bw), float(p.G_bw)
+    violations = []
+    if not A_bw > 0.0:
+        violations.append("A_bw > 0")
+    if not B_bw + G_bw > 0.0:
+        violations.append("B_bw + G_bw > 0")
+    if not B_bw - G_bw >= 0.0:
+        violations.append("B_bw - G_bw >= 0")
+    bounded = not violations
+    h_bound = A_bw / (B_bw + G_bw) if bounded else None
+    warning = None
+    if not bounded:
+        what = []
+        if "B_bw - G_bw >= 0" in violations and A_bw > 0 and B_bw + G_bw > 0:
+            h_turn = A_bw / (G_bw - B_bw)
+            what.append(
+                f"where u_dot and h have opposite signs the slope dh/du = A_bw - (G_bw - B_bw)|h| "
+                f"turns negative beyond |h| = {h_turn:.4g}, so a large enough bounded input can "
+                "drive h without bound")
+        if "B_bw + G_bw > 0" in violations:
+            what.append("h grows without bound on a monotone input (B_bw + G_bw <= 0)")
+        if "A_bw > 0" in violations:
+            what.append("the loop runs clockwise or degenerates (A_bw <= 0)")
+        warning = ("Bouc-Wen set outside the bounded class (fails " + ", ".join(violations)
+                   + "): " + "; ".join(what))
+    return {"bounded": bounded, "h_bound": h_bound, "violations": violations, "warning": warning}
+
+
+def warn_if_unbounded(p, stacklevel=3):
+    """Issue a BoucWenClassWarning when ``p`` is outside the bounded class."""
+    cls = boundedness_class(p)
+    if not cls["bounded"]:
+        warnings.warn(cls["warning"], BoucWenClassWarning, stacklevel=stacklevel)
+    return cls
+
+
+def plant_from_set(number):
+    """Table I set ``number`` (1 to 4)."""
+    try:
+        return TABLE_I[int(number)]
+    except (KeyError, ValueError, TypeError):
+        raise PiezoloopError(f"set must be one of 1, 2, 3, 4 (Table I), got {number!r}") from None
+
+
+def load_params(path):
+    """Read a TOML file with top-level ``d_p, A_bw, B_bw, G_bw`` and optional ``tau``."""
+    path = Path(path)
+    try:
+        data = tomllib.loads(path.read_text())
+    except FileNotFoundError:
+        raise PiezoloopError(f"params file not found: {path}") from None
+    except (OSError, UnicodeDecodeError) as exc:
+        raise PiezoloopError(f"cannot read params file {path}: {exc}") from None
+    except tomllib.TOMLDecodeError as exc:
+        raise PiezoloopError(f"params file {path} is not valid TOML: {exc}") from None
+    required = ("d_p", "A_bw", "B_bw", "G_bw")
+    missing = [k for k in required if k not in data]
+    if missing:
+        raise PiezoloopError(f"params file {path} misses key(s): {', '.join(missing)}")
+    allowed = set(required) | {"tau", "h0", "y_offset"}
+    unknown = sorted(set(data) - allowed)
+    # identification may add sections (fit metrics, standard errors): tables are ignored
+    unknown = [k for k in unknown if not isinstance(data[k], dict)]
+    if unknown:
+        raise PiezoloopError(f"params file {path} has unknown key(s): {', '.join(unknown)}")
+    p = PlantParams(**{k: data[k] for k in required}, tau=data.get("tau", 1e-3))
+    return validate_plant(p)

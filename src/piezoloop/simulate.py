@@ -1,0 +1,357 @@
+"""Closed-loop assembly, the Result object, metrics and divergence reporting.
+
+A :class:`Scenario` holds everything a run needs as parameter packs; the
+drivers in ``_kernels.py`` integrate it; :func:`run` wraps the output in a
+frozen :class:`Result` with the metrics of the core contract.
+"""
+
+import math
+from dataclasses import dataclass, field, replace
+
+import numpy as np
+
+from . import _kernels as K
+from .integrate import DORMAND_PRINCE, FIXED_SOLVERS, MAX_FACTOR, MIN_FACTOR, SAFETY
+from .params import (
+    DISTURBANCES, Disturbance, Gains, InitialConditions, PiezoloopError, PlantParams,
+    Reference, check_law_divisors, plant_from_set, validate_gains, validate_plant,
+    warn_if_unbounded,
+)
+
+CONTROLLERS = {"open-loop": K.LAW_OPEN_LOOP, "published": K.LAW_PUBLISHED,
+               "corrected": K.LAW_CORRECTED}
+SOLVERS = ("ode5", "ode4", "ode2", "ode1", "adaptive")
+METRICS_FROM_S = 2.0
+"""Tracking metrics ignore the transient before this time (core contract)."""
+DIVERGENCE_BOUND = 1e6
+"""A state component beyond this magnitude (µm or V) counts as divergence."""
+STATUS_TEXT = {
+    K.STATUS_OK: "ok",
+    K.STATUS_NONFINITE: "non-finite state",
+    K.STATUS_BOUND: "state beyond bound",
+    K.STATUS_STEP_COLLAPSE: "step size collapsed",
+    K.STATUS_MAX_STEPS: "too many steps",
+}
+STATE_NAMES = ("x", "h", "x_hat", "h_hat", "u", "xi")
+
+
+@dataclass(frozen=True)
+class Scenario:
+    """One closed-loop (or open-loop) experiment, as the kernels see it.
+
+    Parameters
+    ----------
+    plant : PlantParams
+        The true plant (1a)-(1b).
+    model : PlantParams
+        What the observer and controller believe (defaults to ``plant``).
+    controller : {"open-loop", "published", "corrected"}
+    gains : Gains
+    initial : InitialConditions
+    reference : Reference
+        ``y_d`` for closed loops.
+    disturbance : Disturbance
+    u_amplitude, u_frequency : float
+        Open-loop voltage sine (V, Hz).
+    set_number : int or None
+        Table I set, for reports.
+    disturbance_name : str
+    """
+
+    plant: PlantParams
+    model: PlantParams
+    controller: str = "corrected"
+    gains: Gains = Gains()
+    initial: InitialConditions = InitialConditions()
+    reference: Reference = Reference()
+    disturbance: Disturbance = Disturbance()
+    u_amplitude: float = 0.0
+    u_frequency: float = 0.1
+    set_number: int | None = None
+    disturbance_name: str = "none"
+
+    @property
+    def law(self):
+        return CONTROLLERS[self.controller]
+
+    def packs(self):
+        """(plant, ctrl, dist, ref) float64 arrays for the kernels."""
+        ctrl = np.zeros(K.N_CTRL)
+        ctrl[:K.N_PLANT] = self.model.to_array()
+        g = self.gains
+        ctrl[K.C_K_1], ctrl[K.C_K_2] = g.k_1, g.k_2
+        ctrl[K.C_KAPPA_1], ctrl[K.C_THETA] = g.kappa_1, g.theta
+        ctrl[K.C_KAPPA_I], ctrl[K.C_LAMBDA] = g.kappa_I, g.lambda_
+        ctrl[K.C_B_MIN], ctrl[K.C_H_SAT] = g.b_min, g.h_sat
+        ctrl[K.C_U_AMP], ctrl[K.C_U_FREQ] = self.u_amplitude, self.u_frequency
+        return (self.plant.to_array(), ctrl, self.disturbance.to_array(),
+                self.reference.to_array())
+
+
+def make_scenario(set=1, controller="corrected", disturbance="none", *, params=None,
+                  model=None, gains=None, initial=None, reference=None,
+                  u_amplitude=0.0, u_frequency=0.1, warn=True, **gain_options):
+    """Build and validate a :class:`Scenario`.
+
+    Parameters
+    ----------
+    set : int or None
+        Table I set 1-4; ignored when ``params`` is given.
+    controller : {"published", "corrected", "open-loop"}
+    disturbance : {"none", "paper"} or Disturbance
+    params : PlantParams, optional
+        The true plant, instead of a Table I set.
+    model : PlantParams, optional
+        The controller's and observer's model; defaults to the plant.
+    gains : Gains, optional
+    initial : InitialConditions, optional
+    reference : Reference, optional
+    u_amplitude, u_frequency : float
+        Open-loop voltage sine (V, Hz).
+    warn : bool
+        Warn when the plant is outside the bounded Bouc-Wen class.
+    **gain_options
+        Any field of :class:`Gains` (``k_1``, ``theta``, ...), overriding ``gains``.
+    """
+    if controller not in CONTROLLERS:
+        raise PiezoloopError(f"controller must be one of {', '.join(CONTROLLERS)}, "
+                             f"got {controller!r}")
+    unknown = sorted(set_ for set_ in gain_options if set_ not in Gains._fields)
+    if unknown:
+        raise TypeError(f"unknown option(s): {', '.join(unknown)}")
+    if params is None:
+        plant = plant_from_set(set)
+        set_number = int(set)
+    else:
+        plant = params
+        set_number = None
+    plant = validate_plant(plant)
+    model = plant if model is None else validate_plant(model)
+    gains = (gains or Gains())._replace(**gain_options)
+    gains = validate_gains(gains, controller)
+    check_law_divisors(model, controller)
+    if isinstance(disturbance, Disturbance):
+        dist, dist_name = disturbance, "custom"
+    else:
+        if disturbance not in DISTURBANCES:
+            raise PiezoloopError(f"disturbance must be one of {', '.join(DISTURBANCES)}, "
+                                 f"got {disturbance!r}")
+        dist, dist_name = DISTURBANCES[disturbance], disturbance
+    if warn:
+        warn_if_unbounded(plant, stacklevel=4)
+    return Scenario(plant=plant, model=model, controller=controller, gains=gains,
+                    initial=initial or InitialConditions(), reference=reference or Reference(),
+                    disturbance=dist, u_amplitude=float(u_amplitude),
+                    u_frequency=float(u_frequency), set_number=set_number,
+                    disturbance_name=dist_name)
+
+
+@dataclass(frozen=True)
+class Divergence:
+    """Where and why a run stopped early."""
+
+    time_s: float
+    reason: str
+    state: dict
+
+
+@dataclass(frozen=True)
+class Result:
+    """A recorded trajectory (µm, V, s) and its metrics.
+
+    Attributes
+    ----------
+    t, y, y_d, u, u_dot, x, h, x_hat, h_hat, h_d, xi : ndarray
+        Recorded signals. ``h_d`` is the hysteresis state the law asks for
+        (eq. (8) for ``published``; ``d_p u - v_d`` for ``corrected``).
+    metrics : dict
+        The core contract (see :func:`compute_metrics`).
+    divergence : Divergence or None
+    stats : dict
+        Solver counters (steps, rhs evaluations).
+    """
+
+    scenario: Scenario
+    t: np.ndarray
+    y: np.ndarray
+    y_d: np.ndarray
+    u: np.ndarray
+    u_dot: np.ndarray
+    x: np.ndarray
+    h: np.ndarray
+    x_hat: np.ndarray
+    h_hat: np.ndarray
+    h_d: np.ndarray
+    xi: np.ndarray
+    metrics: dict = field(repr=False)
+    divergence: Divergence | None = None
+    stats: dict = field(default_factory=dict)
+
+    @property
+    def diverged(self):
+        return self.divergence is not None
+
+    @property
+    def error(self):
+        """Tracking error y - y_d (µm)."""
+        return self.y - self.y_d
+
+    def columns(self):
+        """Named columns with units, as written to CSV / npz."""
+        return {"t_s": self.t, "y_um": self.y, "y_d_um": self.y_d, "u_V": self.u,
+                "u_dot_V_per_s": self.u_dot, "x_um": self.x, "h_um": self.h,
+                "x_hat_um": self.x_hat, "h_hat_um": self.h_hat, "h_d_um": self.h_d}
+
+
+def compute_metrics(scenario, t, y, y_d, u, u_dot, divergence, metrics_from=METRICS_FROM_S):
+    """The metrics of the core contract.
+
+    ``max_abs_error_um`` and ``rms_error_um`` are |y - y_d| over
+    ``t >= metrics_from``, None when the run diverged or never got there.
+    """
+    diverged = divergence is not None
+    mask = t >= metrics_from - 1e-12
+    if diverged or not mask.any() or scenario.controller == "open-loop":
+        max_err = rms_err = None
+    else:
+        err = y[mask] - y_d[mask]
+        max_err = float(np.max(np.abs(err)))
+        rms_err = float(np.sqrt(np.mean(err ** 2)))
+    return {
+        "set": scenario.set_number,
+        "controller": scenario.controller,
+        "disturbance": scenario.disturbance_name,
+        "diverged": diverged,
+        "diverged_at_s": float(divergence.time_s) if diverged else None,
+        "max_abs_error_um": max_err,
+        "rms_error_um": rms_err,
+        "max_abs_u_V": float(np.max(np.abs(u))) if u.size else None,
+        "max_abs_udot_V_per_s": float(np.max(np.abs(u_dot))) if u_dot.size else None,
+    }
+
+
+def _check_run_options(t_end, dt, solver, record_dt):
+    for name, value in (("t_end", t_end), ("dt", dt)):
+        if not (isinstance(value, (int, float)) and math.isfinite(value) and value > 0):
+            raise PiezoloopError(f"{name} must be a finite number > 0, got {value!r}")
+    if solver not in SOLVERS:
+        raise PiezoloopError(f"solver must be one of {', '.join(SOLVERS)}, got {solver!r}")
+    if record_dt is not None and not (math.isfinite(record_dt) and record_dt > 0):
+        raise PiezoloopError(f"record_dt must be > 0, got {record_dt!r}")
+    if t_end / dt > 5e8:
+        raise PiezoloopError(f"t_end/dt = {t_end / dt:.3g} steps is too many (limit 5e8)")
+
+
+def run(scenario, t_end=10.0, dt=1e-4, solver="ode5", *, record_dt=None, rtol=1e-8,
+        atol=1e-8, dt_max=None, bound=DIVERGENCE_BOUND, metrics_from=METRICS_FROM_S,
+        max_steps=50_000_000):
+    """Integrate a scenario and return a :class:`Result`.
+
+    Parameters
+    ----------
+    scenario : Scenario
+    t_end : float
+        Final time, s.
+    dt : float
+        Fixed step for ``ode5`` (and the other ``odeN``), s. For
+        ``adaptive`` it is the recording interval unless ``record_dt`` is set.
+    solver : {"ode5", "ode4", "ode2", "ode1", "adaptive"}
+    record_dt : float, optional
+        Recording interval, s; a multiple of ``dt`` for fixed-step solvers.
+        Default: every step (fixed) or ``dt`` (adaptive).
+    rtol, atol : float
+        Tolerances of the adaptive solver (µm, V units mixed: the state is
+        well scaled, all components of order 1-100).
+    dt_max : float, optional
+        Largest adaptive step, s (default ``t_end``).
+    bound : float
+        A state beyond this magnitude is reported as divergence.
+    metrics_from : float
+        Start of the metric window, s.
+    max_steps : int
+        Adaptive step budget.
+    """
+    _check_run_options(t_end, dt, solver, record_dt)
+    plant, ctrl, dist, ref = scenario.packs()
+    z0 = scenario.initial.to_state()
+    z_end = np.empty(K.N_STATE)
+    stats = {"solver": solver}
+    if solver == "adaptive":
+        dt_rec = dt if record_dt is None else record_dt
+        n_rec = int(math.floor(t_end / dt_rec + 1e-9)) + 1
+        rec_t, rec_z, rec_o = np.empty(n_rec), np.empty((n_rec, K.N_STATE)), np.empty((n_rec, K.N_OUT))
+        counters = np.array([0.0, 0.0, SAFETY, MIN_FACTOR, MAX_FACTOR])
+        tab = DORMAND_PRINCE
+        n, status, t_stop = K.integrate_adaptive(
+            z0, 0.0, float(t_end), float(dt_rec), tab.a, tab.b, tab.c, tab.e, tab.P,
+            float(rtol), float(atol), 1e-6, float(dt_max or t_end), int(max_steps),
+            plant, ctrl, dist, ref, scenario.law, float(bound), rec_t, rec_z, rec_o,
+            z_end, counters)
+        stats.update(steps=int(counters[0]), rhs_evaluations=int(counters[1]),
+                     rtol=rtol, atol=atol)
+    else:
+        tab = FIXED_SOLVERS[solver]
+        n_steps = int(round(t_end / dt))
+        if abs(n_steps * dt - t_end) > 1e-9 * t_end:
+            raise PiezoloopError(f"t_end = {t_end} is not a whole number of steps dt = {dt}")
+        every = 1 if record_dt is None else int(round(record_dt / dt))
+        if every < 1 or abs(every * dt - (record_dt or dt)) > 1e-9 * dt:
+            raise PiezoloopError(f"record_dt must be a whole multiple of dt = {dt}")
+        n_rec = n_steps // every + 1
+        rec_t, rec_z, rec_o = np.empty(n_rec), np.empty((n_rec, K.N_STATE)), np.empty((n_rec, K.N_OUT))
+        n, status, t_stop = K.integrate_fixed(
+            z0, 0.0, float(dt), n_steps, every, tab.a, tab.b, tab.c,
+            plant, ctrl, dist, ref, scenario.law, float(bound), rec_t, rec_z, rec_o, z_end)
+        stats.update(steps=n_steps if status == K.STATUS_OK else int(round(t_stop / dt)),
+                     rhs_evaluations=(tab.b.shape[0]) * int(round(t_stop / dt)), dt=dt)
+    divergence = None
+    if status != K.STATUS_OK:
+        divergence = Divergence(time_s=float(t_stop), reason=STATUS_TEXT[int(status)],
+                                state=dict(zip(STATE_NAMES, map(float, z_end))))
+    rec_t, rec_z, rec_o = rec_t[:n], rec_z[:n], rec_o[:n]
+    y, y_d, u, u_dot = rec_o[:, K.O_Y], rec_o[:, K.O_Y_D], rec_o[:, K.O_U], rec_o[:, K.O_U_DOT]
+    metrics = compute_metrics(scenario, rec_t, y, y_d, u, u_dot, divergence, metrics_from)
+    return Result(scenario=scenario, t=rec_t, y=y, y_d=y_d, u=u, u_dot=u_dot,
+                  x=rec_z[:, K.Z_X], h=rec_z[:, K.Z_H], x_hat=rec_z[:, K.Z_X_HAT],
+                  h_hat=rec_z[:, K.Z_H_HAT], h_d=rec_o[:, K.O_H_D], xi=rec_z[:, K.Z_XI],
+                  metrics=metrics, divergence=divergence, stats=stats)
+
+
+_RUN_OPTIONS = ("record_dt", "rtol", "atol", "dt_max", "bound", "metrics_from", "max_steps")
+
+
+def simulate(set=1, controller="corrected", disturbance="none", t_end=10.0, dt=1e-4,
+             solver="ode5", **options):
+    """Simulate one scenario of the paper; returns a :class:`Result`.
+
+    Parameters
+    ----------
+    set : int
+        Table I set (1-4); use ``params=PlantParams(...)`` for another plant.
+    controller : {"corrected", "published", "open-loop"}
+    disturbance : {"none", "paper"} or Disturbance
+    t_end, dt : float
+        Horizon and step (s).
+    solver : {"ode5", "adaptive", "ode4", "ode2", "ode1"}
+    **options
+        Scenario options of :func:`make_scenario` (``params``, ``model``,
+        ``gains``, ``initial``, ``reference``, ``u_amplitude``,
+        ``u_frequency``, ``warn`` and every :class:`Gains` field) and run
+        options of :func:`run` (``record_dt``, ``rtol``, ``atol``, ``dt_max``,
+        ``bound``, ``metrics_from``, ``max_steps``). Unknown keywords raise
+        TypeError.
+
+    Examples
+    --------
+    >>> r = simulate(set=1, controller="corrected", t_end=4.0)
+    >>> r.metrics["max_abs_error_um"] < 0.01
+    True
+    """
+    run_opts = {k: options.pop(k) for k in _RUN_OPTIONS if k in options}
+    scenario = make_scenario(set, controller, disturbance, **options)
+    return run(scenario, t_end=t_end, dt=dt, solver=solver, **run_opts)
+
+
+def with_model(scenario, model):
+    """The same scenario with another controller model (plant unchanged)."""
+    return replace(scenario, model=validate_plant(model))
