@@ -96,7 +96,9 @@ def simulate(set_number, params_file, controller, disturbance, t_end, dt, solver
         return
     from .report import metrics_table
     from rich.console import Console
-    Console().print(metrics_table([m], title="piezoloop simulate"))
+    import sys
+    console = Console() if sys.stdout.isatty() else Console(width=160)
+    console.print(metrics_table([m], title="piezoloop simulate"))
     if result.divergence is not None:
         d = result.divergence
         click.echo(f"diverged at t = {d.time_s:.6g} s ({d.reason}); state: "

@@ -34,21 +34,16 @@ def open_loop_amplitude(plant, peak=PAPER_PEAK_UM, dt=1e-3):
     def excess(a):
         r = open_loop_run(plant, a, dt=dt)
         if r.diverged:
-            return math.inf
+            raise OpenLoopDiverged(a, r)
         return float(np.max(_last_period(r)[1])) - peak
 
-    lo, hi = 0.0, peak / max(abs(plant.d_p), 1e-9)
-    for _ in range(60):
-        val = excess(hi)
-        if val > 0:
+    lo, hi = 0.0, 0.5 * peak / max(abs(plant.d_p), 1e-9)
+    for _ in range(40):
+        if excess(hi) > 0:
             break
-        lo, hi = hi, 2.0 * hi
+        lo, hi = hi, 1.5 * hi
     else:
         raise PiezoloopError("no voltage amplitude reaches the requested peak output")
-    if not math.isfinite(excess(hi)):
-        # bracket the finite region first (sets outside the bounded class)
-        while not math.isfinite(excess(hi)):
-            hi = 0.5 * (lo + hi)
     return brentq(excess, lo + 1e-12, hi, xtol=1e-6)
 
 
@@ -70,12 +65,199 @@ def loop_width(u, y, u_dot, n_grid=2001):
 
 
 def open_loop_row(plant, set_number=None, dt=1e-4):
-    """The open-loop row of metrics.json, plus the run for plotting."""
+    """The open-loop row of metrics.json, plus the run for plotting.
+
+    Raises OpenLoopDiverged when no amplitude reaches the peak without the
+    response diverging (Bouc-Wen sets outside the bounded class).
+    """
     amp = open_loop_amplitude(plant)
     res = open_loop_run(plant, amp, dt=dt, set_number=set_number)
+    if res.diverged:
+        raise OpenLoopDiverged(amp, res)
     u, y, u_dot = _last_period(res)
     width = loop_width(u, y, u_dot)
     peak = float(np.max(y))
     row = {"set": set_number, "voltage_amplitude_V": float(amp), "loop_width_um": width,
            "loop_width_ratio": width / peak, "peak_output_um": peak}
     return row, res
+
+
+class OpenLoopDiverged(Exception):
+    """The open-loop response diverged before reaching the requested peak."""
+
+    def __init__(self, amplitude, result):
+        super().__init__(f"open loop diverged at amplitude {amplitude:.4g} V")
+        self.amplitude = amplitude
+        self.result = result
+
+
+MARKER = ".piezoloop-reproduce"
+FIGURES = ("fig4", "fig5", "fig6", "fig7", "fig8", "fig9")
+PAPER_CLAIMS = {
+    "none": "tracks, hysteresis removed (Figs. 7b, 8)",
+    "paper": "about 4 µm at the low peak near t = 7.5 s (Fig. 9b)",
+}
+PAPER_LOOP_RATIO = {1: "about 25 % (Fig. 7a)"}
+
+
+def _prepare_out_dir(out_dir, force, names):
+    """Create ``out_dir`` or check that writing ``names`` there loses nothing."""
+    if out_dir.exists() and not out_dir.is_dir():
+        raise PiezoloopError(f"--out {out_dir} exists and is not a directory")
+    out_dir.mkdir(parents=True, exist_ok=True)
+    ours = (out_dir / MARKER).exists()
+    clash = [n for n in names if (out_dir / n).exists()]
+    if clash and not ours and not force:
+        raise PiezoloopError(f"{out_dir} holds files not written by piezoloop reproduce "
+                             f"({', '.join(clash[:3])}{'...' if len(clash) > 3 else ''}); "
+                             "use --force to overwrite them or pick another --out")
+    (out_dir / MARKER).write_text("written by piezoloop reproduce; files here may be replaced\n")
+
+
+def reproduce(out_dir, plant=None, solver="ode5", dt=1e-4, force=False, echo=print):
+    """Run Section V and write its figures, ``metrics.json`` and ``summary.md``.
+
+    Parameters
+    ----------
+    out_dir : Path
+    plant : PlantParams, optional
+        Replaces Table I set 1 in the single-set figures (4-7, 9); Fig. 8
+        always shows the four Table I sets.
+    solver : {"ode5", "adaptive"}
+    dt : float
+        Step (ode5) or recording interval (adaptive), s.
+    force : bool
+        Overwrite files in ``out_dir`` that piezoloop did not write.
+    echo : callable
+        Where progress and the final table go.
+
+    Returns
+    -------
+    dict
+        The content of ``metrics.json``.
+    """
+    import json
+    import sys
+    from pathlib import Path
+
+    from rich.console import Console
+
+    from . import plots
+    from .control import published_failure_evidence
+    from .io import save_json, save_text
+    from .params import DISTURBANCES, TABLE_I
+    from .report import metrics_table
+    from .simulate import make_scenario, run
+
+    out_dir = Path(out_dir)
+    controllers = ("corrected", "published")
+    names = [f"{f}.png" for f in FIGURES] + [f"{f}_published.png" for f in FIGURES if f != "fig7"]
+    names += ["metrics.json", "summary.md"]
+    _prepare_out_dir(out_dir, force, names)
+
+    single = plant if plant is not None else TABLE_I[1]
+    single_set = None if plant is not None else 1
+    results = {}
+    runs = []
+    jobs = [(c, s, d) for c in controllers for s in (1, 2, 3, 4) for d in DISTURBANCES]
+    if plant is not None:
+        jobs += [(c, None, d) for c in controllers for d in DISTURBANCES]
+    for controller, set_number, dist in jobs:
+        params = TABLE_I[set_number] if set_number is not None else single
+        scen = make_scenario(set_number, controller, dist, params=params, warn=False)
+        from dataclasses import replace
+        scen = replace(scen, set_number=set_number)
+        res = run(scen, t_end=10.0, dt=dt, solver=solver)
+        results[(controller, set_number, dist)] = res
+        runs.append(res.metrics)
+        echo(f"ran {controller:9s} set {set_number if set_number else 'custom'} "
+             f"disturbance {dist}")
+
+    open_rows = []
+    open_results = {}
+    for set_number, params in [(s, TABLE_I[s]) for s in (1, 2, 3, 4)] + (
+            [(None, plant)] if plant is not None else []):
+        try:
+            row, res = open_loop_row(params, set_number, dt=dt)
+            row["diverged"] = False
+            row["diverged_at_s"] = None
+        except OpenLoopDiverged as exc:
+            res = exc.result
+            row = {"set": set_number, "voltage_amplitude_V": None, "loop_width_um": None,
+                   "loop_width_ratio": None, "peak_output_um": None, "diverged": True,
+                   "diverged_at_s": res.divergence.time_s if res.divergence else None,
+                   "diverging_amplitude_V": exc.amplitude}
+        open_rows.append(row)
+        open_results[set_number] = (row, res)
+        echo(f"open loop set {set_number if set_number else 'custom'}")
+
+    # Fig. 9(a): the open loop under the paper's disturbances, same voltage as Fig. 7(a)
+    row1, _ = open_results[single_set]
+    amp = row1["voltage_amplitude_V"] or 0.0
+    scen = make_scenario(single_set, "open-loop", "paper", params=single,
+                         initial=OPEN_LOOP_VIRGIN, u_amplitude=amp,
+                         u_frequency=OPEN_LOOP_FREQUENCY_HZ, warn=False)
+    open_disturbed = run(scen, t_end=10.0, dt=dt, solver=solver)
+
+    for controller in controllers:
+        suffix = "" if controller == "corrected" else "_published"
+        r0 = results[(controller, single_set, "none")]
+        plots.save(plots.fig_observer_error(r0), out_dir / f"fig4{suffix}.png")
+        plots.save(plots.fig_hysteresis_tracking(r0), out_dir / f"fig5{suffix}.png")
+        plots.save(plots.fig_control(r0), out_dir / f"fig6{suffix}.png")
+        plots.save(plots.fig_all_sets([results[(controller, s, "none")] for s in (1, 2, 3, 4)]),
+                   out_dir / f"fig8{suffix}.png")
+        plots.save(plots.fig_disturbed(open_disturbed, results[(controller, single_set, "paper")]),
+                   out_dir / f"fig9{suffix}.png")
+    ol_row, ol_res = open_results[single_set]
+    note = (f"loop width {ol_row['loop_width_um']:.3g} µm = "
+            f"{100 * ol_row['loop_width_ratio']:.3g} % of the peak"
+            if not ol_row["diverged"] else "open loop diverged")
+    plots.save(plots.fig_maps(ol_res, results[("corrected", single_set, "none")], note),
+               out_dir / "fig7.png")
+
+    evidence = [published_failure_evidence(results[("published", s, "none")])
+                for s in (1, 2, 3, 4)]
+    metrics = {"runs": runs, "open_loop": open_rows}
+    save_json(metrics, out_dir / "metrics.json")
+    save_text(_summary_markdown(runs, open_rows, evidence, solver, dt), out_dir / "summary.md")
+
+    console = Console() if sys.stdout.isatty() else Console(width=160)
+    console.print(metrics_table(runs, title="piezoloop reproduce: Section V"))
+    echo(f"wrote {len(names)} files to {out_dir}/")
+    return json.loads(json.dumps(metrics))
+
+
+def _summary_markdown(runs, open_rows, evidence, solver, dt):
+    from .report import METRIC_COLUMNS, markdown_table
+
+    rows = [dict(r, paper=PAPER_CLAIMS.get(r["disturbance"], "")) for r in runs]
+    cols = list(METRIC_COLUMNS) + [("paper", "paper reports", "{}")]
+    ol = [dict(r, paper=PAPER_LOOP_RATIO.get(r["set"], "")) for r in open_rows]
+    ol_cols = [("set", "set", "{}"), ("voltage_amplitude_V", "amplitude (V)", "{:.4g}"),
+               ("peak_output_um", "peak y (µm)", "{:.4g}"),
+               ("loop_width_um", "loop width (µm)", "{:.4g}"),
+               ("loop_width_ratio", "width / peak", "{:.3g}"),
+               ("diverged", "diverged", "{}"), ("diverged_at_s", "diverged at (s)", "{:.4g}"),
+               ("paper", "paper reports", "{}")]
+    ev_cols = [("set", "set", "{}"), ("A_bw_minus_d_p", "A_bw - d_p", "{:.4g}"),
+               ("true_gain_min", "true de/du min", "{:.3g}"),
+               ("true_gain_max", "true de/du max", "{:.3g}"),
+               ("assumed_gain_min", "assumed min", "{:.3g}"),
+               ("assumed_gain_max", "assumed max", "{:.3g}"),
+               ("assumption4_ratio_first_100ms", "max |h_d_dot|/|e| (0-0.1 s)", "{:.3g}"),
+               ("diverged_at_s", "diverged at (s)", "{:.4g}")]
+    return "\n\n".join([
+        "# piezoloop reproduce: Section V of Flores & Rakotondrabe",
+        f"Solver: {solver}, dt = {dt:g} s, horizon 10 s; reference 80 sin(0.2 pi t) µm; "
+        "initial conditions [x, h] = [3, -2], observer at zero; gains k1 = 20, k2 = 15, "
+        "kappa1 = 500, theta = 100. Error metrics are |y - y_d| over t >= 2 s.",
+        "## Closed-loop runs", markdown_table(rows, cols),
+        "## Open loop (0.1 Hz sine whose output peaks at 80 µm)", markdown_table(ol, ol_cols),
+        "## Why the published law diverges",
+        "Along each published run, the true sensitivity d(e_dot)/d(u_dot) of eq. (13) with "
+        "h_d from eq. (8) is A_bw - d_p - B_bw sgn(u_dot) h - G_bw |h|; the proof of "
+        "Proposition 3 works with A_bw - G_bw |h|. Law (21) pushes e the wrong way "
+        "wherever the two differ in sign. See docs/corrected-law.md.",
+        markdown_table(evidence, ev_cols),
+    ]) + "\n"

@@ -1,0 +1,72 @@
+"""Why the published law fails, in numbers: the true input gains of (13).
+
+The laws themselves are compiled in ``_kernels.control_law``; this module
+evaluates, along a recorded trajectory, the quantities the proofs rely on.
+
+Notation: with h_d of eq. (8), h_d = (...)/B + d_p u, so
+e_dot = d(h - h_d)/dt contains -d_p u_dot, which Assumption 4 hides. The
+true sensitivity of e_dot to the control variable u_dot is::
+
+    d(e_dot)/d(u_dot) = A_bw - d_p - B_bw sgn(u_dot) h - G_bw |h|
+
+whereas the proof of Proposition 3 uses A_bw - G_bw |h| > 0 (eq. (14)).
+Its negative, the slope dv/du of v = d_p u - h, is what the corrected law
+divides by (``docs/corrected-law.md``).
+"""
+
+import numpy as np
+
+
+def input_gain_dv_du(params, h, u_dot):
+    """Slope dv/du (µm/V) of v = d_p u - h along the branch sgn(u_dot)."""
+    s = np.sign(u_dot)
+    return params.d_p - params.A_bw + params.B_bw * s * h + params.G_bw * np.abs(h)
+
+
+def published_true_gain(params, h, u_dot):
+    """d(e_dot)/d(u_dot) of eq. (13) once h_d of eq. (8) is differentiated (µm/V)."""
+    return -input_gain_dv_du(params, h, u_dot)
+
+
+def published_assumed_gain(params, h):
+    """The gain the proof of Proposition 3 works with, A_bw - G_bw |h| (µm/V)."""
+    return params.A_bw - params.G_bw * np.abs(h)
+
+
+def assumption4_ratio(result):
+    """max |h_d_dot| / |e| over a recorded run (Assumption 4 needs it bounded by c_2).
+
+    ``h_d_dot`` by finite differences of the recorded h_d; ``e = h - h_d``.
+    Samples with |e| below 1e-9 µm are skipped.
+    """
+    h_d_dot = np.gradient(result.h_d, result.t)
+    e = result.h - result.h_d
+    ok = np.abs(e) > 1e-9
+    if not ok.any():
+        return None
+    return float(np.max(np.abs(h_d_dot[ok]) / np.abs(e[ok])))
+
+
+def published_failure_evidence(result):
+    """Numbers for the published law along its run (before divergence)."""
+    p = result.scenario.plant
+    n = max(2, int(0.8 * len(result.t)))  # stay away from the last, blown-up samples
+    h, u_dot = result.h[:n], result.u_dot[:n]
+    true = published_true_gain(p, h, u_dot)
+    assumed = published_assumed_gain(p, h)
+    sub = result.t <= min(0.1, result.t[n - 1])
+    return {
+        "set": result.metrics["set"],
+        "A_bw_minus_d_p": p.A_bw - p.d_p,
+        "true_gain_min": float(np.min(true)),
+        "true_gain_max": float(np.max(true)),
+        "assumed_gain_min": float(np.min(assumed)),
+        "assumed_gain_max": float(np.max(assumed)),
+        "assumption4_ratio_first_100ms": assumption4_ratio(_Slice(result, sub)),
+        "diverged_at_s": result.metrics["diverged_at_s"],
+    }
+
+
+class _Slice:
+    def __init__(self, result, mask):
+        self.t, self.h, self.h_d = result.t[mask], result.h[mask], result.h_d[mask]
