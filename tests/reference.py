@@ -1,0 +1,214 @@
+"""Slow, obvious NumPy/Python versions of piezoloop's kernels, to test against.
+
+Written from the paper's equations (Flores & Rakotondrabe, IEEE L-CSS 2021,
+eqs. (1)-(8), (21)) and ``docs/corrected-law.md``, in the paper's matrix
+notation, not from the kernels' code. Units: µm, V, s. Nothing here is fast;
+everything here should be easy to check by eye against the paper.
+
+Notation::
+
+    z = [x, h]                    plant state, eq. (2)
+    Gamma = [[0, -B], [0, 0]]     eq. (2)
+    g(z, u, u_dot) = [A x + B d_p u, f(h, u_dot)]
+    f(h, u_dot) = A_bw u_dot - B_bw |u_dot| h - G_bw u_dot |h|    eq. (1a)
+    S = [[1/theta, B/theta^2], [B/theta^2, 2 B^2/theta^3]]        solution of (3)
+    z_hat' = Gamma z_hat + g(z_hat) - S^-1 C^T (x_hat - y)        eq. (4)
+"""
+
+import math
+
+import numpy as np
+from scipy.integrate import solve_ivp
+
+# Closed-loop state layout (the documented contract of the state vector).
+X, H, X_HAT, H_HAT, U, XI = range(6)
+C = np.array([[1.0, 0.0]])
+
+
+# --- plant ------------------------------------------------------------------
+
+def bouc_wen_f(h, u_dot, p):
+    """f(h, u_dot) of eq. (1a), µm/s, for a PlantParams-like ``p``."""
+    return p.A_bw * u_dot - p.B_bw * abs(u_dot) * h - p.G_bw * u_dot * abs(h)
+
+
+def gamma_matrix(p):
+    """Gamma of eq. (2)."""
+    return np.array([[0.0, -1.0 / p.tau], [0.0, 0.0]])
+
+
+def g_vector(zz, u, u_dot, p):
+    """g(z, u_dot) of eq. (2): [A z_1 + B d_p u, f(z_2, u_dot)]."""
+    A, B = -1.0 / p.tau, 1.0 / p.tau
+    return np.array([A * zz[0] + B * p.d_p * u, bouc_wen_f(zz[1], u_dot, p)])
+
+
+def plant_rates(zz, u, u_dot, delta, p):
+    """(x', h') of eqs. (1a)-(1b) via the arrangement (2): Gamma z + g + delta."""
+    return gamma_matrix(p) @ zz + g_vector(zz, u, u_dot, p) + np.asarray(delta, dtype=float)
+
+
+# --- observer -----------------------------------------------------------------
+
+def S_closed_form(theta, B):
+    """The paper's solution of (3)."""
+    return np.array([[1.0 / theta, B / theta**2], [B / theta**2, 2.0 * B**2 / theta**3]])
+
+
+def observer_gain(theta, B):
+    """S^-1 C^T, computed by a linear solve (not from its closed form)."""
+    return np.linalg.solve(S_closed_form(theta, B), C.T).ravel()
+
+
+def observer_rates(zz_hat, y, u, u_dot, theta, model):
+    """z_hat' of eq. (4) with the model's parameters."""
+    L = observer_gain(theta, 1.0 / model.tau)
+    return (gamma_matrix(model) @ zz_hat + g_vector(zz_hat, u, u_dot, model)
+            - L * (zz_hat[0] - y))
+
+
+def linear_error_matrix(theta, tau):
+    """M of eps' = M eps when B_bw = G_bw = 0 (g is then linear: g' = [[A, 0], [0, 0]])."""
+    A, B = -1.0 / tau, 1.0 / tau
+    L = observer_gain(theta, B)
+    return np.array([[A, -B], [0.0, 0.0]]) - np.outer(L, C.ravel())
+
+
+# --- reference and disturbance -------------------------------------------------
+
+def reference_signal(t, ref):
+    """x_d, x_d', x_d'' for x_d = offset + a sin(2 pi f t + phase)."""
+    w = 2.0 * math.pi * ref.frequency
+    ph = w * t + ref.phase
+    return (ref.offset + ref.amplitude * math.sin(ph), ref.amplitude * w * math.cos(ph),
+            -ref.amplitude * w * w * math.sin(ph))
+
+
+def disturbance_signal(t, d):
+    """(delta_x, delta_h) at time t."""
+    return (d.x_offset + d.x_amplitude * math.sin(d.x_omega * t + d.x_phase),
+            d.h_offset + d.h_amplitude * math.sin(d.h_omega * t + d.h_phase))
+
+
+# --- control laws -----------------------------------------------------------------
+
+def published_law(t, y, h_hat, u, gains, ref, model):
+    """Virtual control (8) and law (21), exactly as printed: (u_dot, h_d)."""
+    A, B = -1.0 / model.tau, 1.0 / model.tau
+    x_d, x_d_dot, _ = reference_signal(t, ref)
+    x_tilde = y - x_d
+    h_d = ((A + gains.kappa_1) * x_tilde + A * x_d - x_d_dot + B * model.d_p * u) / B
+    e_hat = h_hat - h_d
+    u_dot = (-gains.k_1 * np.sign(e_hat) * math.sqrt(abs(e_hat)) - gains.k_2 * e_hat) / model.A_bw
+    return u_dot, h_d
+
+
+def corrected_law(t, y, x_hat, h_hat, u, xi, gains, ref, model):
+    """The corrected law of docs/corrected-law.md: (u_dot, h_d).
+
+    Outer loop on the lumped input v = d_p u - h: ask for
+    B v_d = x_d' - A y - kappa_1 x_tilde - kappa_I xi (PI tracking of x_d);
+    inner loop: choose u_dot so that the observer's own estimate
+    v_hat = d_p u - h_hat obeys v_hat' = v_d' - lambda (v_hat - v_d).
+    v_hat' follows from eq. (4), second row, and is affine in u_dot with
+    slope b = d_p - A_bw + B_bw sgn(u_dot) h_hat + G_bw |h_hat| (floored at b_min).
+    v_d' uses y' estimated as A y + B v_hat.
+    """
+    A, B = -1.0 / model.tau, 1.0 / model.tau
+    x_d, x_d_dot, x_d_ddot = reference_signal(t, ref)
+    x_tilde = y - x_d
+    v_hat = model.d_p * u - h_hat
+    y_dot_hat = A * y + B * v_hat
+    v_d = (x_d_dot - A * y - gains.kappa_1 * x_tilde - gains.kappa_I * xi) / B
+    v_d_dot = (x_d_ddot - A * y_dot_hat - gains.kappa_1 * (y_dot_hat - x_d_dot)
+               - gains.kappa_I * x_tilde) / B
+    # v_hat' = d_p u_dot - h_hat', h_hat' = f(h_hat, u_dot) - L_2 (x_hat - y)
+    L_2 = observer_gain(gains.theta, B)[1]
+    wanted = v_d_dot - gains.lambda_ * (v_hat - v_d)
+    r = wanted - L_2 * (x_hat - y)          # = b(u_dot) * u_dot
+    b = (model.d_p - model.A_bw + np.sign(r) * model.B_bw * h_hat
+         + model.G_bw * abs(h_hat))
+    u_dot = r / max(b, gains.b_min)
+    return u_dot, model.d_p * u - v_d
+
+
+def closed_loop_rhs(t, z, plant, model, gains, ref, dist, controller,
+                    u_amplitude=0.0, u_frequency=0.1):
+    """dz/dt of the closed loop and the outputs (y, y_d, u, u_dot, h_d).
+
+    ``controller`` is "open-loop", "published" or "corrected". The controller
+    sees only y = x and its own states; h_hat is saturated at ``gains.h_sat``
+    where the law reads it (Remark 1), not inside the observer.
+    """
+    z = np.asarray(z, dtype=float)
+    y = z[X]
+    x_d = reference_signal(t, ref)[0]
+    h_seen = z[H_HAT]
+    if gains.h_sat > 0.0:
+        h_seen = float(np.clip(h_seen, -gains.h_sat, gains.h_sat))
+    if controller == "open-loop":
+        w = 2.0 * math.pi * u_frequency
+        u, u_dot, h_d = u_amplitude * math.sin(w * t), u_amplitude * w * math.cos(w * t), math.nan
+    elif controller == "published":
+        u = z[U]
+        u_dot, h_d = published_law(t, y, h_seen, u, gains, ref, model)
+    elif controller == "corrected":
+        u = z[U]
+        u_dot, h_d = corrected_law(t, y, z[X_HAT], h_seen, u, z[XI], gains, ref, model)
+    else:
+        raise ValueError(controller)
+    dz = np.zeros(6)
+    dz[[X, H]] = plant_rates(z[[X, H]], u, u_dot, disturbance_signal(t, dist), plant)
+    dz[[X_HAT, H_HAT]] = observer_rates(z[[X_HAT, H_HAT]], y, u, u_dot, gains.theta, model)
+    dz[U] = 0.0 if controller == "open-loop" else u_dot
+    dz[XI] = (y - x_d) if controller == "corrected" else 0.0
+    return dz, np.array([y, x_d, u, u_dot, h_d])
+
+
+# --- integrators and exact solutions -------------------------------------------------
+
+def explicit_rk_step(f, t, z, dt, a, b, c):
+    """One explicit Runge-Kutta step of z' = f(t, z), textbook form."""
+    k = []
+    for s in range(len(b)):
+        zs = z + dt * sum((a[s][j] * k[j] for j in range(s)), np.zeros_like(z))
+        k.append(np.asarray(f(t + c[s] * dt, zs), dtype=float))
+    return z + dt * sum(b[s] * k[s] for s in range(len(b)))
+
+
+def lti_first_order_sine(t, x0, tau, gain, U, freq, offset=0.0):
+    """Exact x(t) of x' = (-x + gain U sin(w t) + offset)/tau, x(0) = x0.
+
+    With B_bw = G_bw = 0, (1a) integrates to h = h0 + A_bw (u - u(0)) and
+    (1b) becomes this with gain = d_p - A_bw and offset = -h0 + A_bw u(0).
+    """
+    t = np.asarray(t, dtype=float)
+    a, w = 1.0 / tau, 2.0 * math.pi * freq
+    k = gain * U
+    x_p = offset + a * k * (a * np.sin(w * t) - w * np.cos(w * t)) / (a * a + w * w)
+    x_p0 = offset - a * k * w / (a * a + w * w)
+    return x_p + (x0 - x_p0) * np.exp(-a * t)
+
+
+def plant_response(t, u, p, x0, h0, rtol=1e-11, atol=1e-11):
+    """Open-loop (x, h) for piecewise-linear sampled u, with scipy's solve_ivp.
+
+    Integrated interval by interval (u_dot is constant on each one, so the
+    right-hand side is smooth there).
+    """
+    t = np.asarray(t, dtype=float)
+    u = np.asarray(u, dtype=float)
+    xs, hs = [x0], [h0]
+    state = np.array([x0, h0], dtype=float)
+    for k in range(len(t) - 1):
+        u_dot = (u[k + 1] - u[k]) / (t[k + 1] - t[k])
+
+        def rhs(tt, s, k=k, u_dot=u_dot):
+            uu = u[k] + u_dot * (tt - t[k])
+            return plant_rates(s, uu, u_dot, (0.0, 0.0), p)
+
+        sol = solve_ivp(rhs, (t[k], t[k + 1]), state, method="DOP853", rtol=rtol, atol=atol)
+        state = sol.y[:, -1]
+        xs.append(state[0])
+        hs.append(state[1])
+    return np.array(xs), np.array(hs)
