@@ -1,0 +1,527 @@
+"""Parameter identification of the Hammerstein plant (1) from measured (t, u, y).
+
+Notation (Flores & Rakotondrabe 2021, eq. (1); ``docs/identification.md``)::
+
+    h_dot = A_bw u_dot - B_bw |u_dot| h - G_bw u_dot |h|,   h(0) = h0    (1a)
+    x_dot = (-x + d_p u - h) / tau,                         x(0) = x0    (1b)
+    y     = x + y_offset                                                 (1c)
+
+Units: µm, V, s (``d_p``, ``A_bw`` in µm/V; ``B_bw``, ``G_bw`` in 1/V;
+``tau`` in s; ``h0``, ``y_offset`` in µm).
+
+Method: minimise the simulation error ``sum_k (y_k - y_model(t_k))^2``.
+
+1. Global stage (:func:`scipy.optimize.differential_evolution`, seeded) on a
+   uniformly resampled copy of the fit data, by variable projection. With
+   ``h = A_bw g``, (1a) becomes ``g_dot = u_dot - B_bw |u_dot| g - G' u_dot
+   |g|`` with ``G' = G_bw sign(A_bw)``: ``g`` depends on ``(B_bw, G')`` only.
+   (1b) is linear, so ``y = y_offset + d_p L[u] - A_bw L[g] + x0 e^{-t/tau}``
+   with ``L`` the first-order lag of (1b). For each candidate
+   ``(B_bw, G', log tau[, g0])`` the compiled Bouc-Wen simulator
+   (:func:`piezoloop._kernels.plant_response`) gives ``g``, an exact
+   first-order-hold discretisation of ``L`` filters ``u`` and ``g``, and a
+   linear least-squares solve gives ``d_p``, ``A_bw``, ``y_offset`` and
+   ``x0``. The differential evolution searches 3 (or 4) dimensions, not 7.
+2. Local stage (:func:`scipy.optimize.least_squares`, trust-region
+   reflective, with bounds) on every fit sample with the full compiled
+   simulator (RK4, ``substeps`` per sample interval) in the parameters
+   ``log d_p, log A_bw, B_bw, G_bw, log tau[, y_offset][, h0]`` (the log
+   only for parameters whose start value is positive). Its Jacobian gives the
+   standard errors ``sqrt(diag(s^2 (J^T J)^-1))``, ``s^2 = SSE / (N - p)``,
+   carried to the physical parameters by the chain rule.
+
+References
+----------
+Flores, G. and Rakotondrabe, M., "Robust nonlinear control for a
+piezoelectric actuator in a robotic hand using only position measurements",
+IEEE Control Systems Letters 6, 2022.
+"""
+
+import math
+import time
+from concurrent.futures import ThreadPoolExecutor
+from dataclasses import dataclass, field
+
+import numpy as np
+from scipy.optimize import differential_evolution, least_squares
+from scipy.signal import lfilter
+
+from . import _kernels as K
+from .params import PiezoloopError, PlantParams, boundedness_class
+
+MIN_SAMPLES = 200
+"""Fewer samples than this cannot identify seven parameters with any margin."""
+
+REVERSAL_FRACTION = 0.01
+"""An input reversal counts when it swings back by this fraction of the range."""
+
+SUBSTEPS = 2
+"""RK4 steps per sample interval in the local stage (enough at tau = 10 dt)."""
+
+GLOBAL_SAMPLES = 10_000
+"""Samples of the resampled record the global stage simulates."""
+
+SHAPE_BOUND = 10.0
+"""|B_bw|, |G_bw| <= SHAPE_BOUND / U with U the input half-range (V)."""
+
+PENALTY = 1e30
+"""Cost of a candidate whose simulation is not finite."""
+
+NAMES = ("d_p", "A_bw", "B_bw", "G_bw", "tau")
+
+
+def _check_data(t, u, y, what="data"):
+    """Validated float arrays (t, u, y); PiezoloopError on unusable data."""
+    try:
+        t, u, y = (np.ascontiguousarray(a, dtype=float) for a in (t, u, y))
+    except (TypeError, ValueError) as exc:
+        raise PiezoloopError(f"{what}: t, u, y must be numeric arrays ({exc})") from None
+    if t.ndim != 1 or u.shape != t.shape or y.shape != t.shape:
+        raise PiezoloopError(f"{what}: t, u, y must be 1-D and of equal length, got shapes "
+                             f"{t.shape}, {u.shape}, {y.shape}")
+    for name, a in (("t", t), ("u", u), ("y", y)):
+        bad = ~np.isfinite(a)
+        if bad.any():
+            raise PiezoloopError(f"{what}: {name} has {int(bad.sum())} non-finite value(s), "
+                                 f"first at sample {int(np.argmax(bad))}")
+    if t.size < MIN_SAMPLES:
+        raise PiezoloopError(f"{what}: too few samples ({t.size}); need at least {MIN_SAMPLES}")
+    dt = np.diff(t)
+    if not np.all(dt > 0):
+        k = int(np.argmax(~(dt > 0)))
+        raise PiezoloopError(f"{what}: time is not strictly increasing (t[{k + 1}] = "
+                             f"{t[k + 1]:.9g} s after t[{k}] = {t[k]:.9g} s)")
+    if count_reversals(u) == 0:
+        raise PiezoloopError(f"{what}: the input u never reverses, so it draws no hysteresis "
+                             "loop and there is nothing to identify")
+    return t, u, y
+
+
+def count_reversals(u, fraction=REVERSAL_FRACTION):
+    """Number of reversals of ``u`` that swing back by ``fraction`` of its range."""
+    u = np.asarray(u, dtype=float)
+    span = float(np.max(u) - np.min(u))
+    if span <= 0.0:
+        return 0
+    thr = fraction * span
+    n, direction, extreme = 0, 0, u[0]
+    for v in u.tolist():
+        if direction == 0:
+            if abs(v - u[0]) > thr:
+                direction, extreme = (1 if v > u[0] else -1), v
+        elif direction * (v - extreme) > 0:
+            extreme = v
+        elif direction * (extreme - v) > thr:
+            n, direction, extreme = n + 1, -direction, v
+    return n
+
+
+def fit_metrics(y, y_model):
+    """RMSE (µm), range-normalised RMSE and R^2 of ``y_model`` against ``y``.
+
+    Notes
+    -----
+    ``rmse = sqrt(mean((y - y_model)^2))``, ``nrmse = rmse / (max y - min y)``,
+    ``r2 = 1 - sum((y - y_model)^2) / sum((y - mean y)^2)``.
+    """
+    r = y - y_model
+    rmse = float(np.sqrt(np.mean(r ** 2)))
+    span = float(np.max(y) - np.min(y))
+    sst = float(np.sum((y - np.mean(y)) ** 2))
+    return {"rmse_um": rmse, "nrmse": rmse / span if span > 0 else math.inf,
+            "r2": 1.0 - float(np.sum(r ** 2)) / sst if sst > 0 else -math.inf,
+            "n_samples": int(y.size)}
+
+
+def simulate_model(t, u, params, h0=0.0, y_offset=0.0, x0=None, substeps=SUBSTEPS):
+    """Model output ``y`` (µm) of eq. (1) at the sample times ``t`` (s), ``u`` in V.
+
+    ``x0`` defaults to 0 (a record from rest). Returns an array with NaN from
+    the first non-finite sample on.
+    """
+    t = np.ascontiguousarray(t, dtype=float)
+    u = np.ascontiguousarray(u, dtype=float)
+    x = np.empty_like(t)
+    h = np.empty_like(t)
+    x0 = 0.0 if x0 is None else float(x0)
+    n = K.plant_response(t, u, PlantParams(*params).to_array(), x0, float(h0), int(substeps),
+                         x, h)
+    x[n:] = np.nan
+    return x + y_offset
+
+
+@dataclass(frozen=True)
+class IdentificationResult:
+    """Identified parameters of eq. (1), their uncertainty and the quality of the fit.
+
+    Attributes
+    ----------
+    params : PlantParams
+        ``d_p`` (µm/V), ``A_bw`` (µm/V), ``B_bw``, ``G_bw`` (1/V), ``tau`` (s).
+    h0 : float
+        Initial hysteresis state, µm (0 unless fitted).
+    y_offset : float
+        Sensor offset, µm (0 unless fitted).
+    standard_errors : dict
+        One standard error per fitted quantity, in its unit.
+    metrics : dict
+        ``rmse_um``, ``nrmse``, ``r2``, ``n_samples`` on the fit part.
+    validation_metrics : dict or None
+        The same on the held-out part or the validation record.
+    boundedness : dict
+        :func:`piezoloop.params.boundedness_class` of ``params``.
+    stats : dict
+        Cost evaluations and wall time of each stage, s.
+    """
+
+    params: PlantParams
+    h0: float
+    y_offset: float
+    standard_errors: dict
+    metrics: dict
+    validation_metrics: dict | None
+    boundedness: dict
+    stats: dict
+    t: np.ndarray = field(repr=False)
+    u: np.ndarray = field(repr=False)
+    y: np.ndarray = field(repr=False)
+    y_model: np.ndarray = field(repr=False)
+    n_fit: int = field(repr=False)
+    validation_record: tuple | None = field(default=None, repr=False)
+
+    def to_toml_dict(self):
+        """The parameter file ``simulate --params`` and ``reproduce --params`` read.
+
+        Top level: ``d_p, A_bw, B_bw, G_bw, tau, h0, y_offset``; tables
+        ``[standard_errors]``, ``[fit]``, ``[validation]``, ``[boundedness]``.
+        """
+        d = {k: float(v) for k, v in self.params._asdict().items()}
+        d["h0"] = float(self.h0)
+        d["y_offset"] = float(self.y_offset)
+        d["standard_errors"] = {k: float(v) for k, v in self.standard_errors.items()}
+        d["fit"] = {k: v for k, v in self.metrics.items() if v is not None}
+        if self.validation_metrics is not None:
+            d["validation"] = {k: v for k, v in self.validation_metrics.items() if v is not None}
+        d["boundedness"] = {k: v for k, v in self.boundedness.items() if v is not None}
+        return d
+
+    def to_json_dict(self):
+        """Everything of :meth:`to_toml_dict` plus the run statistics."""
+        d = self.to_toml_dict()
+        d["validation"] = self.validation_metrics
+        d["boundedness"] = self.boundedness
+        d["stats"] = self.stats
+        return d
+
+
+def _foh_lag(v, a, b0, b1):
+    """First-order lag of (1b), exact for ``v`` linear between uniform samples.
+
+    ``x[k+1] = a x[k] + b0 v[k+1] + b1 v[k]``; the start transient it leaves
+    is ``b0 v[0] a^k``, which the free-response column absorbs.
+    """
+    return lfilter((b0, b1), (1.0, -a), v)
+
+
+class _Projection:
+    """Variable-projection cost of the global stage (picklable, thread-safe)."""
+
+    def __init__(self, t, u, y, fit_offset, fit_h0):
+        self.t, self.u, self.y = t, u, y
+        self.dt = t[1] - t[0]
+        self.fit_offset = fit_offset
+        self.fit_h0 = fit_h0
+        self.k = np.arange(t.size, dtype=float)
+        self.scale = float(np.sum((y - np.mean(y)) ** 2)) + 1.0
+
+    def columns(self, z):
+        B_bw, G_prime, log_tau = z[0], z[1], z[2]
+        g0 = z[3] if self.fit_h0 else 0.0
+        x = np.empty_like(self.t)
+        g = np.empty_like(self.t)
+        # (1a) for g = h / A_bw on the compiled simulator; x is not used
+        plant = np.array([0.0, 1.0, B_bw, G_prime, 1.0])
+        n = K.plant_response(self.t, self.u, plant, 0.0, g0, 1, x, g)
+        if n < self.t.size:
+            return None
+        # (1b) exact first-order hold of the lag 1 / (tau s + 1)
+        tau = math.exp(log_tau)
+        r = self.dt / tau
+        a = math.exp(-r)
+        b0 = 1.0 - (1.0 - a) / r
+        b1 = (1.0 - a) / r - a
+        X = np.zeros((self.t.size, 4 if self.fit_offset else 3), order="F")
+        X[:, 0] = _foh_lag(self.u, a, b0, b1)
+        X[:, 1] = _foh_lag(g, a, b0, b1)
+        X[:, 1] *= -1.0
+        # free response x0 e^{-t/tau}: below 1e-300 after 700 tau, left at zero
+        n_free = min(self.t.size, int(700.0 / r) + 1)
+        X[:n_free, 2] = np.exp(-r * self.k[:n_free])
+        if self.fit_offset:
+            X[:, 3] = 1.0
+        return X
+
+    def solve(self, z):
+        X = self.columns(z)
+        if X is None:
+            return None, None
+        # normal equations on unit-norm columns: cheap, and well enough
+        # conditioned for a cost (the local stage refines the optimum)
+        norms = np.sqrt(np.einsum("ij,ij->j", X, X))
+        if not np.all(np.isfinite(norms)) or np.any(norms == 0.0):
+            return None, None
+        Xs = X / norms
+        try:
+            c = np.linalg.solve(Xs.T @ Xs, Xs.T @ self.y)
+        except np.linalg.LinAlgError:
+            return None, None
+        r = self.y - Xs @ c
+        return c / norms, float(r @ r)
+
+    def __call__(self, z):
+        _, sse = self.solve(z)
+        return PENALTY if sse is None else sse / self.scale
+
+
+class _Simulation:
+    """Residuals of the local stage in internal parameters."""
+
+    def __init__(self, t, u, y, spec, fixed, substeps):
+        self.t, self.u, self.y = t, u, y
+        self.spec = spec          # list of (name, is_log)
+        self.fixed = fixed        # dict of values not fitted
+        self.substeps = substeps
+        self.nfev = 0
+
+    def physical(self, theta):
+        vals = dict(self.fixed)
+        for (name, is_log), v in zip(self.spec, theta):
+            vals[name] = math.exp(v) if is_log else float(v)
+        return vals
+
+    def __call__(self, theta):
+        self.nfev += 1
+        v = self.physical(theta)
+        plant = PlantParams(*(v[k] for k in NAMES))
+        x0 = self.y[0] - v["y_offset"]
+        y_m = simulate_model(self.t, self.u, plant, v["h0"], v["y_offset"], x0, self.substeps)
+        r = y_m - self.y
+        bad = ~np.isfinite(r)
+        if bad.any():
+            r[bad] = 1e6
+        return r
+
+
+def _threaded_jacobian(fun, pool):
+    """Forward-difference Jacobian with the columns computed on ``pool``."""
+    eps = math.sqrt(np.finfo(float).eps)
+
+    def jac(theta, *args):
+        f0 = fun(theta)
+        steps = eps * np.maximum(1.0, np.abs(theta))
+
+        def column(j):
+            th = np.array(theta, dtype=float)
+            th[j] += steps[j]
+            return (fun(th) - f0) / steps[j]
+        return np.column_stack(list(pool.map(column, range(theta.size))))
+    return jac
+
+
+def identify(t, u, y, *, seed=0, validate=0.2, validation_data=None, fit_h0=False,
+             fit_offset=True, substeps=SUBSTEPS, global_samples=GLOBAL_SAMPLES,
+             popsize=10, maxiter=200, tol=1e-3, workers=2, callback=None):
+    """Identify d_p, A_bw, B_bw, G_bw, tau (and optionally h0, y_offset) from data.
+
+    Parameters
+    ----------
+    t : array_like
+        Sample times, s, strictly increasing.
+    u : array_like
+        Input voltage, V; it must reverse at least once.
+    y : array_like
+        Measured position, µm.
+    seed : int
+        Seed of the global stage (differential evolution).
+    validate : float
+        Fraction of the record, at its end, held out of the fit and used for
+        the validation metrics (``0 <= validate < 0.9``; 0 disables it).
+        Ignored when ``validation_data`` is given.
+    validation_data : tuple of array_like, optional
+        A second record ``(t, u, y)`` (s, V, µm) for validation; it is
+        simulated from ``h = 0`` and ``x = y[0] - y_offset``.
+    fit_h0 : bool
+        Fit the initial hysteresis state h0 (µm); otherwise ``h0 = 0``.
+    fit_offset : bool
+        Fit the sensor offset y_offset (µm); otherwise 0.
+    substeps : int
+        RK4 steps per sample interval in the local stage.
+    global_samples : int
+        Samples of the uniformly resampled record of the global stage.
+    popsize, maxiter, tol : int, int, float
+        Of :func:`scipy.optimize.differential_evolution`.
+    workers : int
+        Threads evaluating the population and the Jacobian (the compiled
+        simulator releases the GIL).
+    callback : callable, optional
+        ``callback(stage, fraction)`` with ``stage`` in ``{"global", "local"}``
+        and ``fraction`` in [0, 1], for a progress display.
+
+    Returns
+    -------
+    IdentificationResult
+
+    Raises
+    ------
+    PiezoloopError
+        Unusable data (non-finite values, time not strictly increasing, too
+        few samples, an input that never reverses) or options out of range.
+    TypeError
+        An unknown keyword.
+
+    Notes
+    -----
+    Model: (1a) ``h_dot = A_bw u_dot - B_bw |u_dot| h - G_bw u_dot |h|``, (1b)
+    ``x_dot = (-x + d_p u - h)/tau``, ``y = x + y_offset`` with ``x(0) =
+    y[0] - y_offset`` and ``h(0) = h0``; ``u`` linear between samples. The two
+    stages are described in the module docstring. ``A_bw`` and ``d_p`` are
+    assumed positive only when the global stage finds them so (the loop of a
+    piezo stage runs counter-clockwise); ``B_bw`` and ``G_bw`` may take
+    either sign.
+    """
+    t, u, y = _check_data(t, u, y)
+    if not (isinstance(validate, (int, float)) and 0.0 <= validate < 0.9):
+        raise PiezoloopError(f"validate must be a fraction in [0, 0.9), got {validate!r}")
+    if not (isinstance(substeps, int) and 1 <= substeps <= 1000):
+        raise PiezoloopError(f"substeps must be an integer from 1 to 1000, got {substeps!r}")
+    if not (isinstance(global_samples, int) and global_samples >= 100):
+        raise PiezoloopError(f"global_samples must be an integer >= 100, got {global_samples!r}")
+    if not (isinstance(workers, int) and workers >= 1):
+        raise PiezoloopError(f"workers must be an integer >= 1, got {workers!r}")
+    if validation_data is not None:
+        tv, uv, yv = _check_data(*validation_data, what="validation data")
+        n_fit = t.size
+    else:
+        n_fit = t.size - int(math.floor(validate * t.size))
+        if n_fit < MIN_SAMPLES:
+            raise PiezoloopError(f"validate = {validate} leaves {n_fit} samples to fit; "
+                                 f"need {MIN_SAMPLES}")
+    tf, uf, yf = t[:n_fit], u[:n_fit], y[:n_fit]
+    if count_reversals(uf) == 0:
+        raise PiezoloopError("the fit part of the record (before the held-out part) has no "
+                             "input reversal; lower --validate")
+    report = callback or (lambda stage, fraction: None)
+    stats = {}
+    pool = ThreadPoolExecutor(max_workers=workers) if workers > 1 else None
+    try:
+        # (1) global stage: variable projection on a uniform resampled record
+        wall = time.perf_counter()
+        m = min(n_fit, global_samples)
+        tg = np.linspace(tf[0], tf[-1], m)
+        ug = np.interp(tg, tf, uf)
+        yg = np.interp(tg, tf, yf)
+        proj = _Projection(tg, ug, yg, fit_offset, fit_h0)
+        u_half = 0.5 * float(np.max(uf) - np.min(uf))
+        b = SHAPE_BOUND / u_half
+        dt_min = float(np.min(np.diff(tf)))
+        tau_lo = max(0.5 * dt_min, 1e-9)
+        tau_hi = max(0.1 * (tf[-1] - tf[0]), 10 * tau_lo)
+        bounds = [(-b, b), (-b, b), (math.log(tau_lo), math.log(tau_hi))]
+        if fit_h0:
+            bounds.append((-u_half, u_half))
+        gen = [0]
+
+        def de_callback(*args, **kwargs):
+            gen[0] += 1
+            report("global", min(1.0, gen[0] / maxiter))
+
+        de = differential_evolution(
+            proj, bounds, seed=seed, popsize=popsize, maxiter=maxiter, tol=tol, polish=False,
+            init="sobol", updating="deferred" if pool else "immediate",
+            workers=pool.map if pool else 1, callback=de_callback)
+        coef, _ = proj.solve(de.x)
+        if coef is None:
+            raise PiezoloopError("no finite model found: the data do not look like eq. (1)")
+        d_p, A_bw = float(coef[0]), float(coef[1])
+        y_offset = float(coef[3]) if fit_offset else 0.0
+        B_bw = float(de.x[0])
+        G_bw = float(de.x[1]) * (1.0 if A_bw >= 0 else -1.0)
+        tau = math.exp(de.x[2])
+        h0 = float(de.x[3]) * A_bw if fit_h0 else 0.0
+        stats["global"] = {"nfev": int(de.nfev), "generations": int(de.nit),
+                           "wall_s": time.perf_counter() - wall, "samples": m}
+        report("global", 1.0)
+
+        # (2) local stage: full simulator on every fit sample
+        wall = time.perf_counter()
+        start = {"d_p": d_p, "A_bw": A_bw, "B_bw": B_bw, "G_bw": G_bw, "tau": tau,
+                 "y_offset": y_offset, "h0": h0}
+        fitted = list(NAMES) + (["y_offset"] if fit_offset else []) + (["h0"] if fit_h0 else [])
+        spec = [(k, k in ("d_p", "A_bw", "tau") and start[k] > 0) for k in fitted]
+        fixed = {k: v for k, v in start.items() if k not in fitted}
+        sim = _Simulation(tf, uf, yf, spec, fixed, substeps)
+        theta0 = np.array([math.log(start[k]) if lg else start[k] for k, lg in spec])
+        lo = np.full(theta0.size, -np.inf)
+        hi = np.full(theta0.size, np.inf)
+        for i, (k, lg) in enumerate(spec):
+            if k in ("B_bw", "G_bw"):
+                lo[i], hi[i] = -b, b
+            elif k == "tau":
+                lo[i], hi[i] = math.log(tau_lo), math.log(tau_hi)
+        theta0 = np.clip(theta0, lo, hi)
+        it = [0]
+
+        def counted(theta):
+            it[0] += 1
+            report("local", min(0.99, it[0] / 30))
+            return sim(theta)
+
+        jac = _threaded_jacobian(sim, pool) if pool else "2-point"
+        ls = least_squares(counted, theta0, jac=jac, bounds=(lo, hi), method="trf",
+                           x_scale="jac", xtol=1e-12, ftol=1e-12, gtol=1e-12, max_nfev=100)
+        vals = sim.physical(ls.x)
+        stats["local"] = {"nfev": int(sim.nfev), "njev": int(ls.njev or 0),
+                          "wall_s": time.perf_counter() - wall, "status": int(ls.status)}
+        report("local", 1.0)
+    finally:
+        if pool is not None:
+            pool.shutdown()
+
+    # (3) standard errors from the Jacobian at the optimum, chain rule to physical units
+    J = ls.jac
+    dof = max(n_fit - J.shape[1], 1)
+    s2 = 2.0 * ls.cost / dof
+    try:
+        cov = s2 * np.linalg.inv(J.T @ J)
+        se_int = np.sqrt(np.maximum(np.diag(cov), 0.0))
+    except np.linalg.LinAlgError:
+        se_int = np.full(J.shape[1], np.inf)
+    standard_errors = {}
+    for (k, lg), s in zip(spec, se_int):
+        standard_errors[k] = float(vals[k] * s) if lg else float(s)
+
+    params = PlantParams(*(vals[k] for k in NAMES))
+    y_model = simulate_model(t, u, params, vals["h0"], vals["y_offset"],
+                             y[0] - vals["y_offset"], substeps)
+    metrics = fit_metrics(yf, y_model[:n_fit])
+    validation_record = None
+    if validation_data is not None:
+        yv_model = simulate_model(tv, uv, params, 0.0, vals["y_offset"],
+                                  yv[0] - vals["y_offset"], substeps)
+        validation_metrics = fit_metrics(yv, yv_model)
+        validation_record = (tv, uv, yv, yv_model)
+    elif n_fit < t.size:
+        validation_metrics = fit_metrics(y[n_fit:], y_model[n_fit:])
+    else:
+        validation_metrics = None
+    for mset in (metrics, validation_metrics):
+        if mset is not None and not math.isfinite(mset["rmse_um"]):
+            raise PiezoloopError("the identified model diverges on the data; the record may "
+                                 "not follow eq. (1)")
+    stats["wall_s"] = stats["global"]["wall_s"] + stats["local"]["wall_s"]
+    return IdentificationResult(
+        params=params, h0=vals["h0"], y_offset=vals["y_offset"],
+        standard_errors=standard_errors, metrics=metrics,
+        validation_metrics=validation_metrics, boundedness=boundedness_class(params),
+        stats=stats, t=t, u=u, y=y, y_model=y_model, n_fit=n_fit,
+        validation_record=validation_record)
