@@ -10,10 +10,12 @@ from .params import (
     PiezoloopError, PlantParams, Reference, boundedness_class, load_params,
 )
 from .simulate import Result, Scenario, make_scenario, run, simulate
+from .identify import IdentificationResult, identify
 
 __all__ = [
     "DISTURBANCES", "TABLE_I", "BoucWenClassWarning", "Disturbance", "Gains",
     "InitialConditions", "PiezoloopError", "PlantParams", "Reference", "Result", "Scenario",
     "boundedness_class", "load_params", "make_scenario", "run", "simulate",
+    "IdentificationResult", "identify",
 ]
 __version__ = "0.1.0"

@@ -525,3 +525,57 @@ def identify(t, u, y, *, seed=0, validate=0.2, validation_data=None, fit_h0=Fals
         validation_metrics=validation_metrics, boundedness=boundedness_class(params),
         stats=stats, t=t, u=u, y=y, y_model=y_model, n_fit=n_fit,
         validation_record=validation_record)
+
+
+def figures(result):
+    """Measured against modelled: (u, y) loops, time series, residuals.
+
+    Parameters
+    ----------
+    result : IdentificationResult
+
+    Returns
+    -------
+    list of matplotlib.figure.Figure
+        Loops (y in µm against u in V), the time series of y (µm) against t
+        (s), and the residuals y - y_model (µm); the held-out part in its own
+        colour.
+    """
+    from matplotlib.figure import Figure
+
+    t, u, y, y_m, n = result.t, result.u, result.y, result.y_model, result.n_fit
+    parts = [("fit", slice(0, n), "C0")]
+    if n < t.size:
+        parts.append(("held out", slice(n, t.size), "C2"))
+    records = [(t, u, y, y_m, parts)]
+    if result.validation_record is not None:
+        tv, uv, yv, yv_m = result.validation_record
+        records.append((tv, uv, yv, yv_m, [("validation file", slice(0, tv.size), "C2")]))
+
+    loops = Figure(figsize=(6.4, 4.8), layout="constrained")
+    ax = loops.add_subplot()
+    for tt, uu, yy, mm, pp in records:
+        for label, sl, colour in pp:
+            ax.plot(uu[sl], yy[sl], ".", ms=1, color=colour, alpha=0.4, label=f"measured ({label})")
+            ax.plot(uu[sl], mm[sl], "-", lw=0.6, color="k", alpha=0.6)
+    ax.plot([], [], "-", color="k", label="model")
+    ax.set(xlabel="u (V)", ylabel="y (µm)", title="hysteresis loops: measured and model")
+    ax.legend(markerscale=8)
+
+    series = Figure(figsize=(8.0, 4.8), layout="constrained")
+    ax = series.add_subplot()
+    for tt, uu, yy, mm, pp in records[:1]:
+        for label, sl, colour in pp:
+            ax.plot(tt[sl], yy[sl], "-", lw=0.8, color=colour, label=f"measured ({label})")
+        ax.plot(tt, mm, "--", lw=0.6, color="k", label="model")
+    ax.set(xlabel="t (s)", ylabel="y (µm)", title="position: measured and model")
+    ax.legend()
+
+    resid = Figure(figsize=(8.0, 4.8), layout="constrained")
+    ax = resid.add_subplot()
+    for tt, uu, yy, mm, pp in records:
+        for label, sl, colour in pp:
+            ax.plot(tt[sl], yy[sl] - mm[sl], "-", lw=0.5, color=colour, label=label)
+    ax.set(xlabel="t (s)", ylabel="y - y_model (µm)", title="residuals")
+    ax.legend()
+    return [loops, series, resid]

@@ -1,0 +1,207 @@
+"""``piezoloop excite`` and ``piezoloop identify``: from a recording to a parameter file."""
+
+from pathlib import Path
+
+import click
+
+from .cli import check_output_path, cli, fail, print_json
+from .excite import DEFAULTS
+
+PLOT_NAMES = ("identify_loops.png", "identify_time.png", "identify_residuals.png")
+
+
+def _parse_columns(text):
+    """``t=time,u=volt,y=pos`` -> {"t": "time", ...}; PiezoloopError on bad syntax."""
+    if text is None:
+        return None
+    mapping = {}
+    for item in text.split(","):
+        key, sep, name = item.partition("=")
+        key, name = key.strip(), name.strip()
+        if not sep or not key or not name:
+            fail(f"--columns: expected KEY=NAME pairs such as t=time,u=volt,y=pos, got {item!r}")
+        if key not in ("t", "u", "y"):
+            fail(f"--columns: unknown key {key!r}; use t, u, y")
+        mapping[key] = name
+    return mapping
+
+
+@cli.command()
+@click.option("--out", "out", type=click.Path(dir_okay=False), required=True,
+              help="File to write (.csv or .npz): columns t (s), u (V)[, y (µm)].")
+@click.option("--duration", type=float, default=DEFAULTS["duration"], show_default=True,
+              help="Record length, s.")
+@click.option("--rate", type=float, default=DEFAULTS["rate"], show_default=True,
+              help="Sample rate, Hz.")
+@click.option("--u-max", type=float, default=DEFAULTS["u_max"], show_default=True,
+              help="Peak voltage at the start of the decay, V.")
+@click.option("--u-min", type=float, default=DEFAULTS["u_min"], show_default=True,
+              help="Peak voltage at the end of the decay, V.")
+@click.option("--f-min", type=float, default=DEFAULTS["f_min"], show_default=True,
+              help="Lowest sine frequency, Hz.")
+@click.option("--f-max", type=float, default=DEFAULTS["f_max"], show_default=True,
+              help="Highest sine frequency, Hz.")
+@click.option("--n-freq", type=int, default=DEFAULTS["n_freq"], show_default=True,
+              help="Number of log-spaced sines.")
+@click.option("--simulate", is_flag=True,
+              help="Also write the simulated response y of --set / --params.")
+@click.option("--set", "set_number", type=int, default=None,
+              help="With --simulate: Table I set, 1 to 4 (default 1).")
+@click.option("--params", "params_file", type=click.Path(dir_okay=False), default=None,
+              help="With --simulate: TOML plant instead of --set.")
+@click.option("--noise-um", type=float, default=0.0, show_default=True,
+              help="With --simulate: RMS sensor noise added to y, µm (needs --seed).")
+@click.option("--seed", type=int, default=None, help="Seed of the sensor noise.")
+@click.option("--force", is_flag=True, help="Overwrite --out if it exists.")
+def excite(out, duration, rate, u_max, u_min, f_min, f_max, n_freq, simulate, set_number,
+           params_file, noise_um, seed, force):
+    """Write an identification experiment: a decaying multi-sine voltage.
+
+    With --simulate, also the response of a known plant, so identification
+    can be tried without hardware.
+    """
+    from .cli_core import resolve_plant
+    from .excite import excitation, simulate_response
+    from .io import save_columns
+
+    if not simulate:
+        given = [flag for flag, value in (("--set", set_number), ("--params", params_file),
+                                          ("--seed", seed)) if value is not None]
+        if noise_um:
+            given.append("--noise-um")
+        if given:
+            fail(f"{', '.join(given)} only make sense with --simulate")
+    path = check_output_path(out, force, (".csv", ".npz"))
+    t, u = excitation(duration=duration, rate=rate, u_max=u_max, u_min=u_min, f_min=f_min,
+                      f_max=f_max, n_freq=n_freq)
+    columns = {"t": t, "u": u}
+    if simulate:
+        _, plant = resolve_plant(set_number, params_file)
+        columns["y"] = simulate_response(t, u, plant, noise_um=noise_um, seed=seed)
+    save_columns(columns, path)
+    what = "t, u, y" if simulate else "t, u"
+    click.echo(f"wrote {path} ({t.size} samples, {t[-1]:.6g} s; columns {what})")
+
+
+@cli.command()
+@click.argument("data", type=click.Path(dir_okay=False))
+@click.option("--columns", "columns", default=None,
+              help="Map t, u, y to the file's column names, e.g. t=time,u=volt,y=pos.")
+@click.option("--validate", type=float, default=0.2, show_default=True,
+              help="Fraction of the record, at its end, held out for validation (0 = none).")
+@click.option("--validate-file", type=click.Path(dir_okay=False), default=None,
+              help="A second record to validate on (same columns); the whole DATA is fitted.")
+@click.option("--fit-h0", is_flag=True, help="Also fit the initial hysteresis state h0, µm.")
+@click.option("--no-offset", is_flag=True, help="Do not fit a sensor offset (y_offset = 0).")
+@click.option("--seed", type=int, default=0, show_default=True,
+              help="Seed of the global stage (differential evolution).")
+@click.option("--out", "out", type=click.Path(dir_okay=False), default=None,
+              help="Write the identified parameters as TOML (read by simulate --params).")
+@click.option("--plot", "plot_dir", type=click.Path(file_okay=False), default=None,
+              help="Directory for measured-vs-model loops, time series and residuals.")
+@click.option("--json", "as_json", is_flag=True, help="Print the result as JSON.")
+@click.option("--force", is_flag=True, help="Overwrite --out and the --plot files.")
+def identify(data, columns, validate, validate_file, fit_h0, no_offset, seed, out, plot_dir,
+             as_json, force):
+    """Identify d_p, A_bw, B_bw, G_bw, tau of eq. (1) from a recording of (t, u, y)."""
+    from .identify import identify as run_identify
+    from .io import read_measurement, save_toml
+
+    mapping = _parse_columns(columns)
+    out_path = check_output_path(out, force, (".toml",)) if out else None
+    plot_paths = _plot_paths(plot_dir, force) if plot_dir else None
+    t, u, y = read_measurement(data, mapping)
+    validation_data = read_measurement(validate_file, mapping) if validate_file else None
+    source = click.get_current_context().get_parameter_source("validate")
+    if validation_data is not None and source == click.core.ParameterSource.COMMANDLINE:
+        fail("give either --validate or --validate-file, not both")
+    result = _with_progress(lambda cb: run_identify(
+        t, u, y, seed=seed, validate=0.0 if validation_data else validate,
+        validation_data=validation_data, fit_h0=fit_h0, fit_offset=not no_offset,
+        callback=cb), quiet=as_json)
+    if out_path is not None:
+        save_toml(result.to_toml_dict(), out_path)
+    if plot_paths is not None:
+        _save_plots(result, plot_paths)
+    if result.boundedness["warning"]:
+        click.echo(f"warning: {result.boundedness['warning']}", err=True)
+    if as_json:
+        print_json(result.to_json_dict())
+        return
+    _print_summary(result)
+    for p in ([out_path] if out_path else []) + (list(plot_paths) if plot_paths else []):
+        click.echo(f"wrote {p}")
+
+
+def _plot_paths(plot_dir, force):
+    directory = Path(plot_dir)
+    if directory.exists() and not directory.is_dir():
+        fail(f"{directory} is not a directory")
+    if not directory.exists():
+        if not directory.parent.exists():
+            fail(f"directory {directory.parent} does not exist")
+        directory.mkdir()
+    return [check_output_path(directory / name, force) for name in PLOT_NAMES]
+
+
+def _with_progress(work, quiet):
+    """Run ``work(callback)`` under a rich progress bar on stderr."""
+    from rich.console import Console
+    from rich.progress import BarColumn, Progress, TextColumn, TimeElapsedColumn
+
+    console = Console(stderr=True)
+    if quiet or not console.is_terminal:
+        return work(None)
+    with Progress(TextColumn("{task.description}"), BarColumn(), TimeElapsedColumn(),
+                  console=console, transient=True) as progress:
+        tasks = {"global": progress.add_task("global search (differential evolution)", total=1.0),
+                 "local": progress.add_task("local refinement (least squares)", total=1.0)}
+
+        def callback(stage, fraction):
+            progress.update(tasks[stage], completed=fraction)
+        return work(callback)
+
+
+def _save_plots(result, paths):
+    from .identify import figures
+    from .io import _atomic_write
+    import matplotlib.pyplot as plt
+
+    for fig, path in zip(figures(result), paths):
+        _atomic_write(path, lambda tmp, fig=fig: fig.savefig(tmp, dpi=110, format="png"))
+        plt.close(fig)
+
+
+def _print_summary(result):
+    from rich.console import Console
+    from rich.table import Table
+
+    table = Table(title="piezoloop identify")
+    table.add_column("parameter")
+    table.add_column("value", justify="right")
+    table.add_column("std. error", justify="right")
+    table.add_column("unit")
+    units = {"d_p": "µm/V", "A_bw": "µm/V", "B_bw": "1/V", "G_bw": "1/V", "tau": "s",
+             "y_offset": "µm", "h0": "µm"}
+    values = dict(result.params._asdict(), y_offset=result.y_offset, h0=result.h0)
+    for name, value in values.items():
+        se = result.standard_errors.get(name)
+        table.add_row(name, f"{value:.6g}", "fixed" if se is None else f"{se:.2g}", units[name])
+    fit = Table(title="fit quality")
+    for col in ("part", "samples", "RMSE (µm)", "NRMSE", "R^2"):
+        fit.add_column(col, justify="right")
+    for part, m in (("fit", result.metrics), ("validation", result.validation_metrics)):
+        if m is not None:
+            fit.add_row(part, str(m["n_samples"]), f"{m['rmse_um']:.4g}",
+                        f"{100 * m['nrmse']:.4g} %", f"{m['r2']:.8f}")
+    console = Console()
+    console.print(table)
+    console.print(fit)
+    b = result.boundedness
+    if b["bounded"]:
+        console.print(f"bounded Bouc-Wen class: |h| <= {b['h_bound']:.4g} µm")
+    else:
+        console.print("outside the bounded Bouc-Wen class (" + ", ".join(b["violations"]) + ")")
+    console.print(f"wall time {result.stats['wall_s']:.2f} s "
+                  f"({result.stats['global']['nfev']} + {result.stats['local']['nfev']} "
+                  "simulations)")
