@@ -18,16 +18,46 @@ Parameter packs are flat float64 arrays; the ``P_*``, ``C_*``, ``D_*`` and
 into the paper's letters, then works in numbered steps tagged with equations.
 Kernels write into storage they are given, so batch drivers can reuse it.
 
-Numba options are set once, in ``JIT``. ``fastmath`` stays off: it would let
-LLVM drop the NaN checks that divergence detection relies on.
+Numba options are set once, in ``JIT`` (``INLINE`` adds numba-level inlining
+for the per-stage helpers). ``fastmath`` stays off: it would let LLVM drop
+the NaN checks that divergence detection relies on.
+
+The drivers work on a *prepared pack* ``q`` (``Q_*``, filled once per run by
+``prepare``) and call ``_closed_loop``/``_law`` on scalars; ``closed_loop_rhs``
+and ``control_law`` are the same equations behind the original signatures.
 """
 
 import math
 
 import numpy as np
-from numba import njit
+from numba import njit, types
+from numba.core import cgutils
+from numba.extending import intrinsic
+from llvmlite import ir
 
 JIT = dict(cache=True, nogil=True)
+# The small helpers that the drivers call at every stage are inlined by numba
+# itself (not left to LLVM): a call between separately compiled functions
+# passes every array as a struct and counts references, which cost more than
+# the helper's arithmetic (ode5 at 1e-4 s: 143 ms -> 101 ms for 10 s).
+INLINE = dict(JIT, inline="always")
+
+@intrinsic
+def sincos(typingctx, x):
+    """(sin x, cos x) from one call of the C library's ``sincos``."""
+    sig = types.UniTuple(types.float64, 2)(types.float64)
+
+    def codegen(context, builder, signature, args):
+        dbl = ir.DoubleType()
+        fnty = ir.FunctionType(ir.VoidType(), [dbl, dbl.as_pointer(), dbl.as_pointer()])
+        fn = cgutils.get_or_insert_function(builder.module, fnty, "sincos")
+        p_s = cgutils.alloca_once(builder, dbl)
+        p_c = cgutils.alloca_once(builder, dbl)
+        builder.call(fn, [args[0], p_s, p_c])
+        return context.make_tuple(builder, signature.return_type,
+                                  [builder.load(p_s), builder.load(p_c)])
+    return sig, codegen
+
 
 # --- state vector -----------------------------------------------------------
 Z_X, Z_H, Z_X_HAT, Z_H_HAT, Z_U, Z_XI = 0, 1, 2, 3, 4, 5
@@ -65,7 +95,7 @@ STATUS_OK, STATUS_NONFINITE, STATUS_BOUND, STATUS_STEP_COLLAPSE = 0, 1, 2, 3
 STATUS_MAX_STEPS = 4
 
 
-@njit(**JIT)
+@njit(**INLINE)
 def sgn(a):
     """Signum with sgn(0) = 0, as in eqs. (12) and (21)."""
     if a > 0.0:
@@ -75,7 +105,7 @@ def sgn(a):
     return 0.0
 
 
-@njit(**JIT)
+@njit(**INLINE)
 def bouc_wen_rate(h, u_dot, A_bw, B_bw, G_bw):
     """Right-hand side of (1a) without disturbance, in µm/s."""
     return A_bw * u_dot - B_bw * abs(u_dot) * h - G_bw * u_dot * abs(h)
@@ -100,73 +130,116 @@ def disturbance(t, dist):
     return delta_x, delta_h
 
 
-@njit(**JIT)
-def control_law(t, z, ctrl, ref, law, out):
-    """Controller output ``u_dot`` (V/s) and the desired ``h_d`` (µm).
+# --- prepared pack: every constant the fast kernels need, computed once -----
+# Divisions and products that the equations repeat at every evaluation are
+# formed here, with exactly the expressions the equations use, so that the
+# fast kernels reproduce ``closed_loop_rhs`` bit for bit.
+Q_D_P, Q_A_BW, Q_B_BW, Q_G_BW, Q_A, Q_B = 0, 1, 2, 3, 4, 5          # plant (1a)-(1b)
+Q_M_D_P, Q_M_A_BW, Q_M_B_BW, Q_M_G_BW, Q_M_A, Q_M_B = 6, 7, 8, 9, 10, 11  # model
+Q_K_1, Q_K_2, Q_KAPPA_1, Q_THETA, Q_KAPPA_I, Q_LAMBDA = 12, 13, 14, 15, 16, 17
+Q_B_MIN, Q_H_SAT, Q_THETA2_B, Q_TWO_THETA = 18, 19, 20, 21
+Q_R_OFF, Q_R_AMP, Q_R_W, Q_R_PHASE, Q_R_AW, Q_R_NAWW = 22, 23, 24, 25, 26, 27
+Q_U_AMP, Q_U_W, Q_U_AW = 28, 29, 30
+Q_DIST = 31  # the N_DIST disturbance slots follow, in D_* order
+N_Q = Q_DIST + N_DIST
 
-    Writes ``out[O_Y], out[O_Y_D], out[O_U], out[O_U_DOT], out[O_H_D]``. Uses only the
-    measurement ``y = z[Z_X]`` (1c) and the controller's own states
-    (observer estimates, ``u``, ``xi``): never the plant's hidden ``h``.
+
+@njit(**JIT)
+def prepare(plant, ctrl, dist, ref, q):
+    """Fill the prepared pack ``q`` (length ``N_Q``) from the four packs.
+
+    Every derived constant is formed with the expression the equations use
+    (``A = -1/tau``, ``B = 1/tau``, ``theta^2 / B``, ``2 pi f``), so kernels
+    reading ``q`` give the same bits as kernels reading the packs.
+    """
+    # (0) the true plant (1a)-(1b)
+    q[Q_D_P] = plant[P_D_P]
+    q[Q_A_BW] = plant[P_A_BW]
+    q[Q_B_BW] = plant[P_B_BW]
+    q[Q_G_BW] = plant[P_G_BW]
+    q[Q_A] = -1.0 / plant[P_TAU]
+    q[Q_B] = 1.0 / plant[P_TAU]
+    # (1) the controller's model, used by the observer (4) and the laws
+    q[Q_M_D_P] = ctrl[C_D_P]
+    q[Q_M_A_BW] = ctrl[C_A_BW]
+    q[Q_M_B_BW] = ctrl[C_B_BW]
+    q[Q_M_G_BW] = ctrl[C_G_BW]
+    q[Q_M_A] = -1.0 / ctrl[C_TAU]
+    q[Q_M_B] = 1.0 / ctrl[C_TAU]
+    # (2) gains; S^-1 C^T = [2 theta, -theta^2/B] of eq. (3)
+    theta = ctrl[C_THETA]
+    q[Q_K_1] = ctrl[C_K_1]
+    q[Q_K_2] = ctrl[C_K_2]
+    q[Q_KAPPA_1] = ctrl[C_KAPPA_1]
+    q[Q_THETA] = theta
+    q[Q_KAPPA_I] = ctrl[C_KAPPA_I]
+    q[Q_LAMBDA] = ctrl[C_LAMBDA]
+    q[Q_B_MIN] = ctrl[C_B_MIN]
+    q[Q_H_SAT] = ctrl[C_H_SAT]
+    q[Q_THETA2_B] = theta * theta / q[Q_M_B]
+    q[Q_TWO_THETA] = 2.0 * theta
+    # (3) reference x_d = off + a sin(w t + phase) and its derivatives' factors
+    w = 2.0 * math.pi * ref[R_FREQ]
+    q[Q_R_OFF] = ref[R_OFF]
+    q[Q_R_AMP] = ref[R_AMP]
+    q[Q_R_W] = w
+    q[Q_R_PHASE] = ref[R_PHASE]
+    q[Q_R_AW] = ref[R_AMP] * w
+    q[Q_R_NAWW] = -ref[R_AMP] * w * w
+    # (4) open-loop voltage u = U sin(w_u t)
+    w_u = 2.0 * math.pi * ctrl[C_U_FREQ]
+    q[Q_U_AMP] = ctrl[C_U_AMP]
+    q[Q_U_W] = w_u
+    q[Q_U_AW] = ctrl[C_U_AMP] * w_u
+    # (5) disturbances, verbatim
+    for i in range(N_DIST):
+        q[Q_DIST + i] = dist[i]
+
+
+@njit(**INLINE)
+def _law(t, y, x_hat, h_hat, u, xi, s_phi, c_phi, q, law):
+    """The controller of ``control_law`` on scalars: (y_d, u, u_dot, h_d).
+
+    ``s_phi, c_phi`` are sin and cos of the reference phase ``w t + phase``;
+    drivers on a uniform grid can supply them by rotation instead of calls.
     """
     # (0) unpack: the controller's model of the plant and its gains
-    d_p = ctrl[C_D_P]
-    A_bw = ctrl[C_A_BW]
-    B_bw = ctrl[C_B_BW]
-    G_bw = ctrl[C_G_BW]
-    tau = ctrl[C_TAU]
-    A = -1.0 / tau
-    B = 1.0 / tau
-    k_1 = ctrl[C_K_1]
-    k_2 = ctrl[C_K_2]
-    kappa_1 = ctrl[C_KAPPA_1]
-    theta = ctrl[C_THETA]
-    kappa_I = ctrl[C_KAPPA_I]
-    lambda_ = ctrl[C_LAMBDA]
-    b_min = ctrl[C_B_MIN]
-    h_sat = ctrl[C_H_SAT]
-
-    y = z[Z_X]
-    x_hat = z[Z_X_HAT]
-    h_hat = z[Z_H_HAT]
-    u = z[Z_U]
-    xi = z[Z_XI]
+    d_p = q[Q_M_D_P]
+    A_bw = q[Q_M_A_BW]
+    B_bw = q[Q_M_B_BW]
+    G_bw = q[Q_M_G_BW]
+    A = q[Q_M_A]
+    B = q[Q_M_B]
+    kappa_1 = q[Q_KAPPA_1]
+    h_sat = q[Q_H_SAT]
     # Remark 1: saturating the estimate the law sees limits observer peaking.
     if h_sat > 0.0:
         h_hat = min(max(h_hat, -h_sat), h_sat)
 
     # (1) reference x_d, x_d_dot, x_d_ddot (y_d = x_d since C = 1)
-    x_d = ref[R_OFF] + ref[R_AMP] * math.sin(2.0 * math.pi * ref[R_FREQ] * t + ref[R_PHASE])
-    w = 2.0 * math.pi * ref[R_FREQ]
-    phi = w * t + ref[R_PHASE]
-    x_d_dot = ref[R_AMP] * w * math.cos(phi)
-    x_d_ddot = -ref[R_AMP] * w * w * math.sin(phi)
+    x_d = q[Q_R_OFF] + q[Q_R_AMP] * s_phi
+    x_d_dot = q[Q_R_AW] * c_phi
+    x_d_ddot = q[Q_R_NAWW] * s_phi
     x_tilde = y - x_d
-    out[O_Y] = y
-    out[O_U] = u
 
     if law == LAW_OPEN_LOOP:
         # (2o) open loop: u = U sin(2 pi f t), so u_dot is known in closed form
-        w_u = 2.0 * math.pi * ctrl[C_U_FREQ]
-        out[O_Y_D] = x_d
-        out[O_U] = ctrl[C_U_AMP] * math.sin(w_u * t)
-        out[O_U_DOT] = ctrl[C_U_AMP] * w_u * math.cos(w_u * t)
-        out[O_H_D] = math.nan
-        return
+        w_u = q[Q_U_W]
+        return (x_d, q[Q_U_AMP] * math.sin(w_u * t), q[Q_U_AW] * math.cos(w_u * t),
+                math.nan)
 
     if law == LAW_PUBLISHED:
         # (2p) eq. (8): virtual control, with x_tilde from the measurement (Remark 3)
         h_d = ((A + kappa_1) * x_tilde + A * x_d - x_d_dot + B * d_p * u) / B
         # (3p) eq. (21): the output-feedback law on e_hat = h_hat - h_d
         e_hat = h_hat - h_d
-        u_dot = (-k_1 * sgn(e_hat) * math.sqrt(abs(e_hat)) - k_2 * e_hat) / A_bw
-        out[O_Y_D] = x_d
-        out[O_U_DOT] = u_dot
-        out[O_H_D] = h_d
-        return
+        u_dot = (-q[Q_K_1] * sgn(e_hat) * math.sqrt(abs(e_hat)) - q[Q_K_2] * e_hat) / A_bw
+        return x_d, u, u_dot, h_d
 
     # Corrected law (docs/corrected-law.md), in the observer's coordinates.
     # (2c) lumped input estimate v_hat = d_p u - h_hat; with the printed
     #      observer it absorbs a constant delta_x (B v_hat -> B v + delta_x).
+    kappa_I = q[Q_KAPPA_I]
     v_hat = d_p * u - h_hat
     y_dot_hat = A * y + B * v_hat
     # (3c) outer loop: B v_d = x_d_dot - A y - kappa_1 x_tilde - kappa_I xi
@@ -175,14 +248,82 @@ def control_law(t, z, ctrl, ref, law, out):
     e_v = v_hat - v_d
     # (4c) desired rate of v_hat: the observer's own correction (eq. (4),
     #      second row) is known to the controller and is cancelled exactly
-    r = v_d_dot + (theta * theta / B) * (x_hat - y) - lambda_ * e_v
+    r = v_d_dot + q[Q_THETA2_B] * (x_hat - y) - q[Q_LAMBDA] * e_v
     # (5c) true input gain dv/du = d_p - A_bw + B_bw sgn(u_dot) h + G_bw |h|;
     #      sgn(u_dot) = sgn(r) whenever the gain is positive
     b_hat = d_p - A_bw + sgn(r) * B_bw * h_hat + G_bw * abs(h_hat)
-    u_dot = r / max(b_hat, b_min)
-    out[O_Y_D] = x_d
+    u_dot = r / max(b_hat, q[Q_B_MIN])
+    return x_d, u, u_dot, d_p * u - v_d
+
+
+@njit(**INLINE)
+def _closed_loop(t, z, s_phi, c_phi, q, law):
+    """``closed_loop_rhs`` on the prepared pack, returning scalars.
+
+    Returns ``(x_dot, h_dot, x_hat_dot, h_hat_dot, u_dot_state, xi_dot, y_d,
+    u, u_dot, h_d)``: the six entries of ``dz`` in ``Z_*`` order, then the
+    law's outputs.
+    """
+    x = z[Z_X]
+    h = z[Z_H]
+    x_hat = z[Z_X_HAT]
+    h_hat = z[Z_H_HAT]
+    # (1) the controller sets u_dot from y and its own states
+    y_d, u, u_dot, h_d = _law(t, x, x_hat, h_hat, z[Z_U], z[Z_XI], s_phi, c_phi, q, law)
+    # disturbances: an absent sine is not evaluated (its term is exactly 0)
+    delta_x = q[Q_DIST + D_X_OFF]
+    if q[Q_DIST + D_X_AMP] != 0.0:
+        delta_x += q[Q_DIST + D_X_AMP] * math.sin(q[Q_DIST + D_X_OMEGA] * t + q[Q_DIST + D_X_PHASE])
+    delta_h = q[Q_DIST + D_H_OFF]
+    if q[Q_DIST + D_H_AMP] != 0.0:
+        delta_h += q[Q_DIST + D_H_AMP] * math.sin(q[Q_DIST + D_H_OMEGA] * t + q[Q_DIST + D_H_PHASE])
+
+    # (2) plant: eq. (1a) hysteresis, eq. (1b) linear dynamics
+    h_dot = bouc_wen_rate(h, u_dot, q[Q_A_BW], q[Q_B_BW], q[Q_G_BW]) + delta_h
+    x_dot = q[Q_A] * x + q[Q_B] * (q[Q_D_P] * u - h) + delta_x
+
+    # (3) observer, eq. (4) with g of eq. (2) and gain S^-1 C^T = [2 theta, -theta^2/B]
+    #     (S from eq. (3) in closed form); it uses the controller's model.
+    innovation = x_hat - x
+    x_hat_dot = (q[Q_M_A] * x_hat + q[Q_M_B] * (q[Q_M_D_P] * u - h_hat)
+                 - q[Q_TWO_THETA] * innovation)
+    h_hat_dot = (bouc_wen_rate(h_hat, u_dot, q[Q_M_A_BW], q[Q_M_B_BW], q[Q_M_G_BW])
+                 + q[Q_THETA2_B] * innovation)
+
+    # (4) controller states: u is the integral of u_dot (Remark 2), xi of x_tilde
+    u_state_dot = u_dot if law != LAW_OPEN_LOOP else 0.0
+    xi_dot = (x - y_d) if law == LAW_CORRECTED else 0.0
+    return x_dot, h_dot, x_hat_dot, h_hat_dot, u_state_dot, xi_dot, y_d, u, u_dot, h_d
+
+
+@njit(**INLINE)
+def _rhs_row(t, z, q, law, K, s):
+    """f(t, z) into ``K[s]``; returns (y_d, u, u_dot, h_d)."""
+    s_phi, c_phi = sincos(q[Q_R_W] * t + q[Q_R_PHASE])
+    (K[s, Z_X], K[s, Z_H], K[s, Z_X_HAT], K[s, Z_H_HAT], K[s, Z_U], K[s, Z_XI],
+     y_d, u, u_dot, h_d) = _closed_loop(t, z, s_phi, c_phi, q, law)
+    return y_d, u, u_dot, h_d
+
+
+@njit(**JIT)
+def control_law(t, z, ctrl, ref, law, out):
+    """Controller output ``u_dot`` (V/s) and the desired ``h_d`` (µm).
+
+    Writes ``out[O_Y], out[O_Y_D], out[O_U], out[O_U_DOT], out[O_H_D]``. Uses only the
+    measurement ``y = z[Z_X]`` (1c) and the controller's own states
+    (observer estimates, ``u``, ``xi``): never the plant's hidden ``h``.
+    The equations are in ``_law``; this entry point builds its prepared pack.
+    """
+    q = np.zeros(N_Q)
+    prepare(ctrl[:N_PLANT], ctrl, np.zeros(N_DIST), ref, q)
+    phi = q[Q_R_W] * t + q[Q_R_PHASE]
+    y_d, u, u_dot, h_d = _law(t, z[Z_X], z[Z_X_HAT], z[Z_H_HAT], z[Z_U], z[Z_XI],
+                              math.sin(phi), math.cos(phi), q, law)
+    out[O_Y] = z[Z_X]
+    out[O_Y_D] = y_d
+    out[O_U] = u
     out[O_U_DOT] = u_dot
-    out[O_H_D] = d_p * u - v_d
+    out[O_H_D] = h_d
 
 
 @njit(**JIT)
@@ -190,49 +331,22 @@ def closed_loop_rhs(t, z, plant, ctrl, dist, ref, law, dz, out):
     """Time derivative of the closed-loop state ``z`` into ``dz``.
 
     ``out`` (length ``N_OUT``) receives the outputs of ``control_law``.
+    The equations are in ``_closed_loop``; the drivers call that directly
+    with a pack prepared once per run.
     """
-    # (0) unpack the plant (1a)-(1b)
-    d_p = plant[P_D_P]
-    A_bw = plant[P_A_BW]
-    B_bw = plant[P_B_BW]
-    G_bw = plant[P_G_BW]
-    tau = plant[P_TAU]
-    A = -1.0 / tau
-    B = 1.0 / tau
-
-    # (1) the controller sets u_dot from y and its own states
-    control_law(t, z, ctrl, ref, law, out)
-    u_dot = out[O_U_DOT]
-    u = out[O_U]
-    delta_x, delta_h = disturbance(t, dist)
-
-    # (2) plant: eq. (1a) hysteresis, eq. (1b) linear dynamics
-    x = z[Z_X]
-    h = z[Z_H]
-    dz[Z_H] = bouc_wen_rate(h, u_dot, A_bw, B_bw, G_bw) + delta_h
-    dz[Z_X] = A * x + B * (d_p * u - h) + delta_x
-
-    # (3) observer, eq. (4) with g of eq. (2) and gain S^-1 C^T = [2 theta, -theta^2/B]
-    #     (S from eq. (3) in closed form); it uses the controller's model.
-    m_d_p = ctrl[C_D_P]
-    m_B = 1.0 / ctrl[C_TAU]
-    m_A = -m_B
-    theta = ctrl[C_THETA]
-    x_hat = z[Z_X_HAT]
-    h_hat = z[Z_H_HAT]
-    innovation = x_hat - x
-    dz[Z_X_HAT] = m_A * x_hat + m_B * (m_d_p * u - h_hat) - 2.0 * theta * innovation
-    dz[Z_H_HAT] = (
-        bouc_wen_rate(h_hat, u_dot, ctrl[C_A_BW], ctrl[C_B_BW], ctrl[C_G_BW])
-        + (theta * theta / m_B) * innovation
-    )
-
-    # (4) controller states: u is the integral of u_dot (Remark 2), xi of x_tilde
-    dz[Z_U] = u_dot if law != LAW_OPEN_LOOP else 0.0
-    dz[Z_XI] = (x - out[O_Y_D]) if law == LAW_CORRECTED else 0.0
+    q = np.empty(N_Q)
+    prepare(plant, ctrl, dist, ref, q)
+    phi = q[Q_R_W] * t + q[Q_R_PHASE]
+    (dz[Z_X], dz[Z_H], dz[Z_X_HAT], dz[Z_H_HAT], dz[Z_U], dz[Z_XI],
+     y_d, u, u_dot, h_d) = _closed_loop(t, z, math.sin(phi), math.cos(phi), q, law)
+    out[O_Y] = z[Z_X]
+    out[O_Y_D] = y_d
+    out[O_U] = u
+    out[O_U_DOT] = u_dot
+    out[O_H_D] = h_d
 
 
-@njit(**JIT)
+@njit(**INLINE)
 def _check(z, bound):
     """STATUS_OK, or why the state ``z`` is no longer a valid solution."""
     for i in range(z.shape[0]):
@@ -277,6 +391,32 @@ def _record(k, t, z, plant, ctrl, dist, ref, law, rec_t, rec_z, rec_o, dz, out):
         rec_o[k, i] = out[i]
 
 
+@njit(**INLINE)
+def _store(k, t, z, y_d, u, u_dot, h_d, rec_t, rec_z, rec_o):
+    """Row ``k`` of the record: time, state and the law's outputs."""
+    rec_t[k] = t
+    for i in range(z.shape[0]):
+        rec_z[k, i] = z[i]
+    rec_o[k, O_Y] = z[Z_X]
+    rec_o[k, O_Y_D] = y_d
+    rec_o[k, O_U] = u
+    rec_o[k, O_U_DOT] = u_dot
+    rec_o[k, O_H_D] = h_d
+
+
+@njit(**INLINE)
+def _rk_stages(t, z, dt, a, c, q, law, K, z_stage):
+    """Stages 2..s of an explicit RK step into ``K[1:]`` (``K[0]`` = f(t, z))."""
+    n = z.shape[0]
+    for s in range(1, a.shape[0]):
+        for i in range(n):
+            acc = 0.0
+            for j in range(s):
+                acc += a[s, j] * K[j, i]
+            z_stage[i] = z[i] + dt * acc
+        _rhs_row(t + c[s] * dt, z_stage, q, law, K, s)
+
+
 @njit(**JIT)
 def integrate_fixed(z0, t0, dt, n_steps, record_every, a, b, c,
                     plant, ctrl, dist, ref, law, bound, rec_t, rec_z, rec_o, z_end):
@@ -294,29 +434,48 @@ def integrate_fixed(z0, t0, dt, n_steps, record_every, a, b, c,
     t_end : float
         Time reached (the failing step's end time on divergence); ``z_end``
         holds the state there.
+
+    Notes
+    -----
+    Gives the bits of ``rk_step`` with ``closed_loop_rhs`` (the slow entry
+    points) at a fraction of the cost: the packs are prepared once, the
+    stages call ``_closed_loop`` on scalars, and a recorded f(t, z) is reused
+    as the next step's first stage instead of being evaluated twice.
     """
+    q = np.empty(N_Q)
+    prepare(plant, ctrl, dist, ref, q)
     n = z0.shape[0]
     n_stages = b.shape[0]
     K = np.empty((n_stages, n))
     z = z0.copy()
     z_stage = np.empty(n)
-    z_new = np.empty(n)
-    out = np.empty(N_OUT)
     t = t0
-    _record(0, t, z, plant, ctrl, dist, ref, law, rec_t, rec_z, rec_o, K[0], out)
+    # (1) f(t0, z0): the first record and the first stage of step 1
+    y_d, u, u_dot, h_d = _rhs_row(t, z, q, law, K, 0)
+    _store(0, t, z, y_d, u, u_dot, h_d, rec_t, rec_z, rec_o)
+    have_f = True
     n_rec = 1
     status = _check(z, bound)
     for step in range(1, n_steps + 1):
         if status != STATUS_OK:
             break
-        closed_loop_rhs(t, z, plant, ctrl, dist, ref, law, K[0], out)
-        rk_step(t, z, dt, a, b, c, plant, ctrl, dist, ref, law, K, z_stage, z_new, out)
-        t = t0 + step * dt
+        # (2) one step of the tableau
+        if not have_f:
+            _rhs_row(t, z, q, law, K, 0)
+        _rk_stages(t, z, dt, a, c, q, law, K, z_stage)
         for i in range(n):
-            z[i] = z_new[i]
+            acc = 0.0
+            for j in range(n_stages):
+                acc += b[j] * K[j, i]
+            z[i] = z[i] + dt * acc
+        t = t0 + step * dt
+        have_f = False
         status = _check(z, bound)
+        # (3) record; f(t, z) doubles as the next step's first stage
         if status == STATUS_OK and step % record_every == 0:
-            _record(n_rec, t, z, plant, ctrl, dist, ref, law, rec_t, rec_z, rec_o, K[1], out)
+            y_d, u, u_dot, h_d = _rhs_row(t, z, q, law, K, 0)
+            have_f = True
+            _store(n_rec, t, z, y_d, u, u_dot, h_d, rec_t, rec_z, rec_o)
             n_rec += 1
     for i in range(n):
         z_end[i] = z[i]
@@ -350,6 +509,8 @@ def integrate_adaptive(z0, t0, t_end, dt_record, a, b, c, e, P, rtol, atol,
     safety = counters[2]
     min_factor = counters[3]
     max_factor = counters[4]
+    q = np.empty(N_Q)
+    prepare(plant, ctrl, dist, ref, q)
     n = z0.shape[0]
     n_stages = b.shape[0]
     order_err = 4.0  # error estimator order: step factor err^(-1/(order_err+1))
@@ -358,17 +519,15 @@ def integrate_adaptive(z0, t0, t_end, dt_record, a, b, c, e, P, rtol, atol,
     z_stage = np.empty(n)
     z_new = np.empty(n)
     err = np.empty(n)
-    out = np.empty(N_OUT)
-    dz = np.empty(n)
+    dz = np.empty((1, n))
     n_rec_max = rec_t.shape[0]
     t = t0
-    _record(0, t, z, plant, ctrl, dist, ref, law, rec_t, rec_z, rec_o, dz, out)
+    y_d, u, u_dot, h_d = _rhs_row(t, z, q, law, K, 0)
+    _store(0, t, z, y_d, u, u_dot, h_d, rec_t, rec_z, rec_o)
     n_rec = 1
-    n_eval = 1
+    n_eval = 2  # the first record and f(t0, z0) were two calls before reuse
     n_accept = 0
     status = _check(z, bound)
-    closed_loop_rhs(t, z, plant, ctrl, dist, ref, law, K[0], out)
-    n_eval += 1
     dt = dt_first
     while status == STATUS_OK and t < t_end:
         if n_accept >= max_steps:
@@ -379,8 +538,13 @@ def integrate_adaptive(z0, t0, t_end, dt_record, a, b, c, e, P, rtol, atol,
             status = STATUS_STEP_COLLAPSE
             break
         # (1) one Dormand-Prince step; stage 7 is f(t + dt, z_new) (FSAL)
-        rk_step(t, z, dt, a, b, c, plant, ctrl, dist, ref, law, K, z_stage, z_new, out)
-        closed_loop_rhs(t + dt, z_new, plant, ctrl, dist, ref, law, K[n_stages], out)
+        _rk_stages(t, z, dt, a, c, q, law, K, z_stage)
+        for i in range(n):
+            acc = 0.0
+            for j in range(n_stages):
+                acc += b[j] * K[j, i]
+            z_new[i] = z[i] + dt * acc
+        _rhs_row(t + dt, z_new, q, law, K, n_stages)
         n_eval += n_stages
         # (2) embedded error estimate, weights e over all n_stages + 1 stages
         for i in range(n):
@@ -402,16 +566,17 @@ def integrate_adaptive(z0, t0, t_end, dt_record, a, b, c, e, P, rtol, atol,
                 break
             sigma = (t_k - t) / dt
             for i in range(n):
-                q = 0.0
+                q_i = 0.0
                 s_pow = sigma
                 for m in range(P.shape[1]):
                     acc = 0.0
                     for j in range(n_stages + 1):
                         acc += K[j, i] * P[j, m]
-                    q += acc * s_pow
+                    q_i += acc * s_pow
                     s_pow *= sigma
-                z_stage[i] = z[i] + dt * q
-            _record(n_rec, t_k, z_stage, plant, ctrl, dist, ref, law, rec_t, rec_z, rec_o, dz, out)
+                z_stage[i] = z[i] + dt * q_i
+            y_d, u, u_dot, h_d = _rhs_row(t_k, z_stage, q, law, dz, 0)
+            _store(n_rec, t_k, z_stage, y_d, u, u_dot, h_d, rec_t, rec_z, rec_o)
             n_eval += 1
             n_rec += 1
         t = t_new
@@ -488,3 +653,325 @@ def plant_response(t, u, plant, x0, h0, substeps, out_x, out_h):
         out_x[k + 1] = x
         out_h[k + 1] = h
     return n
+
+
+# --- Rodas4: stiffly accurate, L-stable Rosenbrock method of order 4(3) -----
+# Hairer & Wanner, Solving ODEs II, 2nd ed., Sect. IV.7 (code RODAS), in the
+# form with W = I/(gamma h) - J:  W k_i = f(t + c_i h, z + sum_j a_ij k_j)
+#   + sum_j (c_ij / h) k_j + h d_i f_t,   z_new = z + sum_j a_6j k_j + k_6,
+# where k_6 (the last correction) is the error estimate of the embedded
+# 3rd-order solution. Stages 5 and 6 sit at t + h (stiffly accurate).
+RODAS4_GAMMA = 0.25
+RODAS4_C = np.array([0.0, 0.386, 0.21, 0.63, 1.0, 1.0])
+RODAS4_D = np.array([0.25, -0.1043, 0.1035, -0.3620000000000023e-01, 0.0, 0.0])
+RODAS4_A = np.array([
+    [0.0, 0.0, 0.0, 0.0, 0.0],
+    [1.544, 0.0, 0.0, 0.0, 0.0],
+    [0.9466785280815826, 0.2557011698983284, 0.0, 0.0, 0.0],
+    [3.314825187068521, 2.896124015972201, 0.9986419139977817, 0.0, 0.0],
+    [1.221224509226641, 6.019134481288629, 12.53708332932087, -0.6878860361058950, 0.0],
+    [1.221224509226641, 6.019134481288629, 12.53708332932087, -0.6878860361058950, 1.0],
+])
+RODAS4_CC = np.array([
+    [0.0, 0.0, 0.0, 0.0, 0.0],
+    [-5.6688, 0.0, 0.0, 0.0, 0.0],
+    [-2.430093356833875, -0.2063599157091915, 0.0, 0.0, 0.0],
+    [-0.1073529058151375, -9.594562251023355, -20.47028614809616, 0.0, 0.0],
+    [7.496443313967647, -10.24680431464352, -33.99990352819905, 11.70890893206160, 0.0],
+    [8.083246795921522, -7.981132988064893, -31.52159432874371, 16.31930543123136,
+     -6.058818238834054],
+])
+RODAS4_ORDER_ERR = 3.0  # the embedded solution's order: factor err^(-1/(3 + 1))
+STIFF_SAFETY, STIFF_MIN_FACTOR, STIFF_MAX_FACTOR = 0.9, 0.2, 6.0
+FD_REL = 1.4901161193847656e-08  # sqrt(machine epsilon): finite-difference step
+
+
+@njit(**INLINE)
+def _lu_factor(M, piv):
+    """In-place LU factorisation with partial pivoting (M = P L U)."""
+    n = M.shape[0]
+    for k in range(n):
+        p = k
+        big = abs(M[k, k])
+        for i in range(k + 1, n):
+            if abs(M[i, k]) > big:
+                big = abs(M[i, k])
+                p = i
+        piv[k] = p
+        if p != k:
+            for j in range(n):
+                tmp = M[k, j]
+                M[k, j] = M[p, j]
+                M[p, j] = tmp
+        if M[k, k] == 0.0:
+            return False
+        inv = 1.0 / M[k, k]
+        for i in range(k + 1, n):
+            M[i, k] *= inv
+            m = M[i, k]
+            if m != 0.0:
+                for j in range(k + 1, n):
+                    M[i, j] -= m * M[k, j]
+    return True
+
+
+@njit(**INLINE)
+def _lu_solve(M, piv, x):
+    """Solve M x = b in place (``x`` holds b on entry) with ``_lu_factor``'s output."""
+    n = M.shape[0]
+    for k in range(n):
+        p = piv[k]
+        if p != k:
+            tmp = x[k]
+            x[k] = x[p]
+            x[p] = tmp
+    for i in range(1, n):
+        acc = x[i]
+        for j in range(i):
+            acc -= M[i, j] * x[j]
+        x[i] = acc
+    for i in range(n - 1, -1, -1):
+        acc = x[i]
+        for j in range(i + 1, n):
+            acc -= M[i, j] * x[j]
+        x[i] = acc / M[i, i]
+
+
+@njit(**INLINE)
+def _jacobian(t, z, f0, q, law, J, f_t, z_pert, row):
+    """Forward-difference Jacobian df/dz (into ``J``) and df/dt (into ``f_t``)."""
+    n = z.shape[0]
+    for j in range(n):
+        z_pert[j] = z[j]
+    for j in range(n):
+        delta = FD_REL * max(1.0, abs(z[j]))
+        z_pert[j] = z[j] + delta
+        delta = z_pert[j] - z[j]  # the step actually taken, in floating point
+        _rhs_row(t, z_pert, q, law, row, 0)
+        for i in range(n):
+            J[i, j] = (row[0, i] - f0[i]) / delta
+        z_pert[j] = z[j]
+    t_pert = t + FD_REL * max(1.0, abs(t))
+    delta_t = t_pert - t
+    _rhs_row(t_pert, z, q, law, row, 0)
+    for i in range(n):
+        f_t[i] = (row[0, i] - f0[i]) / delta_t
+
+
+@njit(**INLINE)
+def _hermite(theta, dt, z, z_new, f0, f1, z_k):
+    """Cubic Hermite interpolant of a step at ``t + theta dt`` into ``z_k``.
+
+    Third order from the end values and slopes, which every step has already
+    computed: no extra evaluations.
+    """
+    h00 = (1.0 + 2.0 * theta) * (1.0 - theta) * (1.0 - theta)
+    h10 = theta * (1.0 - theta) * (1.0 - theta)
+    h01 = theta * theta * (3.0 - 2.0 * theta)
+    h11 = theta * theta * (theta - 1.0)
+    for i in range(z.shape[0]):
+        z_k[i] = h00 * z[i] + h01 * z_new[i] + dt * (h10 * f0[i] + h11 * f1[i])
+
+
+@njit(**INLINE)
+def _sample_step(n_done, n_grid, t, t_new, dt, z, z_new, f, t0, dt_record, rot_c, rot_s, q,
+                 law, metrics_from, rec_t, rec_z, rec_o, z_k, err_max, err_sq, err_count,
+                 u_max, u_dot_max):
+    """Grid points ``t0 + k dt_record`` in (t, t_new]: interpolate, record, score.
+
+    The reference phase costs one ``sincos`` per step; the points after the
+    first rotate it by ``w dt_record``. Returns the updated point count and
+    metric accumulators (see ``integrate_stiff``).
+    """
+    first = True
+    s_phi = 0.0
+    c_phi = 1.0
+    while n_done < n_grid:
+        t_k = t0 + n_done * dt_record
+        if t_k > t_new + 1e-12 * dt_record:
+            break
+        if first:
+            s_phi, c_phi = sincos(q[Q_R_W] * t_k + q[Q_R_PHASE])
+            first = False
+        else:
+            s_phi, c_phi = s_phi * rot_c + c_phi * rot_s, c_phi * rot_c - s_phi * rot_s
+        # (1) the state there, from the step's Hermite interpolant
+        _hermite((t_k - t) / dt, dt, z, z_new, f[0], f[1], z_k)
+        # (2) the law's outputs
+        y = z_k[Z_X]
+        y_d, u, u_dot, h_d = _law(t_k, y, z_k[Z_X_HAT], z_k[Z_H_HAT], z_k[Z_U], z_k[Z_XI],
+                                  s_phi, c_phi, q, law)
+        # (3) the metrics of the core contract
+        if t_k >= metrics_from - 1e-12:
+            err = abs(y - y_d)
+            err_max = max(err_max, err)
+            err_sq += err * err
+            err_count += 1
+        u_max = max(u_max, abs(u))
+        u_dot_max = max(u_dot_max, abs(u_dot))
+        if n_done < rec_t.shape[0]:
+            _store(n_done, t_k, z_k, y_d, u, u_dot, h_d, rec_t, rec_z, rec_o)
+        n_done += 1
+    return n_done, err_max, err_sq, err_count, u_max, u_dot_max
+
+
+@njit(**JIT)
+def integrate_stiff(z0, t0, t_end, dt_record, n_grid, rtol, atol, dt_first, dt_max,
+                    max_steps, plant, ctrl, dist, ref, law, bound, metrics_from,
+                    rec_t, rec_z, rec_o, z_end, counters, metrics):
+    """Error-controlled Rodas4 (linearly implicit, L-stable) with on-the-fly metrics.
+
+    Samples ``n_grid`` points ``t0 + k dt_record`` by cubic Hermite
+    interpolation between accepted steps. Each point is recorded into
+    ``rec_*`` when they have room (pass zero-row arrays for metrics only)
+    and scored into ``metrics`` (see ``_grid_point``; ``metrics`` must hold
+    ``[0, 0, 0, 0, 0]`` on entry).
+
+    ``counters`` on exit: [accepted steps, rhs evaluations, rejected steps,
+    Jacobians]. Returns ``(n_points, status, t_reached)``.
+
+    Notes
+    -----
+    The closed loop is stiff (inner loop lambda_, plant pole -1/tau,
+    observer pole about -theta^2 ... ), so explicit steps are limited by
+    stability, not accuracy. Rosenbrock stages need one LU of the 6 x 6
+    matrix ``W = I/(gamma h) - J`` per step and no Newton iterations; the
+    Jacobian ``J`` is a forward difference, which costs 7 evaluations. The
+    law's kinks (``|u_dot|``, ``sgn``) are continuous in ``f``: the error
+    control shortens the few steps that straddle them.
+    """
+    q = np.empty(N_Q)
+    prepare(plant, ctrl, dist, ref, q)
+    n = z0.shape[0]
+    n_stages = RODAS4_C.shape[0]
+    gamma = RODAS4_GAMMA
+    z = z0.copy()
+    z_new = np.empty(n)
+    z_stage = np.empty(n)
+    z_k = np.empty(n)
+    kk = np.empty((n_stages, n))
+    f = np.empty((2, n))  # f(t, z) and f(t_new, z_new)
+    row = np.empty((1, n))
+    J = np.empty((n, n))
+    W = np.empty((n, n))
+    f_t = np.empty(n)
+    piv = np.empty(n, dtype=np.int64)
+    w_r = q[Q_R_W]
+    rot_c, rot_s = math.cos(w_r * dt_record), math.sin(w_r * dt_record)
+    t = t0
+    _rhs_row(t, z, q, law, f, 0)
+    for i in range(n):
+        f[1, i] = f[0, i]
+        z_new[i] = z[i]
+    # metrics of the core contract, on the fly: max |y - y_d| and the sum of
+    # (y - y_d)^2 with its count over t >= metrics_from, max |u|, max |u_dot|
+    err_max = 0.0
+    err_sq = 0.0
+    err_count = 0
+    u_max = 0.0
+    u_dot_max = 0.0
+    n_done = 0
+    t_new = t0
+    n_eval = 1
+    n_accept = 0
+    n_reject = 0
+    n_jac = 0
+    # (0) the first grid point is the initial state (a step of length 0)
+    n_done, err_max, err_sq, err_count, u_max, u_dot_max = _sample_step(
+        n_done, n_grid, t, t, 1.0, z, z_new, f, t0, dt_record, rot_c, rot_s, q, law,
+        metrics_from, rec_t, rec_z, rec_o, z_k, err_max, err_sq, err_count, u_max, u_dot_max)
+    n_eval = 1
+    status = _check(z, bound)
+    dt = dt_first
+    need_jac = True
+    max_factor = STIFF_MAX_FACTOR
+    while status == STATUS_OK and t < t_end:
+        if n_accept >= max_steps:
+            status = STATUS_MAX_STEPS
+            break
+        dt = min(dt, dt_max, t_end - t)
+        if dt < 1e-14 * max(1.0, abs(t)):
+            status = STATUS_STEP_COLLAPSE
+            break
+        # (1) Jacobian at (t, z), once per accepted step
+        if need_jac:
+            _jacobian(t, z, f[0], q, law, J, f_t, z_stage, row)
+            n_eval += n + 1
+            n_jac += 1
+            need_jac = False
+        # (2) W = I/(gamma dt) - J, factorised once for all six stages
+        for i in range(n):
+            for j in range(n):
+                W[i, j] = -J[i, j]
+            W[i, i] += 1.0 / (gamma * dt)
+        if not _lu_factor(W, piv):
+            dt *= 0.5
+            max_factor = 1.0
+            continue
+        # (3) the six stages
+        for s in range(n_stages):
+            if s == 0:
+                for i in range(n):
+                    kk[0, i] = f[0, i]
+            else:
+                for i in range(n):
+                    acc = 0.0
+                    for j in range(s):
+                        acc += RODAS4_A[s, j] * kk[j, i]
+                    z_stage[i] = z[i] + acc
+                _rhs_row(t + RODAS4_C[s] * dt, z_stage, q, law, kk, s)
+                n_eval += 1
+            for i in range(n):
+                acc = 0.0
+                for j in range(s):
+                    acc += RODAS4_CC[s, j] * kk[j, i]
+                kk[s, i] += acc / dt + dt * RODAS4_D[s] * f_t[i]
+            _lu_solve(W, piv, kk[s])
+        # (4) 4th-order solution (last stage point plus k_6) and error k_6
+        acc_err = 0.0
+        for i in range(n):
+            z_new[i] = z_stage[i] + kk[n_stages - 1, i]
+            scale = atol + rtol * max(abs(z[i]), abs(z_new[i]))
+            acc_err += (kk[n_stages - 1, i] / scale) ** 2
+        err_norm = math.sqrt(acc_err / n)
+        if not math.isfinite(err_norm):
+            err_norm = 1e10
+        if err_norm > 1.0:
+            dt *= max(STIFF_MIN_FACTOR, STIFF_SAFETY * err_norm ** (-1.0 / (RODAS4_ORDER_ERR + 1.0)))
+            max_factor = 1.0
+            n_reject += 1
+            continue
+        # (5) accepted: f at the new point serves the interpolant and the next step
+        t_new = t + dt
+        if t_end - t_new < 1e-12 * max(1.0, abs(t_end)):
+            t_new = t_end
+        _rhs_row(t_new, z_new, q, law, f, 1)
+        n_eval += 1
+        n_done, err_max, err_sq, err_count, u_max, u_dot_max = _sample_step(
+            n_done, n_grid, t, t_new, dt, z, z_new, f, t0, dt_record, rot_c, rot_s, q, law,
+            metrics_from, rec_t, rec_z, rec_o, z_k, err_max, err_sq, err_count, u_max, u_dot_max)
+        t = t_new
+        for i in range(n):
+            z[i] = z_new[i]
+            f[0, i] = f[1, i]
+        n_accept += 1
+        need_jac = True
+        status = _check(z, bound)
+        if err_norm == 0.0:
+            factor = max_factor
+        else:
+            factor = min(max_factor, STIFF_SAFETY * err_norm ** (-1.0 / (RODAS4_ORDER_ERR + 1.0)))
+        max_factor = STIFF_MAX_FACTOR
+        dt *= factor
+    for i in range(n):
+        z_end[i] = z[i]
+    metrics[0] = err_max
+    metrics[1] = err_sq
+    metrics[2] = err_count
+    metrics[3] = u_max
+    metrics[4] = u_dot_max
+    counters[0] = n_accept
+    counters[1] = n_eval
+    counters[2] = n_reject
+    counters[3] = n_jac
+    return n_done, status, t

@@ -20,7 +20,7 @@ from .params import (
 
 CONTROLLERS = {"open-loop": K.LAW_OPEN_LOOP, "published": K.LAW_PUBLISHED,
                "corrected": K.LAW_CORRECTED}
-SOLVERS = ("ode5", "ode4", "ode2", "ode1", "adaptive")
+SOLVERS = ("ode5", "ode4", "ode2", "ode1", "adaptive", "stiff")
 METRICS_FROM_S = 2.0
 """Tracking metrics ignore the transient before this time (core contract)."""
 DIVERGENCE_BOUND = 1e6
@@ -276,7 +276,18 @@ def run(scenario, t_end=10.0, dt=1e-4, solver="ode5", *, record_dt=None, rtol=1e
     z0 = scenario.initial.to_state()
     z_end = np.empty(K.N_STATE)
     stats = {"solver": solver}
-    if solver == "adaptive":
+    if solver == "stiff":
+        dt_rec = dt if record_dt is None else record_dt
+        n_rec = int(math.floor(t_end / dt_rec + 1e-9)) + 1
+        rec_t, rec_z, rec_o = np.empty(n_rec), np.empty((n_rec, K.N_STATE)), np.empty((n_rec, K.N_OUT))
+        counters, scores = np.zeros(4), np.zeros(5)
+        n, status, t_stop = K.integrate_stiff(
+            z0, 0.0, float(t_end), float(dt_rec), n_rec, float(rtol), float(atol), 1e-6,
+            float(dt_max or t_end), int(max_steps), plant, ctrl, dist, ref, scenario.law,
+            float(bound), float(metrics_from), rec_t, rec_z, rec_o, z_end, counters, scores)
+        stats.update(steps=int(counters[0]), rhs_evaluations=int(counters[1]),
+                     rejected=int(counters[2]), jacobians=int(counters[3]), rtol=rtol, atol=atol)
+    elif solver == "adaptive":
         dt_rec = dt if record_dt is None else record_dt
         n_rec = int(math.floor(t_end / dt_rec + 1e-9)) + 1
         rec_t, rec_z, rec_o = np.empty(n_rec), np.empty((n_rec, K.N_STATE)), np.empty((n_rec, K.N_OUT))
