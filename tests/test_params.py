@@ -6,8 +6,8 @@ import numpy as np
 import pytest
 
 from piezoloop import (
-    TABLE_I, Gains, InitialConditions, PiezoloopError, PlantParams, Reference, load_params,
-    make_scenario, run, simulate,
+    TABLE_I, Disturbance, Gains, InitialConditions, PiezoloopError, PlantParams, Reference,
+    load_params, make_scenario, run, simulate,
 )
 from piezoloop import _kernels as K
 
@@ -209,3 +209,28 @@ def test_load_params_rejects_binary_garbage(tmp_path):
     path.write_bytes(b"\xff\xfe\x00d_p")
     with pytest.raises(PiezoloopError):
         load_params(path)
+
+
+# --- known gaps (BUG: strict xfail until src/ validates these packs) ------------------------
+
+NON_FINITE_PACKS = {
+    "initial x": dict(initial=InitialConditions(x=math.nan)),
+    "initial h_hat": dict(initial=InitialConditions(h_hat=math.inf)),
+    "initial u": dict(initial=InitialConditions(u=-math.inf)),
+    "reference amplitude": dict(reference=Reference(amplitude=math.inf)),
+    "reference frequency": dict(reference=Reference(frequency=math.nan)),
+    "disturbance x_offset": dict(disturbance=Disturbance(x_offset=math.nan)),
+    "disturbance h_omega": dict(disturbance=Disturbance(h_omega=math.inf)),
+    "open-loop u_amplitude": dict(controller="open-loop", u_amplitude=math.nan),
+}
+
+
+@pytest.mark.xfail(strict=True, reason="BUG: make_scenario validates plant and gains only; "
+                   "non-finite InitialConditions, Reference, Disturbance and u_amplitude "
+                   "are accepted and the run 'diverges' at t = 0 with a NaN trajectory")
+@pytest.mark.parametrize("kw", list(NON_FINITE_PACKS.values()), ids=list(NON_FINITE_PACKS))
+def test_non_finite_initial_reference_disturbance_are_rejected(kw):
+    args = dict(set=1, t_end=0.01)
+    args.update(kw)
+    with pytest.raises(PiezoloopError):
+        simulate(**args)
