@@ -188,3 +188,21 @@ def test_console_script_subprocess(record, tmp_path):
                           capture_output=True, text=True, timeout=300)
     assert proc.returncode == 2
     assert proc.stderr.startswith("error: ") and len(proc.stderr.strip().splitlines()) == 1
+
+
+def test_identify_bounded_flag_on_set_1(tmp_path, capsys):
+    """Set 1 sits on B_bw = G_bw: the free fit may warn, --bounded never does."""
+    path = tmp_path / "s1.csv"
+    rc, _, _ = run_cli(capsys, "excite", "--out", path, "--simulate", "--set", "1",
+                       "--noise-um", "0.01", "--seed", "5", *SHORT)
+    assert rc == 0
+    rc, out, err = run_cli(capsys, "identify", path, "--json")
+    assert rc == 0
+    free = json.loads(out)
+    assert ("warning: Bouc-Wen set outside the bounded class" in err) == (
+        not free["boundedness"]["bounded"])
+    rc, out, err = run_cli(capsys, "identify", path, "--json", "--bounded")
+    assert rc == 0 and "warning" not in err
+    res = json.loads(out)
+    assert res["boundedness"]["bounded"] is True
+    assert res["B_bw"] >= res["G_bw"]

@@ -228,3 +228,12 @@ def test_noise_needs_a_seed_and_is_reproducible():
     a = simulate_response(t, u, TABLE_I[1], noise_um=0.01, seed=4)
     b = simulate_response(t, u, TABLE_I[1], noise_um=0.01, seed=4)
     np.testing.assert_array_equal(a, b)
+
+
+def test_bounded_fit_stays_in_the_bounded_class(records):
+    """Set 1 sits on B_bw = G_bw; the constrained fit stays inside, still within 1 %."""
+    r = identify(*records[1], bounded=True, seed=0)
+    assert r.boundedness["bounded"]
+    assert r.params.B_bw - r.params.G_bw >= 0.0
+    assert max(rel_error(r.params, TABLE_I[1]).values()) < 0.01
+    assert all(0.0 < se < math.inf for se in r.standard_errors.values())

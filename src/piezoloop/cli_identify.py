@@ -93,6 +93,9 @@ def excite(out, duration, rate, u_max, u_min, f_min, f_max, n_freq, simulate, se
               help="A second record to validate on (same columns); the whole DATA is fitted.")
 @click.option("--fit-h0", is_flag=True, help="Also fit the initial hysteresis state h0, µm.")
 @click.option("--no-offset", is_flag=True, help="Do not fit a sensor offset (y_offset = 0).")
+@click.option("--bounded", is_flag=True,
+              help="Constrain the fit to the bounded Bouc-Wen class (A_bw > 0, "
+                   "B_bw + G_bw > 0, B_bw >= G_bw).")
 @click.option("--seed", type=int, default=0, show_default=True,
               help="Seed of the global stage (differential evolution).")
 @click.option("--out", "out", type=click.Path(dir_okay=False), default=None,
@@ -101,8 +104,8 @@ def excite(out, duration, rate, u_max, u_min, f_min, f_max, n_freq, simulate, se
               help="Directory for measured-vs-model loops, time series and residuals.")
 @click.option("--json", "as_json", is_flag=True, help="Print the result as JSON.")
 @click.option("--force", is_flag=True, help="Overwrite --out and the --plot files.")
-def identify(data, columns, validate, validate_file, fit_h0, no_offset, seed, out, plot_dir,
-             as_json, force):
+def identify(data, columns, validate, validate_file, fit_h0, no_offset, bounded, seed, out,
+             plot_dir, as_json, force):
     """Identify d_p, A_bw, B_bw, G_bw, tau of eq. (1) from a recording of (t, u, y)."""
     from .identify import identify as run_identify
     from .io import read_measurement, save_toml
@@ -118,7 +121,7 @@ def identify(data, columns, validate, validate_file, fit_h0, no_offset, seed, ou
     result = _with_progress(lambda cb: run_identify(
         t, u, y, seed=seed, validate=0.0 if validation_data else validate,
         validation_data=validation_data, fit_h0=fit_h0, fit_offset=not no_offset,
-        callback=cb), quiet=as_json)
+        bounded=bounded, callback=cb), quiet=as_json)
     if out_path is not None:
         save_toml(result.to_toml_dict(), out_path)
     if plot_paths is not None:

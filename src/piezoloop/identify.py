@@ -226,16 +226,20 @@ def _foh_lag(v, a, b0, b1):
 class _Projection:
     """Variable-projection cost of the global stage (picklable, thread-safe)."""
 
-    def __init__(self, t, u, y, fit_offset, fit_h0):
+    def __init__(self, t, u, y, fit_offset, fit_h0, bounded=False):
         self.t, self.u, self.y = t, u, y
         self.dt = t[1] - t[0]
         self.fit_offset = fit_offset
         self.fit_h0 = fit_h0
+        # bounded: z[:2] = (B_bw + G_bw, B_bw - G_bw) and A_bw > 0 required
+        self.bounded = bounded
         self.k = np.arange(t.size, dtype=float)
         self.scale = float(np.sum((y - np.mean(y)) ** 2)) + 1.0
 
     def columns(self, z):
         B_bw, G_prime, log_tau = z[0], z[1], z[2]
+        if self.bounded:
+            B_bw, G_prime = 0.5 * (z[0] + z[1]), 0.5 * (z[0] - z[1])
         g0 = z[3] if self.fit_h0 else 0.0
         x = np.empty_like(self.t)
         g = np.empty_like(self.t)
@@ -279,8 +283,10 @@ class _Projection:
         return c / norms, float(r @ r)
 
     def __call__(self, z):
-        _, sse = self.solve(z)
-        return PENALTY if sse is None else sse / self.scale
+        coef, sse = self.solve(z)
+        if sse is None or (self.bounded and not coef[1] > 0.0):
+            return PENALTY
+        return sse / self.scale
 
 
 class _Simulation:
@@ -297,6 +303,9 @@ class _Simulation:
         vals = dict(self.fixed)
         for (name, is_log), v in zip(self.spec, theta):
             vals[name] = math.exp(v) if is_log else float(v)
+        if "S_bw" in vals:
+            S_bw, D_bw = vals.pop("S_bw"), vals.pop("D_bw")
+            vals["B_bw"], vals["G_bw"] = 0.5 * (S_bw + D_bw), 0.5 * (S_bw - D_bw)
         return vals
 
     def __call__(self, theta):
@@ -329,7 +338,7 @@ def _threaded_jacobian(fun, pool):
 
 
 def identify(t, u, y, *, seed=0, validate=0.2, validation_data=None, fit_h0=False,
-             fit_offset=True, substeps=SUBSTEPS, global_samples=GLOBAL_SAMPLES,
+             fit_offset=True, bounded=False, substeps=SUBSTEPS, global_samples=GLOBAL_SAMPLES,
              popsize=10, maxiter=200, tol=1e-3, workers=2, callback=None):
     """Identify d_p, A_bw, B_bw, G_bw, tau (and optionally h0, y_offset) from data.
 
@@ -354,6 +363,11 @@ def identify(t, u, y, *, seed=0, validate=0.2, validation_data=None, fit_h0=Fals
         Fit the initial hysteresis state h0 (µm); otherwise ``h0 = 0``.
     fit_offset : bool
         Fit the sensor offset y_offset (µm); otherwise 0.
+    bounded : bool
+        Constrain the fit to the bounded Bouc-Wen class, ``A_bw > 0``,
+        ``B_bw + G_bw > 0``, ``B_bw - G_bw >= 0`` (fitted as ``S = B_bw +
+        G_bw`` and ``D = B_bw - G_bw`` with bounds); for a stage known to be
+        bounded whose fit lands just outside (Table I set 1 has ``D = 0``).
     substeps : int
         RK4 steps per sample interval in the local stage.
     global_samples : int
@@ -420,13 +434,17 @@ def identify(t, u, y, *, seed=0, validate=0.2, validation_data=None, fit_h0=Fals
         tg = np.linspace(tf[0], tf[-1], m)
         ug = np.interp(tg, tf, uf)
         yg = np.interp(tg, tf, yf)
-        proj = _Projection(tg, ug, yg, fit_offset, fit_h0)
+        proj = _Projection(tg, ug, yg, fit_offset, fit_h0, bounded)
         u_half = 0.5 * float(np.max(uf) - np.min(uf))
         b = SHAPE_BOUND / u_half
         dt_min = float(np.min(np.diff(tf)))
         tau_lo = max(0.5 * dt_min, 1e-9)
         tau_hi = max(0.1 * (tf[-1] - tf[0]), 10 * tau_lo)
-        bounds = [(-b, b), (-b, b), (math.log(tau_lo), math.log(tau_hi))]
+        if bounded:
+            bounds = [(1e-9 * b, 2.0 * b), (0.0, 2.0 * b)]
+        else:
+            bounds = [(-b, b), (-b, b)]
+        bounds.append((math.log(tau_lo), math.log(tau_hi)))
         if fit_h0:
             bounds.append((-u_half, u_half))
         gen = [0]
@@ -440,12 +458,16 @@ def identify(t, u, y, *, seed=0, validate=0.2, validation_data=None, fit_h0=Fals
             init="sobol", updating="deferred" if pool else "immediate",
             workers=pool.map if pool else 1, callback=de_callback)
         coef, _ = proj.solve(de.x)
-        if coef is None:
-            raise PiezoloopError("no finite model found: the data do not look like eq. (1)")
+        if coef is None or de.fun >= PENALTY:
+            raise PiezoloopError("no finite model found: the data do not look like eq. (1)"
+                                 + (" with a bounded Bouc-Wen set" if bounded else ""))
         d_p, A_bw = float(coef[0]), float(coef[1])
         y_offset = float(coef[3]) if fit_offset else 0.0
-        B_bw = float(de.x[0])
-        G_bw = float(de.x[1]) * (1.0 if A_bw >= 0 else -1.0)
+        if bounded:
+            B_bw, G_bw = 0.5 * (de.x[0] + de.x[1]), 0.5 * (de.x[0] - de.x[1])
+        else:
+            B_bw = float(de.x[0])
+            G_bw = float(de.x[1]) * (1.0 if A_bw >= 0 else -1.0)
         tau = math.exp(de.x[2])
         h0 = float(de.x[3]) * A_bw if fit_h0 else 0.0
         stats["global"] = {"nfev": int(de.nfev), "generations": int(de.nit),
@@ -455,10 +477,13 @@ def identify(t, u, y, *, seed=0, validate=0.2, validation_data=None, fit_h0=Fals
         # (2) local stage: full simulator on every fit sample
         wall = time.perf_counter()
         start = {"d_p": d_p, "A_bw": A_bw, "B_bw": B_bw, "G_bw": G_bw, "tau": tau,
-                 "y_offset": y_offset, "h0": h0}
+                 "y_offset": y_offset, "h0": h0, "S_bw": B_bw + G_bw, "D_bw": B_bw - G_bw}
         fitted = list(NAMES) + (["y_offset"] if fit_offset else []) + (["h0"] if fit_h0 else [])
-        spec = [(k, k in ("d_p", "A_bw", "tau") and start[k] > 0) for k in fitted]
-        fixed = {k: v for k, v in start.items() if k not in fitted}
+        internal = [{"B_bw": "S_bw", "G_bw": "D_bw"}.get(k, k) if bounded else k
+                    for k in fitted]
+        spec = [(k, k in ("d_p", "A_bw", "tau") and start[k] > 0) for k in internal]
+        fixed = {k: v for k, v in start.items()
+                 if k not in fitted and k not in ("S_bw", "D_bw")}
         sim = _Simulation(tf, uf, yf, spec, fixed, substeps)
         theta0 = np.array([math.log(start[k]) if lg else start[k] for k, lg in spec])
         lo = np.full(theta0.size, -np.inf)
@@ -466,6 +491,8 @@ def identify(t, u, y, *, seed=0, validate=0.2, validation_data=None, fit_h0=Fals
         for i, (k, lg) in enumerate(spec):
             if k in ("B_bw", "G_bw"):
                 lo[i], hi[i] = -b, b
+            elif k in ("S_bw", "D_bw"):
+                lo[i], hi[i] = (1e-9 * b if k == "S_bw" else 0.0), 2.0 * b
             elif k == "tau":
                 lo[i], hi[i] = math.log(tau_lo), math.log(tau_hi)
         theta0 = np.clip(theta0, lo, hi)
@@ -491,14 +518,22 @@ def identify(t, u, y, *, seed=0, validate=0.2, validation_data=None, fit_h0=Fals
     J = ls.jac
     dof = max(n_fit - J.shape[1], 1)
     s2 = 2.0 * ls.cost / dof
+    # d(physical)/d(internal): exp and (S, D) -> (B, G) are smooth, so central
+    # differences of the map itself are exact to ~1e-10
+    T = np.empty((len(fitted), ls.x.size))
+    for j in range(ls.x.size):
+        step = 1e-6 * max(1.0, abs(ls.x[j]))
+        hi_x, lo_x = ls.x.copy(), ls.x.copy()
+        hi_x[j] += step
+        lo_x[j] -= step
+        v_hi, v_lo = sim.physical(hi_x), sim.physical(lo_x)
+        T[:, j] = [(v_hi[k] - v_lo[k]) / (2.0 * step) for k in fitted]
     try:
-        cov = s2 * np.linalg.inv(J.T @ J)
-        se_int = np.sqrt(np.maximum(np.diag(cov), 0.0))
+        cov = T @ (s2 * np.linalg.inv(J.T @ J)) @ T.T
+        se = np.sqrt(np.maximum(np.diag(cov), 0.0))
     except np.linalg.LinAlgError:
-        se_int = np.full(J.shape[1], np.inf)
-    standard_errors = {}
-    for (k, lg), s in zip(spec, se_int):
-        standard_errors[k] = float(vals[k] * s) if lg else float(s)
+        se = np.full(len(fitted), np.inf)
+    standard_errors = {k: float(s) for k, s in zip(fitted, se)}
 
     params = PlantParams(*(vals[k] for k in NAMES))
     y_model = simulate_model(t, u, params, vals["h0"], vals["y_offset"],
