@@ -240,3 +240,52 @@ def test_make_scenario_plus_run_equals_simulate():
     b = run(make_scenario(3, "corrected", "paper", theta=120.0), t_end=0.2)
     np.testing.assert_array_equal(a.y, b.y)
     assert a.metrics == b.metrics
+
+
+# --- the corrected law's designed dynamics, recovered exactly -----------------------------------
+
+def designed_matrix(gains, B):
+    """(xi, x_tilde, e_v)' for w = 0 and b_hat >= b_min (docs/corrected-law.md, C2-C6):
+    xi' = x_tilde, x_tilde' = -kappa_1 x_tilde - kappa_I xi + B e_v, e_v' = -lambda e_v."""
+    return np.array([[0.0, 1.0, 0.0], [-gains.kappa_I, -gains.kappa_1, B],
+                     [0.0, 0.0, -gains.lambda_]])
+
+
+def designed_coordinates(r):
+    # e_v = v_hat - v_d with v_hat = d_p u - h_hat and v_d = d_p u - h_d
+    return np.column_stack([r.xi, r.y - r.y_d, r.h_d - r.h_hat])
+
+
+@pytest.mark.parametrize("set_number", [1, 2, 3])
+def test_corrected_loop_is_exactly_its_designed_linear_system(set_number):
+    """Observer started at the truth and no disturbance make w = 0; while b_hat >= b_min the
+    nonlinear hysteretic loop then follows expm(M t) of its design to round-off."""
+    from scipy.linalg import expm
+    from piezoloop import Gains, InitialConditions
+    r = simulate(set=set_number, t_end=0.1, initial=InitialConditions(3.0, -2.0, 3.0, -2.0))
+    p = TABLE_I[set_number]
+    b_hat = (p.d_p - p.A_bw + np.sign(r.u_dot) * p.B_bw * r.h_hat + p.G_bw * np.abs(r.h_hat))
+    assert np.min(b_hat) >= Gains().b_min
+    M = designed_matrix(Gains(), 1.0 / p.tau)
+    s = designed_coordinates(r)
+    assert s[0, 1] == 3.0 and s[0, 2] != 0.0
+    want = np.array([expm(M * t) @ s[0] for t in r.t[::25]])
+    np.testing.assert_allclose(s[::25], want, rtol=0, atol=1e-9 * np.max(np.abs(s[0])))
+
+
+def test_set_4_leaves_the_designed_system_only_where_b_hat_hits_its_floor():
+    """d_p = A_bw: b_hat vanishes at h_hat = 0, the floor b_min engages there and the
+    loop departs (slightly) from its design."""
+    from scipy.linalg import expm
+    from piezoloop import Gains, InitialConditions
+    r = simulate(set=4, t_end=0.1, initial=InitialConditions(3.0, -2.0, 3.0, -2.0), warn=False)
+    p = TABLE_I[4]
+    b_hat = (np.sign(r.u_dot) * p.B_bw * r.h_hat + p.G_bw * np.abs(r.h_hat))
+    floored = b_hat < Gains().b_min
+    assert floored.any()
+    s = designed_coordinates(r)
+    want = np.array([expm(designed_matrix(Gains(), 1.0 / p.tau) * t) @ s[0] for t in r.t])
+    dev = np.max(np.abs(s - want), axis=1)
+    # h_hat crosses zero within the first steps (between samples, so the floor's onset
+    # is not resolved on the grid); the departure is small and never recovers exactly
+    assert 1e-9 < np.max(dev) < 0.01
