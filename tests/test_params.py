@@ -234,3 +234,16 @@ def test_non_finite_initial_reference_disturbance_are_rejected(kw):
     args.update(kw)
     with pytest.raises(PiezoloopError):
         simulate(**args)
+
+
+# --- the public entry points document every parameter --------------------------------------
+
+@pytest.mark.parametrize("func", [simulate, make_scenario, run], ids=lambda f: f.__name__)
+def test_public_entry_points_document_every_parameter(func):
+    import inspect
+    doc = inspect.getdoc(func)
+    assert "Parameters" in doc
+    params_section = doc.split("Parameters", 1)[1]
+    for name, par in inspect.signature(func).parameters.items():
+        shown = f"**{name}" if par.kind is inspect.Parameter.VAR_KEYWORD else name
+        assert shown in params_section, f"{func.__name__}: parameter {name!r} undocumented"
