@@ -87,7 +87,16 @@ def main(argv):
     print(f"global-stage evaluation (projection):      {1e3 * t_proj:9.3f} ms "
           f"(ratio to solve_ivp {t_proj / t_ivp:.2e})")
 
-    # (3) whole identifications
+    # (3) whole identifications (the first one also on a single thread)
+    y1 = simulate_response(t, u, TABLE_I[1], noise_um=NOISE_UM, seed=101)
+    t0 = time.perf_counter()
+    identify(t, u, y1, seed=0, workers=1)
+    wall_1 = time.perf_counter() - t0
+    t0 = time.perf_counter()
+    identify(t, u, y1, seed=0, workers=2)
+    wall_2 = time.perf_counter() - t0
+    print(f"identify set 1 on 1 thread (baseline): {wall_1:6.2f} s; on 2 threads: {wall_2:6.2f} s "
+          f"(ratio {wall_2 / wall_1:.2f})")
     for s in ((1,) if quick else (1, 2, 3)):
         y = simulate_response(t, u, TABLE_I[s], noise_um=NOISE_UM, seed=100 + s)
         t0 = time.perf_counter()
