@@ -32,7 +32,7 @@ import math
 import numpy as np
 from numba import njit, types
 from numba.core import cgutils
-from numba.extending import intrinsic
+from numba.extending import intrinsic, overload
 from llvmlite import ir
 
 JIT = dict(cache=True, nogil=True)
@@ -42,9 +42,14 @@ JIT = dict(cache=True, nogil=True)
 # the helper's arithmetic (ode5 at 1e-4 s: 143 ms -> 101 ms for 10 s).
 INLINE = dict(JIT, inline="always")
 
+def sincos(x):
+    """(sin x, cos x). Compiled code makes one call of the C library's ``sincos``
+    (the same bits as ``sin`` and ``cos``, ``tests/test_fast_paths.py``)."""
+    return math.sin(x), math.cos(x)
+
+
 @intrinsic
-def sincos(typingctx, x):
-    """(sin x, cos x) from one call of the C library's ``sincos``."""
+def _sincos_libm(typingctx, x):
     sig = types.UniTuple(types.float64, 2)(types.float64)
 
     def codegen(context, builder, signature, args):
@@ -57,6 +62,12 @@ def sincos(typingctx, x):
         return context.make_tuple(builder, signature.return_type,
                                   [builder.load(p_s), builder.load(p_c)])
     return sig, codegen
+
+
+@overload(sincos)
+def _sincos_overload(x):
+    if isinstance(x, types.Float):
+        return lambda x: _sincos_libm(x)
 
 
 # --- state vector -----------------------------------------------------------
@@ -975,3 +986,28 @@ def integrate_stiff(z0, t0, t_end, dt_record, n_grid, rtol, atol, dt_first, dt_m
     counters[2] = n_reject
     counters[3] = n_jac
     return n_done, status, t
+
+
+@njit(**JIT)
+def integrate_stiff_rows(plants, ctrl, dist, ref, law, z0, t_end, dt_record, n_grid, rtol,
+                         atol, dt_first, dt_max, max_steps, bound, metrics_from, scores,
+                         status, t_stop, counters):
+    """``integrate_stiff`` for every row of ``plants`` (n, N_PLANT), metrics only.
+
+    Row ``k`` writes ``scores[k]`` (see ``integrate_stiff``), ``status[k]``,
+    ``t_stop[k]`` and ``counters[k]``. Rows are independent, so any split of
+    the rows between threads gives the same numbers; the GIL is released.
+    """
+    rec_t = np.empty(0)
+    rec_z = np.empty((0, N_STATE))
+    rec_o = np.empty((0, N_OUT))
+    z_end = np.empty(N_STATE)
+    for k in range(plants.shape[0]):
+        for i in range(scores.shape[1]):
+            scores[k, i] = 0.0
+        n_pts, st, t_reached = integrate_stiff(
+            z0, 0.0, t_end, dt_record, n_grid, rtol, atol, dt_first, dt_max, max_steps,
+            plants[k], ctrl, dist, ref, law, bound, metrics_from, rec_t, rec_z, rec_o,
+            z_end, counters[k], scores[k])
+        status[k] = st
+        t_stop[k] = t_reached

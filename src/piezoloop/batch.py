@@ -1,0 +1,327 @@
+"""Many closed loops at once (Monte Carlo over the plant) and very long runs.
+
+:func:`monte_carlo` draws every plant parameter of eq. (1) (``d_p``,
+``A_bw``, ``B_bw``, ``G_bw``, ``tau``) uniformly within ``+-spread`` of its
+nominal value while the observer (4) and the law keep the nominal model, and
+integrates each loop with the Rodas4 kernel (``solver="stiff"``), scoring the
+metrics of the core contract on the recording grid without storing any
+trajectory. The rows run on every core: the kernels release the GIL, so a
+thread pool is enough; Dask schedulers and ``dask.distributed`` clients are
+accepted too. All parameters are drawn up front from
+``numpy.random.default_rng(seed)``, so a seed gives the same table whatever
+the number of workers or the chunking.
+
+:func:`run_long` chains the fixed-step (or stiff) kernel over chunks, which
+bounds memory to the decimated record, and shows a progress bar.
+
+Units: µm, V, s.
+"""
+
+import math
+import os
+from concurrent.futures import ThreadPoolExecutor
+
+import numpy as np
+
+from . import _kernels as K
+from .integrate import FIXED_SOLVERS
+from .params import PiezoloopError, PlantParams
+from .simulate import (
+    DIVERGENCE_BOUND, METRICS_FROM_S, STATE_NAMES, STATUS_TEXT, Divergence, Result,
+    compute_metrics, make_scenario,
+)
+
+PARAM_NAMES = PlantParams._fields
+"""The drawn plant parameters, in the order of the plant pack (``P_*``)."""
+
+METRIC_FIELDS = ("max_abs_error_um", "rms_error_um", "max_abs_u_V", "max_abs_udot_V_per_s")
+
+TABLE_DTYPE = np.dtype(
+    [("run", np.int64), ("set", np.int64), ("controller", "U12"), ("disturbance", "U8"),
+     ("diverged", np.bool_), ("diverged_at_s", np.float64)]
+    + [(name, np.float64) for name in METRIC_FIELDS]
+    + [(name, np.float64) for name in PARAM_NAMES]
+    + [("steps", np.int64), ("rhs_evaluations", np.int64)])
+"""Columns of the :func:`monte_carlo` table (a NumPy structured array).
+
+``set`` is -1 for a custom plant; ``diverged_at_s`` and the error metrics are
+NaN where they are None in ``Result.metrics``.
+"""
+
+
+def draw_plants(nominal, n_runs, spread, seed):
+    """(n_runs, 5) plant packs, each parameter uniform in nominal * [1 - spread, 1 + spread].
+
+    The draws are made once, row after row, from ``default_rng(seed)``.
+    """
+    rng = np.random.default_rng(seed)
+    factors = rng.uniform(1.0 - spread, 1.0 + spread, size=(n_runs, len(PARAM_NAMES)))
+    return nominal.to_array()[None, :] * factors
+
+
+def _run_rows(plants, job):
+    """Integrate the rows of ``plants``; returns (scores, status, t_stop, counters)."""
+    n = plants.shape[0]
+    scores, counters = np.zeros((n, 5)), np.zeros((n, 4))
+    status, t_stop = np.zeros(n, dtype=np.int64), np.zeros(n)
+    K.integrate_stiff_rows(np.ascontiguousarray(plants), *job, scores, status, t_stop, counters)
+    return scores, status, t_stop, counters
+
+
+def _default_workers():
+    try:
+        return len(os.sched_getaffinity(0))
+    except AttributeError:  # not on Linux
+        return os.cpu_count() or 1
+
+
+def monte_carlo(n_runs=1000, set=1, controller="corrected", spread=0.2, seed=0, t_end=10.0,
+                disturbance="none", *, record_dt=1e-4, rtol=1e-6, atol=1e-6, dt_max=None,
+                metrics_from=METRICS_FROM_S, bound=DIVERGENCE_BOUND, max_steps=10_000_000,
+                workers=None, scheduler=None, chunk_size=None, **options):
+    """Closed loops with plant parameters drawn around a nominal set.
+
+    Parameters
+    ----------
+    n_runs : int
+        Number of loops.
+    set : int
+        Table I set giving the nominal plant (or ``params=PlantParams(...)``).
+    controller : {"corrected", "published", "open-loop"}
+    spread : float
+        Relative half-width of the uniform draws, in [0, 1).
+    seed : int
+        Seed of ``numpy.random.default_rng``; the table depends on nothing else.
+    t_end : float
+        Horizon of each run, s.
+    disturbance : {"none", "paper"} or Disturbance
+    record_dt : float
+        Grid on which the metrics are scored, s (as ``simulate``'s recording).
+    rtol, atol : float
+        Tolerances of the Rodas4 kernel. At 1e-6 the recorded ``y`` of the
+        paper's scenario is within 5e-5 µm of a fine ode5 reference.
+    dt_max : float, optional
+        Largest step, s (default ``t_end``).
+    metrics_from : float
+        Start of the window of the tracking metrics, s.
+    bound : float
+        A state beyond this magnitude counts as divergence.
+    max_steps : int
+        Step budget per run.
+    workers : int, optional
+        Threads of the default pool (default: the usable cores).
+    scheduler : None, "threads", "processes", "synchronous" or dask.distributed.Client
+        None runs a thread pool; a string runs ``dask.compute`` with that
+        scheduler; a Client maps the chunks on its cluster.
+    chunk_size : int, optional
+        Rows per task (default: about four tasks per worker).
+    **options
+        Scenario options of :func:`piezoloop.make_scenario` (``params``,
+        ``gains``, ``initial``, ``reference`` and the :class:`Gains` fields),
+        applied to every run. Unknown keywords raise TypeError.
+
+    Returns
+    -------
+    numpy.ndarray
+        Structured array with one row per run and the columns of
+        :data:`TABLE_DTYPE`: the metrics of ``Result.metrics`` and the drawn
+        parameters (``d_p`` µm/V, ``A_bw`` µm/V, ``B_bw``, ``G_bw`` 1/V,
+        ``tau`` s).
+
+    Notes
+    -----
+    Row ``k`` equals ``simulate(params=PlantParams(*drawn[k]), model=<nominal>,
+    solver="stiff", rtol=rtol, atol=atol, record_dt=record_dt, ...)``
+    (``tests/test_batch.py``).
+    """
+    n_runs = int(n_runs)
+    if n_runs < 1:
+        raise PiezoloopError(f"n_runs must be >= 1, got {n_runs}")
+    if not (0.0 <= spread < 1.0):
+        raise PiezoloopError(f"spread must be in [0, 1), got {spread!r}")
+    for name, value in (("t_end", t_end), ("record_dt", record_dt)):
+        if not (math.isfinite(value) and value > 0):
+            raise PiezoloopError(f"{name} must be a finite number > 0, got {value!r}")
+    scenario = make_scenario(set, controller, disturbance, **options)
+    plants = draw_plants(scenario.plant, n_runs, spread, seed)
+    _, ctrl, dist, ref = scenario.packs()
+    n_grid = int(math.floor(t_end / record_dt + 1e-9)) + 1
+    job = (ctrl, dist, ref, scenario.law, scenario.initial.to_state(), float(t_end),
+           float(record_dt), n_grid, float(rtol), float(atol), 1e-6, float(dt_max or t_end),
+           int(max_steps), float(bound), float(metrics_from))
+    workers = _default_workers() if workers is None else int(workers)
+    if chunk_size is None:
+        chunk_size = max(1, math.ceil(n_runs / (4 * workers)))
+    bounds = [(lo, min(lo + chunk_size, n_runs)) for lo in range(0, n_runs, chunk_size)]
+    chunks = [plants[lo:hi] for lo, hi in bounds]
+
+    if scheduler is None:
+        if workers == 1:
+            parts = [_run_rows(c, job) for c in chunks]
+        else:
+            with ThreadPoolExecutor(max_workers=workers) as pool:
+                parts = list(pool.map(lambda c: _run_rows(c, job), chunks))
+    elif isinstance(scheduler, str):
+        import dask
+        tasks = [dask.delayed(_run_rows)(c, job) for c in chunks]
+        kwargs = {"num_workers": workers} if scheduler in ("threads", "processes") else {}
+        parts = list(dask.compute(*tasks, scheduler=scheduler, **kwargs))
+    elif hasattr(scheduler, "map") and hasattr(scheduler, "gather"):
+        futures = scheduler.map(_run_rows, chunks, job=job, pure=False)
+        parts = scheduler.gather(futures)
+    else:
+        raise PiezoloopError(f"scheduler must be None, a dask scheduler name or a "
+                             f"dask.distributed.Client, got {scheduler!r}")
+    scores = np.concatenate([p[0] for p in parts])
+    status = np.concatenate([p[1] for p in parts])
+    t_stop = np.concatenate([p[2] for p in parts])
+    counters = np.concatenate([p[3] for p in parts])
+    return _table(scenario, plants, scores, status, t_stop, counters)
+
+
+def _table(scenario, plants, scores, status, t_stop, counters):
+    n = plants.shape[0]
+    table = np.zeros(n, dtype=TABLE_DTYPE)
+    diverged = status != K.STATUS_OK
+    table["run"] = np.arange(n)
+    table["set"] = -1 if scenario.set_number is None else scenario.set_number
+    table["controller"] = scenario.controller
+    table["disturbance"] = scenario.disturbance_name
+    table["diverged"] = diverged
+    table["diverged_at_s"] = np.where(diverged, t_stop, np.nan)
+    has_error = (~diverged) & (scores[:, 2] > 0) & (scenario.controller != "open-loop")
+    with np.errstate(invalid="ignore", divide="ignore"):
+        table["max_abs_error_um"] = np.where(has_error, scores[:, 0], np.nan)
+        table["rms_error_um"] = np.where(has_error, np.sqrt(scores[:, 1] / scores[:, 2]), np.nan)
+    table["max_abs_u_V"] = scores[:, 3]
+    table["max_abs_udot_V_per_s"] = scores[:, 4]
+    for i, name in enumerate(PARAM_NAMES):
+        table[name] = plants[:, i]
+    table["steps"] = counters[:, 0]
+    table["rhs_evaluations"] = counters[:, 1]
+    return table
+
+
+def run_long(set=1, controller="corrected", disturbance="none", t_end=3600.0, dt=1e-4,
+             solver="ode5", *, record_dt=1e-2, chunk_s=10.0, progress=True, rtol=1e-8,
+             atol=1e-8, bound=DIVERGENCE_BOUND, metrics_from=METRICS_FROM_S, **options):
+    """A long simulation in chunks, with a decimated record and a progress bar.
+
+    Parameters
+    ----------
+    set, controller, disturbance
+        As :func:`piezoloop.simulate`.
+    t_end : float
+        Horizon, s (default one hour).
+    dt : float
+        Fixed step of ``ode5`` (or another ``odeN``), s.
+    solver : {"ode5", "ode4", "ode2", "ode1", "stiff"}
+    record_dt : float
+        Recording interval, s; a whole multiple of ``dt`` for fixed steps.
+    chunk_s : float
+        Simulated seconds per kernel call; memory is the record plus one chunk.
+    progress : bool
+        Show a rich progress bar on stderr.
+    rtol, atol : float
+        Tolerances of ``stiff``.
+    bound, metrics_from
+        As :func:`piezoloop.run`.
+    **options
+        Scenario options of :func:`piezoloop.make_scenario`.
+
+    Returns
+    -------
+    Result
+        As ``simulate`` returns, recorded every ``record_dt``; ``stats``
+        counts chunks, steps and evaluations.
+    """
+    if solver not in FIXED_SOLVERS and solver != "stiff":
+        raise PiezoloopError(f"solver must be one of {', '.join(FIXED_SOLVERS)}, stiff; "
+                             f"got {solver!r}")
+    for name, value in (("t_end", t_end), ("dt", dt), ("record_dt", record_dt),
+                        ("chunk_s", chunk_s)):
+        if not (math.isfinite(value) and value > 0):
+            raise PiezoloopError(f"{name} must be a finite number > 0, got {value!r}")
+    scenario = make_scenario(set, controller, disturbance, **options)
+    plant, ctrl, dist, ref = scenario.packs()
+    z = scenario.initial.to_state()
+    z_end = np.empty(K.N_STATE)
+    if solver == "stiff":
+        every, unit = 1, record_dt      # chunk in whole recording intervals
+    else:
+        every = int(round(record_dt / dt))
+        if every < 1 or abs(every * dt - record_dt) > 1e-9 * dt:
+            raise PiezoloopError(f"record_dt must be a whole multiple of dt = {dt}")
+        unit = dt
+    n_units = int(round(t_end / unit))
+    if abs(n_units * unit - t_end) > 1e-9 * t_end:
+        raise PiezoloopError(f"t_end = {t_end} is not a whole number of steps {unit}")
+    per_chunk = max(every, int(round(chunk_s / unit)) // every * every)
+    n_rec = n_units // every + 1
+    rec_t, rec_z, rec_o = np.empty(n_rec), np.empty((n_rec, K.N_STATE)), np.empty((n_rec, K.N_OUT))
+    c_rows = per_chunk // every + 1
+    c_t, c_z, c_o = np.empty(c_rows), np.empty((c_rows, K.N_STATE)), np.empty((c_rows, K.N_OUT))
+    tab = FIXED_SOLVERS.get(solver)
+    status, n_done, t_reached, stats = K.STATUS_OK, 0, 0.0, {"solver": solver, "chunks": 0,
+                                                            "steps": 0, "rhs_evaluations": 0}
+    bar = _progress_bar(t_end) if progress else None
+    try:
+        done_units = 0
+        while done_units < n_units and status == K.STATUS_OK:
+            m = min(per_chunk, n_units - done_units)
+            t0 = done_units * unit
+            if solver == "stiff":
+                counters, scores = np.zeros(4), np.zeros(5)
+                n, status, t_reached = K.integrate_stiff(
+                    z, t0, t0 + m * unit, float(record_dt), m + 1, float(rtol), float(atol),
+                    1e-6, float(chunk_s), 10**9, plant, ctrl, dist, ref, scenario.law,
+                    float(bound), float(metrics_from), c_t, c_z, c_o, z_end, counters, scores)
+                stats["steps"] += int(counters[0])
+                stats["rhs_evaluations"] += int(counters[1])
+            else:
+                n, status, t_reached = K.integrate_fixed(
+                    z, t0, float(dt), m, every, tab.a, tab.b, tab.c, plant, ctrl, dist, ref,
+                    scenario.law, float(bound), c_t, c_z, c_o, z_end)
+                steps = m if status == K.STATUS_OK else int(round((t_reached - t0) / dt))
+                stats["steps"] += steps
+                stats["rhs_evaluations"] += steps * tab.b.shape[0]
+            # row 0 of a chunk repeats the last row of the previous one
+            first = 0 if done_units == 0 else 1
+            take = n - first
+            rec_t[n_done:n_done + take] = c_t[first:n]
+            rec_z[n_done:n_done + take] = c_z[first:n]
+            rec_o[n_done:n_done + take] = c_o[first:n]
+            n_done += take
+            z = z_end.copy()
+            done_units += m
+            stats["chunks"] += 1
+            if bar is not None:
+                bar[0].update(bar[1], completed=min(done_units * unit, t_end))
+    finally:
+        if bar is not None:
+            bar[0].stop()
+    divergence = None
+    if status != K.STATUS_OK:
+        divergence = Divergence(time_s=float(t_reached), reason=STATUS_TEXT[int(status)],
+                                state=dict(zip(STATE_NAMES, map(float, z_end))))
+    rec_t, rec_z, rec_o = rec_t[:n_done], rec_z[:n_done], rec_o[:n_done]
+    y, y_d, u, u_dot = rec_o[:, K.O_Y], rec_o[:, K.O_Y_D], rec_o[:, K.O_U], rec_o[:, K.O_U_DOT]
+    metrics = compute_metrics(scenario, rec_t, y, y_d, u, u_dot, divergence, metrics_from)
+    return Result(scenario=scenario, t=rec_t, y=y, y_d=y_d, u=u, u_dot=u_dot,
+                  x=rec_z[:, K.Z_X], h=rec_z[:, K.Z_H], x_hat=rec_z[:, K.Z_X_HAT],
+                  h_hat=rec_z[:, K.Z_H_HAT], h_d=rec_o[:, K.O_H_D], xi=rec_z[:, K.Z_XI],
+                  metrics=metrics, divergence=divergence, stats=stats)
+
+
+def _progress_bar(t_end):
+    """A started rich progress bar over simulated seconds, on stderr."""
+    from rich.console import Console
+    from rich.progress import (BarColumn, Progress, TextColumn, TimeElapsedColumn,
+                               TimeRemainingColumn)
+    bar = Progress(TextColumn("simulating"), BarColumn(),
+                   TextColumn("{task.completed:.0f}/{task.total:.0f} s"),
+                   TimeElapsedColumn(), TimeRemainingColumn(),
+                   console=Console(stderr=True))
+    task = bar.add_task("simulate", total=t_end)
+    bar.start()
+    return bar, task

@@ -1,0 +1,125 @@
+"""Monte Carlo and long runs (``piezoloop.batch``) against single runs.
+
+Same seed, same table, whatever the workers, chunks or scheduler; a row is a
+``simulate(solver="stiff")`` of the drawn plant with the nominal model; a
+chunked long run is the one-call run. No timings (``benchmarks/run.py``).
+"""
+
+import numpy as np
+import pytest
+
+import piezoloop as pl
+from piezoloop.batch import PARAM_NAMES, TABLE_DTYPE, draw_plants, monte_carlo, run_long
+
+SMALL = dict(n_runs=10, set=1, controller="corrected", spread=0.2, seed=3, t_end=2.5)
+
+
+def assert_tables_equal(a, b):
+    assert a.dtype == b.dtype == TABLE_DTYPE
+    for name in a.dtype.names:
+        if a.dtype[name].kind == "f":
+            np.testing.assert_array_equal(a[name], b[name])  # NaN == NaN here
+        else:
+            assert (a[name] == b[name]).all(), name
+
+
+@pytest.fixture(scope="module")
+def table():
+    return monte_carlo(**SMALL, workers=1)
+
+
+def test_draws_are_uniform_around_nominal_and_seeded():
+    nominal = pl.TABLE_I[1]
+    a = draw_plants(nominal, 2000, 0.2, seed=7)
+    assert a.shape == (2000, 5)
+    ratio = a / nominal.to_array()
+    assert ratio.min() >= 0.8 and ratio.max() <= 1.2
+    assert ratio.min() < 0.81 and ratio.max() > 1.19
+    np.testing.assert_array_equal(a, draw_plants(nominal, 2000, 0.2, seed=7))
+    np.testing.assert_array_equal(a[:10], draw_plants(nominal, 10, 0.2, seed=7))
+    assert not np.array_equal(a, draw_plants(nominal, 2000, 0.2, seed=8))
+
+
+@pytest.mark.parametrize("workers, chunk_size", [(2, None), (2, 3), (3, 1)])
+def test_same_seed_same_table_whatever_the_workers(table, workers, chunk_size):
+    assert_tables_equal(table, monte_carlo(**SMALL, workers=workers, chunk_size=chunk_size))
+
+
+@pytest.mark.parametrize("scheduler", ["threads", "synchronous"])
+def test_dask_schedulers_give_the_same_table(table, scheduler):
+    assert_tables_equal(table, monte_carlo(**SMALL, scheduler=scheduler, workers=2, chunk_size=4))
+
+
+def test_dask_distributed_client_gives_the_same_table(table):
+    distributed = pytest.importorskip("distributed")
+    with distributed.LocalCluster(n_workers=1, threads_per_worker=2, processes=False,
+                                  dashboard_address=None) as cluster, \
+            distributed.Client(cluster) as client:
+        assert_tables_equal(table, monte_carlo(**SMALL, scheduler=client, chunk_size=4))
+
+
+@pytest.mark.parametrize("k", [0, 7])
+def test_row_equals_single_simulate(table, k):
+    row = table[k]
+    params = pl.PlantParams(*(float(row[name]) for name in PARAM_NAMES))
+    r = pl.simulate(set=1, controller="corrected", t_end=SMALL["t_end"], solver="stiff",
+                    params=params, model=pl.TABLE_I[1], rtol=1e-6, atol=1e-6, record_dt=1e-4,
+                    warn=False)
+    assert bool(row["diverged"]) == r.metrics["diverged"]
+    for key in ("max_abs_error_um", "max_abs_u_V", "max_abs_udot_V_per_s"):
+        assert row[key] == r.metrics[key], key
+    assert row["rms_error_um"] == pytest.approx(r.metrics["rms_error_um"], rel=1e-12)
+    assert row["steps"] == r.stats["steps"]
+    assert row["controller"] == "corrected" and row["set"] == 1 and row["run"] == k
+
+
+def test_table_columns(table):
+    assert len(table) == SMALL["n_runs"]
+    assert not table["diverged"].any() and np.isnan(table["diverged_at_s"]).all()
+    assert (table["max_abs_error_um"] > 0).all()
+    np.testing.assert_array_equal(
+        np.column_stack([table[n] for n in PARAM_NAMES]),
+        draw_plants(pl.TABLE_I[1], SMALL["n_runs"], 0.2, SMALL["seed"]))
+
+
+def test_zero_spread_is_the_nominal_run():
+    tab = monte_carlo(n_runs=2, t_end=2.5, spread=0.0, workers=1)
+    r = pl.simulate(t_end=2.5, solver="stiff", rtol=1e-6, atol=1e-6)
+    assert tab["max_abs_error_um"][0] == tab["max_abs_error_um"][1] == r.metrics["max_abs_error_um"]
+
+
+def test_divergent_runs_are_reported():
+    tab = monte_carlo(n_runs=3, controller="published", t_end=2.0, spread=0.1, workers=1)
+    assert tab["diverged"].all()
+    assert np.isnan(tab["max_abs_error_um"]).all() and (tab["diverged_at_s"] < 2.0).all()
+
+
+def test_bad_arguments_raise():
+    with pytest.raises(TypeError):
+        monte_carlo(n_runs=2, t_end=1.0, no_such_option=1)
+    with pytest.raises(pl.PiezoloopError):
+        monte_carlo(n_runs=2, spread=1.5)
+    with pytest.raises(pl.PiezoloopError):
+        monte_carlo(n_runs=0)
+    with pytest.raises(pl.PiezoloopError):
+        monte_carlo(n_runs=2, t_end=1.0, scheduler=object())
+
+
+@pytest.mark.parametrize("solver", ["ode5", "stiff"])
+def test_chunked_long_run_equals_one_call(solver):
+    kw = dict(set=1, controller="corrected", disturbance="paper", t_end=1.2, dt=1e-4,
+              solver=solver, record_dt=1e-3)
+    one = pl.simulate(**kw)
+    long = run_long(**kw, chunk_s=0.25, progress=False)
+    assert long.stats["chunks"] == 5
+    np.testing.assert_allclose(long.t, one.t, rtol=0, atol=1e-12)
+    tol = 1e-9 if solver == "ode5" else 1e-5   # stiff: the step sequence restarts per chunk
+    np.testing.assert_allclose(long.y, one.y, rtol=0, atol=tol)
+    np.testing.assert_allclose(long.u, one.u, rtol=0, atol=tol)
+    assert long.metrics["max_abs_error_um"] == pytest.approx(one.metrics["max_abs_error_um"],
+                                                              abs=tol)
+
+
+def test_long_run_reports_divergence():
+    r = run_long(controller="published", t_end=2.0, record_dt=1e-2, chunk_s=0.5, progress=False)
+    assert r.diverged and r.divergence.time_s < 2.0 and r.t[-1] <= r.divergence.time_s

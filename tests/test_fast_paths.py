@@ -1,0 +1,218 @@
+"""The fast paths of ``_kernels.py`` against the slow entry points and references.
+
+* ``_closed_loop`` on the prepared pack is ``closed_loop_rhs`` (compiled and
+  ``.py_func``) and ``tests/reference.py``;
+* ``integrate_fixed`` gives the bits of a loop of ``rk_step`` +
+  ``closed_loop_rhs`` (the pre-optimisation driver), compiled and ``.py_func``;
+* ``integrate_stiff`` (Rodas4, ``solver="stiff"``) agrees with ode5 at a fine
+  step within 1 nm, compiled and ``.py_func``;
+* ``import piezoloop`` compiles nothing.
+
+No timings here: they live in ``benchmarks/run.py``.
+"""
+
+import math
+import subprocess
+import sys
+
+import numpy as np
+import pytest
+from numba import njit
+
+import piezoloop as pl
+from piezoloop import _kernels as K
+from piezoloop.integrate import DORMAND_PRINCE, FIXED_SOLVERS
+
+import reference as R
+
+LAWS = ("corrected", "published", "open-loop")
+
+
+def _packs(controller, disturbance="paper", set_number=1):
+    sc = pl.make_scenario(set_number, controller, disturbance, u_amplitude=40.0, warn=False)
+    return sc, sc.packs()
+
+
+def _random_states(rng, n):
+    return rng.normal(0.0, [50.0, 5.0, 50.0, 5.0, 50.0, 0.1], size=(n, 6))
+
+
+def test_sincos_matches_math():
+    """The libm ``sincos`` call gives the bits of ``sin`` and ``cos``."""
+    @njit
+    def both(xs, out):
+        for i in range(xs.shape[0]):
+            out[i, 0], out[i, 1] = K.sincos(xs[i])
+    xs = np.concatenate([np.linspace(-20.0, 700.0, 20001),
+                         np.random.default_rng(0).uniform(-1e4, 1e4, 20000)])
+    out = np.empty((xs.size, 2))
+    both(xs, out)
+    np.testing.assert_array_equal(out[:, 0], [math.sin(x) for x in xs])
+    np.testing.assert_array_equal(out[:, 1], [math.cos(x) for x in xs])
+    assert K.sincos(0.5) == (math.sin(0.5), math.cos(0.5))
+
+
+@pytest.mark.parametrize("controller", LAWS)
+def test_closed_loop_on_prepared_pack_is_closed_loop_rhs(controller, kernel, rng):
+    sc, (plant, ctrl, dist, ref) = _packs(controller)
+    q = np.empty(K.N_Q)
+    kernel(K.prepare)(plant, ctrl, dist, ref, q)
+    dz, out = np.empty(6), np.empty(K.N_OUT)
+    for z in _random_states(rng, 50):
+        t = float(rng.uniform(0.0, 10.0))
+        phi = q[K.Q_R_W] * t + q[K.Q_R_PHASE]
+        fast = kernel(K._closed_loop)(t, z, math.sin(phi), math.cos(phi), q, sc.law)
+        K.closed_loop_rhs(t, z, plant, ctrl, dist, ref, sc.law, dz, out)
+        np.testing.assert_array_equal(np.array(fast[:6]), dz)
+        np.testing.assert_array_equal(np.array(fast[6:]), out[[K.O_Y_D, K.O_U, K.O_U_DOT, K.O_H_D]])
+        kernel(K.closed_loop_rhs)(t, z, plant, ctrl, dist, ref, sc.law, dz, out)
+        np.testing.assert_array_equal(np.array(fast[:6]), dz)
+
+
+@pytest.mark.parametrize("controller", LAWS)
+def test_closed_loop_rhs_matches_reference(controller, rng):
+    sc, (plant, ctrl, dist, ref) = _packs(controller)
+    dz, out = np.empty(6), np.empty(K.N_OUT)
+    for z in _random_states(rng, 30):
+        t = float(rng.uniform(0.0, 10.0))
+        K.closed_loop_rhs(t, z, plant, ctrl, dist, ref, sc.law, dz, out)
+        dz_ref, out_ref = R.closed_loop_rhs(t, z, sc.plant, sc.model, sc.gains, sc.reference,
+                                            sc.disturbance, controller, u_amplitude=40.0,
+                                            u_frequency=sc.u_frequency)
+        np.testing.assert_allclose(dz, dz_ref, rtol=1e-10, atol=1e-9)
+        np.testing.assert_allclose(out, out_ref, rtol=1e-10, atol=1e-9)
+
+
+def _slow_fixed(z0, dt, n_steps, tab, packs, law):
+    """The pre-optimisation driver: rk_step + closed_loop_rhs, record every step."""
+    plant, ctrl, dist, ref = packs
+    n_stages = tab.b.shape[0]
+    Kst, z_stage, z_new = np.empty((n_stages, 6)), np.empty(6), np.empty(6)
+    out, dz = np.empty(K.N_OUT), np.empty(6)
+    z = z0.copy()
+    rows = []
+    K.closed_loop_rhs(0.0, z, plant, ctrl, dist, ref, law, dz, out)
+    rows.append(np.concatenate([z, out]))
+    t = 0.0
+    for step in range(1, n_steps + 1):
+        K.closed_loop_rhs(t, z, plant, ctrl, dist, ref, law, Kst[0], out)
+        K.rk_step(t, z, dt, tab.a, tab.b, tab.c, plant, ctrl, dist, ref, law, Kst, z_stage,
+                  z_new, out)
+        t = step * dt
+        z[:] = z_new
+        K.closed_loop_rhs(t, z, plant, ctrl, dist, ref, law, dz, out)
+        rows.append(np.concatenate([z, out]))
+    return np.array(rows)
+
+
+@pytest.mark.parametrize("controller", LAWS)
+@pytest.mark.parametrize("solver", ["ode5", "ode4", "ode1"])
+def test_integrate_fixed_gives_the_bits_of_rk_step(controller, solver, kernel):
+    sc, packs = _packs(controller)
+    tab = FIXED_SOLVERS[solver]
+    n_steps, dt = 60, 1e-4
+    z0 = sc.initial.to_state()
+    rec_t, rec_z, rec_o = np.empty(n_steps + 1), np.empty((n_steps + 1, 6)), np.empty((n_steps + 1, 5))
+    n, status, _ = kernel(K.integrate_fixed)(z0, 0.0, dt, n_steps, 1, tab.a, tab.b, tab.c, *packs,
+                                             sc.law, 1e6, rec_t, rec_z, rec_o, np.empty(6))
+    assert n == n_steps + 1 and status == K.STATUS_OK
+    slow = _slow_fixed(z0, dt, n_steps, tab, packs, sc.law)
+    np.testing.assert_array_equal(np.column_stack([rec_z, rec_o]), slow)
+
+
+def test_integrate_fixed_decimated_record_is_a_subset(kernel):
+    sc, packs = _packs("corrected")
+    tab = DORMAND_PRINCE
+    z0 = sc.initial.to_state()
+    full = [np.empty(41), np.empty((41, 6)), np.empty((41, 5))]
+    dec = [np.empty(5), np.empty((5, 6)), np.empty((5, 5))]
+    K.integrate_fixed(z0, 0.0, 1e-4, 40, 1, tab.a, tab.b, tab.c, *packs, sc.law, 1e6, *full, np.empty(6))
+    kernel(K.integrate_fixed)(z0, 0.0, 1e-4, 40, 10, tab.a, tab.b, tab.c, *packs, sc.law, 1e6, *dec,
+                              np.empty(6))
+    for a, b in zip(full, dec):
+        np.testing.assert_array_equal(a[::10], b)
+
+
+def _stiff(kernel, sc, t_end, rtol, dt_record=1e-4, n_store=None):
+    plant, ctrl, dist, ref = sc.packs()
+    n_grid = int(math.floor(t_end / dt_record + 1e-9)) + 1
+    n_store = n_grid if n_store is None else n_store
+    rec = [np.empty(n_store), np.empty((n_store, 6)), np.empty((n_store, 5))]
+    counters, scores, z_end = np.zeros(4), np.zeros(5), np.empty(6)
+    n, status, t = kernel(K.integrate_stiff)(
+        sc.initial.to_state(), 0.0, t_end, dt_record, n_grid, rtol, rtol, 1e-6, t_end, 10**7,
+        plant, ctrl, dist, ref, sc.law, 1e6, 2.0, *rec, z_end, counters, scores)
+    return n, status, rec, counters, scores
+
+
+def test_integrate_stiff_compiled_equals_py_func():
+    sc = pl.make_scenario(1, "corrected", "paper")
+    a = _stiff(lambda f: f, sc, 0.02, 1e-7)
+    b = _stiff(lambda f: f.py_func, sc, 0.02, 1e-7)
+    assert a[0] == b[0] and a[1] == b[1] == K.STATUS_OK
+    for x, y in zip(a[2], b[2]):
+        np.testing.assert_allclose(x, y, rtol=1e-12, atol=1e-12)
+    np.testing.assert_array_equal(a[3], b[3])
+
+
+def test_integrate_stiff_metrics_only_equal_recorded():
+    sc = pl.make_scenario(1, "corrected")
+    full = _stiff(lambda f: f, sc, 3.0, 1e-6)
+    bare = _stiff(lambda f: f, sc, 3.0, 1e-6, n_store=0)
+    np.testing.assert_array_equal(full[4], bare[4])
+    t, rec_o = full[2][0], full[2][2]
+    err = np.abs(rec_o[:, K.O_Y] - rec_o[:, K.O_Y_D])[t >= 2.0 - 1e-12]
+    assert full[4][0] == err.max() and full[4][2] == err.size
+    assert full[4][1] == pytest.approx(np.sum(err ** 2), rel=1e-12)
+    assert full[4][3] == np.abs(rec_o[:, K.O_U]).max()
+    assert full[4][4] == np.abs(rec_o[:, K.O_U_DOT]).max()
+
+
+@pytest.fixture(scope="module")
+def fine_reference():
+    return {d: pl.simulate(set=1, controller="corrected", disturbance=d, t_end=10.0, dt=2e-5,
+                           record_dt=1e-4) for d in ("none", "paper")}
+
+
+@pytest.mark.parametrize("disturbance", ["none", "paper"])
+@pytest.mark.parametrize("tol", [1e-6, 1e-8])
+def test_stiff_solver_within_1_nm_of_fine_ode5(fine_reference, disturbance, tol):
+    ref = fine_reference[disturbance]
+    r = pl.simulate(set=1, controller="corrected", disturbance=disturbance, t_end=10.0,
+                    solver="stiff", rtol=tol, atol=tol)
+    assert not r.diverged
+    np.testing.assert_allclose(r.t, ref.t, rtol=0, atol=1e-12)
+    assert np.max(np.abs(r.y - ref.y)) < 1e-3           # 1 nm, the issue's bar
+    assert np.max(np.abs(r.u - ref.u)) < 1e-3           # V
+    for key in ("max_abs_u_V", "max_abs_udot_V_per_s"):
+        assert r.metrics[key] == pytest.approx(ref.metrics[key], rel=1e-5)
+    # the law's kinks cost a few rejections, not a collapse of the step
+    assert r.stats["rejected"] < 0.1 * r.stats["steps"]
+
+
+def test_stiff_solver_and_ode5_agree_on_divergence():
+    """The published law with default gains diverges on set 1 (docs): both see it."""
+    a = pl.simulate(set=1, controller="published", t_end=2.0, solver="stiff")
+    b = pl.simulate(set=1, controller="published", t_end=2.0)
+    assert a.diverged and b.diverged
+    assert a.divergence.time_s == pytest.approx(b.divergence.time_s, abs=0.01)
+
+
+def test_lu_solve_inverts(kernel, rng):
+    for _ in range(20):
+        M = rng.normal(size=(6, 6)) + 3.0 * np.eye(6)
+        b = rng.normal(size=6)
+        LU, piv = M.copy(), np.empty(6, dtype=np.int64)
+        assert kernel(K._lu_factor)(LU, piv)
+        x = b.copy()
+        kernel(K._lu_solve)(LU, piv, x)
+        np.testing.assert_allclose(M @ x, b, rtol=1e-12, atol=1e-12)
+
+
+def test_import_compiles_nothing():
+    code = ("import numba.core.registry as r, piezoloop, piezoloop._kernels as K\n"
+            "from numba.core.dispatcher import Dispatcher\n"
+            "compiled = [n for n, f in vars(K).items() if isinstance(f, Dispatcher) and f.signatures]\n"
+            "print(compiled)\n")
+    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True)
+    assert out.stdout.strip() == "[]"
