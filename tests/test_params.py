@@ -247,3 +247,11 @@ def test_public_entry_points_document_every_parameter(func):
     for name, par in inspect.signature(func).parameters.items():
         shown = f"**{name}" if par.kind is inspect.Parameter.VAR_KEYWORD else name
         assert shown in params_section, f"{func.__name__}: parameter {name!r} undocumented"
+
+
+@pytest.mark.xfail(strict=True, reason="BUG: plant_from_set and make_scenario use int(set), "
+                   "so a non-integral set number is truncated to a Table I set silently")
+@pytest.mark.parametrize("number", [1.7, 3.5])
+def test_non_integral_set_number_is_rejected(number):
+    with pytest.raises(PiezoloopError, match="set"):
+        simulate(set=number, t_end=0.01)
