@@ -87,7 +87,7 @@ def main(argv):
     print(f"global-stage evaluation (projection):      {1e3 * t_proj:9.3f} ms "
           f"(ratio to solve_ivp {t_proj / t_ivp:.2e})")
 
-    # (3) whole identifications (the first one also on a single thread)
+    # (3) whole identifications (the first one also with the Jacobian on one thread)
     y1 = simulate_response(t, u, TABLE_I[1], noise_um=NOISE_UM, seed=101)
     t0 = time.perf_counter()
     identify(t, u, y1, seed=0, workers=1)

@@ -375,8 +375,11 @@ def identify(t, u, y, *, seed=0, validate=0.2, validation_data=None, fit_h0=Fals
     popsize, maxiter, tol : int, int, float
         Of :func:`scipy.optimize.differential_evolution`.
     workers : int
-        Threads evaluating the population and the Jacobian (the compiled
-        simulator releases the GIL).
+        Threads computing the Jacobian columns of the local stage (the
+        compiled simulator releases the GIL). The global stage runs on one
+        thread with immediate updating: its evaluations spend half their time
+        in NumPy/SciPy calls that hold the GIL, and a threaded (deferred)
+        population needed a third more evaluations for the same optimum.
     callback : callable, optional
         ``callback(stage, fraction)`` with ``stage`` in ``{"global", "local"}``
         and ``fraction`` in [0, 1], for a progress display.
@@ -455,8 +458,7 @@ def identify(t, u, y, *, seed=0, validate=0.2, validation_data=None, fit_h0=Fals
 
         de = differential_evolution(
             proj, bounds, seed=seed, popsize=popsize, maxiter=maxiter, tol=tol, polish=False,
-            init="sobol", updating="deferred" if pool else "immediate",
-            workers=pool.map if pool else 1, callback=de_callback)
+            init="sobol", updating="immediate", workers=1, callback=de_callback)
         coef, _ = proj.solve(de.x)
         if coef is None or de.fun >= PENALTY:
             raise PiezoloopError("no finite model found: the data do not look like eq. (1)"
