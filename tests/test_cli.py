@@ -216,9 +216,6 @@ def test_error_line_names_the_problem(capsys, in_tmp, args, name):
     assert name in err
 
 
-@pytest.mark.xfail(strict=True, reason="BUG: initial conditions are not validated; a "
-                   "non-finite --x0/--h0/--u0 ends in a ValueError traceback from "
-                   "json.dumps (exit 1) instead of 'error: ...' and exit 2")
 @pytest.mark.parametrize("args", [["--x0", "nan"], ["--h0", "inf"], ["--u0", "inf"],
                                   ["--x-hat0", "nan"]])
 def test_non_finite_initial_condition_is_bad_input(capsys, args):

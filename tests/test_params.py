@@ -211,7 +211,7 @@ def test_load_params_rejects_binary_garbage(tmp_path):
         load_params(path)
 
 
-# --- known gaps (BUG: strict xfail until src/ validates these packs) ------------------------
+# --- every pack is validated, not only plant and gains -------------------------------------
 
 NON_FINITE_PACKS = {
     "initial x": dict(initial=InitialConditions(x=math.nan)),
@@ -225,9 +225,6 @@ NON_FINITE_PACKS = {
 }
 
 
-@pytest.mark.xfail(strict=True, reason="BUG: make_scenario validates plant and gains only; "
-                   "non-finite InitialConditions, Reference, Disturbance and u_amplitude "
-                   "are accepted and the run 'diverges' at t = 0 with a NaN trajectory")
 @pytest.mark.parametrize("kw", list(NON_FINITE_PACKS.values()), ids=list(NON_FINITE_PACKS))
 def test_non_finite_initial_reference_disturbance_are_rejected(kw):
     args = dict(set=1, t_end=0.01)
@@ -249,8 +246,6 @@ def test_public_entry_points_document_every_parameter(func):
         assert shown in params_section, f"{func.__name__}: parameter {name!r} undocumented"
 
 
-@pytest.mark.xfail(strict=True, reason="BUG: plant_from_set and make_scenario use int(set), "
-                   "so a non-integral set number is truncated to a Table I set silently")
 @pytest.mark.parametrize("number", [1.7, 3.5])
 def test_non_integral_set_number_is_rejected(number):
     with pytest.raises(PiezoloopError, match="set"):

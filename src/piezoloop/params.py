@@ -254,7 +254,8 @@ def boundedness_class(p):
                 f"turns negative beyond |h| = {h_turn:.4g}, so a large enough bounded input can "
                 "drive h without bound")
         if "B_bw + G_bw > 0" in violations:
-            what.append("h grows without bound on a monotone input (B_bw + G_bw <= 0)")
+            what.append("h has no saturation (B_bw + G_bw <= 0): a monotone input drives it "
+                        "past any bound as the input grows")
         if "A_bw > 0" in violations:
             what.append("the loop runs clockwise or degenerates (A_bw <= 0)")
         warning = ("Bouc-Wen set outside the bounded class (fails " + ", ".join(violations)
@@ -270,12 +271,28 @@ def warn_if_unbounded(p, stacklevel=3):
     return cls
 
 
+def set_number(number):
+    """Validate a Table I set number: an integer 1 to 4 (no bool, no 1.7)."""
+    ok = not isinstance(number, bool)
+    try:
+        ok = ok and float(number) == int(number) and int(number) in TABLE_I
+    except (ValueError, TypeError, OverflowError):
+        ok = False
+    if not ok:
+        raise PiezoloopError(f"set must be one of 1, 2, 3, 4 (Table I), got {number!r}")
+    return int(number)
+
+
 def plant_from_set(number):
     """Table I set ``number`` (1 to 4)."""
-    try:
-        return TABLE_I[int(number)]
-    except (KeyError, ValueError, TypeError):
-        raise PiezoloopError(f"set must be one of 1, 2, 3, 4 (Table I), got {number!r}") from None
+    return TABLE_I[set_number(number)]
+
+
+def validate_finite_pack(pack, label):
+    """Every field of a NamedTuple pack finite; the message names the field."""
+    for name, value in zip(pack._fields, pack):
+        _finite(f"{label} {name}", value)
+    return pack
 
 
 def load_params(path):

@@ -14,9 +14,10 @@ from . import _kernels as K
 from .integrate import DORMAND_PRINCE, FIXED_SOLVERS, MAX_FACTOR, MIN_FACTOR, SAFETY
 from .params import (
     DISTURBANCES, Disturbance, Gains, InitialConditions, PiezoloopError, PlantParams,
-    Reference, check_law_divisors, plant_from_set, validate_gains, validate_plant,
-    warn_if_unbounded,
+    Reference, _finite, check_law_divisors, plant_from_set, validate_finite_pack, validate_gains,
+    validate_plant, warn_if_unbounded,
 )
+from .params import set_number as validate_set_number
 
 CONTROLLERS = {"open-loop": K.LAW_OPEN_LOOP, "published": K.LAW_PUBLISHED,
                "corrected": K.LAW_CORRECTED}
@@ -121,7 +122,7 @@ def make_scenario(set=1, controller="corrected", disturbance="none", *, params=N
         raise TypeError(f"unknown option(s): {', '.join(unknown)}")
     if params is None:
         plant = plant_from_set(set)
-        set_number = int(set)
+        set_number = validate_set_number(set)
     else:
         plant = params
         set_number = None
@@ -137,10 +138,15 @@ def make_scenario(set=1, controller="corrected", disturbance="none", *, params=N
             raise PiezoloopError(f"disturbance must be one of {', '.join(DISTURBANCES)}, "
                                  f"got {disturbance!r}")
         dist, dist_name = DISTURBANCES[disturbance], disturbance
+    initial = validate_finite_pack(initial or InitialConditions(), "initial")
+    reference = validate_finite_pack(reference or Reference(), "reference")
+    validate_finite_pack(dist, "disturbance")
+    u_amplitude = _finite("u_amplitude", u_amplitude)
+    u_frequency = _finite("u_frequency", u_frequency)
     if warn:
         warn_if_unbounded(plant, stacklevel=4)
     return Scenario(plant=plant, model=model, controller=controller, gains=gains,
-                    initial=initial or InitialConditions(), reference=reference or Reference(),
+                    initial=initial, reference=reference,
                     disturbance=dist, u_amplitude=float(u_amplitude),
                     u_frequency=float(u_frequency), set_number=set_number,
                     disturbance_name=dist_name)
