@@ -206,3 +206,14 @@ def test_identify_bounded_flag_on_set_1(tmp_path, capsys):
     res = json.loads(out)
     assert res["boundedness"]["bounded"] is True
     assert res["B_bw"] >= res["G_bw"]
+
+
+def test_identify_constant_output_warns_and_reports(tmp_path, capsys):
+    t = np.linspace(0.0, 2.0, 4001)
+    path = _write(tmp_path / "flat.csv", t, 50.0 * np.sin(2 * np.pi * 2 * t), np.zeros_like(t))
+    rc, out, err = run_cli(capsys, "identify", path)
+    assert rc == 0
+    assert err.startswith("warning: the identified model explains little of y")
+    assert "fit quality" in out
+    rc, out, err = run_cli(capsys, "identify", path, "--json")
+    assert rc == 0 and json.loads(out)["fit"]["r2"] is None

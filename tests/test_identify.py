@@ -237,3 +237,15 @@ def test_bounded_fit_stays_in_the_bounded_class(records):
     assert r.params.B_bw - r.params.G_bw >= 0.0
     assert max(rel_error(r.params, TABLE_I[1]).values()) < 0.01
     assert all(0.0 < se < math.inf for se in r.standard_errors.values())
+
+
+def test_data_eq_1_cannot_explain_warns():
+    """Noise alone (or a constant y) fits nothing: identify says so, metrics stay finite or None."""
+    t, u = excitation(duration=2.0, rate=2000.0)
+    with pytest.warns(UserWarning, match="explains little"):
+        r = identify(t, u, np.random.default_rng(0).normal(size=t.size))
+    assert r.metrics["r2"] < 0.9
+    with pytest.warns(UserWarning, match="constant"):
+        r = identify(t, u, np.zeros_like(t))
+    assert r.metrics["nrmse"] is None and r.metrics["r2"] is None
+    assert "nrmse" not in r.to_toml_dict()["fit"]

@@ -195,8 +195,9 @@ def _print_summary(result):
         fit.add_column(col, justify="right")
     for part, m in (("fit", result.metrics), ("validation", result.validation_metrics)):
         if m is not None:
-            fit.add_row(part, str(m["n_samples"]), f"{m['rmse_um']:.4g}",
-                        f"{100 * m['nrmse']:.4g} %", f"{m['r2']:.8f}")
+            nrmse = "-" if m["nrmse"] is None else f"{100 * m['nrmse']:.4g} %"
+            r2 = "-" if m["r2"] is None else f"{m['r2']:.8f}"
+            fit.add_row(part, str(m["n_samples"]), f"{m['rmse_um']:.4g}", nrmse, r2)
     console = Console()
     console.print(table)
     console.print(fit)

@@ -39,6 +39,7 @@ IEEE Control Systems Letters 6, 2022.
 
 import math
 import time
+import warnings
 from concurrent.futures import ThreadPoolExecutor
 from dataclasses import dataclass, field
 
@@ -68,6 +69,9 @@ PENALTY = 1e30
 """Cost of a candidate whose simulation is not finite."""
 
 NAMES = ("d_p", "A_bw", "B_bw", "G_bw", "tau")
+
+POOR_FIT_R2 = 0.9
+"""Below this R^2 on the fit part, :func:`identify` warns that eq. (1) explains little."""
 
 
 def _check_data(t, u, y, what="data"):
@@ -128,8 +132,8 @@ def fit_metrics(y, y_model):
     rmse = float(np.sqrt(np.mean(r ** 2)))
     span = float(np.max(y) - np.min(y))
     sst = float(np.sum((y - np.mean(y)) ** 2))
-    return {"rmse_um": rmse, "nrmse": rmse / span if span > 0 else math.inf,
-            "r2": 1.0 - float(np.sum(r ** 2)) / sst if sst > 0 else -math.inf,
+    return {"rmse_um": rmse, "nrmse": rmse / span if span > 0 else None,
+            "r2": 1.0 - float(np.sum(r ** 2)) / sst if sst > 0 else None,
             "n_samples": int(y.size)}
 
 
@@ -206,12 +210,24 @@ class IdentificationResult:
         return d
 
     def to_json_dict(self):
-        """Everything of :meth:`to_toml_dict` plus the run statistics."""
+        """Everything of :meth:`to_toml_dict` plus the run statistics; inf/NaN as None."""
         d = self.to_toml_dict()
+        d["fit"] = self.metrics
         d["validation"] = self.validation_metrics
         d["boundedness"] = self.boundedness
         d["stats"] = self.stats
-        return d
+        return _json_safe(d)
+
+
+def _json_safe(obj):
+    """Non-finite floats (a standard error of an unidentifiable parameter) as None."""
+    if isinstance(obj, dict):
+        return {k: _json_safe(v) for k, v in obj.items()}
+    if isinstance(obj, (list, tuple)):
+        return [_json_safe(v) for v in obj]
+    if isinstance(obj, float) and not math.isfinite(obj):
+        return None
+    return obj
 
 
 def _foh_lag(v, a, b0, b1):
@@ -555,6 +571,11 @@ def identify(t, u, y, *, seed=0, validate=0.2, validation_data=None, fit_h0=Fals
         if mset is not None and not math.isfinite(mset["rmse_um"]):
             raise PiezoloopError("the identified model diverges on the data; the record may "
                                  "not follow eq. (1)")
+    if metrics["r2"] is None or metrics["r2"] < POOR_FIT_R2:
+        r2 = "undefined (y is constant)" if metrics["r2"] is None else f"{metrics['r2']:.3g}"
+        warnings.warn(f"the identified model explains little of y (R^2 = {r2} on the fit "
+                      "part): check the columns, their units (s, V, µm) and the sensor",
+                      UserWarning, stacklevel=2)
     stats["wall_s"] = stats["global"]["wall_s"] + stats["local"]["wall_s"]
     return IdentificationResult(
         params=params, h0=vals["h0"], y_offset=vals["y_offset"],
