@@ -217,3 +217,17 @@ def test_identify_constant_output_warns_and_reports(tmp_path, capsys):
     assert "fit quality" in out
     rc, out, err = run_cli(capsys, "identify", path, "--json")
     assert rc == 0 and json.loads(out)["fit"]["r2"] is None
+
+
+def test_excite_simulate_with_params_file(tmp_path, capsys):
+    params = tmp_path / "plant.toml"
+    params.write_text("d_p = 1.6\nA_bw = 0.9\nB_bw = 0.008\nG_bw = 0.0\ntau = 0.001\n")
+    out = tmp_path / "e.npz"
+    rc, _, err = run_cli(capsys, "excite", "--out", out, "--simulate", "--params", params,
+                         *SHORT)
+    assert rc == 0, err
+    with np.load(out) as npz:
+        assert sorted(npz.files) == ["t", "u", "y"]
+    rc, _, err = run_cli(capsys, "excite", "--out", tmp_path / "f.csv", "--simulate",
+                         "--params", params, "--set", "2", *SHORT)
+    assert_one_line_error(rc, err, "not both")

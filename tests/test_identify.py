@@ -13,12 +13,13 @@ import math
 
 import numpy as np
 import pytest
+from hypothesis import given, strategies as st
 
 import piezoloop
 from piezoloop import TABLE_I, PiezoloopError, PlantParams, load_params
 from piezoloop.excite import excitation, simulate_response
 from piezoloop.identify import (
-    IdentificationResult, _Projection, count_reversals, fit_metrics, identify, simulate_model,
+    IdentificationResult, _foh_lag, _Projection, count_reversals, fit_metrics, identify, simulate_model,
 )
 from piezoloop.io import save_toml
 
@@ -249,3 +250,24 @@ def test_data_eq_1_cannot_explain_warns():
         r = identify(t, u, np.zeros_like(t))
     assert r.metrics["nrmse"] is None and r.metrics["r2"] is None
     assert "nrmse" not in r.to_toml_dict()["fit"]
+
+
+@given(tau_over_dt=st.floats(0.3, 300.0), seed=st.integers(0, 2**16))
+def test_foh_lag_is_the_linear_limit_of_the_simulator(tau_over_dt, seed):
+    """With A_bw = 0 (h = 0), (1b) is the lag d_p L[u]; the FOH filter is exact for it."""
+    dt = 1e-4
+    tau = tau_over_dt * dt
+    t = np.arange(400) * dt
+    u = np.cumsum(np.random.default_rng(seed).normal(size=t.size))
+    x = simulate_model(t, u, PlantParams(1.0, 0.0, 0.0, 0.0, tau), substeps=64)
+    r = dt / tau
+    a = math.exp(-r)
+    x_foh = _foh_lag(u, a, 1.0 - (1.0 - a) / r, (1.0 - a) / r - a)
+    x_foh -= x_foh[0] * a ** np.arange(t.size)  # the start transient the x0 column absorbs
+    np.testing.assert_allclose(x_foh, x, atol=1e-7 * max(1.0, np.max(np.abs(u))))
+
+
+@given(half_periods=st.integers(1, 12))
+def test_count_reversals_of_a_sine(half_periods):
+    u = np.sin(np.linspace(0.0, half_periods * np.pi, 50 * half_periods + 1) + 0.5 * np.pi)
+    assert count_reversals(u) == half_periods - 1
