@@ -19,7 +19,8 @@ import piezoloop
 from piezoloop import TABLE_I, PiezoloopError, PlantParams, load_params
 from piezoloop.excite import excitation, simulate_response
 from piezoloop.identify import (
-    IdentificationResult, _foh_lag, _Projection, count_reversals, fit_metrics, identify, simulate_model,
+    IdentificationResult, _foh_lag, _Projection, count_reversals, fit_metrics, identify,
+    simulate_model,
 )
 from piezoloop.io import save_toml
 
