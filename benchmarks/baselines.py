@@ -155,3 +155,34 @@ def python_ode5(scenario, t_end, dt=1e-4):
         rec_z.append(z)
         rec_o.append(python_law(t, z[0], z[2], z[3], z[4], z[5], p))
     return rec_t, rec_z, rec_o
+
+
+def python_ode5_numpy(scenario, t_end, dt=1e-4):
+    """The textbook pure-Python ode5 loop: NumPy stage arrays, ``f`` returning an array.
+
+    This is the loop of the issue's 14.6 s figure (a ``solve_ivp``-style
+    right-hand side stepped by hand); :func:`python_ode5` is a leaner one on
+    lists. Records every step.
+    """
+    p = model_constants(scenario)
+    a, b, c = DORMAND_PRINCE.a, DORMAND_PRINCE.b, DORMAND_PRINCE.c
+    n_stages = b.shape[0]
+
+    def f(t, z):
+        return np.array(python_rhs(t, z, p))
+
+    z = scenario.initial.to_state()
+    n_steps = int(round(t_end / dt))
+    k = np.empty((n_stages, z.size))
+    rec_t, rec_z, rec_o = [0.0], [z.copy()], [python_law(0.0, z[0], z[2], z[3], z[4], z[5], p)]
+    t = 0.0
+    for step in range(1, n_steps + 1):
+        k[0] = f(t, z)
+        for s in range(1, n_stages):
+            k[s] = f(t + c[s] * dt, z + dt * (a[s, :s] @ k[:s]))
+        z = z + dt * (b @ k)
+        t = step * dt
+        rec_t.append(t)
+        rec_z.append(z.copy())
+        rec_o.append(python_law(t, z[0], z[2], z[3], z[4], z[5], p))
+    return rec_t, rec_z, rec_o

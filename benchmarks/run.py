@@ -1,0 +1,207 @@
+"""Performance benchmarks of piezoloop (issue 3), each against a baseline timed here.
+
+Plain script: every figure is printed next to its baseline, measured in the
+same run on the same machine, and their ratio. Baselines are in
+``benchmarks/baselines.py`` (a plain-Python right-hand side checked against
+``closed_loop_rhs``). Wall-clock times are the best of several repeats
+(``time.perf_counter``), after a warm-up call that loads the cached kernels.
+
+Targets (issue 3):
+1. stiff single run (paper scenario, 10 s, recorded every 1e-4 s) within
+   1 nm of fine-step ode5, >= 10x faster than solve_ivp LSODA, same tolerance;
+2. ode5 at 1e-4 s >= 250x faster than a pure-Python loop of the same scheme;
+3. monte_carlo(1000 runs) <= 2 s wall, >= 20x faster than a loop over LSODA,
+   parallel efficiency >= 80 %;
+4. one simulated hour at 1e-4 s with peak RSS <= 500 MB, with a progress bar;
+5. ``piezoloop simulate --set 1 --json`` <= 2 s in a warm cache, and
+   ``import piezoloop`` compiles nothing.
+
+Run: ``.venv/bin/python benchmarks/run.py`` (``--quick`` for under a minute,
+``--json`` for machine-readable rows on stdout).
+"""
+
+import argparse
+import json
+import math
+import os
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import numpy as np
+
+HERE = Path(__file__).resolve().parent
+sys.path.insert(0, str(HERE))
+
+import baselines as B  # noqa: E402
+import piezoloop as pl  # noqa: E402
+from piezoloop.batch import monte_carlo  # noqa: E402
+
+
+def best_of(f, repeat):
+    best, out = math.inf, None
+    for _ in range(repeat):
+        t0 = time.perf_counter()
+        out = f()
+        best = min(best, time.perf_counter() - t0)
+    return best, out
+
+
+ROWS = []
+
+
+def row(target, figure, value, unit, baseline_name, baseline, ratio_goal, note="", ratio=None):
+    """One table row; ``ratio`` defaults to baseline / value (how many times faster)."""
+    if ratio is None:
+        ratio = baseline / value if value else math.inf
+    ROWS.append(dict(target=target, figure=figure, value=value, unit=unit,
+                     baseline=baseline_name, baseline_value=baseline, ratio=ratio,
+                     goal=ratio_goal, note=note))
+    if not ARGS.json:
+        print(f"  {figure:<46} {value:>10.4g} {unit:<4} | {baseline_name:<40} "
+              f"{baseline:>10.4g} | x{ratio:>8.1f} (goal {ratio_goal}) {note}", flush=True)
+
+
+def bench_single(quick):
+    """1. One adaptive run of the paper scenario, recording at 1e-4 s."""
+    print("1. single run, adaptive (set 1, corrected, 10 s, record 1e-4 s)") if not ARGS.json else None
+    sc = pl.make_scenario(1, "corrected")
+    ref = pl.simulate(t_end=10.0, dt=2e-5, record_dt=1e-4)          # fine fixed-step reference
+    rep = 3 if quick else 7
+    for tol in (1e-6, 1e-8):
+        pl.simulate(t_end=10.0, solver="stiff", rtol=tol, atol=tol)   # warm
+        t_ours, r = best_of(lambda: pl.simulate(t_end=10.0, solver="stiff", rtol=tol, atol=tol), rep)
+        t_ls, ls = best_of(lambda: B.lsoda_run(sc, rtol=tol, atol=tol), 2 if quick else 3)
+        err_ours = float(np.max(np.abs(r.y - ref.y)))
+        err_ls = float(np.max(np.abs(ls["y"] - ref.y)))
+        row(1, f"stiff rtol=atol={tol:g} ({r.stats['steps']} steps)", t_ours, "s",
+            f"LSODA, Python rhs, t_eval ({ls['nfev']} evals)", t_ls, ">= 10",
+            f"max|y-y_ref| {err_ours:.1e} um vs LSODA {err_ls:.1e} um; "
+            f"{r.stats['rhs_evaluations']} evals")
+    t_ls0, _ = best_of(lambda: __import__("scipy.integrate").integrate.solve_ivp(
+        B.python_rhs, (0, 10.0), sc.initial.to_state(), method="LSODA", rtol=1e-8, atol=1e-8,
+        args=(B.model_constants(sc),)), 3)
+    t_ours0, _ = best_of(lambda: pl.simulate(t_end=10.0, solver="stiff", record_dt=0.01), rep)
+    row(1, "stiff rtol=atol=1e-8, record 1e-2 s", t_ours0, "s",
+        "LSODA rtol=atol=1e-8, no t_eval", t_ls0, "(info)", "without the 1e-4 s record")
+    t_ad, r_ad = best_of(lambda: pl.simulate(t_end=10.0, solver="adaptive"), rep)
+    row(1, f"explicit adaptive DOPRI5 1e-8 ({r_ad.stats['steps']} steps)", t_ad, "s",
+        "LSODA rtol=atol=1e-8, t_eval", t_ls, "(info)",
+        f"max|y-y_ref| {np.max(np.abs(r_ad.y - ref.y)):.1e} um")
+
+
+def bench_fixed(quick):
+    """2. Fixed-step ode5 at 1e-4 s, 10 s, recording every step."""
+    print("2. fixed-step ode5, 1e-4 s, 10 s, record every step") if not ARGS.json else None
+    sc = pl.make_scenario(1, "corrected")
+    pl.simulate(t_end=0.1)
+    t_ours, _ = best_of(lambda: pl.simulate(t_end=10.0), 5 if quick else 11)
+    horizon = 0.05 if quick else 0.2
+    scale = 10.0 / horizon
+    # the same kernels run by the Python interpreter: the very same loop and arithmetic
+    code = ("import time, piezoloop as pl\n"
+            "t = time.perf_counter()\n"
+            f"r = pl.simulate(t_end={horizon})\n"
+            "print(time.perf_counter() - t, repr(float(r.y[-1])))\n")
+    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True,
+                         env=dict(os.environ, NUMBA_DISABLE_JIT="1")).stdout.split()
+    same = float(out[1]) == float(pl.simulate(t_end=horizon).y[-1])
+    t_interp = float(out[0])
+    t_np, _ = best_of(lambda: B.python_ode5_numpy(sc, horizon), 1)
+    t_list, _ = best_of(lambda: B.python_ode5(sc, horizon), 1)
+    row(2, "piezoloop ode5 (simulate, 600k evals)", t_ours, "s",
+        f"same kernels in CPython, NUMBA_DISABLE_JIT ({horizon:g} s x{scale:g})",
+        t_interp * scale, ">= 250", f"same y bits: {same}")
+    row(2, "piezoloop ode5 (simulate, 600k evals)", t_ours, "s",
+        f"hand-written Python ode5, NumPy stages ({horizon:g} s x{scale:g})", t_np * scale,
+        "(info)")
+    row(2, "piezoloop ode5 (simulate, 600k evals)", t_ours, "s",
+        f"hand-written Python ode5, lists ({horizon:g} s x{scale:g})", t_list * scale, "(info)")
+
+
+def bench_batch(quick):
+    """3. monte_carlo(n_runs=1000, spread=0.2), threads on every core, vs LSODA loop."""
+    print("3. monte_carlo(n_runs=1000, set=1, corrected, spread=0.2, seed=0, t_end=10)") if not ARGS.json else None
+    n_runs = 200 if quick else 1000
+    monte_carlo(n_runs=4, workers=1)                                   # warm
+    cores = len(os.sched_getaffinity(0))
+    t_par, tab = best_of(lambda: monte_carlo(n_runs=n_runs, seed=0), 1 if quick else 2)
+    t_one, tab1 = best_of(lambda: monte_carlo(n_runs=n_runs, seed=0, workers=1), 1)
+    same = all(np.array_equal(tab[f], tab1[f], equal_nan=tab.dtype[f].kind == "f")
+               for f in tab.dtype.names)
+    sc = pl.make_scenario(1, "corrected")
+    n_ls = 3 if quick else 10
+    plants = pl.batch.draw_plants(sc.plant, n_ls, 0.2, seed=0)
+    t0 = time.perf_counter()
+    for p in plants:
+        B.lsoda_run(pl.batch.make_scenario(params=pl.PlantParams(*p), model=sc.model, warn=False),
+                    rtol=1e-6, atol=1e-6)
+    t_ls = (time.perf_counter() - t0) / n_ls * n_runs
+    row(3, f"monte_carlo {n_runs} runs, {cores} threads", t_par, "s",
+        f"loop of LSODA+t_eval ({n_ls} runs x{n_runs / n_ls:g})", t_ls, ">= 20",
+        f"same table as 1 thread: {same}")
+    eff = t_one / (cores * t_par) * 100
+    row(3, f"parallel efficiency on {cores} cores", eff, "%", "goal", 80.0, ">= 1 (value/goal)",
+        f"1 thread {t_one:.3f} s", ratio=eff / 80.0)
+    row(3, f"monte_carlo {n_runs} runs wall", t_par, "s", "budget", 2.0 * n_runs / 1000,
+        ">= 1 (budget/value)")
+
+
+def bench_long(quick):
+    """4. One simulated hour at 1e-4 s, record every 1e-2 s, in a child process."""
+    print("4. long run: 3600 s at 1e-4 s (36 M steps), record 1e-2 s, progress bar") if not ARGS.json else None
+    t_end = 360.0 if quick else 3600.0
+    code = ("import resource, time, piezoloop as pl\n"
+            "pl.run_long(t_end=0.2, progress=False)\n"
+            "t = time.perf_counter()\n"
+            f"r = pl.run_long(t_end={t_end}, dt=1e-4, record_dt=1e-2, progress=True)\n"
+            "el = time.perf_counter() - t\n"
+            "rss = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024\n"
+            "print(el, rss, r.stats['steps'], r.t.size, r.metrics['max_abs_error_um'])\n")
+    out = subprocess.run([sys.executable, "-c", code], stdout=subprocess.PIPE, text=True,
+                         check=True)
+    el, rss, steps, n_rec, err = out.stdout.split()
+    pl.simulate(t_end=0.1, record_dt=1e-2)
+    t_10, _ = best_of(lambda: pl.simulate(t_end=10.0, record_dt=1e-2), 3)
+    row(4, f"run_long {t_end:g} s ({int(steps) / 1e6:g} M steps) peak RSS", float(rss), "MB",
+        "budget", 500.0, ">= 1 (budget/value)", f"{n_rec} rows recorded", ratio=500.0 / float(rss))
+    row(4, f"run_long {t_end:g} s wall", float(el), "s",
+        f"simulate ode5 10 s x{t_end / 10:g} (one call)", t_10 * t_end / 10, "~1 (info)",
+        f"{float(el) / int(steps) * 1e9:.0f} ns/step")
+
+
+def bench_startup(quick):
+    """5. Warm-cache CLI run end to end, and what ``import piezoloop`` costs."""
+    print("5. start-up (warm cache)") if not ARGS.json else None
+    exe = [sys.executable, "-m", "piezoloop", "simulate", "--set", "1", "--json"]
+    subprocess.run(exe, stdout=subprocess.DEVNULL, check=True)       # warm the cache
+    t_cli, _ = best_of(lambda: subprocess.run(exe, stdout=subprocess.DEVNULL, check=True), 3)
+    t_imp, _ = best_of(lambda: subprocess.run([sys.executable, "-c", "import piezoloop"],
+                                              check=True), 3)
+    t_py, _ = best_of(lambda: subprocess.run([sys.executable, "-c", "pass"], check=True), 3)
+    code = ("import piezoloop, piezoloop._kernels as K\n"
+            "from numba.core.dispatcher import Dispatcher\n"
+            "print(sum(bool(f.signatures) for f in vars(K).values() if isinstance(f, Dispatcher)))")
+    n_compiled = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True,
+                                check=True).stdout.strip()
+    row(5, "piezoloop simulate --set 1 --json", t_cli, "s", "budget", 2.0, ">= 1 (budget/value)",
+        f"kernels compiled by import: {n_compiled}")
+    row(5, "python -c 'import piezoloop'", t_imp, "s", "python -c pass", t_py, "(info)")
+
+
+if __name__ == "__main__":
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--quick", action="store_true", help="shorter baselines, under a minute")
+    ap.add_argument("--json", action="store_true", help="print the rows as JSON")
+    ap.add_argument("--only", nargs="*", type=int, help="targets to run (1-5)")
+    ARGS = ap.parse_args()
+    if not ARGS.json:
+        print(f"piezoloop {pl.__version__} on {os.cpu_count()} cores; "
+              f"load average {os.getloadavg()[0]:.2f}")
+    for k, bench in enumerate((bench_single, bench_fixed, bench_batch, bench_long,
+                               bench_startup), start=1):
+        if not ARGS.only or k in ARGS.only:
+            bench(ARGS.quick)
+    if ARGS.json:
+        print(json.dumps(ROWS, indent=1))
