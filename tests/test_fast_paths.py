@@ -216,3 +216,35 @@ def test_import_compiles_nothing():
             "print(compiled)\n")
     out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True)
     assert out.stdout.strip() == "[]"
+
+
+@pytest.mark.parametrize("disturbance", ["none", "paper"])
+@pytest.mark.parametrize("h_sat", [0.0, 3.0])
+def test_exact_jacobian_matches_central_differences(disturbance, h_sat, kernel, rng):
+    """``_jacobian_corrected`` (used by Rodas4) against central differences of f."""
+    sc = pl.make_scenario(1, "corrected", disturbance, h_sat=h_sat)
+    q = np.empty(K.N_Q)
+    K.prepare(*sc.packs(), q)
+
+    def f(t, z):
+        row = np.empty((1, 6))
+        K._rhs_row(t, z, q, K.LAW_CORRECTED, row, 0)
+        return row[0].copy()
+
+    for z in _random_states(rng, 40):
+        t = float(rng.uniform(0.0, 10.0))
+        J, f_t = np.empty((6, 6)), np.empty(6)
+        kernel(K._jacobian_corrected)(t, z, q, J, f_t)
+        J_c = np.empty((6, 6))
+        for j in range(6):
+            e = np.zeros(6)
+            e[j] = 1e-5 * max(1.0, abs(z[j]))
+            J_c[:, j] = (f(t, z + e) - f(t, z - e)) / (2.0 * e[j])
+        f_t_c = (f(t + 1e-5, z) - f(t - 1e-5, z)) / 2e-5
+        row_scale = 1e-6 + np.abs(J_c).max(axis=1, keepdims=True)
+        assert np.max(np.abs(J - J_c) / row_scale) < 1e-6
+        assert np.max(np.abs(f_t - f_t_c)) < 1e-6 * (1e-6 + np.abs(f_t_c).max())
+        # the forward-difference Jacobian of the other laws agrees as well
+        J_fd, f_t_fd = np.empty((6, 6)), np.empty(6)
+        K._jacobian(t, z, f(t, z), q, K.LAW_CORRECTED, J_fd, f_t_fd, np.empty(6), np.empty((1, 6)))
+        assert np.max(np.abs(J - J_fd) / row_scale) < 1e-5

@@ -695,6 +695,7 @@ RODAS4_CC = np.array([
 RODAS4_ORDER_ERR = 3.0  # the embedded solution's order: factor err^(-1/(3 + 1))
 STIFF_SAFETY, STIFF_MIN_FACTOR, STIFF_MAX_FACTOR = 0.9, 0.2, 6.0
 FD_REL = 1.4901161193847656e-08  # sqrt(machine epsilon): finite-difference step
+STIFF_EXACT_JACOBIAN = True  # corrected law: _jacobian_corrected instead of 7 evaluations
 
 
 @njit(**INLINE)
@@ -767,6 +768,120 @@ def _jacobian(t, z, f0, q, law, J, f_t, z_pert, row):
     _rhs_row(t_pert, z, q, law, row, 0)
     for i in range(n):
         f_t[i] = (row[0, i] - f0[i]) / delta_t
+
+
+@njit(**INLINE)
+def _jacobian_corrected(t, z, q, J, f_t):
+    """Exact df/dz and df/dt of ``_closed_loop`` under the corrected law.
+
+    Differentiates the steps of ``_law`` (corrected branch) and
+    ``_closed_loop`` one by one; ``sgn(r)``, ``sgn(u_dot)``, ``sgn(h)`` and the
+    active branch of ``max(b_hat, b_min)`` and of the ``h_sat`` clip are held
+    at their values at ``(t, z)`` (one-sided derivatives at a kink).
+    ``tests/test_fast_paths.py`` checks it against ``_jacobian``.
+    """
+    # (0) unpack the model, the gains and the plant
+    d_p = q[Q_M_D_P]
+    A_bw = q[Q_M_A_BW]
+    B_bw = q[Q_M_B_BW]
+    G_bw = q[Q_M_G_BW]
+    A = q[Q_M_A]
+    B = q[Q_M_B]
+    kappa_1 = q[Q_KAPPA_1]
+    kappa_I = q[Q_KAPPA_I]
+    lambda_ = q[Q_LAMBDA]
+    theta2_B = q[Q_THETA2_B]
+    two_theta = q[Q_TWO_THETA]
+    x = z[Z_X]
+    h = z[Z_H]
+    x_hat = z[Z_X_HAT]
+    h_hat = z[Z_H_HAT]
+    u = z[Z_U]
+    xi = z[Z_XI]
+    h_sat = q[Q_H_SAT]
+    h_seen = h_hat
+    d_seen = 1.0                      # d h_seen / d h_hat (Remark 1 clip)
+    if h_sat > 0.0 and abs(h_hat) >= h_sat:
+        h_seen = min(max(h_hat, -h_sat), h_sat)
+        d_seen = 0.0
+    s_phi, c_phi = sincos(q[Q_R_W] * t + q[Q_R_PHASE])
+    w = q[Q_R_W]
+    x_d = q[Q_R_OFF] + q[Q_R_AMP] * s_phi
+    x_d_dot = q[Q_R_AW] * c_phi
+    x_d_ddot = q[Q_R_NAWW] * s_phi
+    x_d_dddot = q[Q_R_NAWW] * w * c_phi
+    # (1) the law's intermediate values, as in _law
+    x_tilde = x - x_d
+    v_hat = d_p * u - h_seen
+    y_dot_hat = A * x + B * v_hat
+    v_d = (x_d_dot - A * x - kappa_1 * x_tilde - kappa_I * xi) / B
+    v_d_dot = (x_d_ddot - A * y_dot_hat - kappa_1 * (y_dot_hat - x_d_dot) - kappa_I * x_tilde) / B
+    r = v_d_dot + theta2_B * (x_hat - x) - lambda_ * (v_hat - v_d)
+    sgn_r = sgn(r)
+    b_hat = d_p - A_bw + sgn_r * B_bw * h_seen + G_bw * abs(h_seen)
+    b = max(b_hat, q[Q_B_MIN])
+    u_dot = r / b
+    # (2) dr/dz and dr/dt (v_d, v_d_dot, e_v differentiated through y_dot_hat)
+    Ak = A + kappa_1
+    r_x = (-Ak * A - kappa_I) / B - theta2_B - lambda_ * Ak / B
+    r_x_hat = theta2_B
+    r_h_hat = (Ak + lambda_) * d_seen
+    r_u = -(Ak + lambda_) * d_p
+    r_xi = -lambda_ * kappa_I / B
+    v_d_t = (x_d_ddot + kappa_1 * x_d_dot) / B
+    v_d_dot_t = (x_d_dddot + kappa_1 * x_d_ddot + kappa_I * x_d_dot) / B
+    r_t = v_d_dot_t + lambda_ * v_d_t
+    # (3) du_dot/dz = dr/dz / b - r db/dz / b^2; b depends on h_hat only
+    b_h_hat = 0.0
+    if b_hat > q[Q_B_MIN]:
+        b_h_hat = (sgn_r * B_bw + G_bw * sgn(h_seen)) * d_seen
+    ud_x = r_x / b
+    ud_h = 0.0
+    ud_x_hat = r_x_hat / b
+    ud_h_hat = r_h_hat / b - u_dot * b_h_hat / b
+    ud_u = r_u / b
+    ud_xi = r_xi / b
+    ud_t = r_t / b
+    # (4) rows of the plant (1a)-(1b), the observer (4), u (Remark 2) and xi
+    A_p = q[Q_A]
+    B_p = q[Q_B]
+    g_p = q[Q_A_BW] - q[Q_B_BW] * sgn(u_dot) * h - q[Q_G_BW] * abs(h)     # d h_dot / d u_dot
+    g_m = A_bw - B_bw * sgn(u_dot) * h_hat - G_bw * abs(h_hat)             # d h_hat_dot / d u_dot
+    for j in range(N_STATE):
+        for i in range(N_STATE):
+            J[i, j] = 0.0
+    J[Z_X, Z_X] = A_p
+    J[Z_X, Z_H] = -B_p
+    J[Z_X, Z_U] = B_p * q[Q_D_P]
+    ud = (ud_x, ud_h, ud_x_hat, ud_h_hat, ud_u, ud_xi)
+    for j in range(N_STATE):
+        J[Z_H, j] = g_p * ud[j]
+        J[Z_H_HAT, j] = g_m * ud[j]
+        J[Z_U, j] = ud[j]
+    J[Z_H, Z_H] += -q[Q_B_BW] * abs(u_dot) - q[Q_G_BW] * u_dot * sgn(h)
+    J[Z_X_HAT, Z_X] = two_theta
+    J[Z_X_HAT, Z_X_HAT] = A - two_theta
+    J[Z_X_HAT, Z_H_HAT] = -B
+    J[Z_X_HAT, Z_U] = B * d_p
+    J[Z_H_HAT, Z_H_HAT] += -B_bw * abs(u_dot) - G_bw * u_dot * sgn(h_hat)
+    J[Z_H_HAT, Z_X] += -theta2_B
+    J[Z_H_HAT, Z_X_HAT] += theta2_B
+    J[Z_XI, Z_X] = 1.0
+    # (5) df/dt: the reference, and the disturbance sines
+    ddx_t = 0.0
+    if q[Q_DIST + D_X_AMP] != 0.0:
+        ddx_t = q[Q_DIST + D_X_AMP] * q[Q_DIST + D_X_OMEGA] * math.cos(
+            q[Q_DIST + D_X_OMEGA] * t + q[Q_DIST + D_X_PHASE])
+    ddh_t = 0.0
+    if q[Q_DIST + D_H_AMP] != 0.0:
+        ddh_t = q[Q_DIST + D_H_AMP] * q[Q_DIST + D_H_OMEGA] * math.cos(
+            q[Q_DIST + D_H_OMEGA] * t + q[Q_DIST + D_H_PHASE])
+    f_t[Z_X] = ddx_t
+    f_t[Z_H] = g_p * ud_t + ddh_t
+    f_t[Z_X_HAT] = 0.0
+    f_t[Z_H_HAT] = g_m * ud_t
+    f_t[Z_U] = ud_t
+    f_t[Z_XI] = -x_d_dot
 
 
 @njit(**INLINE)
@@ -906,8 +1021,11 @@ def integrate_stiff(z0, t0, t_end, dt_record, n_grid, rtol, atol, dt_first, dt_m
             break
         # (1) Jacobian at (t, z), once per accepted step
         if need_jac:
-            _jacobian(t, z, f[0], q, law, J, f_t, z_stage, row)
-            n_eval += n + 1
+            if law == LAW_CORRECTED and STIFF_EXACT_JACOBIAN:
+                _jacobian_corrected(t, z, q, J, f_t)
+            else:
+                _jacobian(t, z, f[0], q, law, J, f_t, z_stage, row)
+                n_eval += n + 1
             n_jac += 1
             need_jac = False
         # (2) W = I/(gamma dt) - J, factorised once for all six stages
