@@ -261,7 +261,10 @@ def run(scenario, t_end=10.0, dt=1e-4, solver="ode5", *, record_dt=None, rtol=1e
     dt : float
         Fixed step for ``ode5`` (and the other ``odeN``), s. For
         ``adaptive`` it is the recording interval unless ``record_dt`` is set.
-    solver : {"ode5", "ode4", "ode2", "ode1", "adaptive"}
+    solver : {"ode5", "ode4", "ode2", "ode1", "adaptive", "stiff"}
+        ``adaptive`` is error-controlled Dormand-Prince 5(4); ``stiff`` is
+        Rodas4, a linearly implicit method whose steps are not limited by
+        the loop's fast poles (docs/performance.md).
     record_dt : float, optional
         Recording interval, s; a multiple of ``dt`` for fixed-step solvers.
         Default: every step (fixed) or ``dt`` (adaptive).
@@ -349,7 +352,7 @@ def simulate(set=1, controller="corrected", disturbance="none", t_end=10.0, dt=1
     disturbance : {"none", "paper"} or Disturbance
     t_end, dt : float
         Horizon and step (s).
-    solver : {"ode5", "adaptive", "ode4", "ode2", "ode1"}
+    solver : {"ode5", "adaptive", "stiff", "ode4", "ode2", "ode1"}
     **options
         Scenario options of :func:`make_scenario` (``params``, ``model``,
         ``gains``, ``initial``, ``reference``, ``u_amplitude``,
