@@ -17,7 +17,8 @@ Targets (issue 3):
    ``import piezoloop`` compiles nothing.
 
 Run: ``.venv/bin/python benchmarks/run.py`` (``--quick`` for under a minute,
-``--json`` for machine-readable rows on stdout).
+``--json`` for machine-readable rows on stdout, ``--markdown`` to add the
+table of ``docs/performance.md``, ``--only 1 3`` for some targets).
 """
 
 import argparse
@@ -61,6 +62,17 @@ def row(target, figure, value, unit, baseline_name, baseline, ratio_goal, note="
     if not ARGS.json:
         print(f"  {figure:<46} {value:>10.4g} {unit:<4} | {baseline_name:<40} "
               f"{baseline:>10.4g} | x{ratio:>8.1f} (goal {ratio_goal}) {note}", flush=True)
+
+
+def markdown_table(rows):
+    """The rows as a Markdown table (the README's Performance section)."""
+    lines = ["| # | figure | value | baseline (same run) | baseline value | ratio | goal | note |",
+             "|---|---|---|---|---|---|---|---|"]
+    for r in rows:
+        lines.append(f"| {r['target']} | {r['figure']} | {r['value']:.4g} {r['unit']} | "
+                     f"{r['baseline']} | {r['baseline_value']:.4g} | {r['ratio']:.1f} | "
+                     f"{r['goal']} | {r['note']} |")
+    return "\n".join(lines)
 
 
 def bench_single(quick):
@@ -195,6 +207,7 @@ if __name__ == "__main__":
     ap.add_argument("--quick", action="store_true", help="shorter baselines, under a minute")
     ap.add_argument("--json", action="store_true", help="print the rows as JSON")
     ap.add_argument("--only", nargs="*", type=int, help="targets to run (1-5)")
+    ap.add_argument("--markdown", action="store_true", help="also print a Markdown table")
     ARGS = ap.parse_args()
     if not ARGS.json:
         print(f"piezoloop {pl.__version__} on {os.cpu_count()} cores; "
@@ -205,3 +218,6 @@ if __name__ == "__main__":
             bench(ARGS.quick)
     if ARGS.json:
         print(json.dumps(ROWS, indent=1))
+    elif ARGS.markdown:
+        print()
+        print(markdown_table(ROWS))
