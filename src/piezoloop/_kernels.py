@@ -958,13 +958,15 @@ def integrate_stiff(z0, t0, t_end, dt_record, n_grid, rtol, atol, dt_first, dt_m
 
     Notes
     -----
-    The closed loop is stiff (inner loop lambda_, plant pole -1/tau,
-    observer pole about -theta^2 ... ), so explicit steps are limited by
-    stability, not accuracy. Rosenbrock stages need one LU of the 6 x 6
-    matrix ``W = I/(gamma h) - J`` per step and no Newton iterations; the
-    Jacobian ``J`` is a forward difference, which costs 7 evaluations. The
-    law's kinks (``|u_dot|``, ``sgn``) are continuous in ``f``: the error
-    control shortens the few steps that straddle them.
+    The closed loop is stiff (inner loop ``lambda_`` = 5000 1/s, plant pole
+    ``-1/tau``, an observer pole near -1200 1/s against a 0.1 Hz
+    reference), so explicit steps are limited by stability, not accuracy.
+    Rosenbrock stages need one LU of the 6 x 6 matrix
+    ``W = I/(gamma h) - J`` per step and no Newton iterations. ``J`` is
+    exact for the corrected law (``_jacobian_corrected``) and a forward
+    difference otherwise (``_jacobian``, 7 evaluations). The law's kinks
+    (``|u_dot|``, ``sgn``) are continuous in ``f``: the error control
+    shortens the few steps that straddle them.
     """
     q = np.empty(N_Q)
     prepare(plant, ctrl, dist, ref, q)
