@@ -248,3 +248,42 @@ def test_exact_jacobian_matches_central_differences(disturbance, h_sat, kernel, 
         J_fd, f_t_fd = np.empty((6, 6)), np.empty(6)
         K._jacobian(t, z, f(t, z), q, K.LAW_CORRECTED, J_fd, f_t_fd, np.empty(6), np.empty((1, 6)))
         assert np.max(np.abs(J - J_fd) / row_scale) < 1e-5
+
+
+def _rodas4_step(f, jac, t, y, h):
+    """One Rodas4 step from ``_kernels``' coefficients, written with NumPy."""
+    J, f_t = jac(t, y)
+    W = np.eye(y.size) / (K.RODAS4_GAMMA * h) - J
+    k = np.zeros((K.RODAS4_C.size, y.size))
+    y_s = y
+    for s in range(K.RODAS4_C.size):
+        y_s = y + K.RODAS4_A[s, :s] @ k[:s]
+        rhs = (f(t + K.RODAS4_C[s] * h, y_s) + (K.RODAS4_CC[s, :s] @ k[:s]) / h
+               + h * K.RODAS4_D[s] * f_t)
+        k[s] = np.linalg.solve(W, rhs)
+    return y_s + k[-1], k[-1]
+
+
+@pytest.mark.parametrize("embedded, order", [(False, 4), (True, K.RODAS4_ORDER_ERR)])
+def test_rodas4_coefficients_have_their_order(embedded, order):
+    """Slope of log(global error) against log(h) on a nonlinear, non-autonomous ODE."""
+    def f(t, y):
+        return np.array([-y[0] ** 2 + math.sin(t), -0.5 * y[1] + y[0] * y[1] + math.cos(2 * t)])
+
+    def jac(t, y):
+        return (np.array([[-2 * y[0], 0.0], [y[1], -0.5 + y[0]]]),
+                np.array([math.cos(t), -2 * math.sin(2 * t)]))
+
+    def run(h, t_end=2.0):
+        y = np.array([1.0, 0.5])
+        for i in range(int(round(t_end / h))):
+            y, err = _rodas4_step(f, jac, i * h, y, h)
+            if embedded:
+                y = y - err
+        return y
+
+    ref = run(2.0 / 4096)
+    hs = np.array([2.0 / 64, 2.0 / 128, 2.0 / 256]) if not embedded else np.array([0.1, 0.05, 0.025])
+    errs = [np.max(np.abs(run(h) - ref)) for h in hs]
+    slope = np.polyfit(np.log(hs), np.log(errs), 1)[0]
+    assert abs(slope - order) < 0.15
