@@ -282,8 +282,8 @@ def test_rodas4_coefficients_have_their_order(embedded, order):
                 y = y - err
         return y
 
-    ref = run(2.0 / 4096)
-    hs = np.array([2.0 / 64, 2.0 / 128, 2.0 / 256]) if not embedded else np.array([0.1, 0.05, 0.025])
+    ref = run(2.0 / 8192)
+    hs = np.array([2.0 / 96, 2.0 / 192, 2.0 / 384]) if not embedded else np.array([0.1, 0.05, 0.025])
     errs = [np.max(np.abs(run(h) - ref)) for h in hs]
     slope = np.polyfit(np.log(hs), np.log(errs), 1)[0]
     assert abs(slope - order) < 0.15
