@@ -38,7 +38,7 @@ def resolve_plant(set_number, params_file):
 @click.option("--t-end", type=float, default=10.0, show_default=True, help="Horizon, s.")
 @click.option("--dt", type=float, default=1e-4, show_default=True,
               help="Fixed step (ode5) or recording interval (adaptive), s.")
-@click.option("--solver", type=click.Choice(["ode5", "adaptive"]), default="ode5",
+@click.option("--solver", type=click.Choice(["ode5", "adaptive", "stiff"]), default="ode5",
               show_default=True)
 @click.option("--rtol", type=float, default=1e-8, show_default=True, help="Adaptive only.")
 @click.option("--atol", type=float, default=1e-8, show_default=True, help="Adaptive only.")
@@ -112,7 +112,7 @@ def simulate(set_number, params_file, controller, disturbance, t_end, dt, solver
               help="Directory for fig4.png ... fig9.png, metrics.json, summary.md.")
 @click.option("--params", "params_file", type=click.Path(dir_okay=False), default=None,
               help="Reproduce with this TOML plant in place of set 1 (figures 4-7, 9).")
-@click.option("--solver", type=click.Choice(["ode5", "adaptive"]), default="ode5",
+@click.option("--solver", type=click.Choice(["ode5", "adaptive", "stiff"]), default="ode5",
               show_default=True)
 @click.option("--dt", type=float, default=1e-4, show_default=True)
 @click.option("--force", is_flag=True, help="Overwrite files in --out not written by piezoloop.")

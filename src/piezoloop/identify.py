@@ -44,8 +44,6 @@ from concurrent.futures import ThreadPoolExecutor
 from dataclasses import dataclass, field
 
 import numpy as np
-from scipy.optimize import differential_evolution, least_squares
-from scipy.signal import lfilter
 
 from . import _kernels as K
 from .params import PiezoloopError, PlantParams, boundedness_class
@@ -236,6 +234,7 @@ def _foh_lag(v, a, b0, b1):
     ``x[k+1] = a x[k] + b0 v[k+1] + b1 v[k]``; the start transient it leaves
     is ``b0 v[0] a^k``, which the free-response column absorbs.
     """
+    from scipy.signal import lfilter  # deferred: scipy.signal costs ~0.4 s at import
     return lfilter((b0, b1), (1.0, -a), v)
 
 
@@ -472,6 +471,7 @@ def identify(t, u, y, *, seed=0, validate=0.2, validation_data=None, fit_h0=Fals
             gen[0] += 1
             report("global", min(1.0, gen[0] / maxiter))
 
+        from scipy.optimize import differential_evolution  # deferred, like lfilter
         de = differential_evolution(
             proj, bounds, seed=seed, popsize=popsize, maxiter=maxiter, tol=tol, polish=False,
             init="sobol", updating="immediate", workers=1, callback=de_callback)
@@ -522,6 +522,7 @@ def identify(t, u, y, *, seed=0, validate=0.2, validation_data=None, fit_h0=Fals
             return sim(theta)
 
         jac = _threaded_jacobian(sim, pool) if pool else "2-point"
+        from scipy.optimize import least_squares
         ls = least_squares(counted, theta0, jac=jac, bounds=(lo, hi), method="trf",
                            x_scale="jac", xtol=1e-12, ftol=1e-12, gtol=1e-12, max_nfev=100)
         vals = sim.physical(ls.x)
