@@ -26,10 +26,7 @@ import numpy as np
 from . import _kernels as K
 from .integrate import FIXED_SOLVERS
 from .params import PiezoloopError, PlantParams
-from .simulate import (
-    DIVERGENCE_BOUND, METRICS_FROM_S, STATE_NAMES, STATUS_TEXT, Divergence, Result,
-    compute_metrics, make_scenario,
-)
+from .simulate import DIVERGENCE_BOUND, METRICS_FROM_S, make_scenario, wrap_result
 
 PARAM_NAMES = PlantParams._fields
 """The drawn plant parameters, in the order of the plant pack (``P_*``)."""
@@ -300,17 +297,8 @@ def run_long(set=1, controller="corrected", disturbance="none", t_end=3600.0, dt
     finally:
         if bar is not None:
             bar[0].stop()
-    divergence = None
-    if status != K.STATUS_OK:
-        divergence = Divergence(time_s=float(t_reached), reason=STATUS_TEXT[int(status)],
-                                state=dict(zip(STATE_NAMES, map(float, z_end))))
-    rec_t, rec_z, rec_o = rec_t[:n_done], rec_z[:n_done], rec_o[:n_done]
-    y, y_d, u, u_dot = rec_o[:, K.O_Y], rec_o[:, K.O_Y_D], rec_o[:, K.O_U], rec_o[:, K.O_U_DOT]
-    metrics = compute_metrics(scenario, rec_t, y, y_d, u, u_dot, divergence, metrics_from)
-    return Result(scenario=scenario, t=rec_t, y=y, y_d=y_d, u=u, u_dot=u_dot,
-                  x=rec_z[:, K.Z_X], h=rec_z[:, K.Z_H], x_hat=rec_z[:, K.Z_X_HAT],
-                  h_hat=rec_z[:, K.Z_H_HAT], h_d=rec_o[:, K.O_H_D], xi=rec_z[:, K.Z_XI],
-                  metrics=metrics, divergence=divergence, stats=stats)
+    return wrap_result(scenario, rec_t[:n_done], rec_z[:n_done], rec_o[:n_done], status,
+                       t_reached, z_end, stats, metrics_from)
 
 
 def _progress_bar(t_end):

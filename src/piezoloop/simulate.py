@@ -324,11 +324,16 @@ def run(scenario, t_end=10.0, dt=1e-4, solver="ode5", *, record_dt=None, rtol=1e
             plant, ctrl, dist, ref, scenario.law, float(bound), rec_t, rec_z, rec_o, z_end)
         stats.update(steps=n_steps if status == K.STATUS_OK else int(round(t_stop / dt)),
                      rhs_evaluations=(tab.b.shape[0]) * int(round(t_stop / dt)), dt=dt)
+    return wrap_result(scenario, rec_t[:n], rec_z[:n], rec_o[:n], status, t_stop, z_end, stats,
+                       metrics_from)
+
+
+def wrap_result(scenario, rec_t, rec_z, rec_o, status, t_stop, z_end, stats, metrics_from):
+    """A :class:`Result` from a driver's records (already cut to the rows written)."""
     divergence = None
     if status != K.STATUS_OK:
         divergence = Divergence(time_s=float(t_stop), reason=STATUS_TEXT[int(status)],
                                 state=dict(zip(STATE_NAMES, map(float, z_end))))
-    rec_t, rec_z, rec_o = rec_t[:n], rec_z[:n], rec_o[:n]
     y, y_d, u, u_dot = rec_o[:, K.O_Y], rec_o[:, K.O_Y_D], rec_o[:, K.O_U], rec_o[:, K.O_U_DOT]
     metrics = compute_metrics(scenario, rec_t, y, y_d, u, u_dot, divergence, metrics_from)
     return Result(scenario=scenario, t=rec_t, y=y, y_d=y_d, u=u, u_dot=u_dot,
