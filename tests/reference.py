@@ -129,6 +129,16 @@ def corrected_law(t, y, x_hat, h_hat, u, xi, gains, ref, model):
     b = (model.d_p - model.A_bw + np.sign(r) * model.B_bw * h_hat
          + model.G_bw * abs(h_hat))
     u_dot = r / max(b, gains.b_min)
+    # dither (C7): one dither cycle of amplitude du moves h by -2 B_bw h du,
+    # so it is applied when that pumps h toward zero fast enough and the
+    # smaller of the two branch slopes has dropped below b_warn
+    slopes = [model.d_p - model.A_bw + sign * model.B_bw * h_hat + model.G_bw * abs(h_hat)
+              for sign in (1.0, -1.0)]
+    if (gains.dither_V > 0 and gains.b_warn > 0 and model.B_bw > 0
+            and abs(2 * model.B_bw * h_hat) > 0.5 and min(slopes) < gains.b_warn):
+        weight = min(1.0, (gains.b_warn - min(slopes)) / gains.b_warn)
+        w_d = 2 * math.pi * gains.dither_hz
+        u_dot += weight * gains.dither_V * w_d * math.cos(w_d * t)
     return u_dot, model.d_p * u - v_d
 
 

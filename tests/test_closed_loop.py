@@ -64,16 +64,7 @@ def test_corrected_tracks_to_10_nm_without_disturbance(set_number):
     assert (r.x[0], r.h[0], r.x_hat[0], r.h_hat[0]) == (3.0, -2.0, 0.0, 0.0)
 
 
-@pytest.mark.parametrize("set_number", [
-    1,
-    pytest.param(2, marks=pytest.mark.xfail(
-        strict=False,
-        reason="known limitation: set 2 reaches ~0.29 µm; the true input gain "
-               "d_p - A_bw + B_bw sgn(u_dot) h + G_bw |h| turns negative when h > 87.5 µm "
-               "at a reversal")),
-    3,
-    4,
-])
+@pytest.mark.parametrize("set_number", [1, 2, 3, 4])
 def test_corrected_rejects_the_papers_disturbances_to_0_2_um(set_number):
     r = paper_run(set_number, disturbance="paper")
     assert not r.diverged
@@ -82,16 +73,37 @@ def test_corrected_rejects_the_papers_disturbances_to_0_2_um(set_number):
     assert r.metrics["max_abs_error_um"] <= 0.2
 
 
-def test_set_2_disturbed_error_stays_bounded_and_its_gain_explanation_holds():
-    """Set 2 misses 0.2 µm but stays far better than the paper's ~4 µm; and its input
-    gain dv/du = d_p - A_bw + B_bw sgn(u_dot) h (G_bw = 0) does change sign at h = 87.5."""
-    r = paper_run(2, disturbance="paper")
-    assert not r.diverged
-    assert r.metrics["max_abs_error_um"] < 1.0
+def test_set_2_needs_the_dither_and_its_gain_explanation_holds():
+    """Without the dither (C7) set 2 misses 0.2 µm under the paper's disturbances: its
+    input gain dv/du = d_p - A_bw + B_bw sgn(u_dot) h (G_bw = 0) changes sign at
+    h = 87.5 µm, which the disturbance pushes h past. The dither keeps h below it."""
     p = TABLE_I[2]
-    # zero of the gain on a falling branch (sgn(u_dot) = -1): h = (d_p - A_bw) / B_bw
     assert (p.d_p - p.A_bw) / p.B_bw == pytest.approx(87.5)
-    assert np.max(np.abs(r.h)) > 87.5, "the disturbance pushes h past the gain's zero"
+    bare = paper_run(2, disturbance="paper", dither_V=0.0)
+    assert not bare.diverged
+    assert 0.2 < bare.metrics["max_abs_error_um"] < 1.0
+    assert np.max(bare.h) > 95.0, "the disturbance pushes h past the gain's zero"
+    dithered = paper_run(2, disturbance="paper")
+    assert dithered.metrics["max_abs_error_um"] <= 0.1
+    assert np.max(dithered.h) < 93.0
+
+
+@pytest.mark.parametrize("set_number", [1, 3, 4])
+@pytest.mark.parametrize("disturbance", ["none", "paper"])
+def test_dither_stays_off_where_no_branch_slope_is_lost(set_number, disturbance):
+    on = paper_run(set_number, disturbance=disturbance)
+    off = paper_run(set_number, disturbance=disturbance, dither_V=0.0)
+    np.testing.assert_array_equal(on.y, off.y)
+
+
+def test_set_2_dither_result_does_not_depend_on_the_solver():
+    fixed = paper_run(2, disturbance="paper")
+    stiff = paper_run(2, disturbance="paper", solver="stiff", rtol=1e-8, atol=1e-8)
+    assert not stiff.diverged
+    window = fixed.t >= 2.0
+    # ode5 resolves the 500 Hz dither with 20 steps a period: agreement to 0.01 µm
+    assert np.max(np.abs(stiff.y[window] - fixed.y[window])) < 0.01
+    assert stiff.metrics["max_abs_error_um"] <= 0.1
 
 
 def test_ode5_and_adaptive_agree_on_the_papers_scenario():

@@ -96,6 +96,10 @@ def test_corrected_controller_on_identified_parameters(results, set_number):
     res = piezoloop.simulate(set=set_number, controller="corrected", model=r.params)
     assert not res.diverged
     assert res.metrics["max_abs_error_um"] <= 0.01
+    disturbed = piezoloop.simulate(set=set_number, controller="corrected", model=r.params,
+                                   disturbance="paper")
+    assert not disturbed.diverged
+    assert disturbed.metrics["max_abs_error_um"] <= 0.2
 
 
 def test_boundedness_of_fitted_set(results):

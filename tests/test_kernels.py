@@ -28,7 +28,9 @@ plants = st.builds(PlantParams, d_p=fl(0.1, 10.0), A_bw=fl(0.05, 2.0), B_bw=fl(-
                    G_bw=fl(-0.05, 0.05), tau=fl(1e-4, 0.5))
 gains = st.builds(Gains, k_1=fl(0.0, 50.0), k_2=fl(0.0, 50.0), kappa_1=fl(1.0, 1000.0),
                   theta=fl(1.0, 500.0), kappa_I=fl(0.0, 1e5), lambda_=fl(1.0, 1e4),
-                  b_min=fl(1e-3, 1.0), h_sat=st.sampled_from([0.0, 5.0, 200.0]))
+                  b_min=fl(1e-3, 1.0), h_sat=st.sampled_from([0.0, 5.0, 200.0]),
+                  dither_V=st.sampled_from([0.0, 0.05, 1.0]), dither_hz=fl(1.0, 1000.0),
+                  b_warn=fl(0.0, 2.0))
 references = st.builds(Reference, amplitude=fl(-100.0, 100.0), frequency=fl(0.0, 5.0),
                        offset=fl(-20.0, 20.0), phase=fl(-math.pi, math.pi))
 disturbances = st.builds(Disturbance, *[fl(-50.0, 50.0)] * 8)

@@ -83,7 +83,8 @@ C_D_P, C_A_BW, C_B_BW, C_G_BW, C_TAU = 0, 1, 2, 3, 4
 C_K_1, C_K_2, C_KAPPA_1, C_THETA = 5, 6, 7, 8
 C_KAPPA_I, C_LAMBDA, C_B_MIN, C_H_SAT = 9, 10, 11, 12
 C_U_AMP, C_U_FREQ = 13, 14  # open-loop voltage sine
-N_CTRL = 15
+C_DITHER_AMP, C_DITHER_FREQ, C_B_WARN = 15, 16, 17  # corrected law, eq. (C7)
+N_CTRL = 18
 
 # --- disturbance pack: offset + amplitude * sin(omega t + phase) ------------
 D_X_OFF, D_X_AMP, D_X_OMEGA, D_X_PHASE = 0, 1, 2, 3
@@ -151,7 +152,8 @@ Q_K_1, Q_K_2, Q_KAPPA_1, Q_THETA, Q_KAPPA_I, Q_LAMBDA = 12, 13, 14, 15, 16, 17
 Q_B_MIN, Q_H_SAT, Q_THETA2_B, Q_TWO_THETA = 18, 19, 20, 21
 Q_R_OFF, Q_R_AMP, Q_R_W, Q_R_PHASE, Q_R_AW, Q_R_NAWW = 22, 23, 24, 25, 26, 27
 Q_U_AMP, Q_U_W, Q_U_AW = 28, 29, 30
-Q_DIST = 31  # the N_DIST disturbance slots follow, in D_* order
+Q_DITHER_AMP, Q_DITHER_W, Q_B_WARN = 31, 32, 33
+Q_DIST = 34  # the N_DIST disturbance slots follow, in D_* order
 N_Q = Q_DIST + N_DIST
 
 
@@ -202,9 +204,41 @@ def prepare(plant, ctrl, dist, ref, q):
     q[Q_U_AMP] = ctrl[C_U_AMP]
     q[Q_U_W] = w_u
     q[Q_U_AW] = ctrl[C_U_AMP] * w_u
-    # (5) disturbances, verbatim
+    # (5) the corrected law's dither, eq. (C7): amplitude U_d w_d of u_dot
+    w_d = 2.0 * math.pi * ctrl[C_DITHER_FREQ]
+    q[Q_DITHER_AMP] = ctrl[C_DITHER_AMP] * w_d
+    q[Q_DITHER_W] = w_d
+    q[Q_B_WARN] = ctrl[C_B_WARN]
+    # (6) disturbances, verbatim
     for i in range(N_DIST):
         q[Q_DIST + i] = dist[i]
+
+
+DITHER_ASYMMETRY = 0.5
+"""|b(+) - b(-)| (µm/V) below which minor loops move h too little to dither."""
+
+
+@njit(**INLINE)
+def dither_weight(h_hat, q):
+    """Weight in [0, 1] of the dither of eq. (C7) (docs/corrected-law.md 3.5).
+
+    A minor loop of amplitude du changes h by -2 B_bw h du (the G_bw terms
+    cancel between the branches), so dithering pumps h toward zero when
+    B_bw > 0. The weight ramps from 0 to 1 as the smaller branch slope
+    min(b(+), b(-)) falls from ``b_warn`` to 0, and is zero unless B_bw > 0
+    and the pump rate |2 B_bw h_hat| exceeds ``DITHER_ASYMMETRY``. It does not
+    depend on the sign of u_dot, so it cannot chatter with it.
+    """
+    b_warn = q[Q_B_WARN]
+    B_bw = q[Q_M_B_BW]
+    if q[Q_DITHER_AMP] == 0.0 or b_warn <= 0.0 or B_bw <= 0.0:
+        return 0.0
+    if abs(2.0 * B_bw * h_hat) <= DITHER_ASYMMETRY:
+        return 0.0
+    b_low = q[Q_M_D_P] - q[Q_M_A_BW] - abs(B_bw * h_hat) + q[Q_M_G_BW] * abs(h_hat)
+    if b_low >= b_warn:
+        return 0.0
+    return min(1.0, (b_warn - b_low) / b_warn)
 
 
 @njit(**INLINE)
@@ -264,6 +298,11 @@ def _law(t, y, x_hat, h_hat, u, xi, s_phi, c_phi, q, law):
     #      sgn(u_dot) = sgn(r) whenever the gain is positive
     b_hat = d_p - A_bw + sgn(r) * B_bw * h_hat + G_bw * abs(h_hat)
     u_dot = r / max(b_hat, q[Q_B_MIN])
+    # (6c) eq. (C7): where a branch's slope is nearly lost, a small dither
+    #      in u pumps h_hat (and h) back through minor loops
+    a_d = dither_weight(h_hat, q)
+    if a_d > 0.0:
+        u_dot += a_d * q[Q_DITHER_AMP] * math.cos(q[Q_DITHER_W] * t)
     return x_d, u, u_dot, d_p * u - v_d
 
 
@@ -1023,7 +1062,13 @@ def integrate_stiff(z0, t0, t_end, dt_record, n_grid, rtol, atol, dt_first, dt_m
             break
         # (1) Jacobian at (t, z), once per accepted step
         if need_jac:
-            if law == LAW_CORRECTED and STIFF_EXACT_JACOBIAN:
+            # the exact Jacobian leaves out the dither (C7): where it may act,
+            # fall back to differences (h_hat as the law sees it, Remark 1)
+            h_seen = z[Z_H_HAT]
+            if q[Q_H_SAT] > 0.0:
+                h_seen = min(max(h_seen, -q[Q_H_SAT]), q[Q_H_SAT])
+            if (law == LAW_CORRECTED and STIFF_EXACT_JACOBIAN
+                    and dither_weight(h_seen, q) == 0.0):
                 _jacobian_corrected(t, z, q, J, f_t)
             else:
                 _jacobian(t, z, f[0], q, law, J, f_t, z_stage, row)

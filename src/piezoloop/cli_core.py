@@ -54,6 +54,12 @@ def resolve_plant(set_number, params_file):
               help="Corrected law: floor of the estimated gain dv/du, µm/V.")
 @click.option("--h-sat", "h_sat", type=float, default=_G.h_sat, show_default=True,
               help="Saturate h_hat seen by the law (Remark 1), µm; 0 = off.")
+@click.option("--dither-v", "dither_V", type=float, default=_G.dither_V, show_default=True,
+              help="Corrected law: dither amplitude (C7), V; 0 = off.")
+@click.option("--dither-hz", "dither_hz", type=float, default=_G.dither_hz, show_default=True,
+              help="Corrected law: dither frequency, Hz.")
+@click.option("--b-warn", "b_warn", type=float, default=_G.b_warn, show_default=True,
+              help="Corrected law: branch slope below which the dither acts, µm/V.")
 @click.option("--x0", type=float, default=_IC.x, show_default=True, help="Initial x, µm.")
 @click.option("--h0", type=float, default=_IC.h, show_default=True, help="Initial h, µm.")
 @click.option("--x-hat0", type=float, default=_IC.x_hat, show_default=True)
@@ -67,7 +73,7 @@ def resolve_plant(set_number, params_file):
 @click.option("--force", is_flag=True, help="Overwrite --save's file if it exists.")
 def simulate(set_number, params_file, controller, disturbance, t_end, dt, solver, rtol, atol,
              k_1, k_2, kappa_1, theta, kappa_I, lambda_, b_min, h_sat,
-             x0, h0, x_hat0, h_hat0, u0, u_amplitude, as_json, save, force):
+             dither_V, dither_hz, b_warn, x0, h0, x_hat0, h_hat0, u0, u_amplitude, as_json, save, force):
     """Simulate one scenario and print its metrics."""
     from .io import save_result
     from .simulate import make_scenario, run
@@ -76,7 +82,8 @@ def simulate(set_number, params_file, controller, disturbance, t_end, dt, solver
     set_no, plant = resolve_plant(set_number, params_file)
     save_path = check_output_path(save, force, (".csv", ".npz")) if save else None
     gains = Gains(k_1=k_1, k_2=k_2, kappa_1=kappa_1, theta=theta, kappa_I=kappa_I,
-                  lambda_=lambda_, b_min=b_min, h_sat=h_sat)
+                  lambda_=lambda_, b_min=b_min, h_sat=h_sat, dither_V=dither_V,
+                  dither_hz=dither_hz, b_warn=b_warn)
     initial = InitialConditions(x=x0, h=h0, x_hat=x_hat0, h_hat=h_hat0, u=u0)
     scen_kw = {}
     if controller == "open-loop":

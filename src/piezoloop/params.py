@@ -86,6 +86,12 @@ class Gains(NamedTuple):
         Floor on the estimated input gain dv/du of the corrected law, µm/V.
     h_sat : float
         Saturation of h_hat seen by the laws (Remark 1), µm; 0 disables it.
+    dither_V, dither_hz : float
+        Amplitude (V) and frequency (Hz) of the corrected law's dither (C7),
+        applied only where the other branch's slope falls below ``b_warn``;
+        ``dither_V = 0`` disables it.
+    b_warn : float
+        Slope of the other branch (µm/V) below which the dither starts.
     """
 
     k_1: float = 20.0
@@ -96,6 +102,9 @@ class Gains(NamedTuple):
     lambda_: float = 5000.0
     b_min: float = 1e-2
     h_sat: float = 0.0
+    dither_V: float = 0.05
+    dither_hz: float = 500.0
+    b_warn: float = 0.1
 
 
 class InitialConditions(NamedTuple):
@@ -193,6 +202,9 @@ def validate_gains(g, controller):
     if vals["theta"] <= 0.0:
         raise PiezoloopError(f"theta must be > 0 (got {vals['theta']}): S of eq. (3) is "
                              "positive definite only for theta > 0")
+    for name in ("dither_V", "dither_hz", "b_warn"):
+        if vals[name] < 0.0:
+            raise PiezoloopError(f"{name} must be >= 0 (got {vals[name]})")
     if vals["h_sat"] < 0.0:
         raise PiezoloopError(f"h_sat must be >= 0 (got {vals['h_sat']}); 0 disables it")
     if controller == "corrected":

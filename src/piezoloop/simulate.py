@@ -85,6 +85,8 @@ class Scenario:
         ctrl[K.C_KAPPA_I], ctrl[K.C_LAMBDA] = g.kappa_I, g.lambda_
         ctrl[K.C_B_MIN], ctrl[K.C_H_SAT] = g.b_min, g.h_sat
         ctrl[K.C_U_AMP], ctrl[K.C_U_FREQ] = self.u_amplitude, self.u_frequency
+        ctrl[K.C_DITHER_AMP], ctrl[K.C_DITHER_FREQ] = g.dither_V, g.dither_hz
+        ctrl[K.C_B_WARN] = g.b_warn
         return (self.plant.to_array(), ctrl, self.disturbance.to_array(),
                 self.reference.to_array())
 
