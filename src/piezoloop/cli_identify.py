@@ -106,7 +106,7 @@ def excite(out, duration, rate, u_max, u_min, f_min, f_max, n_freq, simulate, se
 @click.option("--force", is_flag=True, help="Overwrite --out and the --plot files.")
 def identify(data, columns, validate, validate_file, fit_h0, no_offset, bounded, seed, out,
              plot_dir, as_json, force):
-    """Identify d_p, A_bw, B_bw, G_bw, tau (eq. 1) from a recording of (t, u, y)."""
+    """Identify d_p, A_bw, B_bw, G_bw and tau of the plant from a recording of (t, u, y)."""
     from .identify import identify as run_identify
     from .io import read_measurement, save_toml
 
