@@ -152,8 +152,8 @@ Q_K_1, Q_K_2, Q_KAPPA_1, Q_THETA, Q_KAPPA_I, Q_LAMBDA = 12, 13, 14, 15, 16, 17
 Q_B_MIN, Q_H_SAT, Q_THETA2_B, Q_TWO_THETA = 18, 19, 20, 21
 Q_R_OFF, Q_R_AMP, Q_R_W, Q_R_PHASE, Q_R_AW, Q_R_NAWW = 22, 23, 24, 25, 26, 27
 Q_U_AMP, Q_U_W, Q_U_AW = 28, 29, 30
-Q_DITHER_AMP, Q_DITHER_W, Q_B_WARN = 31, 32, 33
-Q_DIST = 34  # the N_DIST disturbance slots follow, in D_* order
+Q_DITHER_AMP, Q_DITHER_W, Q_B_WARN, Q_DITHER_LO, Q_DITHER_HI = 31, 32, 33, 34, 35
+Q_DIST = 36  # the N_DIST disturbance slots follow, in D_* order
 N_Q = Q_DIST + N_DIST
 
 
@@ -209,6 +209,7 @@ def prepare(plant, ctrl, dist, ref, q):
     q[Q_DITHER_AMP] = ctrl[C_DITHER_AMP] * w_d
     q[Q_DITHER_W] = w_d
     q[Q_B_WARN] = ctrl[C_B_WARN]
+    q[Q_DITHER_LO], q[Q_DITHER_HI] = _dither_band(q)
     # (6) disturbances, verbatim
     for i in range(N_DIST):
         q[Q_DIST + i] = dist[i]
@@ -218,6 +219,33 @@ DITHER_ASYMMETRY = 0.5
 """|b(+) - b(-)| (µm/V) below which minor loops move h too little to dither."""
 
 
+@njit(**JIT)
+def _dither_band(q):
+    """The band lo < |h_hat| < hi where the dither of eq. (C7) may act.
+
+    Its conditions are B_bw > 0, |2 B_bw h_hat| > ``DITHER_ASYMMETRY`` and
+    b_low < b_warn with b_low = min(b(+), b(-)) = (d_p - A_bw) + (G_bw - B_bw)|h_hat|,
+    affine in |h_hat|: so they reduce to a band, found once per run, and the
+    law pays one comparison per evaluation where the dither never acts.
+    """
+    never = (math.inf, math.inf)
+    B_bw = q[Q_M_B_BW]
+    b_warn = q[Q_B_WARN]
+    if q[Q_DITHER_AMP] == 0.0 or b_warn <= 0.0 or B_bw <= 0.0:
+        return never
+    lo = DITHER_ASYMMETRY / (2.0 * B_bw)
+    hi = math.inf
+    c0 = q[Q_M_D_P] - q[Q_M_A_BW]
+    c1 = q[Q_M_G_BW] - B_bw
+    if c1 < 0.0:
+        lo = max(lo, (b_warn - c0) / c1)
+    elif c1 > 0.0:
+        hi = (b_warn - c0) / c1
+    elif c0 >= b_warn:
+        return never
+    return lo, hi
+
+
 @njit(**INLINE)
 def dither_weight(h_hat, q):
     """Weight in [0, 1] of the dither of eq. (C7) (docs/corrected-law.md 3.5).
@@ -225,19 +253,15 @@ def dither_weight(h_hat, q):
     A minor loop of amplitude du changes h by -2 B_bw h du (the G_bw terms
     cancel between the branches), so dithering pumps h toward zero when
     B_bw > 0. The weight ramps from 0 to 1 as the smaller branch slope
-    min(b(+), b(-)) falls from ``b_warn`` to 0, and is zero unless B_bw > 0
-    and the pump rate |2 B_bw h_hat| exceeds ``DITHER_ASYMMETRY``. It does not
-    depend on the sign of u_dot, so it cannot chatter with it.
+    min(b(+), b(-)) falls from ``b_warn`` to 0, inside the band of
+    :func:`_dither_band`. It does not depend on the sign of u_dot, so it
+    cannot chatter with it.
     """
+    a = abs(h_hat)
+    if not (a > q[Q_DITHER_LO] and a < q[Q_DITHER_HI]):
+        return 0.0
     b_warn = q[Q_B_WARN]
-    B_bw = q[Q_M_B_BW]
-    if q[Q_DITHER_AMP] == 0.0 or b_warn <= 0.0 or B_bw <= 0.0:
-        return 0.0
-    if abs(2.0 * B_bw * h_hat) <= DITHER_ASYMMETRY:
-        return 0.0
-    b_low = q[Q_M_D_P] - q[Q_M_A_BW] - abs(B_bw * h_hat) + q[Q_M_G_BW] * abs(h_hat)
-    if b_low >= b_warn:
-        return 0.0
+    b_low = q[Q_M_D_P] - q[Q_M_A_BW] + (q[Q_M_G_BW] - q[Q_M_B_BW]) * a
     return min(1.0, (b_warn - b_low) / b_warn)
 
 
