@@ -137,8 +137,9 @@ def corrected_law(t, y, x_hat, h_hat, u, xi, gains, ref, model):
     if (gains.dither_V > 0 and gains.b_warn > 0 and model.B_bw > 0
             and abs(2 * model.B_bw * h_hat) > 0.5 and min(slopes) < gains.b_warn):
         weight = min(1.0, (gains.b_warn - min(slopes)) / gains.b_warn)
-        w_d = 2 * math.pi * gains.dither_hz
-        u_dot += weight * gains.dither_V * w_d * math.cos(w_d * t)
+        # the rate of the voltage wave (32 p^2 (1-p)^2 - 1) dither_V, p = frac(f_d t)
+        p = (gains.dither_hz * t) % 1.0
+        u_dot += weight * gains.dither_V * gains.dither_hz * 64 * p * (1 - p) * (1 - 2 * p)
     return u_dot, model.d_p * u - v_d
 
 

@@ -152,8 +152,8 @@ Q_K_1, Q_K_2, Q_KAPPA_1, Q_THETA, Q_KAPPA_I, Q_LAMBDA = 12, 13, 14, 15, 16, 17
 Q_B_MIN, Q_H_SAT, Q_THETA2_B, Q_TWO_THETA = 18, 19, 20, 21
 Q_R_OFF, Q_R_AMP, Q_R_W, Q_R_PHASE, Q_R_AW, Q_R_NAWW = 22, 23, 24, 25, 26, 27
 Q_U_AMP, Q_U_W, Q_U_AW = 28, 29, 30
-Q_DITHER_AMP, Q_DITHER_W, Q_B_WARN, Q_DITHER_LO, Q_DITHER_HI = 31, 32, 33, 34, 35
-Q_DIST = 36  # the N_DIST disturbance slots follow, in D_* order
+Q_DITHER_AMP, Q_DITHER_W, Q_B_WARN, Q_DITHER_LO, Q_DITHER_HI, Q_B_WARN_INV = 31, 32, 33, 34, 35, 36
+Q_DIST = 37  # the N_DIST disturbance slots follow, in D_* order
 N_Q = Q_DIST + N_DIST
 
 
@@ -204,12 +204,12 @@ def prepare(plant, ctrl, dist, ref, q):
     q[Q_U_AMP] = ctrl[C_U_AMP]
     q[Q_U_W] = w_u
     q[Q_U_AW] = ctrl[C_U_AMP] * w_u
-    # (5) the corrected law's dither, eq. (C7): amplitude U_d w_d of u_dot
-    w_d = 2.0 * math.pi * ctrl[C_DITHER_FREQ]
-    q[Q_DITHER_AMP] = ctrl[C_DITHER_AMP] * w_d
-    q[Q_DITHER_W] = w_d
+    # (5) the corrected law's dither, eq. (C7): u_dot gets U_d f_d wave(f_d t)
+    q[Q_DITHER_AMP] = ctrl[C_DITHER_AMP] * ctrl[C_DITHER_FREQ]
+    q[Q_DITHER_W] = ctrl[C_DITHER_FREQ]
     q[Q_B_WARN] = ctrl[C_B_WARN]
     q[Q_DITHER_LO], q[Q_DITHER_HI] = _dither_band(q)
+    q[Q_B_WARN_INV] = 1.0 / ctrl[C_B_WARN] if ctrl[C_B_WARN] > 0.0 else 0.0
     # (6) disturbances, verbatim
     for i in range(N_DIST):
         q[Q_DIST + i] = dist[i]
@@ -254,15 +254,28 @@ def dither_weight(h_hat, q):
     cancel between the branches), so dithering pumps h toward zero when
     B_bw > 0. The weight ramps from 0 to 1 as the smaller branch slope
     min(b(+), b(-)) falls from ``b_warn`` to 0, inside the band of
-    :func:`_dither_band`. It does not depend on the sign of u_dot, so it
-    cannot chatter with it.
+    :func:`_dither_band`, and is 0 outside it. It does not depend on the sign
+    of u_dot, so it cannot chatter with it. Written without branches: a
+    branch here costs the stage loop about 40 % (measured on ode5).
     """
     a = abs(h_hat)
-    if not (a > q[Q_DITHER_LO] and a < q[Q_DITHER_HI]):
-        return 0.0
-    b_warn = q[Q_B_WARN]
+    inside = 1.0 if (a > q[Q_DITHER_LO]) & (a < q[Q_DITHER_HI]) else 0.0
     b_low = q[Q_M_D_P] - q[Q_M_A_BW] + (q[Q_M_G_BW] - q[Q_M_B_BW]) * a
-    return min(1.0, (b_warn - b_low) / b_warn)
+    ramp = min(1.0, max(0.0, (q[Q_B_WARN] - b_low) * q[Q_B_WARN_INV]))
+    return inside * ramp
+
+
+@njit(**INLINE)
+def dither_wave(cycles):
+    """Rate waveform of the dither, 64 p (1 - p) (1 - 2 p) at phase p = frac(cycles).
+
+    The voltage it integrates to, (32 p^2 (1 - p)^2 - 1) / f_d, swings between
+    -1 and +1 like a cosine, with a continuous rate and acceleration. A
+    polynomial rather than ``math.cos``: a libm call in the stage loop costs
+    more than this arithmetic.
+    """
+    p = cycles - math.floor(cycles)
+    return 64.0 * p * (1.0 - p) * (1.0 - 2.0 * p)
 
 
 @njit(**INLINE)
@@ -324,9 +337,7 @@ def _law(t, y, x_hat, h_hat, u, xi, s_phi, c_phi, q, law):
     u_dot = r / max(b_hat, q[Q_B_MIN])
     # (6c) eq. (C7): where a branch's slope is nearly lost, a small dither
     #      in u pumps h_hat (and h) back through minor loops
-    a_d = dither_weight(h_hat, q)
-    if a_d > 0.0:
-        u_dot += a_d * q[Q_DITHER_AMP] * math.cos(q[Q_DITHER_W] * t)
+    u_dot += dither_weight(h_hat, q) * q[Q_DITHER_AMP] * dither_wave(q[Q_DITHER_W] * t)
     return x_d, u, u_dot, d_p * u - v_d
 
 
