@@ -89,11 +89,9 @@ def simulate(set_number, params_file, controller, disturbance, t_end, dt, solver
     if controller == "open-loop":
         scen_kw["u_amplitude"] = (open_loop_amplitude(plant) if u_amplitude is None
                                   else u_amplitude)
-    scenario = make_scenario(set_no, controller, disturbance, params=plant, gains=gains,
+    scenario = make_scenario(set_no, controller, disturbance,
+                             params=plant if set_no is None else None, gains=gains,
                              initial=initial, **scen_kw)
-    if set_no is not None:
-        from dataclasses import replace
-        scenario = replace(scenario, set_number=set_no)
     result = run(scenario, t_end=t_end, dt=dt, solver=solver, rtol=rtol, atol=atol)
     if save_path is not None:
         save_result(result, save_path)

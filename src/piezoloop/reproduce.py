@@ -163,10 +163,8 @@ def reproduce(out_dir, plant=None, solver="ode5", dt=1e-4, force=False, echo=pri
     if plant is not None:
         jobs += [(c, None, d) for c in controllers for d in DISTURBANCES]
     for controller, set_number, dist in jobs:
-        params = TABLE_I[set_number] if set_number is not None else single
-        scen = make_scenario(set_number, controller, dist, params=params, warn=False)
-        from dataclasses import replace
-        scen = replace(scen, set_number=set_number)
+        scen = make_scenario(set_number, controller, dist,
+                             params=single if set_number is None else None, warn=False)
         res = run(scen, t_end=10.0, dt=dt, solver=solver)
         results[(controller, set_number, dist)] = res
         runs.append(res.metrics)

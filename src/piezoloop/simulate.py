@@ -119,7 +119,7 @@ def make_scenario(set=1, controller="corrected", disturbance="none", *, params=N
     if controller not in CONTROLLERS:
         raise PiezoloopError(f"controller must be one of {', '.join(CONTROLLERS)}, "
                              f"got {controller!r}")
-    unknown = sorted(set_ for set_ in gain_options if set_ not in Gains._fields)
+    unknown = sorted(k for k in gain_options if k not in Gains._fields)
     if unknown:
         raise TypeError(f"unknown option(s): {', '.join(unknown)}")
     if params is None:
