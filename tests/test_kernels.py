@@ -321,3 +321,16 @@ def test_plant_response_stops_at_non_finite_state(kernel):
     assert 1 < n < len(t)
     assert np.all(np.isfinite(out_x[:n])) and np.all(np.isfinite(out_h[:n]))
     assert abs(out_h[n - 1]) > 1e100
+
+
+@pytest.mark.parametrize("compiled", [True, False], ids=["compiled", "py_func"])
+def test_integrate_fixed_refuses_a_record_too_short(compiled):
+    T = DORMAND_PRINCE
+    sc = make_scenario(1, "corrected", "none")
+    plant, ctrl, dist, ref = sc.packs()
+    f = K.integrate_fixed if compiled else K.integrate_fixed.py_func
+    n_steps = 10
+    rec_t, rec_z, rec_o = np.empty(n_steps), np.empty((n_steps, K.N_STATE)), np.empty((n_steps, K.N_OUT))
+    with pytest.raises(ValueError, match="record arrays"):
+        f(sc.initial.to_state(), 0.0, 1e-4, n_steps, 1, T.a, T.b, T.c, plant, ctrl, dist, ref,
+          K.LAW_CORRECTED, 1e6, rec_t, rec_z, rec_o, np.empty(K.N_STATE))

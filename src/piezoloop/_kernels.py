@@ -527,6 +527,11 @@ def integrate_fixed(z0, t0, dt, n_steps, record_every, a, b, c,
     stages call ``_closed_loop`` on scalars, and a recorded f(t, z) is reused
     as the next step's first stage instead of being evaluated twice.
     """
+    # numba does not check bounds: a record too short would write past it
+    n_need = n_steps // record_every + 1
+    if (record_every < 1 or rec_t.shape[0] < n_need or rec_z.shape[0] < n_need
+            or rec_o.shape[0] < n_need):
+        raise ValueError("integrate_fixed: record arrays need n_steps // record_every + 1 rows")
     q = np.empty(N_Q)
     prepare(plant, ctrl, dist, ref, q)
     n = z0.shape[0]
