@@ -22,6 +22,11 @@ def model_constants(scenario):
     if scenario.controller != "corrected":
         raise ValueError("the baselines implement the corrected law only")
     plant, ctrl, dist, ref = scenario.packs()
+    q = np.empty(K.N_Q)
+    K.prepare(plant, ctrl, dist, ref, q)
+    if q[K.Q_DITHER_LO] < math.inf:
+        # the baseline leaves out the dither (C7); it never acts for sets 1, 3, 4
+        raise ValueError("the baselines do not implement the dither, which may act here")
     return tuple(float(v) for v in (*plant, *ctrl[:K.C_H_SAT + 1], *dist, *ref))
 
 

@@ -79,20 +79,6 @@ def test_bouc_wen_rate_matches_eq_1a(kernel, h, u_dot, p):
     assert got == pytest.approx(want, rel=1e-13, abs=1e-10)
 
 
-@given(t=fl(0.0, 20.0), r=references)
-def test_reference_kernel_gives_x_d_and_its_derivatives(kernel, t, r):
-    out = np.empty(3)
-    kernel(K.reference)(t, r.to_array(), out)
-    assert_close_scaled(out, ref_impl.reference_signal(t, r), 1e-12)
-
-
-@given(t=fl(0.0, 20.0), d=disturbances)
-def test_disturbance_kernel_matches_the_named_tuple(kernel, t, d):
-    got = kernel(K.disturbance)(t, d.to_array())
-    assert_close_scaled(got, ref_impl.disturbance_signal(t, d), 1e-12)
-    assert_close_scaled(got, [float(v) for v in d(t)], 1e-12)
-
-
 # --- the closed-loop right-hand side --------------------------------------------------
 
 @pytest.mark.parametrize("controller", CONTROLLERS)

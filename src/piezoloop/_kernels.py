@@ -123,25 +123,6 @@ def bouc_wen_rate(h, u_dot, A_bw, B_bw, G_bw):
     return A_bw * u_dot - B_bw * abs(u_dot) * h - G_bw * u_dot * abs(h)
 
 
-@njit(**JIT)
-def reference(t, ref, out):
-    """x_d and its first two time derivatives (µm, µm/s, µm/s^2) into ``out``."""
-    a = ref[R_AMP]
-    w = 2.0 * math.pi * ref[R_FREQ]
-    phi = w * t + ref[R_PHASE]
-    out[0] = ref[R_OFF] + a * math.sin(phi)
-    out[1] = a * w * math.cos(phi)
-    out[2] = -a * w * w * math.sin(phi)
-
-
-@njit(**JIT)
-def disturbance(t, dist):
-    """(delta_x, delta_h) at time t (µm/s each: they enter (1b) and (1a))."""
-    delta_x = dist[D_X_OFF] + dist[D_X_AMP] * math.sin(dist[D_X_OMEGA] * t + dist[D_X_PHASE])
-    delta_h = dist[D_H_OFF] + dist[D_H_AMP] * math.sin(dist[D_H_OMEGA] * t + dist[D_H_PHASE])
-    return delta_x, delta_h
-
-
 # --- prepared pack: every constant the fast kernels need, computed once -----
 # Divisions and products that the equations repeat at every evaluation are
 # formed here, with exactly the expressions the equations use, so that the
@@ -464,16 +445,6 @@ def rk_step(t, z, dt, a, b, c, plant, ctrl, dist, ref, law, K, z_stage, z_new, o
         for j in range(n_stages):
             acc += b[j] * K[j, i]
         z_new[i] = z[i] + dt * acc
-
-
-@njit(**JIT)
-def _record(k, t, z, plant, ctrl, dist, ref, law, rec_t, rec_z, rec_o, dz, out):
-    closed_loop_rhs(t, z, plant, ctrl, dist, ref, law, dz, out)
-    rec_t[k] = t
-    for i in range(z.shape[0]):
-        rec_z[k, i] = z[i]
-    for i in range(out.shape[0]):
-        rec_o[k, i] = out[i]
 
 
 @njit(**INLINE)

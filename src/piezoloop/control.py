@@ -33,14 +33,14 @@ def published_assumed_gain(params, h):
     return params.A_bw - params.G_bw * np.abs(h)
 
 
-def assumption4_ratio(result):
-    """max |h_d_dot| / |e| over a recorded run (Assumption 4 needs it bounded by c_2).
+def assumption4_ratio(t, h, h_d):
+    """max |h_d_dot| / |e| over recorded samples (Assumption 4 needs it bounded by c_2).
 
     ``h_d_dot`` by finite differences of the recorded h_d; ``e = h - h_d``.
     Samples with |e| below 1e-9 µm are skipped.
     """
-    h_d_dot = np.gradient(result.h_d, result.t)
-    e = result.h - result.h_d
+    h_d_dot = np.gradient(h_d, t)
+    e = h - h_d
     ok = np.abs(e) > 1e-9
     if not ok.any():
         return None
@@ -62,11 +62,8 @@ def published_failure_evidence(result):
         "true_gain_max": float(np.max(true)),
         "assumed_gain_min": float(np.min(assumed)),
         "assumed_gain_max": float(np.max(assumed)),
-        "assumption4_ratio_first_100ms": assumption4_ratio(_Slice(result, sub)),
+        "assumption4_ratio_first_100ms": assumption4_ratio(result.t[sub], result.h[sub],
+                                                           result.h_d[sub]),
         "diverged_at_s": result.metrics["diverged_at_s"],
     }
 
-
-class _Slice:
-    def __init__(self, result, mask):
-        self.t, self.h, self.h_d = result.t[mask], result.h[mask], result.h_d[mask]

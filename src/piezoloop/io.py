@@ -6,7 +6,6 @@ half-written file where a good one was.
 """
 
 import json
-import math
 import os
 import tempfile
 from pathlib import Path
@@ -147,6 +146,7 @@ def read_measurement(path, columns=None):
 
 def _is_number(text):
     try:
-        return math.isfinite(float(text)) or True
+        float(text)
     except ValueError:
         return False
+    return True

@@ -23,54 +23,48 @@ def _title(result, what):
     return f"{what} — {m['controller']}, {s}, disturbance: {m['disturbance']}"
 
 
-def fig_observer_error(result):
-    """Fig. 4: observer error eps = z_hat - z (µm)."""
+def _two_panels(result, what, top, bottom, top_label, bottom_label):
+    """Two stacked time plots sharing t; ``top``/``bottom`` are lists of (y, style, label)."""
     fig, axes = plt.subplots(2, 1, sharex=True, figsize=(7, 5))
-    axes[0].plot(result.t, result.x_hat - result.x, lw=1)
-    axes[0].set_ylabel(r"$\hat x - x$ (µm)")
-    axes[1].plot(result.t, result.h_hat - result.h, lw=1)
-    axes[1].set_ylabel(r"$\hat h - h$ (µm)")
-    axes[1].set_xlabel("t (s)")
-    for ax in axes:
+    for ax, curves, label in ((axes[0], top, top_label), (axes[1], bottom, bottom_label)):
+        for y, style, name in curves:
+            ax.plot(result.t, y, style, lw=1.5 if style == "-" and name else 1, label=name)
+        ax.set_ylabel(label)
+        if any(name for _, _, name in curves):
+            ax.legend(loc="upper right")
         ax.grid(alpha=0.3)
         _label_divergence(ax, result)
-    axes[0].set_title(_title(result, "Fig. 4 observer error"), fontsize=9)
+    axes[1].set_xlabel("t (s)")
+    axes[0].set_title(_title(result, what), fontsize=9)
+    return fig, axes
+
+
+def fig_observer_error(result):
+    """Fig. 4: observer error eps = z_hat - z (µm)."""
+    fig, _ = _two_panels(result, "Fig. 4 observer error",
+                         [(result.x_hat - result.x, "-", None)],
+                         [(result.h_hat - result.h, "-", None)],
+                         r"$\hat x - x$ (µm)", r"$\hat h - h$ (µm)")
     fig.tight_layout()
     return fig
 
 
 def fig_hysteresis_tracking(result):
     """Fig. 5: h and h_d (µm)."""
-    fig, axes = plt.subplots(2, 1, sharex=True, figsize=(7, 5))
-    axes[0].plot(result.t, result.h_d, label=r"$h_d$", lw=1.5)
-    axes[0].plot(result.t, result.h, "--", label="$h$", lw=1)
-    axes[0].set_ylabel("µm")
-    axes[0].legend(loc="upper right")
-    axes[1].plot(result.t, result.h - result.h_d, lw=1)
-    axes[1].set_ylabel(r"$h - h_d$ (µm)")
-    axes[1].set_xlabel("t (s)")
-    for ax in axes:
-        ax.grid(alpha=0.3)
-        _label_divergence(ax, result)
-    axes[0].set_title(_title(result, "Fig. 5 hysteresis control"), fontsize=9)
+    fig, _ = _two_panels(result, "Fig. 5 hysteresis control",
+                         [(result.h_d, "-", r"$h_d$"), (result.h, "--", "$h$")],
+                         [(result.h - result.h_d, "-", None)],
+                         "µm", r"$h - h_d$ (µm)")
     fig.tight_layout()
     return fig
 
 
 def fig_control(result):
     """Fig. 6: u (V) and u_dot (V/s)."""
-    fig, axes = plt.subplots(2, 1, sharex=True, figsize=(7, 5))
-    axes[0].plot(result.t, result.u, lw=1)
-    axes[0].set_ylabel("u (V)")
-    axes[1].plot(result.t, result.u_dot, lw=1)
-    axes[1].set_ylabel(r"$\dot u$ (V/s)")
-    axes[1].set_xlabel("t (s)")
+    fig, axes = _two_panels(result, "Fig. 6 control", [(result.u, "-", None)],
+                            [(result.u_dot, "-", None)], "u (V)", r"$\dot u$ (V/s)")
     if result.u_dot.size and np.max(np.abs(result.u_dot)) > 1e3:
         axes[1].set_yscale("symlog", linthresh=100.0)
-    for ax in axes:
-        ax.grid(alpha=0.3)
-        _label_divergence(ax, result)
-    axes[0].set_title(_title(result, "Fig. 6 control"), fontsize=9)
     fig.tight_layout()
     return fig
 

@@ -6,7 +6,7 @@ frozen :class:`Result` with the metrics of the core contract.
 """
 
 import math
-from dataclasses import dataclass, field, replace
+from dataclasses import dataclass, field
 
 import numpy as np
 
@@ -377,8 +377,3 @@ def simulate(set=1, controller="corrected", disturbance="none", t_end=10.0, dt=1
     run_opts = {k: options.pop(k) for k in _RUN_OPTIONS if k in options}
     scenario = make_scenario(set, controller, disturbance, **options)
     return run(scenario, t_end=t_end, dt=dt, solver=solver, **run_opts)
-
-
-def with_model(scenario, model):
-    """The same scenario with another controller model (plant unchanged)."""
-    return replace(scenario, model=validate_plant(model))
