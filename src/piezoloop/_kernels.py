@@ -125,9 +125,24 @@ def sgn(a):
 
 
 @njit(**INLINE)
+def bouc_wen_partials(h, u_dot, A_bw, B_bw, G_bw):
+    """(1a) without disturbance and its partial derivatives.
+
+    Returns ``(h_dot, dh_dot/dh, dh_dot/du_dot)`` in µm/s, 1/s and µm/V.
+    ``sgn(h)`` and ``sgn(u_dot)`` are held at their values (one-sided
+    derivatives at the kinks |h| = 0, |u_dot| = 0). Callers that use only
+    ``h_dot`` pay nothing for the partials: after inlining they are dead
+    float arithmetic, which LLVM deletes.
+    """
+    return (A_bw * u_dot - B_bw * abs(u_dot) * h - G_bw * u_dot * abs(h),
+            -B_bw * abs(u_dot) - G_bw * u_dot * sgn(h),
+            A_bw - B_bw * sgn(u_dot) * h - G_bw * abs(h))
+
+
+@njit(**INLINE)
 def bouc_wen_rate(h, u_dot, A_bw, B_bw, G_bw):
-    """Right-hand side of (1a) without disturbance, in µm/s."""
-    return A_bw * u_dot - B_bw * abs(u_dot) * h - G_bw * u_dot * abs(h)
+    """Right-hand side of (1a) without disturbance, in µm/s (:func:`bouc_wen_partials`)."""
+    return bouc_wen_partials(h, u_dot, A_bw, B_bw, G_bw)[0]
 
 
 # --- prepared pack: every constant the fast kernels need, computed once -----
@@ -235,8 +250,8 @@ def _dither_band(q):
 
 
 @njit(**INLINE)
-def dither_weight(h_hat, q):
-    """Weight in [0, 1] of the dither of eq. (C7) (docs/corrected-law.md 3.5).
+def dither_weight_partials(h_hat, q):
+    """Weight in [0, 1] of the dither of eq. (C7) (docs/corrected-law.md 3.5), and dw/dh_hat.
 
     A minor loop of amplitude du changes h by -2 B_bw h du (the G_bw terms
     cancel between the branches), so dithering pumps h toward zero when
@@ -244,18 +259,30 @@ def dither_weight(h_hat, q):
     min(b(+), b(-)) falls from ``b_warn`` to 0, inside the band of
     :func:`_dither_band`, and is 0 outside it. It does not depend on the sign
     of u_dot, so it cannot chatter with it. Written without branches: a
-    branch here costs the stage loop about 40 % (measured on ode5).
+    branch on h_hat here cost the stage loop about 40 % (measured on ode5).
+    The derivative (1/µm) is one-sided at the ramp's corners and 0 outside
+    the band.
     """
     a = abs(h_hat)
     inside = 1.0 if (a > q[Q_DITHER_LO]) & (a < q[Q_DITHER_HI]) else 0.0
     b_low = q[Q_M_D_P] - q[Q_M_A_BW] + (q[Q_M_G_BW] - q[Q_M_B_BW]) * a
-    ramp = min(1.0, max(0.0, (q[Q_B_WARN] - b_low) * q[Q_B_WARN_INV]))
-    return inside * ramp
+    ramp_raw = (q[Q_B_WARN] - b_low) * q[Q_B_WARN_INV]
+    ramp = min(1.0, max(0.0, ramp_raw))
+    on_ramp = 1.0 if (ramp_raw > 0.0) & (ramp_raw < 1.0) else 0.0
+    d_ramp = -(q[Q_M_G_BW] - q[Q_M_B_BW]) * sgn(h_hat) * q[Q_B_WARN_INV] * on_ramp
+    return inside * ramp, inside * d_ramp
 
 
 @njit(**INLINE)
-def dither_wave(cycles):
-    """Rate waveform of the dither, 64 p (1 - p) (1 - 2 p) at phase p = frac(cycles).
+def dither_weight(h_hat, q):
+    """Weight in [0, 1] of the dither of eq. (C7) (:func:`dither_weight_partials`)."""
+    return dither_weight_partials(h_hat, q)[0]
+
+
+@njit(**INLINE)
+def dither_wave_partials(cycles):
+    """Rate waveform of the dither, 64 p (1 - p) (1 - 2 p) at phase p = frac(cycles),
+    and its derivative 64 (1 - 6 p + 6 p^2) with respect to ``cycles``.
 
     The voltage it integrates to, (32 p^2 (1 - p)^2 - 1) / f_d, swings between
     -1 and +1 like a cosine, with a continuous rate and acceleration. A
@@ -263,7 +290,176 @@ def dither_wave(cycles):
     more than this arithmetic.
     """
     p = cycles - math.floor(cycles)
-    return 64.0 * p * (1.0 - p) * (1.0 - 2.0 * p)
+    return 64.0 * p * (1.0 - p) * (1.0 - 2.0 * p), 64.0 * (1.0 - 6.0 * p + 6.0 * p * p)
+
+
+@njit(**INLINE)
+def dither_wave(cycles):
+    """Rate waveform of the dither (:func:`dither_wave_partials`)."""
+    return dither_wave_partials(cycles)[0]
+
+
+# --- the laws: one unit each, composed by one assembler (_closed_loop) --------
+# A law unit is a pure function of the controller's inputs (y, its own states,
+# the reference) and the prepared pack; it returns u_dot (V/s) and h_d (µm).
+# Its Python side (gain type, validation, TOML keys, how it fills the pack) is
+# piezoloop/laws/<name>.py; the ids below are the kernels' ``law`` argument.
+
+@njit(**INLINE)
+def _h_seen(h_hat, q):
+    """h_hat as the laws see it, saturated at ``h_sat`` (Remark 1), and d h_seen / d h_hat.
+
+    Saturating the estimate the law sees limits observer peaking; 0 disables it.
+    """
+    h_sat = q[Q_H_SAT]
+    if h_sat > 0.0:
+        return min(max(h_hat, -h_sat), h_sat), (0.0 if abs(h_hat) >= h_sat else 1.0)
+    return h_hat, 1.0
+
+
+@njit(**INLINE)
+def open_loop_law(t, q):
+    """Open loop: the voltage u = U sin(w_u t) (V) and its rate u_dot (V/s), in closed form.
+
+    The fast path's voltage sine (``Q_U_*``); the general path evaluates any
+    voltage signal pack instead (``_rhs_row_gen``).
+    """
+    w_u = q[Q_U_W]
+    return q[Q_U_AMP] * math.sin(w_u * t), q[Q_U_AW] * math.cos(w_u * t)
+
+
+@njit(**INLINE)
+def published_law(y, h_hat, u, x_d, x_d_dot, q):
+    """The published law, eqs. (8), (12), (21): (u_dot, h_d) in V/s and µm.
+
+    ``y`` (µm) is the measurement, ``h_hat`` the observer's estimate (µm),
+    ``u`` the controller's integrator (V), ``x_d, x_d_dot`` the reference (µm, µm/s).
+    """
+    # (0) unpack: the controller's model of the plant and its gains
+    d_p = q[Q_M_D_P]
+    A_bw = q[Q_M_A_BW]
+    A = q[Q_M_A]
+    B = q[Q_M_B]
+    kappa_1 = q[Q_KAPPA_1]
+    h_hat = _h_seen(h_hat, q)[0]
+    x_tilde = y - x_d
+    # (1) eq. (8): virtual control, with x_tilde from the measurement (Remark 3)
+    h_d = ((A + kappa_1) * x_tilde + A * x_d - x_d_dot + B * d_p * u) / B
+    # (2) eq. (21): the output-feedback law on e_hat = h_hat - h_d
+    e_hat = h_hat - h_d
+    u_dot = (-q[Q_K_1] * sgn(e_hat) * math.sqrt(abs(e_hat)) - q[Q_K_2] * e_hat) / A_bw
+    return u_dot, h_d
+
+
+@njit(**INLINE)
+def corrected_law(t, y, x_hat, h_hat, u, xi, x_d, x_d_dot, x_d_ddot, x_d_dddot, q):
+    """The corrected law (docs/corrected-law.md), with its exact gradient.
+
+    Parameters
+    ----------
+    t : float
+        Time, s (the dither's phase).
+    y, x_hat, h_hat : float
+        Measurement and observer estimates, µm.
+    u, xi : float
+        The controller's states: voltage (V) and integral of the tracking error (µm s).
+    x_d, x_d_dot, x_d_ddot, x_d_dddot : float
+        Reference and its first three derivatives (µm, µm/s, ...); ``x_d_dddot``
+        enters only the gradient.
+    q : ndarray
+        Prepared pack.
+
+    Returns
+    -------
+    u_dot : float
+        V/s.
+    h_d : float
+        d_p u - v_d, µm.
+    grad : tuple of 6 floats
+        d u_dot / d (y, x_hat, h_hat, u, xi, t).
+
+    Notes
+    -----
+    Forward mode in lockstep: each value line is followed by the partials of
+    that intermediate (``<name>_<variable>``), so the law and its Jacobian
+    are one source. The value lines are the law's floating-point expressions
+    exactly (the bits of Section V); where only ``u_dot`` and ``h_d`` are
+    used, the partials are dead pure-float arithmetic and LLVM removes them
+    after inlining (ode5 does not slow down, docs/performance.md). ``sgn(r)``,
+    ``sgn(h_hat)``, the active branch of ``max(b_hat, b_min)``, of the
+    ``h_sat`` clip and of the dither's ramp are held at their values
+    (one-sided derivatives at a kink).
+    """
+    # (0) unpack: the controller's model of the plant and its gains
+    d_p = q[Q_M_D_P]
+    A_bw = q[Q_M_A_BW]
+    B_bw = q[Q_M_B_BW]
+    G_bw = q[Q_M_G_BW]
+    A = q[Q_M_A]
+    B = q[Q_M_B]
+    kappa_1 = q[Q_KAPPA_1]
+    kappa_I = q[Q_KAPPA_I]
+    lambda_ = q[Q_LAMBDA]
+    theta2_B = q[Q_THETA2_B]
+    # (1) Remark 1: the estimate the law sees
+    h_hat, hs_h = _h_seen(h_hat, q)
+    x_tilde = y - x_d
+    xt_y, xt_t = 1.0, -x_d_dot
+    # (2) lumped input estimate v_hat = d_p u - h_hat; with the printed
+    #     observer it absorbs a constant delta_x (B v_hat -> B v + delta_x)
+    v_hat = d_p * u - h_hat
+    vh_h, vh_u = -hs_h, d_p
+    y_dot_hat = A * y + B * v_hat
+    ydh_y, ydh_h, ydh_u = A, B * vh_h, B * vh_u
+    # (3) outer loop: B v_d = x_d_dot - A y - kappa_1 x_tilde - kappa_I xi
+    v_d = (x_d_dot - A * y - kappa_1 * x_tilde - kappa_I * xi) / B
+    vd_y, vd_xi = (-A - kappa_1 * xt_y) / B, -kappa_I / B
+    vd_t = (x_d_ddot - kappa_1 * xt_t) / B
+    v_d_dot = (x_d_ddot - A * y_dot_hat - kappa_1 * (y_dot_hat - x_d_dot) - kappa_I * x_tilde) / B
+    Ak = A + kappa_1
+    vdd_y = (-Ak * ydh_y - kappa_I * xt_y) / B
+    vdd_h, vdd_u = -Ak * ydh_h / B, -Ak * ydh_u / B
+    vdd_t = (x_d_dddot + kappa_1 * x_d_ddot - kappa_I * xt_t) / B
+    e_v = v_hat - v_d
+    ev_y, ev_h, ev_u, ev_xi, ev_t = -vd_y, vh_h, vh_u, -vd_xi, -vd_t
+    # (4) desired rate of v_hat: the observer's own correction (eq. (4),
+    #     second row) is known to the controller and is cancelled exactly
+    r = v_d_dot + theta2_B * (x_hat - y) - lambda_ * e_v
+    r_y = vdd_y - theta2_B - lambda_ * ev_y
+    r_xh = theta2_B
+    r_h = vdd_h - lambda_ * ev_h
+    r_u = vdd_u - lambda_ * ev_u
+    r_xi = -lambda_ * ev_xi
+    r_t = vdd_t - lambda_ * ev_t
+    # (5) true input gain dv/du = d_p - A_bw + B_bw sgn(u_dot) h + G_bw |h|;
+    #     sgn(u_dot) = sgn(r) whenever the gain is positive
+    sgn_r = sgn(r)
+    b_hat = d_p - A_bw + sgn_r * B_bw * h_hat + G_bw * abs(h_hat)
+    b = max(b_hat, q[Q_B_MIN])
+    b_h = (sgn_r * B_bw + G_bw * sgn(h_hat)) * hs_h if b_hat > q[Q_B_MIN] else 0.0
+    u_dot = r / b
+    ud_y, ud_xh, ud_u, ud_xi, ud_t = r_y / b, r_xh / b, r_u / b, r_xi / b, r_t / b
+    ud_h = r_h / b - u_dot * b_h / b
+    # (6) eq. (C7): where a branch's slope is nearly lost, a small dither in u
+    #     pumps h_hat (and h) back through minor loops; its band is found once
+    #     per run (_dither_band), and an empty band skips it (a run constant)
+    if q[Q_DITHER_LO] < q[Q_DITHER_HI]:
+        w, w_h = dither_weight_partials(h_hat, q)
+        wave, wave_c = dither_wave_partials(q[Q_DITHER_W] * t)
+        u_dot += w * q[Q_DITHER_AMP] * wave
+        ud_h += w_h * hs_h * q[Q_DITHER_AMP] * wave
+        ud_t += w * q[Q_DITHER_AMP] * wave_c * q[Q_DITHER_W]
+    return u_dot, d_p * u - v_d, (ud_y, ud_xh, ud_h, ud_u, ud_xi, ud_t)
+
+
+@njit(**INLINE)
+def _reference(t, s_phi, c_phi, q):
+    """The fast path's sine reference: x_d and three derivatives (µm, µm/s, ...).
+
+    ``s_phi, c_phi`` are sin and cos of the phase ``w t + phase``.
+    """
+    return (q[Q_R_OFF] + q[Q_R_AMP] * s_phi, q[Q_R_AW] * c_phi, q[Q_R_NAWW] * s_phi,
+            q[Q_R_NAWW] * q[Q_R_W] * c_phi)
 
 
 @njit(**INLINE)
@@ -275,76 +471,69 @@ def _law(t, y, x_hat, h_hat, u, xi, s_phi, c_phi, q, law):
     The single-sine reference of the prepared pack (the fast path).
     """
     # (1) reference x_d, x_d_dot, x_d_ddot (y_d = x_d since C = 1)
-    x_d = q[Q_R_OFF] + q[Q_R_AMP] * s_phi
-    x_d_dot = q[Q_R_AW] * c_phi
-    x_d_ddot = q[Q_R_NAWW] * s_phi
+    x_d, x_d_dot, x_d_ddot, _ = _reference(t, s_phi, c_phi, q)
     if law == LAW_OPEN_LOOP:
-        # (2o) open loop: u = U sin(2 pi f t), so u_dot is known in closed form
-        w_u = q[Q_U_W]
-        return (x_d, q[Q_U_AMP] * math.sin(w_u * t), q[Q_U_AW] * math.cos(w_u * t),
-                math.nan)
+        u_ol, u_dot = open_loop_law(t, q)
+        return x_d, u_ol, u_dot, math.nan
     return _law_xd(t, y, x_hat, h_hat, u, xi, x_d, x_d_dot, x_d_ddot, q, law)
 
 
 @njit(**INLINE)
 def _law_xd(t, y, x_hat, h_hat, u, xi, x_d, x_d_dot, x_d_ddot, q, law):
-    """The closed-loop laws on a given reference: (y_d, u, u_dot, h_d).
+    """The closed-loop law ``law`` on a given reference: (y_d, u, u_dot, h_d).
 
     ``x_d, x_d_dot, x_d_ddot`` (µm, µm/s, µm/s^2) from any reference signal.
     """
-    # (0) unpack: the controller's model of the plant and its gains
-    d_p = q[Q_M_D_P]
-    A_bw = q[Q_M_A_BW]
-    B_bw = q[Q_M_B_BW]
-    G_bw = q[Q_M_G_BW]
-    A = q[Q_M_A]
-    B = q[Q_M_B]
-    kappa_1 = q[Q_KAPPA_1]
-    h_sat = q[Q_H_SAT]
-    # Remark 1: saturating the estimate the law sees limits observer peaking.
-    if h_sat > 0.0:
-        h_hat = min(max(h_hat, -h_sat), h_sat)
-
-    x_tilde = y - x_d
-
     if law == LAW_PUBLISHED:
-        # (2p) eq. (8): virtual control, with x_tilde from the measurement (Remark 3)
-        h_d = ((A + kappa_1) * x_tilde + A * x_d - x_d_dot + B * d_p * u) / B
-        # (3p) eq. (21): the output-feedback law on e_hat = h_hat - h_d
-        e_hat = h_hat - h_d
-        u_dot = (-q[Q_K_1] * sgn(e_hat) * math.sqrt(abs(e_hat)) - q[Q_K_2] * e_hat) / A_bw
+        u_dot, h_d = published_law(y, h_hat, u, x_d, x_d_dot, q)
         return x_d, u, u_dot, h_d
+    u_dot, h_d, _ = corrected_law(t, y, x_hat, h_hat, u, xi, x_d, x_d_dot, x_d_ddot, 0.0, q)
+    return x_d, u, u_dot, h_d
 
-    # Corrected law (docs/corrected-law.md), in the observer's coordinates.
-    # (2c) lumped input estimate v_hat = d_p u - h_hat; with the printed
-    #      observer it absorbs a constant delta_x (B v_hat -> B v + delta_x).
-    kappa_I = q[Q_KAPPA_I]
-    v_hat = d_p * u - h_hat
-    y_dot_hat = A * y + B * v_hat
-    # (3c) outer loop: B v_d = x_d_dot - A y - kappa_1 x_tilde - kappa_I xi
-    v_d = (x_d_dot - A * y - kappa_1 * x_tilde - kappa_I * xi) / B
-    v_d_dot = (x_d_ddot - A * y_dot_hat - kappa_1 * (y_dot_hat - x_d_dot) - kappa_I * x_tilde) / B
-    e_v = v_hat - v_d
-    # (4c) desired rate of v_hat: the observer's own correction (eq. (4),
-    #      second row) is known to the controller and is cancelled exactly
-    r = v_d_dot + q[Q_THETA2_B] * (x_hat - y) - q[Q_LAMBDA] * e_v
-    # (5c) true input gain dv/du = d_p - A_bw + B_bw sgn(u_dot) h + G_bw |h|;
-    #      sgn(u_dot) = sgn(r) whenever the gain is positive
-    b_hat = d_p - A_bw + sgn(r) * B_bw * h_hat + G_bw * abs(h_hat)
-    u_dot = r / max(b_hat, q[Q_B_MIN])
-    # (6c) eq. (C7): where a branch's slope is nearly lost, a small dither
-    #      in u pumps h_hat (and h) back through minor loops
-    u_dot += dither_weight(h_hat, q) * q[Q_DITHER_AMP] * dither_wave(q[Q_DITHER_W] * t)
-    return x_d, u, u_dot, d_p * u - v_d
+
+@njit(**INLINE)
+def _disturbances(t, q):
+    """(delta_x, delta_h) of the prepared pack, µm/s, and their time derivatives.
+
+    An absent sine is not evaluated (its term is exactly 0).
+    """
+    delta_x = q[Q_DIST + D_X_OFF]
+    ddx_t = 0.0
+    if q[Q_DIST + D_X_AMP] != 0.0:
+        phi = q[Q_DIST + D_X_OMEGA] * t + q[Q_DIST + D_X_PHASE]
+        delta_x += q[Q_DIST + D_X_AMP] * math.sin(phi)
+        ddx_t = q[Q_DIST + D_X_AMP] * q[Q_DIST + D_X_OMEGA] * math.cos(phi)
+    delta_h = q[Q_DIST + D_H_OFF]
+    ddh_t = 0.0
+    if q[Q_DIST + D_H_AMP] != 0.0:
+        phi = q[Q_DIST + D_H_OMEGA] * t + q[Q_DIST + D_H_PHASE]
+        delta_h += q[Q_DIST + D_H_AMP] * math.sin(phi)
+        ddh_t = q[Q_DIST + D_H_AMP] * q[Q_DIST + D_H_OMEGA] * math.cos(phi)
+    return delta_x, delta_h, ddx_t, ddh_t
+
+
+@njit(**INLINE)
+def _observer(x_hat, h_hat, y, u, u_dot, q):
+    """Observer eq. (4), g of eq. (2), gain S^-1 C^T = [2 theta, -theta^2/B] (S of eq. (3)
+    in closed form), on the controller's model: (x_hat_dot, h_hat_dot) in µm/s.
+
+    Also returns d h_hat_dot / d h_hat and d h_hat_dot / d u_dot (1/s, µm/V);
+    the first row and the innovation term are linear (``_jacobian_corrected``).
+    """
+    innovation = x_hat - y
+    x_hat_dot = (q[Q_M_A] * x_hat + q[Q_M_B] * (q[Q_M_D_P] * u - h_hat)
+                 - q[Q_TWO_THETA] * innovation)
+    g, g_h, g_ud = bouc_wen_partials(h_hat, u_dot, q[Q_M_A_BW], q[Q_M_B_BW], q[Q_M_G_BW])
+    return x_hat_dot, g + q[Q_THETA2_B] * innovation, g_h, g_ud
 
 
 @njit(**INLINE)
 def _closed_loop(t, z, s_phi, c_phi, q, law):
-    """``closed_loop_rhs`` on the prepared pack, returning scalars.
+    """The assembler: plant, observer and law on the prepared pack, returning scalars.
 
     Returns ``(x_dot, h_dot, x_hat_dot, h_hat_dot, u_dot_state, xi_dot, y_d,
     u, u_dot, h_d)``: the six entries of ``dz`` in ``Z_*`` order, then the
-    law's outputs.
+    law's outputs (``closed_loop_rhs`` on a pack prepared once).
     """
     x = z[Z_X]
     h = z[Z_H]
@@ -352,26 +541,12 @@ def _closed_loop(t, z, s_phi, c_phi, q, law):
     h_hat = z[Z_H_HAT]
     # (1) the controller sets u_dot from y and its own states
     y_d, u, u_dot, h_d = _law(t, x, x_hat, h_hat, z[Z_U], z[Z_XI], s_phi, c_phi, q, law)
-    # disturbances: an absent sine is not evaluated (its term is exactly 0)
-    delta_x = q[Q_DIST + D_X_OFF]
-    if q[Q_DIST + D_X_AMP] != 0.0:
-        delta_x += q[Q_DIST + D_X_AMP] * math.sin(q[Q_DIST + D_X_OMEGA] * t + q[Q_DIST + D_X_PHASE])
-    delta_h = q[Q_DIST + D_H_OFF]
-    if q[Q_DIST + D_H_AMP] != 0.0:
-        delta_h += q[Q_DIST + D_H_AMP] * math.sin(q[Q_DIST + D_H_OMEGA] * t + q[Q_DIST + D_H_PHASE])
-
+    delta_x, delta_h, _, _ = _disturbances(t, q)
     # (2) plant: eq. (1a) hysteresis, eq. (1b) linear dynamics
     h_dot = bouc_wen_rate(h, u_dot, q[Q_A_BW], q[Q_B_BW], q[Q_G_BW]) + delta_h
     x_dot = q[Q_A] * x + q[Q_B] * (q[Q_D_P] * u - h) + delta_x
-
-    # (3) observer, eq. (4) with g of eq. (2) and gain S^-1 C^T = [2 theta, -theta^2/B]
-    #     (S from eq. (3) in closed form); it uses the controller's model.
-    innovation = x_hat - x
-    x_hat_dot = (q[Q_M_A] * x_hat + q[Q_M_B] * (q[Q_M_D_P] * u - h_hat)
-                 - q[Q_TWO_THETA] * innovation)
-    h_hat_dot = (bouc_wen_rate(h_hat, u_dot, q[Q_M_A_BW], q[Q_M_B_BW], q[Q_M_G_BW])
-                 + q[Q_THETA2_B] * innovation)
-
+    # (3) observer, eq. (4)
+    x_hat_dot, h_hat_dot, _, _ = _observer(x_hat, h_hat, x, u, u_dot, q)
     # (4) controller states: u is the integral of u_dot (Remark 2), xi of x_tilde
     u_state_dot = u_dot if law != LAW_OPEN_LOOP else 0.0
     xi_dot = (x - y_d) if law == LAW_CORRECTED else 0.0
@@ -562,11 +737,7 @@ def _rhs_row_gen(t, z, q, law, K, s, sysargs):
     # (2) plant: its hysteresis model and (1b)
     _plant_rates(z, u, u_dot, delta_x, delta_h, kind, pk, lay, dz)
     # (3) observer, eq. (4), on the controller's Bouc-Wen model
-    innovation = x_hat - y
-    dz[lay[L_X_HAT]] = (q[Q_M_A] * x_hat + q[Q_M_B] * (q[Q_M_D_P] * u - h_hat)
-                        - q[Q_TWO_THETA] * innovation)
-    dz[lay[L_H_HAT]] = (bouc_wen_rate(h_hat, u_dot, q[Q_M_A_BW], q[Q_M_B_BW], q[Q_M_G_BW])
-                        + q[Q_THETA2_B] * innovation)
+    dz[lay[L_X_HAT]], dz[lay[L_H_HAT]], _, _ = _observer(x_hat, h_hat, y, u, u_dot, q)
     # (4) controller states: u (Remark 2) and xi
     dz[lay[L_U]] = u_dot if law != LAW_OPEN_LOOP else 0.0
     dz[lay[L_XI]] = (y - y_d) if law == LAW_CORRECTED else 0.0
@@ -1093,112 +1264,56 @@ def _jacobian(t, z, f0, q, law, J, f_t, z_pert, row, sysargs=None):
 def _jacobian_corrected(t, z, q, J, f_t):
     """Exact df/dz and df/dt of ``_closed_loop`` under the corrected law.
 
-    Differentiates the steps of ``_law`` (corrected branch) and
-    ``_closed_loop`` one by one; ``sgn(r)``, ``sgn(u_dot)``, ``sgn(h)`` and the
-    active branch of ``max(b_hat, b_min)`` and of the ``h_sat`` clip are held
-    at their values at ``(t, z)`` (one-sided derivatives at a kink).
-    ``tests/test_fast_paths.py`` checks it against ``_jacobian``.
+    Assembled from the partials that the units return with their values:
+    ``corrected_law`` (d u_dot / d(y, x_hat, h_hat, u, xi, t), the dither
+    (C7) included), ``bouc_wen_partials`` for the plant (1a) and the
+    observer (4), ``_disturbances`` for d delta / dt; the rows of (1b), of
+    the observer's first row and of xi are linear. No second copy of the law.
+    Kinks are held at their side (see ``corrected_law``).
+    ``tests/test_fast_paths.py`` and ``tests/test_laws.py`` check it against
+    differences of f.
     """
-    # (0) unpack the model, the gains and the plant
-    d_p = q[Q_M_D_P]
-    A_bw = q[Q_M_A_BW]
-    B_bw = q[Q_M_B_BW]
-    G_bw = q[Q_M_G_BW]
-    A = q[Q_M_A]
-    B = q[Q_M_B]
-    kappa_1 = q[Q_KAPPA_1]
-    kappa_I = q[Q_KAPPA_I]
-    lambda_ = q[Q_LAMBDA]
-    theta2_B = q[Q_THETA2_B]
-    two_theta = q[Q_TWO_THETA]
     x = z[Z_X]
     h = z[Z_H]
     x_hat = z[Z_X_HAT]
     h_hat = z[Z_H_HAT]
-    u = z[Z_U]
-    xi = z[Z_XI]
-    h_sat = q[Q_H_SAT]
-    h_seen = h_hat
-    d_seen = 1.0                      # d h_seen / d h_hat (Remark 1 clip)
-    if h_sat > 0.0 and abs(h_hat) >= h_sat:
-        h_seen = min(max(h_hat, -h_sat), h_sat)
-        d_seen = 0.0
     s_phi, c_phi = sincos(q[Q_R_W] * t + q[Q_R_PHASE])
-    w = q[Q_R_W]
-    x_d = q[Q_R_OFF] + q[Q_R_AMP] * s_phi
-    x_d_dot = q[Q_R_AW] * c_phi
-    x_d_ddot = q[Q_R_NAWW] * s_phi
-    x_d_dddot = q[Q_R_NAWW] * w * c_phi
-    # (1) the law's intermediate values, as in _law
-    x_tilde = x - x_d
-    v_hat = d_p * u - h_seen
-    y_dot_hat = A * x + B * v_hat
-    v_d = (x_d_dot - A * x - kappa_1 * x_tilde - kappa_I * xi) / B
-    v_d_dot = (x_d_ddot - A * y_dot_hat - kappa_1 * (y_dot_hat - x_d_dot) - kappa_I * x_tilde) / B
-    r = v_d_dot + theta2_B * (x_hat - x) - lambda_ * (v_hat - v_d)
-    sgn_r = sgn(r)
-    b_hat = d_p - A_bw + sgn_r * B_bw * h_seen + G_bw * abs(h_seen)
-    b = max(b_hat, q[Q_B_MIN])
-    u_dot = r / b
-    # (2) dr/dz and dr/dt (v_d, v_d_dot, e_v differentiated through y_dot_hat)
-    Ak = A + kappa_1
-    r_x = (-Ak * A - kappa_I) / B - theta2_B - lambda_ * Ak / B
-    r_x_hat = theta2_B
-    r_h_hat = (Ak + lambda_) * d_seen
-    r_u = -(Ak + lambda_) * d_p
-    r_xi = -lambda_ * kappa_I / B
-    v_d_t = (x_d_ddot + kappa_1 * x_d_dot) / B
-    v_d_dot_t = (x_d_dddot + kappa_1 * x_d_ddot + kappa_I * x_d_dot) / B
-    r_t = v_d_dot_t + lambda_ * v_d_t
-    # (3) du_dot/dz = dr/dz / b - r db/dz / b^2; b depends on h_hat only
-    b_h_hat = 0.0
-    if b_hat > q[Q_B_MIN]:
-        b_h_hat = (sgn_r * B_bw + G_bw * sgn(h_seen)) * d_seen
-    ud_x = r_x / b
-    ud_h = 0.0
-    ud_x_hat = r_x_hat / b
-    ud_h_hat = r_h_hat / b - u_dot * b_h_hat / b
-    ud_u = r_u / b
-    ud_xi = r_xi / b
-    ud_t = r_t / b
-    # (4) rows of the plant (1a)-(1b), the observer (4), u (Remark 2) and xi
-    A_p = q[Q_A]
-    B_p = q[Q_B]
-    g_p = q[Q_A_BW] - q[Q_B_BW] * sgn(u_dot) * h - q[Q_G_BW] * abs(h)     # d h_dot / d u_dot
-    g_m = A_bw - B_bw * sgn(u_dot) * h_hat - G_bw * abs(h_hat)             # d h_hat_dot / d u_dot
+    x_d, x_d_dot, x_d_ddot, x_d_dddot = _reference(t, s_phi, c_phi, q)
+    # (1) the law and its gradient
+    u_dot, _, g = corrected_law(t, x, x_hat, h_hat, z[Z_U], z[Z_XI], x_d, x_d_dot, x_d_ddot,
+                                x_d_dddot, q)
+    ud = (g[0], 0.0, g[1], g[2], g[3], g[4])   # d u_dot / dz in Z_* order (h unseen)
+    ud_t = g[5]
+    # (2) the hysteresis rates' partials: plant (1a) and the observer's model (4)
+    _, p_h, p_ud = bouc_wen_partials(h, u_dot, q[Q_A_BW], q[Q_B_BW], q[Q_G_BW])
+    _, _, m_h, m_ud = _observer(x_hat, h_hat, x, z[Z_U], u_dot, q)
+    _, _, ddx_t, ddh_t = _disturbances(t, q)
+    # (3) rows: u_dot enters h (1a), h_hat (4) and u (Remark 2) through the chain rule
     for j in range(N_STATE):
-        for i in range(N_STATE):
-            J[i, j] = 0.0
-    J[Z_X, Z_X] = A_p
-    J[Z_X, Z_H] = -B_p
-    J[Z_X, Z_U] = B_p * q[Q_D_P]
-    ud = (ud_x, ud_h, ud_x_hat, ud_h_hat, ud_u, ud_xi)
-    for j in range(N_STATE):
-        J[Z_H, j] = g_p * ud[j]
-        J[Z_H_HAT, j] = g_m * ud[j]
+        J[Z_X, j] = 0.0
+        J[Z_H, j] = p_ud * ud[j]
+        J[Z_X_HAT, j] = 0.0
+        J[Z_H_HAT, j] = m_ud * ud[j]
         J[Z_U, j] = ud[j]
-    J[Z_H, Z_H] += -q[Q_B_BW] * abs(u_dot) - q[Q_G_BW] * u_dot * sgn(h)
-    J[Z_X_HAT, Z_X] = two_theta
-    J[Z_X_HAT, Z_X_HAT] = A - two_theta
-    J[Z_X_HAT, Z_H_HAT] = -B
-    J[Z_X_HAT, Z_U] = B * d_p
-    J[Z_H_HAT, Z_H_HAT] += -B_bw * abs(u_dot) - G_bw * u_dot * sgn(h_hat)
-    J[Z_H_HAT, Z_X] += -theta2_B
-    J[Z_H_HAT, Z_X_HAT] += theta2_B
+        J[Z_XI, j] = 0.0
+    J[Z_H, Z_H] += p_h
+    J[Z_H_HAT, Z_H_HAT] += m_h
+    # (1b), eq. (4) first row and the innovation term, xi_dot = x - x_d: linear
+    J[Z_X, Z_X] = q[Q_A]
+    J[Z_X, Z_H] = -q[Q_B]
+    J[Z_X, Z_U] = q[Q_B] * q[Q_D_P]
+    J[Z_X_HAT, Z_X] = q[Q_TWO_THETA]
+    J[Z_X_HAT, Z_X_HAT] = q[Q_M_A] - q[Q_TWO_THETA]
+    J[Z_X_HAT, Z_H_HAT] = -q[Q_M_B]
+    J[Z_X_HAT, Z_U] = q[Q_M_B] * q[Q_M_D_P]
+    J[Z_H_HAT, Z_X] += -q[Q_THETA2_B]
+    J[Z_H_HAT, Z_X_HAT] += q[Q_THETA2_B]
     J[Z_XI, Z_X] = 1.0
-    # (5) df/dt: the reference, and the disturbance sines
-    ddx_t = 0.0
-    if q[Q_DIST + D_X_AMP] != 0.0:
-        ddx_t = q[Q_DIST + D_X_AMP] * q[Q_DIST + D_X_OMEGA] * math.cos(
-            q[Q_DIST + D_X_OMEGA] * t + q[Q_DIST + D_X_PHASE])
-    ddh_t = 0.0
-    if q[Q_DIST + D_H_AMP] != 0.0:
-        ddh_t = q[Q_DIST + D_H_AMP] * q[Q_DIST + D_H_OMEGA] * math.cos(
-            q[Q_DIST + D_H_OMEGA] * t + q[Q_DIST + D_H_PHASE])
+    # (4) df/dt: the law (reference, dither) and the disturbance sines
     f_t[Z_X] = ddx_t
-    f_t[Z_H] = g_p * ud_t + ddh_t
+    f_t[Z_H] = p_ud * ud_t + ddh_t
     f_t[Z_X_HAT] = 0.0
-    f_t[Z_H_HAT] = g_m * ud_t
+    f_t[Z_H_HAT] = m_ud * ud_t
     f_t[Z_U] = ud_t
     f_t[Z_XI] = -x_d_dot
 
