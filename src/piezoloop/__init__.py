@@ -9,12 +9,13 @@ from .params import (
     DISTURBANCES, TABLE_I, BoucWenClassWarning, Disturbance, Gains, InitialConditions,
     PiezoloopError, PlantParams, Reference, boundedness_class, load_params,
 )
+from .laws import LAWS, CorrectedGains, OpenLoopGains, PublishedGains
 from .simulate import Result, Scenario, make_scenario, run, simulate
 from .identify import IdentificationResult, IdentificationWarning, identify
 from .batch import monte_carlo, run_long
 from .scenario import ScenarioFile, load_scenario
 from .digital import DIGITAL_GAINS, Amplifier, Controller, SampledResult, Sensor
-from . import analysis, digital, hand, signals
+from . import analysis, digital, hand, laws, signals
 
 __all__ = [
     "DISTURBANCES", "TABLE_I", "BoucWenClassWarning", "Disturbance", "Gains",
@@ -22,6 +23,7 @@ __all__ = [
     "boundedness_class", "load_params", "make_scenario", "run", "simulate",
     "IdentificationResult", "IdentificationWarning", "identify", "monte_carlo", "run_long",
     "hand", "DIGITAL_GAINS", "Amplifier", "Controller", "SampledResult", "Sensor", "analysis",
-    "digital", "ScenarioFile", "load_scenario", "signals",
+    "digital", "ScenarioFile", "load_scenario", "signals", "laws", "LAWS", "CorrectedGains",
+    "OpenLoopGains", "PublishedGains",
 ]
 __version__ = "0.1.0"

@@ -14,9 +14,9 @@ from .scenario import (
     ALL_CONTROLLERS, CONDITIONS, RUN_DEFAULTS, RUN_KEYS, SAMPLED_DEFAULTS, SAMPLED_KEYS,
     ScenarioFile, default_gains, field_docs, load_scenario,
 )
+from .laws import LAWS, gain_fields
 from .simulate import SOLVERS
 
-_G = Gains()
 _IC = InitialConditions()
 
 
@@ -50,22 +50,45 @@ def _tolerance(ctx, param, value):
 
 
 def gain_flag(name):
-    """``--k1``, ``--kappa-i``, ``--lambda``, ... from a :class:`Gains` field name."""
+    """``--k1``, ``--kappa-i``, ``--lambda``, ... from a gain field name."""
     flag = re.sub(r"_(\d)", r"\1", name.rstrip("_")).lower().replace("_", "-")
     return "--" + flag
 
 
-GAIN_FLAGS = {name: gain_flag(name) for name in Gains._fields}
+GAIN_FLAGS = {name: gain_flag(name) for name in gain_fields()}
+"""One flag per gain field of every law in :data:`piezoloop.laws.LAWS`."""
 INITIAL_FLAGS = {name: "--" + name.replace("_", "-") + "0" for name in InitialConditions._fields}
+_SCENARIO_FIELDS = {"u_amplitude", "u_frequency"}
+"""Gain fields that a ScenarioFile holds itself (the open loop's voltage), not in its Gains."""
+
+
+def _gain_default(name, laws):
+    if name in _SCENARIO_FIELDS:
+        return getattr(ScenarioFile, name)
+    return LAWS[laws[0]].gains._field_defaults[name]
 
 
 def _gain_options(f):
-    """One ``--flag`` per :class:`Gains` field, its help and default from the class."""
-    docs = field_docs(Gains)
-    for name in reversed(Gains._fields):
-        f = click.option(GAIN_FLAGS[name], name, type=float, default=_G._asdict()[name],
-                         show_default=True, help=docs.get(name))(f)
+    """One ``--flag`` per gain field of the laws (:func:`piezoloop.laws.gain_fields`);
+    help and default from the law's gain type, with the laws that use it."""
+    fields = gain_fields()
+    for name in reversed(fields):
+        laws = fields[name]
+        doc = field_docs(LAWS[laws[0]].gains).get(name, "")
+        f = click.option(GAIN_FLAGS[name], name, type=float, default=_gain_default(name, laws),
+                         show_default=True, help=f"{doc} Laws: {', '.join(laws)}.")(f)
     return f
+
+
+def _check_law_flags(controller, typed):
+    """A typed gain flag that ``controller``'s law does not use is an error."""
+    law = LAWS.get(controller)
+    if law is None:
+        return
+    for name in GAIN_FLAGS:
+        if name in typed and name not in law.gains._fields:
+            fail(f"{GAIN_FLAGS[name]} is not a gain of --controller {controller} (its gains: "
+                 + ", ".join(GAIN_FLAGS[n] for n in law.gains._fields) + ")")
 
 
 def _initial_options(f):
@@ -159,13 +182,15 @@ def apply_options(scenario, options, given, typed=None):
     new_ts = changes.get("sample_time", scenario.sample_time)
     if bool(new_ts) != scenario.sampled and base_gains == default_gains(scenario.sample_time):
         base_gains = default_gains(new_ts)
+    _check_law_flags(changes.get("controller", scenario.controller), typed)
     gains = {n: options[n] for n in Gains._fields if n in typed}
     if gains or base_gains is not scenario.gains:
         changes["gains"] = base_gains._replace(**gains)
     if initial:
         changes["initial"] = scenario.initial._replace(**initial)
-    if "u_amplitude" in given:
-        changes["u_amplitude"] = options["u_amplitude"]
+    for name in _SCENARIO_FIELDS:
+        if name in given and name in options:
+            changes[name] = options[name]
     return scenario.replace(**changes)
 
 
@@ -185,8 +210,6 @@ def apply_options(scenario, options, given, typed=None):
 @_sampled_options
 @_gain_options
 @_initial_options
-@click.option("--u-amplitude", type=float, default=None,
-              help="Open loop: voltage amplitude, V (default: the one reaching 80 µm).")
 @click.option("--json", "as_json", is_flag=True, help="Print the metrics as JSON.")
 @click.option("--save", type=click.Path(dir_okay=False), default=None,
               help="Write the trajectory (.csv or .npz by suffix).")

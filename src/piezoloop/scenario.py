@@ -6,9 +6,10 @@
   relative to the scenario file), or ``kind = "bouc-wen"`` and the model's keys;
 - ``[model]``: the controller's and observer's Bouc-Wen model, same keys
   (default: the plant);
-- ``[controller]``: ``kind`` (corrected | published | open-loop), every gain of
-  :class:`~piezoloop.params.Gains` (``lambda`` for ``lambda_``), and the open
-  loop's ``u_amplitude`` (V) and ``u_frequency`` (Hz);
+- ``[controller]``: ``kind`` (corrected | published | open-loop) and that law's
+  gains, the fields of its gain type in :data:`piezoloop.laws.LAWS`
+  (``lambda`` for ``lambda_``; the open loop's are ``u_amplitude`` (V),
+  ``u_frequency`` (Hz) and ``theta``); another law's gain is an error;
 - ``[reference]``: ``kind`` (sine | multisine | triangle | steps | constant |
   sampled | file) and the signal's fields (:mod:`piezoloop.signals`);
 - ``[disturbance]``: ``name = "none" | "paper"``, or ``x`` and ``h``, each a
@@ -40,6 +41,8 @@ from .params import (
     Reference, load_params_file, validate_finite_pack, validate_gains,
 )
 from . import digital, models
+from .laws import LAWS, gain_fields
+from .laws import gain_key  # noqa: F401  (re-exported: the TOML key of a gain field)
 from .digital import BASELINE_KINDS, DIGITAL_GAINS, Amplifier, Sensor
 from .params import set_number as validate_set_number
 from .signals import SIGNALS, Sampled, Sine
@@ -98,12 +101,8 @@ def model_kinds():
     return dict(models.KINDS)
 
 
-def gain_key(name):
-    """TOML key of a :class:`Gains` field: the name without a trailing ``_`` (``lambda``)."""
-    return name.rstrip("_")
-
-
-GAIN_KEYS = {gain_key(n): n for n in Gains._fields}
+GAIN_KEYS = {gain_key(n): n for n in gain_fields()}
+"""``[controller]`` key -> gain field, over every law (:func:`piezoloop.laws.gain_fields`)."""
 
 
 # --- field documentation, for the template and the CLI help --------------------------------
@@ -311,11 +310,11 @@ class ScenarioFile:
         if self.model is not None:
             out["model"] = _model_table(self.model, None)
         ctrl = {"kind": self.controller}
-        if self.controller not in BASELINE_KINDS:
-            ctrl.update({gain_key(n): float(v) for n, v in zip(Gains._fields, self.gains)})
-        if self.u_amplitude is not None:
-            ctrl["u_amplitude"] = self.u_amplitude
-        ctrl["u_frequency"] = self.u_frequency
+        if self.controller in LAWS:     # the law's own keys (the baselines have none)
+            own = LAWS[self.controller].from_gains(self.gains, u_amplitude=self.u_amplitude,
+                                                   u_frequency=self.u_frequency)
+            ctrl.update({gain_key(n): float(v) for n, v in zip(own._fields, own)
+                         if v is not None})
         out["controller"] = ctrl
         out["reference"] = signal_table(self.reference)
         dist = {}
@@ -568,24 +567,33 @@ def parse_scenario(data, source=None):
 
     # [controller]
     c = r["controller"]
-    c.only(("kind",) + tuple(GAIN_KEYS) + ("u_amplitude", "u_frequency"))
+    c.only(("kind",) + tuple(GAIN_KEYS))
     kinds = SAMPLED_CONTROLLERS if sampled else tuple(CONTROLLERS)
     if not sampled and c.data.get("kind") in BASELINE_KINDS:
         c.fail(f"kind {c.data['kind']!r} is a baseline of the sampled-data loop: it needs "
                "[run] sample_time > 0")
-    out["controller"] = c.choice("kind", kinds, ScenarioFile.controller)
-    gains = {GAIN_KEYS[k]: c.get(k, "number") for k in GAIN_KEYS if k in c.data}
-    if gains and out["controller"] in BASELINE_KINDS:
-        c.fail(f"gains ({', '.join(gains)}) do not apply to kind {out['controller']!r}: "
+    kind = out["controller"] = c.choice("kind", kinds, ScenarioFile.controller)
+    given = {GAIN_KEYS[k]: c.get(k, "number") for k in GAIN_KEYS if k in c.data}
+    if given and kind in BASELINE_KINDS:
+        c.fail(f"gains ({', '.join(given)}) do not apply to kind {kind!r}: "
                "the baselines are tuned from the model (piezoloop.baselines.tune)")
-    try:
-        out["gains"] = validate_gains(default_gains(sampled)._replace(**gains),
-                                      out["controller"] if not sampled else "corrected")
-    except PiezoloopError as exc:
-        c.fail(str(exc))
-    if "u_amplitude" in c.data:
-        out["u_amplitude"] = c.get("u_amplitude", "number")
-    out["u_frequency"] = c.get("u_frequency", "number", ScenarioFile.u_frequency)
+    if kind in LAWS:
+        law = LAWS[kind]
+        for key in c.data:
+            if key != "kind" and key not in law.keys:
+                c.fail(f"{key!r} is not a gain of kind {kind!r} (its keys: "
+                       f"{', '.join(law.keys)})")
+        base = default_gains(sampled)
+        try:
+            law.validate(law.from_gains(base, **given), **given)
+            out["gains"] = validate_gains(
+                base._replace(**{n: v for n, v in given.items() if n in Gains._fields}),
+                kind if not sampled else "corrected")
+        except PiezoloopError as exc:
+            c.fail(str(exc))
+    for name in ("u_amplitude", "u_frequency"):
+        if name in given:
+            out[name] = given[name]
 
     # [reference]
     if "reference" in data:
@@ -714,7 +722,6 @@ def _line(key, value, comment=""):
 def template():
     """A commented scenario file whose values are the defaults (``piezoloop scenario
     --template``)."""
-    g_doc = field_docs(Gains)
     d = ScenarioFile()
     ref = d.reference
     lines = [
@@ -735,14 +742,24 @@ def template():
         "",
         "[controller]",
         _line("kind", d.controller, " | ".join(CONTROLLERS)),
+        f"# the gains of kind = \"{d.controller}\"; each law takes its own keys only:",
     ]
-    for name, value in zip(Gains._fields, d.gains):
-        lines.append(_line(gain_key(name), float(value), g_doc.get(name, "")))
+    own = LAWS[d.controller]
+    for name, value in zip(own.gains._fields, own.from_gains(d.gains)):
+        lines.append(_line(gain_key(name), float(value), field_docs(own.gains).get(name, "")))
+    for law in LAWS.values():
+        if law is own:
+            continue
+        docs = field_docs(law.gains)
+        lines.append(f"# kind = \"{law.name}\" ({law.summary}) takes:")
+        for name, value in zip(law.gains._fields, law.gains()):
+            if name == "u_amplitude":
+                lines.append("#   u_amplitude = 80.0   # V; default: the amplitude whose "
+                             "output peaks at 80 µm")
+            else:
+                lines.append("#   " + _line(gain_key(name), float(value),
+                                            docs.get(name, "").split(",")[0]))
     lines += [
-        "# open loop only: u = u_amplitude sin(2 pi u_frequency t), V and Hz; the default",
-        "# amplitude is the one whose output peaks at 80 µm",
-        "# u_amplitude = 80.0",
-        _line("u_frequency", d.u_frequency, "Hz"),
         "",
         "[reference]",
         _line("kind", "sine", " | ".join(tuple(SIGNALS) + ("file",))),

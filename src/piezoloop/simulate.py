@@ -21,6 +21,7 @@ import numpy as np
 from . import _kernels as K
 from . import guard
 from . import models as M
+from .laws import LAWS
 from .integrate import DORMAND_PRINCE, FIXED_SOLVERS, MAX_FACTOR, MIN_FACTOR, SAFETY
 from .params import (
     DISTURBANCES, Disturbance, Gains, InitialConditions, PiezoloopError, PlantParams,
@@ -31,8 +32,8 @@ from .params import set_number as validate_set_number
 
 PrandtlIshlinskii = M.PrandtlIshlinskii
 
-CONTROLLERS = {"open-loop": K.LAW_OPEN_LOOP, "published": K.LAW_PUBLISHED,
-               "corrected": K.LAW_CORRECTED}
+CONTROLLERS = {name: law.law_id for name, law in LAWS.items()}
+"""Kernel law id by controller name, generated from :data:`piezoloop.laws.LAWS`."""
 SOLVERS = ("ode5", "ode4", "ode2", "ode1", "adaptive", "stiff")
 METRICS_FROM_S = 2.0
 """Tracking metrics ignore the transient before this time (core contract)."""
@@ -138,6 +139,8 @@ class Scenario:
         What the observer and controller believe (defaults to ``plant``).
     controller : {"open-loop", "published", "corrected"}
     gains : Gains
+        Every law's gains in one bag; :attr:`law_gains` is the law's own
+        gain type read off it.
     initial : InitialConditions
     reference : Reference
         ``y_d`` for closed loops.
@@ -168,7 +171,15 @@ class Scenario:
 
     @property
     def law(self):
+        """The kernels' law id."""
         return CONTROLLERS[self.controller]
+
+    @property
+    def law_gains(self):
+        """The gains of this law as its own type (:mod:`piezoloop.laws`), e.g.
+        ``CorrectedGains``; the open loop's holds ``u_amplitude`` and ``u_frequency``."""
+        return LAWS[self.controller].from_gains(self.gains, u_amplitude=self.u_amplitude,
+                                                u_frequency=self.u_frequency)
 
     @property
     def fast(self):
@@ -217,14 +228,7 @@ class Scenario:
         """(plant, ctrl, dist, ref) float64 arrays for the kernels."""
         ctrl = np.zeros(K.N_CTRL)
         ctrl[:K.N_PLANT] = self.model.to_array()
-        g = self.gains
-        ctrl[K.C_K_1], ctrl[K.C_K_2] = g.k_1, g.k_2
-        ctrl[K.C_KAPPA_1], ctrl[K.C_THETA] = g.kappa_1, g.theta
-        ctrl[K.C_KAPPA_I], ctrl[K.C_LAMBDA] = g.kappa_I, g.lambda_
-        ctrl[K.C_B_MIN], ctrl[K.C_H_SAT] = g.b_min, g.h_sat
-        ctrl[K.C_U_AMP], ctrl[K.C_U_FREQ] = self.u_amplitude, self.u_frequency
-        ctrl[K.C_DITHER_AMP], ctrl[K.C_DITHER_FREQ] = g.dither_V, g.dither_hz
-        ctrl[K.C_B_WARN] = g.b_warn
+        LAWS[self.controller].fill(ctrl, self.law_gains)
         # a non-Bouc-Wen plant lives in sysargs(); the fast pack gets the model
         plant = self.plant if type(self.plant) is PlantParams else self.model
         return (plant.to_array(), ctrl, self.disturbance.to_array(),
@@ -233,7 +237,7 @@ class Scenario:
 
 def make_scenario(set=1, controller="corrected", disturbance="none", *, params=None,
                   model=None, gains=None, initial=None, reference=None,
-                  u_amplitude=0.0, u_frequency=0.1, warn=True, disturbance_x=None,
+                  u_amplitude=None, u_frequency=None, warn=True, disturbance_x=None,
                   disturbance_h=None, voltage=None, **gain_options):
     """Build and validate a :class:`Scenario`.
 
@@ -249,15 +253,19 @@ def make_scenario(set=1, controller="corrected", disturbance="none", *, params=N
     model : BoucWen, optional
         The controller's and observer's model; defaults to the plant when it
         is Bouc-Wen, else to Table I set ``set``.
-    gains : Gains, optional
+    gains : Gains, CorrectedGains, PublishedGains or OpenLoopGains, optional
+        The law's own gain type (:mod:`piezoloop.laws`; it must be the
+        controller's), or the :class:`Gains` bag of every law, or a mapping
+        of the bag's fields.
     initial : InitialConditions, optional
         A Prandtl-Ishlinskii plant ignores ``initial.h`` (its plays start at 0).
     reference : Reference or signal, optional
         ``x_d`` (µm): the old :class:`Reference`, or any signal of
         :mod:`piezoloop.signals` (``Sine``, ``MultiSine``, ``Sampled``, ...).
         One sine runs on the fast path (Section V's bits).
-    u_amplitude, u_frequency : float
-        Open-loop voltage sine (V, Hz).
+    u_amplitude, u_frequency : float, optional
+        Open-loop voltage sine (V, Hz); default: ``gains``' when it is an
+        ``OpenLoopGains``, else 0 V and 0.1 Hz.
     warn : bool
         Warn when the plant is outside its model's bounded class.
     disturbance_x, disturbance_h : signal or float, optional
@@ -272,6 +280,7 @@ def make_scenario(set=1, controller="corrected", disturbance="none", *, params=N
     if controller not in CONTROLLERS:
         raise PiezoloopError(f"controller must be one of {', '.join(CONTROLLERS)}, "
                              f"got {controller!r}")
+    law = LAWS[controller]
     unknown = sorted(k for k in gain_options if k not in Gains._fields)
     if unknown:
         raise TypeError(f"unknown option(s): {', '.join(unknown)}")
@@ -293,8 +302,21 @@ def make_scenario(set=1, controller="corrected", disturbance="none", *, params=N
         raise PiezoloopError(f"model (the observer's and the law's) must be a BoucWen set, "
                              f"got {type(model).__name__}")
     model = validate_plant(model)
+    law_type = next((lw for lw in LAWS.values() if isinstance(gains, lw.gains)), None)
+    if law_type is not None:
+        # a law's own gain type: checked as that law's, then carried in the bag
+        if law_type is not law:
+            raise PiezoloopError(f"gains are {type(gains).__name__}, the {law_type.name} law's; "
+                                 f"controller {controller!r} takes {law.gains.__name__}")
+        own = law.validate(gains)
+        if law is LAWS["open-loop"]:
+            u_amplitude = own.u_amplitude if u_amplitude is None else u_amplitude
+            u_frequency = own.u_frequency if u_frequency is None else u_frequency
+        gains = law.to_gains(own)
     gains = to_pack("gains", Gains() if gains is None else gains, Gains)._replace(**gain_options)
     gains = validate_gains(gains, controller)
+    u_amplitude = 0.0 if u_amplitude is None else u_amplitude
+    u_frequency = 0.1 if u_frequency is None else u_frequency
     check_law_divisors(model, controller)
     if isinstance(disturbance, (Disturbance, Mapping)):
         dist, dist_name = to_pack("disturbance", disturbance, Disturbance), "custom"
