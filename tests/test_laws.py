@@ -74,13 +74,14 @@ def test_corrected_law_gradient_matches_differences_of_the_reference_law(set_num
         return R.corrected_law(t, y, x_hat, h_hat, u, xi, g, ref, model)[0]
 
     law = K.corrected_law
+    m, gq = K._model_of(q), K._gains_of(q)
     signs, dithered, used = set(), 0, 0
     t_all, z_all = _law_states(rng, 400, set_number)
     for t, z in zip(t_all, z_all):
         v = np.array([z[K.Z_X], z[K.Z_X_HAT], z[K.Z_H_HAT], z[K.Z_U], z[K.Z_XI]])
         s, c = math.sin(q[K.Q_R_W] * t + q[K.Q_R_PHASE]), math.cos(q[K.Q_R_W] * t + q[K.Q_R_PHASE])
         x_d, x_d_dot, x_d_ddot, x_d_dddot = K._reference.py_func(t, s, c, q)
-        u_dot, h_d, grad = law(t, *v, x_d, x_d_dot, x_d_ddot, x_d_dddot, q)
+        u_dot, h_d, grad = law(t, *v, x_d, x_d_dot, x_d_ddot, x_d_dddot, m, gq)
         assert u_dot == ref_u_dot(t, v) or math.isclose(u_dot, ref_u_dot(t, v), rel_tol=1e-12)
         # central differences (steps 1e-7 relative, 1e-8 s); a kink inside the step shows
         # as one-sided differences that disagree: such points are skipped
@@ -113,7 +114,7 @@ def test_corrected_law_gradient_matches_differences_of_the_reference_law(set_num
     t, z = t_all[0], z_all[0]
     x_d, x_d_dot, x_d_ddot, _ = K._reference.py_func(t, 0.3, 0.9, q)
     args = (t, z[0], z[2], z[3], z[4], z[5], x_d, x_d_dot, x_d_ddot)
-    assert K._law_xd(*args, q, K.LAW_CORRECTED)[2] == law(*args, 0.0, q)[0]
+    assert K._law_xd(*args, q, K.LAW_CORRECTED)[2] == law(*args, 0.0, m, gq)[0]
 
 
 def test_exact_jacobian_includes_the_dither(rng):

@@ -253,6 +253,20 @@ def _dither_band(q):
 def dither_weight_partials(h_hat, q):
     """Weight in [0, 1] of the dither of eq. (C7) (docs/corrected-law.md 3.5), and dw/dh_hat.
 
+    See :func:`_dither_weight_partials` (the same on the pack's scalars).
+    """
+    return _dither_weight_partials(h_hat, q[Q_DITHER_LO], q[Q_DITHER_HI],
+                                   q[Q_M_D_P] - q[Q_M_A_BW], q[Q_M_G_BW] - q[Q_M_B_BW],
+                                   q[Q_B_WARN], q[Q_B_WARN_INV])
+
+
+@njit(**INLINE)
+def _dither_weight_partials(h_hat, lo, hi, c0, c1, b_warn, b_warn_inv):
+    """Weight in [0, 1] of the dither of eq. (C7), and dw/dh_hat (1/µm).
+
+    ``lo, hi`` is the band of :func:`_dither_band`, ``c0 + c1 |h_hat|`` the
+    smaller branch slope (µm/V), ``b_warn`` (µm/V) and its inverse.
+
     A minor loop of amplitude du changes h by -2 B_bw h du (the G_bw terms
     cancel between the branches), so dithering pumps h toward zero when
     B_bw > 0. The weight ramps from 0 to 1 as the smaller branch slope
@@ -264,12 +278,12 @@ def dither_weight_partials(h_hat, q):
     the band.
     """
     a = abs(h_hat)
-    inside = 1.0 if (a > q[Q_DITHER_LO]) & (a < q[Q_DITHER_HI]) else 0.0
-    b_low = q[Q_M_D_P] - q[Q_M_A_BW] + (q[Q_M_G_BW] - q[Q_M_B_BW]) * a
-    ramp_raw = (q[Q_B_WARN] - b_low) * q[Q_B_WARN_INV]
+    inside = 1.0 if (a > lo) & (a < hi) else 0.0
+    b_low = c0 + c1 * a
+    ramp_raw = (b_warn - b_low) * b_warn_inv
     ramp = min(1.0, max(0.0, ramp_raw))
     on_ramp = 1.0 if (ramp_raw > 0.0) & (ramp_raw < 1.0) else 0.0
-    d_ramp = -(q[Q_M_G_BW] - q[Q_M_B_BW]) * sgn(h_hat) * q[Q_B_WARN_INV] * on_ramp
+    d_ramp = -c1 * sgn(h_hat) * b_warn_inv * on_ramp
     return inside * ramp, inside * d_ramp
 
 
@@ -306,53 +320,75 @@ def dither_wave(cycles):
 # piezoloop/laws/<name>.py; the ids below are the kernels' ``law`` argument.
 
 @njit(**INLINE)
-def _h_seen(h_hat, q):
+def _h_seen(h_hat, h_sat):
     """h_hat as the laws see it, saturated at ``h_sat`` (Remark 1), and d h_seen / d h_hat.
 
     Saturating the estimate the law sees limits observer peaking; 0 disables it.
+    Helpers with branches take scalars, not the pack: an array passed into
+    a branchy inlined helper costs reference counts in the stage loop.
     """
-    h_sat = q[Q_H_SAT]
     if h_sat > 0.0:
         return min(max(h_hat, -h_sat), h_sat), (0.0 if abs(h_hat) >= h_sat else 1.0)
     return h_hat, 1.0
 
 
+# The units take the model and their gains as tuples of floats, read off the
+# prepared pack once by ``_model_of`` and ``_gains_of``: a tuple is passed by
+# value, whereas the pack array passed into a unit inside the law's branch
+# cost reference counts at every evaluation (ode5 about 1.7x slower).
+
 @njit(**INLINE)
-def open_loop_law(t, q):
+def _model_of(q):
+    """The controller's model as ``(d_p, A_bw, B_bw, G_bw, A, B)`` (µm/V, µm/V, 1/V, 1/V, 1/s, 1/s)."""
+    return q[Q_M_D_P], q[Q_M_A_BW], q[Q_M_B_BW], q[Q_M_G_BW], q[Q_M_A], q[Q_M_B]
+
+
+@njit(**INLINE)
+def _gains_of(q):
+    """Every law's gains from the prepared pack, in the order the units unpack them.
+
+    ``(kappa_1, k_1, k_2, h_sat, kappa_I, lambda_, theta^2/B, b_min, dither band lo,
+    hi, dither amplitude U_d f_d, f_d, b_warn, 1/b_warn, U, w_u, U w_u)``.
+    """
+    return (q[Q_KAPPA_1], q[Q_K_1], q[Q_K_2], q[Q_H_SAT], q[Q_KAPPA_I], q[Q_LAMBDA],
+            q[Q_THETA2_B], q[Q_B_MIN], q[Q_DITHER_LO], q[Q_DITHER_HI], q[Q_DITHER_AMP],
+            q[Q_DITHER_W], q[Q_B_WARN], q[Q_B_WARN_INV], q[Q_U_AMP], q[Q_U_W], q[Q_U_AW])
+
+
+@njit(**INLINE)
+def open_loop_law(t, g):
     """Open loop: the voltage u = U sin(w_u t) (V) and its rate u_dot (V/s), in closed form.
 
-    The fast path's voltage sine (``Q_U_*``); the general path evaluates any
-    voltage signal pack instead (``_rhs_row_gen``).
+    ``g`` is :func:`_gains_of`. The fast path's voltage sine (``Q_U_*``); the
+    general path evaluates any voltage signal pack instead (``_rhs_row_gen``).
     """
-    w_u = q[Q_U_W]
-    return q[Q_U_AMP] * math.sin(w_u * t), q[Q_U_AW] * math.cos(w_u * t)
+    w_u = g[15]
+    return g[14] * math.sin(w_u * t), g[16] * math.cos(w_u * t)
 
 
 @njit(**INLINE)
-def published_law(y, h_hat, u, x_d, x_d_dot, q):
+def published_law(y, h_hat, u, x_d, x_d_dot, m, g):
     """The published law, eqs. (8), (12), (21): (u_dot, h_d) in V/s and µm.
 
     ``y`` (µm) is the measurement, ``h_hat`` the observer's estimate (µm),
-    ``u`` the controller's integrator (V), ``x_d, x_d_dot`` the reference (µm, µm/s).
+    ``u`` the controller's integrator (V), ``x_d, x_d_dot`` the reference (µm, µm/s);
+    ``m`` the model (:func:`_model_of`), ``g`` the gains (:func:`_gains_of`).
     """
     # (0) unpack: the controller's model of the plant and its gains
-    d_p = q[Q_M_D_P]
-    A_bw = q[Q_M_A_BW]
-    A = q[Q_M_A]
-    B = q[Q_M_B]
-    kappa_1 = q[Q_KAPPA_1]
-    h_hat = _h_seen(h_hat, q)[0]
+    d_p, A_bw, _, _, A, B = m
+    kappa_1, k_1, k_2, h_sat = g[0], g[1], g[2], g[3]
+    h_hat = _h_seen(h_hat, h_sat)[0]
     x_tilde = y - x_d
     # (1) eq. (8): virtual control, with x_tilde from the measurement (Remark 3)
     h_d = ((A + kappa_1) * x_tilde + A * x_d - x_d_dot + B * d_p * u) / B
     # (2) eq. (21): the output-feedback law on e_hat = h_hat - h_d
     e_hat = h_hat - h_d
-    u_dot = (-q[Q_K_1] * sgn(e_hat) * math.sqrt(abs(e_hat)) - q[Q_K_2] * e_hat) / A_bw
+    u_dot = (-k_1 * sgn(e_hat) * math.sqrt(abs(e_hat)) - k_2 * e_hat) / A_bw
     return u_dot, h_d
 
 
 @njit(**INLINE)
-def corrected_law(t, y, x_hat, h_hat, u, xi, x_d, x_d_dot, x_d_ddot, x_d_dddot, q):
+def corrected_law(t, y, x_hat, h_hat, u, xi, x_d, x_d_dot, x_d_ddot, x_d_dddot, m, g):
     """The corrected law (docs/corrected-law.md), with its exact gradient.
 
     Parameters
@@ -366,8 +402,8 @@ def corrected_law(t, y, x_hat, h_hat, u, xi, x_d, x_d_dot, x_d_ddot, x_d_dddot, 
     x_d, x_d_dot, x_d_ddot, x_d_dddot : float
         Reference and its first three derivatives (µm, µm/s, ...); ``x_d_dddot``
         enters only the gradient.
-    q : ndarray
-        Prepared pack.
+    m, g : tuple
+        The controller's model and the gains (:func:`_model_of`, :func:`_gains_of`).
 
     Returns
     -------
@@ -391,18 +427,12 @@ def corrected_law(t, y, x_hat, h_hat, u, xi, x_d, x_d_dot, x_d_ddot, x_d_dddot, 
     (one-sided derivatives at a kink).
     """
     # (0) unpack: the controller's model of the plant and its gains
-    d_p = q[Q_M_D_P]
-    A_bw = q[Q_M_A_BW]
-    B_bw = q[Q_M_B_BW]
-    G_bw = q[Q_M_G_BW]
-    A = q[Q_M_A]
-    B = q[Q_M_B]
-    kappa_1 = q[Q_KAPPA_1]
-    kappa_I = q[Q_KAPPA_I]
-    lambda_ = q[Q_LAMBDA]
-    theta2_B = q[Q_THETA2_B]
+    d_p, A_bw, B_bw, G_bw, A, B = m
+    kappa_1, h_sat, kappa_I, lambda_, theta2_B, b_min = g[0], g[3], g[4], g[5], g[6], g[7]
+    dither_lo, dither_hi, dither_amp, dither_w, b_warn, b_warn_inv = (g[8], g[9], g[10], g[11],
+                                                                       g[12], g[13])
     # (1) Remark 1: the estimate the law sees
-    h_hat, hs_h = _h_seen(h_hat, q)
+    h_hat, hs_h = _h_seen(h_hat, h_sat)
     x_tilde = y - x_d
     xt_y, xt_t = 1.0, -x_d_dot
     # (2) lumped input estimate v_hat = d_p u - h_hat; with the printed
@@ -435,20 +465,21 @@ def corrected_law(t, y, x_hat, h_hat, u, xi, x_d, x_d_dot, x_d_ddot, x_d_dddot, 
     #     sgn(u_dot) = sgn(r) whenever the gain is positive
     sgn_r = sgn(r)
     b_hat = d_p - A_bw + sgn_r * B_bw * h_hat + G_bw * abs(h_hat)
-    b = max(b_hat, q[Q_B_MIN])
-    b_h = (sgn_r * B_bw + G_bw * sgn(h_hat)) * hs_h if b_hat > q[Q_B_MIN] else 0.0
+    b = max(b_hat, b_min)
+    b_h = (sgn_r * B_bw + G_bw * sgn(h_hat)) * hs_h if b_hat > b_min else 0.0
     u_dot = r / b
     ud_y, ud_xh, ud_u, ud_xi, ud_t = r_y / b, r_xh / b, r_u / b, r_xi / b, r_t / b
     ud_h = r_h / b - u_dot * b_h / b
     # (6) eq. (C7): where a branch's slope is nearly lost, a small dither in u
     #     pumps h_hat (and h) back through minor loops; its band is found once
     #     per run (_dither_band), and an empty band skips it (a run constant)
-    if q[Q_DITHER_LO] < q[Q_DITHER_HI]:
-        w, w_h = dither_weight_partials(h_hat, q)
-        wave, wave_c = dither_wave_partials(q[Q_DITHER_W] * t)
-        u_dot += w * q[Q_DITHER_AMP] * wave
-        ud_h += w_h * hs_h * q[Q_DITHER_AMP] * wave
-        ud_t += w * q[Q_DITHER_AMP] * wave_c * q[Q_DITHER_W]
+    if dither_lo < dither_hi:
+        w, w_h = _dither_weight_partials(h_hat, dither_lo, dither_hi, d_p - A_bw, G_bw - B_bw,
+                                         b_warn, b_warn_inv)
+        wave, wave_c = dither_wave_partials(dither_w * t)
+        u_dot += w * dither_amp * wave
+        ud_h += w_h * hs_h * dither_amp * wave
+        ud_t += w * dither_amp * wave_c * dither_w
     return u_dot, d_p * u - v_d, (ud_y, ud_xh, ud_h, ud_u, ud_xi, ud_t)
 
 
@@ -472,8 +503,9 @@ def _law(t, y, x_hat, h_hat, u, xi, s_phi, c_phi, q, law):
     """
     # (1) reference x_d, x_d_dot, x_d_ddot (y_d = x_d since C = 1)
     x_d, x_d_dot, x_d_ddot, _ = _reference(t, s_phi, c_phi, q)
+    g = _gains_of(q)
     if law == LAW_OPEN_LOOP:
-        u_ol, u_dot = open_loop_law(t, q)
+        u_ol, u_dot = open_loop_law(t, g)
         return x_d, u_ol, u_dot, math.nan
     return _law_xd(t, y, x_hat, h_hat, u, xi, x_d, x_d_dot, x_d_ddot, q, law)
 
@@ -484,47 +516,51 @@ def _law_xd(t, y, x_hat, h_hat, u, xi, x_d, x_d_dot, x_d_ddot, q, law):
 
     ``x_d, x_d_dot, x_d_ddot`` (µm, µm/s, µm/s^2) from any reference signal.
     """
+    m = _model_of(q)
+    g = _gains_of(q)
     if law == LAW_PUBLISHED:
-        u_dot, h_d = published_law(y, h_hat, u, x_d, x_d_dot, q)
+        u_dot, h_d = published_law(y, h_hat, u, x_d, x_d_dot, m, g)
         return x_d, u, u_dot, h_d
-    u_dot, h_d, _ = corrected_law(t, y, x_hat, h_hat, u, xi, x_d, x_d_dot, x_d_ddot, 0.0, q)
+    u_dot, h_d, _ = corrected_law(t, y, x_hat, h_hat, u, xi, x_d, x_d_dot, x_d_ddot, 0.0, m, g)
     return x_d, u, u_dot, h_d
 
 
 @njit(**INLINE)
-def _disturbances(t, q):
-    """(delta_x, delta_h) of the prepared pack, µm/s, and their time derivatives.
+def _offset_sine(t, offset, amplitude, omega, phase):
+    """offset + amplitude sin(omega t + phase) (µm/s) and its time derivative.
 
     An absent sine is not evaluated (its term is exactly 0).
     """
-    delta_x = q[Q_DIST + D_X_OFF]
-    ddx_t = 0.0
-    if q[Q_DIST + D_X_AMP] != 0.0:
-        phi = q[Q_DIST + D_X_OMEGA] * t + q[Q_DIST + D_X_PHASE]
-        delta_x += q[Q_DIST + D_X_AMP] * math.sin(phi)
-        ddx_t = q[Q_DIST + D_X_AMP] * q[Q_DIST + D_X_OMEGA] * math.cos(phi)
-    delta_h = q[Q_DIST + D_H_OFF]
-    ddh_t = 0.0
-    if q[Q_DIST + D_H_AMP] != 0.0:
-        phi = q[Q_DIST + D_H_OMEGA] * t + q[Q_DIST + D_H_PHASE]
-        delta_h += q[Q_DIST + D_H_AMP] * math.sin(phi)
-        ddh_t = q[Q_DIST + D_H_AMP] * q[Q_DIST + D_H_OMEGA] * math.cos(phi)
+    if amplitude != 0.0:
+        phi = omega * t + phase
+        return offset + amplitude * math.sin(phi), amplitude * omega * math.cos(phi)
+    return offset, 0.0
+
+
+@njit(**INLINE)
+def _disturbances(t, q):
+    """(delta_x, delta_h) of the prepared pack, µm/s, and their time derivatives."""
+    delta_x, ddx_t = _offset_sine(t, q[Q_DIST + D_X_OFF], q[Q_DIST + D_X_AMP],
+                                  q[Q_DIST + D_X_OMEGA], q[Q_DIST + D_X_PHASE])
+    delta_h, ddh_t = _offset_sine(t, q[Q_DIST + D_H_OFF], q[Q_DIST + D_H_AMP],
+                                  q[Q_DIST + D_H_OMEGA], q[Q_DIST + D_H_PHASE])
     return delta_x, delta_h, ddx_t, ddh_t
 
 
 @njit(**INLINE)
-def _observer(x_hat, h_hat, y, u, u_dot, q):
+def _observer(x_hat, h_hat, y, u, u_dot, m, two_theta, theta2_B):
     """Observer eq. (4), g of eq. (2), gain S^-1 C^T = [2 theta, -theta^2/B] (S of eq. (3)
     in closed form), on the controller's model: (x_hat_dot, h_hat_dot) in µm/s.
 
-    Also returns d h_hat_dot / d h_hat and d h_hat_dot / d u_dot (1/s, µm/V);
-    the first row and the innovation term are linear (``_jacobian_corrected``).
+    ``m`` is the model (:func:`_model_of`). Also returns d h_hat_dot / d h_hat
+    and d h_hat_dot / d u_dot (1/s, µm/V); the first row and the innovation
+    term are linear (``_jacobian_corrected``).
     """
+    d_p, A_bw, B_bw, G_bw, A, B = m
     innovation = x_hat - y
-    x_hat_dot = (q[Q_M_A] * x_hat + q[Q_M_B] * (q[Q_M_D_P] * u - h_hat)
-                 - q[Q_TWO_THETA] * innovation)
-    g, g_h, g_ud = bouc_wen_partials(h_hat, u_dot, q[Q_M_A_BW], q[Q_M_B_BW], q[Q_M_G_BW])
-    return x_hat_dot, g + q[Q_THETA2_B] * innovation, g_h, g_ud
+    x_hat_dot = A * x_hat + B * (d_p * u - h_hat) - two_theta * innovation
+    g, g_h, g_ud = bouc_wen_partials(h_hat, u_dot, A_bw, B_bw, G_bw)
+    return x_hat_dot, g + theta2_B * innovation, g_h, g_ud
 
 
 @njit(**INLINE)
@@ -541,12 +577,16 @@ def _closed_loop(t, z, s_phi, c_phi, q, law):
     h_hat = z[Z_H_HAT]
     # (1) the controller sets u_dot from y and its own states
     y_d, u, u_dot, h_d = _law(t, x, x_hat, h_hat, z[Z_U], z[Z_XI], s_phi, c_phi, q, law)
-    delta_x, delta_h, _, _ = _disturbances(t, q)
+    delta_x, _ = _offset_sine(t, q[Q_DIST + D_X_OFF], q[Q_DIST + D_X_AMP],
+                              q[Q_DIST + D_X_OMEGA], q[Q_DIST + D_X_PHASE])
+    delta_h, _ = _offset_sine(t, q[Q_DIST + D_H_OFF], q[Q_DIST + D_H_AMP],
+                              q[Q_DIST + D_H_OMEGA], q[Q_DIST + D_H_PHASE])
     # (2) plant: eq. (1a) hysteresis, eq. (1b) linear dynamics
     h_dot = bouc_wen_rate(h, u_dot, q[Q_A_BW], q[Q_B_BW], q[Q_G_BW]) + delta_h
     x_dot = q[Q_A] * x + q[Q_B] * (q[Q_D_P] * u - h) + delta_x
     # (3) observer, eq. (4)
-    x_hat_dot, h_hat_dot, _, _ = _observer(x_hat, h_hat, x, u, u_dot, q)
+    x_hat_dot, h_hat_dot, _, _ = _observer(x_hat, h_hat, x, u, u_dot, _model_of(q),
+                                           q[Q_TWO_THETA], q[Q_THETA2_B])
     # (4) controller states: u is the integral of u_dot (Remark 2), xi of x_tilde
     u_state_dot = u_dot if law != LAW_OPEN_LOOP else 0.0
     xi_dot = (x - y_d) if law == LAW_CORRECTED else 0.0
@@ -737,7 +777,8 @@ def _rhs_row_gen(t, z, q, law, K, s, sysargs):
     # (2) plant: its hysteresis model and (1b)
     _plant_rates(z, u, u_dot, delta_x, delta_h, kind, pk, lay, dz)
     # (3) observer, eq. (4), on the controller's Bouc-Wen model
-    dz[lay[L_X_HAT]], dz[lay[L_H_HAT]], _, _ = _observer(x_hat, h_hat, y, u, u_dot, q)
+    dz[lay[L_X_HAT]], dz[lay[L_H_HAT]], _, _ = _observer(x_hat, h_hat, y, u, u_dot, _model_of(q),
+                                                         q[Q_TWO_THETA], q[Q_THETA2_B])
     # (4) controller states: u (Remark 2) and xi
     dz[lay[L_U]] = u_dot if law != LAW_OPEN_LOOP else 0.0
     dz[lay[L_XI]] = (y - y_d) if law == LAW_CORRECTED else 0.0
@@ -1281,12 +1322,13 @@ def _jacobian_corrected(t, z, q, J, f_t):
     x_d, x_d_dot, x_d_ddot, x_d_dddot = _reference(t, s_phi, c_phi, q)
     # (1) the law and its gradient
     u_dot, _, g = corrected_law(t, x, x_hat, h_hat, z[Z_U], z[Z_XI], x_d, x_d_dot, x_d_ddot,
-                                x_d_dddot, q)
+                                x_d_dddot, _model_of(q), _gains_of(q))
     ud = (g[0], 0.0, g[1], g[2], g[3], g[4])   # d u_dot / dz in Z_* order (h unseen)
     ud_t = g[5]
     # (2) the hysteresis rates' partials: plant (1a) and the observer's model (4)
     _, p_h, p_ud = bouc_wen_partials(h, u_dot, q[Q_A_BW], q[Q_B_BW], q[Q_G_BW])
-    _, _, m_h, m_ud = _observer(x_hat, h_hat, x, z[Z_U], u_dot, q)
+    _, _, m_h, m_ud = _observer(x_hat, h_hat, x, z[Z_U], u_dot, _model_of(q), q[Q_TWO_THETA],
+                                q[Q_THETA2_B])
     _, _, ddx_t, ddh_t = _disturbances(t, q)
     # (3) rows: u_dot enters h (1a), h_hat (4) and u (Remark 2) through the chain rule
     for j in range(N_STATE):
