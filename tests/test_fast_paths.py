@@ -113,7 +113,7 @@ def test_integrate_fixed_gives_the_bits_of_rk_step(controller, solver, kernel):
     n_steps, dt = 60, 1e-4
     z0 = sc.initial.to_state()
     rec_t, rec_z, rec_o = np.empty(n_steps + 1), np.empty((n_steps + 1, 6)), np.empty((n_steps + 1, 5))
-    n, status, _ = kernel(K.integrate_fixed)(z0, 0.0, dt, n_steps, 1, tab.a, tab.b, tab.c, *packs,
+    n, status, _ = kernel(K.integrate_fixed)(z0, 0.0, dt, n_steps, 1, *tab.stages, *packs,
                                              sc.law, 1e6, rec_t, rec_z, rec_o, np.empty(6))
     assert n == n_steps + 1 and status == K.STATUS_OK
     slow = _slow_fixed(z0, dt, n_steps, tab, packs, sc.law)
@@ -126,8 +126,8 @@ def test_integrate_fixed_decimated_record_is_a_subset(kernel):
     z0 = sc.initial.to_state()
     full = [np.empty(41), np.empty((41, 6)), np.empty((41, 5))]
     dec = [np.empty(5), np.empty((5, 6)), np.empty((5, 5))]
-    K.integrate_fixed(z0, 0.0, 1e-4, 40, 1, tab.a, tab.b, tab.c, *packs, sc.law, 1e6, *full, np.empty(6))
-    kernel(K.integrate_fixed)(z0, 0.0, 1e-4, 40, 10, tab.a, tab.b, tab.c, *packs, sc.law, 1e6, *dec,
+    K.integrate_fixed(z0, 0.0, 1e-4, 40, 1, *tab.stages, *packs, sc.law, 1e6, *full, np.empty(6))
+    kernel(K.integrate_fixed)(z0, 0.0, 1e-4, 40, 10, *tab.stages, *packs, sc.law, 1e6, *dec,
                               np.empty(6))
     for a, b in zip(full, dec):
         np.testing.assert_array_equal(a[::10], b)

@@ -54,7 +54,7 @@ def fixed_final_x(integrate, tab, t_end, n_steps):
     rec_t, rec_z, rec_o = np.empty(2), np.empty((2, K.N_STATE)), np.empty((2, K.N_OUT))
     z_end = np.empty(K.N_STATE)
     n_rec, status, t_stop = integrate(scen.initial.to_state(), 0.0, t_end / n_steps, n_steps,
-                                  n_steps, tab.a, tab.b, tab.c, plant, ctrl, dist, ref,
+                                  n_steps, *tab.stages, plant, ctrl, dist, ref,
                                   scen.law, 1e6, rec_t, rec_z, rec_o, z_end)
     assert status == K.STATUS_OK and n_rec == 2
     assert t_stop == pytest.approx(t_end, rel=1e-13)

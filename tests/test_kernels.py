@@ -171,8 +171,8 @@ def _fixed_run(integrate, scen, dt, n_steps, tab=DORMAND_PRINCE, every=1):
     n_rec = n_steps // every + 1
     rec_t, rec_z, rec_o = np.empty(n_rec), np.empty((n_rec, K.N_STATE)), np.empty((n_rec, K.N_OUT))
     z_end = np.empty(K.N_STATE)
-    n, status, t_end = integrate(scen.initial.to_state(), 0.0, dt, n_steps, every, tab.a, tab.b,
-                                 tab.c, plant, ctrl, dist, ref, scen.law, 1e6, rec_t, rec_z,
+    n, status, t_end = integrate(scen.initial.to_state(), 0.0, dt, n_steps, every, *tab.stages,
+                                 plant, ctrl, dist, ref, scen.law, 1e6, rec_t, rec_z,
                                  rec_o, z_end)
     return n, status, t_end, rec_t[:n], rec_z[:n], rec_o[:n], z_end
 
@@ -221,8 +221,8 @@ def _adaptive_run(integrate, scen, t_end, dt_rec, rtol=1e-9, atol=1e-9):
     rec_t, rec_z, rec_o = np.empty(n_rec), np.empty((n_rec, K.N_STATE)), np.empty((n_rec, K.N_OUT))
     z_end = np.empty(K.N_STATE)
     counters = np.array([0.0, 0.0, SAFETY, MIN_FACTOR, MAX_FACTOR])
-    n, status, t_reached = integrate(scen.initial.to_state(), 0.0, t_end, dt_rec, tab.a, tab.b,
-                                     tab.c, tab.e, tab.P, rtol, atol, 1e-6, t_end, 10**6, plant,
+    n, status, t_reached = integrate(scen.initial.to_state(), 0.0, t_end, dt_rec,
+                                     *tab.adaptive_stages, rtol, atol, 1e-6, t_end, 10**6, plant,
                                      ctrl, dist, ref, scen.law, 1e6, rec_t, rec_z, rec_o, z_end,
                                      counters)
     return n, status, t_reached, rec_t[:n], rec_z[:n], z_end, counters
@@ -318,5 +318,5 @@ def test_integrate_fixed_refuses_a_record_too_short(compiled):
     n_steps = 10
     rec_t, rec_z, rec_o = np.empty(n_steps), np.empty((n_steps, K.N_STATE)), np.empty((n_steps, K.N_OUT))
     with pytest.raises(ValueError, match="record arrays"):
-        f(sc.initial.to_state(), 0.0, 1e-4, n_steps, 1, T.a, T.b, T.c, plant, ctrl, dist, ref,
+        f(sc.initial.to_state(), 0.0, 1e-4, n_steps, 1, *T.stages, plant, ctrl, dist, ref,
           K.LAW_CORRECTED, 1e6, rec_t, rec_z, rec_o, np.empty(K.N_STATE))

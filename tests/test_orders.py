@@ -43,7 +43,7 @@ def _adaptive(n, dt_record):
     counters = np.array([0.0, 0.0, SAFETY, MIN_FACTOR, MAX_FACTOR])
     tab = DORMAND_PRINCE
     n_done, status, t = K.integrate_adaptive(
-        sc.initial.to_state(), 0.0, T_END, dt_record, tab.a, tab.b, tab.c, tab.e, tab.P,
+        sc.initial.to_state(), 0.0, T_END, dt_record, *tab.adaptive_stages,
         LOOSE, LOOSE, h, h, 10**6, *sc.packs(), sc.law, 1e300, *rec, z_end, counters)
     assert status == K.STATUS_OK and n_done == n_rec and counters[0] == n
     return rec, z_end

@@ -36,6 +36,7 @@ from numba.core.errors import NumbaIRAssumptionWarning
 from numba.core import cgutils
 from numba.extending import intrinsic, overload
 from llvmlite import ir
+from numba.np.unsafe.ndarray import to_fixed_tuple
 
 from .integrate import RODAS4 as _RODAS4, RODAS5 as _RODAS5, RODAS5P as _RODAS5P
 
@@ -114,6 +115,7 @@ N_OUT = 5
 # --- integration status -------------------------------------------------------
 STATUS_OK, STATUS_NONFINITE, STATUS_BOUND, STATUS_STEP_COLLAPSE = 0, 1, 2, 3
 STATUS_MAX_STEPS = 4
+DBL_MAX = float(np.finfo(np.float64).max)
 
 
 @njit(**INLINE)
@@ -837,6 +839,24 @@ def _outputs_overload(t, z, s_phi, c_phi, q, law, row, sysargs):
     return general
 
 
+def _fast_pack(q, sysargs):
+    """The prepared pack as the stage loop reads it: a tuple on the fast path, else ``q`` itself.
+
+    A tuple is passed by value, so the inlined units that read it count no
+    references; the array ``q`` read inside the laws' branches cost
+    ``NRT_incref`` calls next to every stage's ``sincos`` (ode5 1.4x slower,
+    docs/performance.md). The general path keeps the array.
+    """
+    return q
+
+
+@overload(_fast_pack, inline="always")
+def _fast_pack_overload(q, sysargs):
+    if isinstance(sysargs, (types.NoneType, types.Omitted)):
+        return lambda q, sysargs: to_fixed_tuple(q, N_Q)
+    return lambda q, sysargs: q
+
+
 def _h_hat_index(sysargs):
     """Index of h_hat in the state vector."""
     return Z_H_HAT if sysargs is None else sysargs[2][L_H_HAT]
@@ -893,14 +913,22 @@ def closed_loop_rhs(t, z, plant, ctrl, dist, ref, law, dz, out):
 
 @njit(**INLINE)
 def _check(z, bound):
-    """STATUS_OK, or why the state ``z`` is no longer a valid solution."""
+    """STATUS_OK, or why the state ``z`` is no longer a valid solution.
+
+    One branch-free pass while all is well (``|z_i| <= min(bound, DBL_MAX)``
+    is False for NaN and inf too, whatever ``bound``); the kind of failure is
+    found only after one: the two-pass check cost ode5 about 8 %.
+    """
+    lim = min(bound, DBL_MAX)
+    ok = True
+    for i in range(z.shape[0]):
+        ok &= abs(z[i]) <= lim
+    if ok:
+        return STATUS_OK
     for i in range(z.shape[0]):
         if not math.isfinite(z[i]):
             return STATUS_NONFINITE
-    for i in range(z.shape[0]):
-        if abs(z[i]) > bound:
-            return STATUS_BOUND
-    return STATUS_OK
+    return STATUS_BOUND
 
 
 @njit(**JIT)
@@ -941,13 +969,17 @@ def _store(k, t, z, y_d, u, u_dot, h_d, rec_t, rec_z, rec_o):
 
 @njit(**INLINE)
 def _rk_stages(t, z, dt, a, c, q, law, K, z_stage, sysargs):
-    """Stages 2..s of an explicit RK step into ``K[1:]`` (``K[0]`` = f(t, z))."""
+    """Stages 2..s of an explicit RK step into ``K[1:]`` (``K[0]`` = f(t, z)).
+
+    ``a`` and ``c`` are tuples (``ButcherTableau.stages``): their lengths are
+    compile-time constants, so the loops over stages unroll.
+    """
     n = z.shape[0]
-    for s in range(1, a.shape[0]):
+    for s in range(1, len(a)):
         for i in range(n):
             acc = 0.0
             for j in range(s):
-                acc += a[s, j] * K[j, i]
+                acc += a[s][j] * K[j, i]
             z_stage[i] = z[i] + dt * acc
         _rhs(t + c[s] * dt, z_stage, q, law, K, s, sysargs)
 
@@ -958,6 +990,7 @@ def integrate_fixed(z0, t0, dt, n_steps, record_every, a, b, c,
                     sysargs=None):
     """Fixed-step explicit RK (ode5 with the Dormand-Prince tableau).
 
+    ``a, b, c`` is the tableau as tuples (``ButcherTableau.stages``).
     Records ``z`` and the outputs at step 0 and every ``record_every`` steps
     into ``rec_*`` (preallocated, ``n_steps // record_every + 1`` rows).
     Step ``k`` ends at ``t0 + (step0 + k) dt``: a run continued from step
@@ -986,10 +1019,11 @@ def integrate_fixed(z0, t0, dt, n_steps, record_every, a, b, c,
     if (record_every < 1 or rec_t.shape[0] < n_need or rec_z.shape[0] < n_need
             or rec_o.shape[0] < n_need):
         raise ValueError("integrate_fixed: record arrays need n_steps // record_every + 1 rows")
-    q = np.empty(N_Q)
-    prepare(plant, ctrl, dist, ref, q)
+    q_arr = np.empty(N_Q)
+    prepare(plant, ctrl, dist, ref, q_arr)
+    q = _fast_pack(q_arr, sysargs)
     n = z0.shape[0]
-    n_stages = b.shape[0]
+    n_stages = len(b)
     K = np.empty((n_stages, n))
     z = z0.copy()
     z_stage = np.empty(n)
@@ -1042,6 +1076,8 @@ def integrate_adaptive(z0, t0, t_end, dt_record, a, b, c, e, P, rtol, atol,
                        bound, rec_t, rec_z, rec_o, z_end, counters, sysargs=None):
     """Error-controlled Dormand-Prince 5(4) with dense output on a fixed grid.
 
+    ``a, b, c, e, P`` is the tableau as tuples (``ButcherTableau.adaptive_stages``).
+
     Step control is scipy's RK45 (``SAFETY``, ``MIN_FACTOR``, ``MAX_FACTOR``
     from ``integrate.py`` arrive through ``counters[2:5]``); the 4th-order
     continuous extension ``P`` of Dormand & Prince samples the solution at
@@ -1053,10 +1089,11 @@ def integrate_adaptive(z0, t0, t_end, dt_record, a, b, c, e, P, rtol, atol,
     safety = counters[2]
     min_factor = counters[3]
     max_factor = counters[4]
-    q = np.empty(N_Q)
-    prepare(plant, ctrl, dist, ref, q)
+    q_arr = np.empty(N_Q)
+    prepare(plant, ctrl, dist, ref, q_arr)
+    q = _fast_pack(q_arr, sysargs)
     n = z0.shape[0]
-    n_stages = b.shape[0]
+    n_stages = len(b)
     order_err = 4.0  # error estimator order: step factor err^(-1/(order_err+1))
     K = np.empty((n_stages + 1, n))
     z = z0.copy()
@@ -1112,10 +1149,10 @@ def integrate_adaptive(z0, t0, t_end, dt_record, a, b, c, e, P, rtol, atol,
             for i in range(n):
                 q_i = 0.0
                 s_pow = sigma
-                for m in range(P.shape[1]):
+                for m in range(len(P[0])):
                     acc = 0.0
                     for j in range(n_stages + 1):
-                        acc += K[j, i] * P[j, m]
+                        acc += K[j, i] * P[j][m]
                     q_i += acc * s_pow
                     s_pow *= sigma
                 z_stage[i] = z[i] + dt * q_i
@@ -1461,8 +1498,9 @@ def _integrate_rosenbrock(gamma, A, CC, C, D, H, order_err, z0, t0, t_end, dt_re
     ``gamma, a, C, c, d, H, order_embedded``); the other arguments are those of
     ``integrate_stiff``.
     """
-    q = np.empty(N_Q)
-    prepare(plant, ctrl, dist, ref, q)
+    q_arr = np.empty(N_Q)
+    prepare(plant, ctrl, dist, ref, q_arr)
+    q = _fast_pack(q_arr, sysargs)
     n = z0.shape[0]
     n_stages = C.shape[0]
     z = z0.copy()

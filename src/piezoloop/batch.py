@@ -452,7 +452,7 @@ def run_long(set=1, controller="corrected", disturbance="none", t_end=3600.0, dt
                     bar[0].update(bar[1], completed=min(steps_done * dt, t_end))
             chunk_steps = min(per_chunk, max(1, guard.FIXED_CHUNK_EVALUATIONS // tab.b.shape[0]))
             n_done, status, t_reached, calls = guard.integrate_fixed_chunked(
-                z, 0.0, float(dt), n_units, every, tab.a, tab.b, tab.c, plant, ctrl, dist, ref,
+                z, 0.0, float(dt), n_units, every, *tab.stages, plant, ctrl, dist, ref,
                 scenario.law, float(bound), rec_t, rec_z, rec_o, z_end, chunk_steps=chunk_steps,
                 on_chunk=advance)
             steps = n_units if status == K.STATUS_OK else int(round(t_reached / dt))

@@ -381,7 +381,7 @@ def integrate_fixed_chunked(z0, t0, dt, n_steps, every, a, b, c, plant, ctrl, di
         As ``K.integrate_fixed``, plus the number of kernel calls.
     """
     if chunk_steps is None:
-        chunk_steps = max(1, FIXED_CHUNK_EVALUATIONS // b.shape[0])
+        chunk_steps = max(1, FIXED_CHUNK_EVALUATIONS // len(b))
     chunk_steps = max(1, int(chunk_steps))
     if n_steps <= chunk_steps:
         n, status, t = K.integrate_fixed(z0, t0, dt, n_steps, every, a, b, c, plant, ctrl, dist,

@@ -60,6 +60,25 @@ class ButcherTableau:
                 arr.setflags(write=False)
 
     @property
+    def stages(self):
+        """``(a, b, c)`` as nested tuples of floats: the form the compiled drivers take.
+
+        The tuples' lengths are part of their numba type, so the stage loops of
+        ``_kernels.integrate_fixed`` have trip counts known when compiled and
+        LLVM unrolls them (arrays: ode5 about 1.2x slower, docs/performance.md).
+        """
+        return (tuple(tuple(map(float, row)) for row in self.a), tuple(map(float, self.b)),
+                tuple(map(float, self.c)))
+
+    @property
+    def adaptive_stages(self):
+        """``(a, b, c, e, P)`` as nested tuples of floats, for ``_kernels.integrate_adaptive``."""
+        if self.e is None or self.P is None:
+            raise ValueError(f"{self.name}: no error weights or dense output")
+        return self.stages + (tuple(map(float, self.e)),
+                              tuple(tuple(map(float, row)) for row in self.P))
+
+    @property
     def stability_polynomial(self):
         """Coefficients ``gamma_0 .. gamma_s`` of R(z), lowest power first.
 

@@ -620,7 +620,7 @@ def run(scenario, t_end=10.0, dt=1e-4, solver="ode5", *, record_dt=None, rtol=1e
         counters = np.array([0.0, 0.0, SAFETY, MIN_FACTOR, MAX_FACTOR])
         tab = DORMAND_PRINCE
         n, status, t_stop = guard.call_interruptibly(
-            K.integrate_adaptive, z0, 0.0, float(t_end), float(dt_rec), tab.a, tab.b, tab.c, tab.e, tab.P,
+            K.integrate_adaptive, z0, 0.0, float(t_end), float(dt_rec), *tab.adaptive_stages,
             float(rtol), float(atol), 1e-6, float(dt_max or t_end), int(max_steps),
             plant, ctrl, dist, ref, scenario.law, float(bound), rec_t, rec_z, rec_o,
             z_end, counters, *extra)
@@ -639,7 +639,7 @@ def run(scenario, t_end=10.0, dt=1e-4, solver="ode5", *, record_dt=None, rtol=1e
         n_rec = n_steps // every + 1
         rec_t, rec_z, rec_o = np.empty(n_rec), np.empty((n_rec, n_z)), np.empty((n_rec, K.N_OUT))
         n, status, t_stop, _ = guard.integrate_fixed_chunked(
-            z0, 0.0, float(dt), n_steps, every, tab.a, tab.b, tab.c,
+            z0, 0.0, float(dt), n_steps, every, *tab.stages,
             plant, ctrl, dist, ref, scenario.law, float(bound), rec_t, rec_z, rec_o, z_end,
             **({} if scenario.fast else {"sysargs": extra[0]}))
         stats.update(steps=n_steps if status == K.STATUS_OK else int(round(t_stop / dt)),
