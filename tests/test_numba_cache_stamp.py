@@ -42,6 +42,32 @@ def test_digest_follows_kernel_sources_only(tmp_path):
     assert C.sources_digest(tmp_path) not in (d0, d1)
 
 
+def test_kernel_sources_are_import_lines_and_the_modules_they_import(tmp_path):
+    """A numba import line makes a kernel module, and the package modules it imports count
+    (their constants are frozen into the compiled code); the words "from numba" in a
+    string, or numba imported inside a function (never cached), do not."""
+    (tmp_path / "_k.py").write_text("import math\nfrom numba import njit\n"
+                                    "from .tables import A as _A, B  # coefficients\n"
+                                    "from . import helpers\n")
+    (tmp_path / "tables.py").write_text("A = 1.0\n")
+    (tmp_path / "helpers.py").write_text("H = 2\n")
+    (tmp_path / "cache.py").write_text('WHY = b"from numba"\n')
+    (tmp_path / "late.py").write_text("def f():\n    from numba import cfunc\n")
+    (tmp_path / "other.py").write_text("from .late import f\n")
+    assert [n for n, _ in C.kernel_sources(tmp_path)] == ["_k.py", "helpers.py", "tables.py"]
+    d0 = C.sources_digest(tmp_path)
+    (tmp_path / "late.py").write_text("def f():\n    from numba import cfunc  # edited\n")
+    assert C.sources_digest(tmp_path) == d0
+    (tmp_path / "tables.py").write_text("A = 2.0\n")
+    assert C.sources_digest(tmp_path) != d0
+
+
+def test_the_package_hashes_its_kernel_modules_and_integrate_not_the_cache_module():
+    names = [n for n, _ in C.kernel_sources()]
+    assert {"_kernels.py", "_digital_kernels.py", "integrate.py"} <= set(names)
+    assert "_numba_cache.py" not in names and "digital.py" not in names
+
+
 def test_a_stale_stamp_drops_the_cache_and_a_current_one_keeps_it(tmp_path):
     cache = tmp_path / "cache"
     # fill the cache with one small kernel

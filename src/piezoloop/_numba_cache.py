@@ -10,6 +10,7 @@ to recognise such a failure by where it was raised (numba's cache loader),
 """
 
 import os
+import re
 import sys
 from pathlib import Path
 
@@ -83,23 +84,46 @@ def describe_dirs():
 # constants or inlines helpers of _digital_kernels.py keeps its old machine code when only
 # _digital_kernels.py changes (a merge, a checkout, an edit), and then runs the old layout
 # on the new packs: silently wrong numbers. So the package keeps one stamp, the digest of
-# every module that imports numba, beside the cache, and drops the whole cache when it
-# differs. numba has no option for this (its ``cache=True`` is per function).
+# the kernels' sources, beside the cache, and drops the whole cache when it differs. numba
+# has no option for this (its ``cache=True`` is per function).
 STAMP = "piezoloop-kernel-sources.sha256"
+_NUMBA_IMPORT = re.compile(rb"^(?:from\s+numba[\s.]|import\s+numba\b)", re.M)
+_RELATIVE_IMPORT = re.compile(rb"^from\s+\.(\w*)\s+import\s+([\w\s,()]+?)(?:#.*)?$", re.M)
+
+
+def _imported_modules(text, parent):
+    """Package-relative modules that ``text`` (a module in folder ``parent``) imports at top level."""
+    names = []
+    for mod, what in _RELATIVE_IMPORT.findall(text):
+        if mod:
+            names.append(parent / (mod.decode() + ".py"))
+        else:   # from . import a, b
+            names += [parent / (w.strip().decode() + ".py")
+                      for w in what.replace(b"(", b"").replace(b")", b"").split(b",")
+                      if w.strip()]
+    return names
 
 
 def kernel_sources(package_dir=None):
-    """The package's ``.py`` files that import numba, sorted (the kernels' sources)."""
+    """The kernels' sources, sorted: the package's ``.py`` files with a top-level numba import,
+    and the package modules those import at top level (their constants are frozen into the
+    compiled code: the Rosenbrock tableaux of ``integrate.py``).
+
+    An import of numba inside a function (``digital.controller_cfunc``: compiled on each
+    call, never cached) or the text "from numba" elsewhere does not count.
+    """
     root = Path(package_dir) if package_dir else Path(__file__).resolve().parent
-    found = []
+    texts = {}
     for path in sorted(root.rglob("*.py")):
         try:
-            text = path.read_bytes()
+            texts[path] = path.read_bytes()
         except OSError:
             continue
-        if b"from numba" in text or b"import numba" in text:
-            found.append((path.relative_to(root).as_posix(), text))
-    return found
+    kernels = {p for p, text in texts.items() if _NUMBA_IMPORT.search(text)}
+    found = set(kernels)
+    for p in kernels:
+        found.update(q for q in _imported_modules(texts[p], p.parent) if q in texts)
+    return [(p.relative_to(root).as_posix(), texts[p]) for p in sorted(found)]
 
 
 def sources_digest(package_dir=None):
