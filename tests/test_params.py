@@ -41,14 +41,22 @@ def test_A_and_B_of_1b_come_from_tau():
                                   [1.0, 0.5, 0.01, 0.0, 2e-3])
 
 
-def test_scenario_packs_put_each_value_in_its_slot():
-    scen = make_scenario(2, "corrected", "paper", k_1=1.0, k_2=2.0, kappa_1=3.0, theta=4.0,
-                         kappa_I=5.0, lambda_=6.0, b_min=7.0, h_sat=8.0)
+@pytest.mark.parametrize("controller, packed", [
+    ("corrected", ("kappa_1", "theta", "kappa_I", "lambda_", "b_min", "h_sat")),
+    ("published", ("k_1", "k_2", "kappa_1", "theta", "h_sat")),
+])
+def test_scenario_packs_put_each_value_in_its_slot(controller, packed):
+    """Each gain of the law lands in its slot; a gain of another law is not packed (0)."""
+    slots = {"k_1": K.C_K_1, "k_2": K.C_K_2, "kappa_1": K.C_KAPPA_1, "theta": K.C_THETA,
+             "kappa_I": K.C_KAPPA_I, "lambda_": K.C_LAMBDA, "b_min": K.C_B_MIN,
+             "h_sat": K.C_H_SAT}
+    given = {name: float(i + 1) for i, name in enumerate(slots)}
+    scen = make_scenario(2, controller, "paper", **given)
     plant, ctrl, dist, ref = scen.packs()
     np.testing.assert_array_equal(plant, TABLE_I[2].to_array())
     np.testing.assert_array_equal(ctrl[:K.N_PLANT], TABLE_I[2].to_array())
-    assert [ctrl[i] for i in (K.C_K_1, K.C_K_2, K.C_KAPPA_1, K.C_THETA, K.C_KAPPA_I,
-                              K.C_LAMBDA, K.C_B_MIN, K.C_H_SAT)] == [1, 2, 3, 4, 5, 6, 7, 8]
+    assert {n: ctrl[i] for n, i in slots.items()} == {
+        n: (given[n] if n in packed else 0.0) for n in slots}
     assert dist[K.D_X_OFF] == 30.0 and dist[K.D_H_AMP] == 25.0 and dist[K.D_H_OMEGA] == 1.0
     assert ref[K.R_AMP] == 80.0 and ref[K.R_FREQ] == 0.1
 
