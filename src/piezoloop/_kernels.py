@@ -857,6 +857,18 @@ def _fast_pack_overload(q, sysargs):
     return lambda q, sysargs: q
 
 
+def _tableau_entry(a, s, j):
+    """``a[s, j]`` of a tableau given as an array or as a tuple of tuples."""
+    return a[s][j]
+
+
+@overload(_tableau_entry, inline="always")
+def _tableau_entry_overload(a, s, j):
+    if isinstance(a, types.Array):
+        return lambda a, s, j: a[s, j]
+    return lambda a, s, j: a[s][j]
+
+
 def _h_hat_index(sysargs):
     """Index of h_hat in the state vector."""
     return Z_H_HAT if sysargs is None else sysargs[2][L_H_HAT]
@@ -971,15 +983,15 @@ def _store(k, t, z, y_d, u, u_dot, h_d, rec_t, rec_z, rec_o):
 def _rk_stages(t, z, dt, a, c, q, law, K, z_stage, sysargs):
     """Stages 2..s of an explicit RK step into ``K[1:]`` (``K[0]`` = f(t, z)).
 
-    ``a`` and ``c`` are tuples (``ButcherTableau.stages``): their lengths are
-    compile-time constants, so the loops over stages unroll.
+    ``a`` and ``c`` are ``ButcherTableau.stages``: tuples, whose lengths are
+    compile-time constants so that the loops over stages unroll, or arrays.
     """
     n = z.shape[0]
     for s in range(1, len(a)):
         for i in range(n):
             acc = 0.0
             for j in range(s):
-                acc += a[s][j] * K[j, i]
+                acc += _tableau_entry(a, s, j) * K[j, i]
             z_stage[i] = z[i] + dt * acc
         _rhs(t + c[s] * dt, z_stage, q, law, K, s, sysargs)
 
@@ -990,7 +1002,8 @@ def integrate_fixed(z0, t0, dt, n_steps, record_every, a, b, c,
                     sysargs=None):
     """Fixed-step explicit RK (ode5 with the Dormand-Prince tableau).
 
-    ``a, b, c`` is the tableau as tuples (``ButcherTableau.stages``).
+    ``a, b, c`` is the tableau (``ButcherTableau.stages``: tuples for ode5, arrays
+    for the low-order controls).
     Records ``z`` and the outputs at step 0 and every ``record_every`` steps
     into ``rec_*`` (preallocated, ``n_steps // record_every + 1`` rows).
     Step ``k`` ends at ``t0 + (step0 + k) dt``: a run continued from step

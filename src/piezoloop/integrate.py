@@ -33,6 +33,7 @@ class ButcherTableau:
     order : int, order of the propagated solution.
     e : (s + 1,) array or None, error weights (b - b_hat, with the FSAL stage).
     P : (s + 1, 4) array or None, dense-output polynomial coefficients.
+    unroll : bool, hand the kernels tuples (:attr:`stages`), whose loops unroll.
     """
 
     name: str
@@ -42,6 +43,7 @@ class ButcherTableau:
     order: int
     e: np.ndarray | None = None
     P: np.ndarray | None = None
+    unroll: bool = False
 
     def __post_init__(self):
         s = self.b.shape[0]
@@ -61,12 +63,18 @@ class ButcherTableau:
 
     @property
     def stages(self):
-        """``(a, b, c)`` as nested tuples of floats: the form the compiled drivers take.
+        """``(a, b, c)`` as the compiled drivers take them: nested tuples of floats if
+        ``unroll``, else the arrays.
 
-        The tuples' lengths are part of their numba type, so the stage loops of
-        ``_kernels.integrate_fixed`` have trip counts known when compiled and
-        LLVM unrolls them (arrays: ode5 about 1.2x slower, docs/performance.md).
+        A tuple's length is part of its numba type, so with tuples the stage loops
+        of ``_kernels.integrate_fixed`` have trip counts known when compiled and
+        LLVM unrolls them (with arrays ode5 is about 1.2x slower,
+        docs/performance.md). Each tuple shape is a compilation of its own (one to
+        three minutes cold), so only the production method, Dormand-Prince, is
+        unrolled; the low-order controls share one compiled loop over arrays.
         """
+        if not self.unroll:
+            return self.a, self.b, self.c
         return (tuple(tuple(map(float, row)) for row in self.a), tuple(map(float, self.b)),
                 tuple(map(float, self.c)))
 
@@ -75,7 +83,8 @@ class ButcherTableau:
         """``(a, b, c, e, P)`` as nested tuples of floats, for ``_kernels.integrate_adaptive``."""
         if self.e is None or self.P is None:
             raise ValueError(f"{self.name}: no error weights or dense output")
-        return self.stages + (tuple(map(float, self.e)),
+        return (tuple(tuple(map(float, row)) for row in self.a), tuple(map(float, self.b)),
+                tuple(map(float, self.c)), tuple(map(float, self.e)),
                               tuple(tuple(map(float, row)) for row in self.P))
 
     @property
@@ -189,7 +198,8 @@ _DP_P = np.array([
     [0, 40617522 / 29380423, -110615467 / 29380423, 69997945 / 29380423],
 ])
 
-DORMAND_PRINCE = ButcherTableau("dormand-prince-5(4)", _DP_A, _DP_B, _DP_C, order=5, e=_DP_E, P=_DP_P)
+DORMAND_PRINCE = ButcherTableau("dormand-prince-5(4)", _DP_A, _DP_B, _DP_C, order=5, e=_DP_E, P=_DP_P,
+                                unroll=True)
 """Dormand-Prince 5(4): ``ode5`` when stepped at fixed dt, ``RK45`` adaptive."""
 
 EULER = ButcherTableau("euler", np.zeros((1, 1)), np.ones(1), np.zeros(1), order=1)
