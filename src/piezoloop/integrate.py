@@ -21,6 +21,11 @@ MIN_FACTOR = 0.2
 MAX_FACTOR = 10.0
 
 
+def _nested_tuple(x):
+    """A 1-D or 2-D array as (nested) tuples of Python floats."""
+    return tuple(map(float, x)) if x.ndim == 1 else tuple(_nested_tuple(row) for row in x)
+
+
 @dataclass(frozen=True)
 class ButcherTableau:
     """An explicit Runge-Kutta tableau that checks its own consistency.
@@ -75,17 +80,14 @@ class ButcherTableau:
         """
         if not self.unroll:
             return self.a, self.b, self.c
-        return (tuple(tuple(map(float, row)) for row in self.a), tuple(map(float, self.b)),
-                tuple(map(float, self.c)))
+        return tuple(_nested_tuple(x) for x in (self.a, self.b, self.c))
 
     @property
     def adaptive_stages(self):
         """``(a, b, c, e, P)`` as nested tuples of floats, for ``_kernels.integrate_adaptive``."""
         if self.e is None or self.P is None:
             raise ValueError(f"{self.name}: no error weights or dense output")
-        return (tuple(tuple(map(float, row)) for row in self.a), tuple(map(float, self.b)),
-                tuple(map(float, self.c)), tuple(map(float, self.e)),
-                              tuple(tuple(map(float, row)) for row in self.P))
+        return tuple(_nested_tuple(x) for x in (self.a, self.b, self.c, self.e, self.P))
 
     @property
     def stability_polynomial(self):
