@@ -295,12 +295,20 @@ def fixed_step_limit(scenario, solver, t_end=math.inf, bound=1e6):
     """
     tab = FIXED_SOLVERS[solver]
     eig, dt = _probe_eigenvalues(scenario, t_end, bound, stiff=False)
-    if not math.isfinite(dt) or (
-            eig is not None and DORMAND_PRINCE.step_limit(eig).min() < 2.0 * dt):
+    limits = None
+    if eig is not None and math.isfinite(dt):
+        probe_limits = DORMAND_PRINCE.step_limit(eig)
+        if probe_limits.min() >= 2.0 * dt:
+            # ode5 is the probe's own method: its limits are the answer, not computed twice
+            limits = probe_limits if tab is DORMAND_PRINCE else None
+        else:
+            dt = math.inf
+    if not math.isfinite(dt):
         eig, _ = _probe_eigenvalues(scenario, t_end, bound, stiff=True)
     if eig is None:
         return math.inf, complex("nan")
-    limits = tab.step_limit(eig)
+    if limits is None:
+        limits = tab.step_limit(eig)
     per_point = limits.min(axis=1)
     k = int(np.argsort(per_point, kind="stable")[len(per_point) // 2])
     if not math.isfinite(per_point[k]):
