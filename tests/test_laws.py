@@ -215,7 +215,7 @@ def test_scenario_file_refuses_a_gain_of_another_law():
 
 def test_cli_and_scenario_keys_are_generated_from_the_registry():
     from piezoloop.cli import cli
-    from piezoloop.cli_core import GAIN_FLAGS
+    from piezoloop.cli.common import GAIN_FLAGS
     from piezoloop.scenario import BASELINE_KINDS, ScenarioFile, parse_scenario
     from piezoloop.api import CONTROLLERS
     params = {p.name: p for p in cli.commands["simulate"].params}

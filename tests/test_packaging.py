@@ -143,7 +143,7 @@ def test_wheel_holds_every_file_of_the_package_and_nothing_else(dist):
     with zipfile.ZipFile(dist[1]) as whl:
         names = {n for n in whl.namelist() if not n.startswith("piezoloop-")}
     tree = _package_tree()
-    assert {"piezoloop/__init__.py", "piezoloop/citation.py", "piezoloop/cli_cite.py",
+    assert {"piezoloop/__init__.py", "piezoloop/citation.py", "piezoloop/cli/cite.py",
             "piezoloop/laws/published_as_coded.py", "piezoloop/models/bouc_wen.py"} <= tree
     assert tree - names == set(), "missing from the wheel"
     assert names - tree == set(), "in the wheel but not in src/piezoloop"

@@ -290,7 +290,7 @@ def test_exclusive_write_without_hard_links(tmp_path, monkeypatch):
 
 
 def test_hand_failing_mid_write_keeps_every_previous_file(capsys, in_tmp, monkeypatch):
-    from piezoloop.cli_hand import OUTPUT_NAMES
+    from piezoloop.cli.hand import OUTPUT_NAMES
     out = in_tmp / "grasp"
     out.mkdir()
     previous = {name: f"previous {name}".encode() for name in OUTPUT_NAMES}

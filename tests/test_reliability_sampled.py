@@ -296,7 +296,7 @@ def test_a_signal_while_committing_moves_the_set_back(tmp_path, monkeypatch):
 
 
 def test_a_failed_force_run_of_hand_keeps_the_previous_set(capsys, in_tmp, monkeypatch):
-    from piezoloop.cli_hand import OUTPUT_NAMES
+    from piezoloop.cli.hand import OUTPUT_NAMES
     out = in_tmp / "grasp"
     out.mkdir()
     previous = {n: f"previous {n}".encode() for n in OUTPUT_NAMES}
@@ -316,7 +316,7 @@ def _must_not_run(*args, **kwargs):
 def test_a_directory_among_the_outputs_is_refused_before_computing(capsys, in_tmp,
                                                                    monkeypatch):
     from piezoloop import benchmark_suite
-    from piezoloop.cli_hand import OUTPUT_NAMES
+    from piezoloop.cli.hand import OUTPUT_NAMES
     monkeypatch.setattr(pl.hand, "grasp", _must_not_run)
     monkeypatch.setattr(benchmark_suite, "run_suite", _must_not_run)
     hand_out, bench_out = in_tmp / "grasp", in_tmp / "bench"

@@ -11,7 +11,7 @@ import numpy as np
 import pytest
 
 from piezoloop import Gains, InitialConditions, PlantParams, TABLE_I, simulate
-from piezoloop.cli_core import GAIN_FLAGS
+from piezoloop.cli.common import GAIN_FLAGS
 from piezoloop.io import save_columns
 from piezoloop.params import PiezoloopError
 from piezoloop import digital, models
@@ -459,7 +459,7 @@ def test_cli_sample_time_beats_the_file(capsys, tmp_path):
     assert m["sample_time_s"] == 2e-4 and m["max_abs_u_V"] == expected["max_abs_u_V"]
     # a continuous file switched to the sampled loop takes the digital default gains
     sf = parse("[run]\nt_end = 0.3\n")
-    from piezoloop.cli_core import apply_options
+    from piezoloop.cli.common import apply_options
     switched = apply_options(sf, {"sample_time": 1e-4}, {"sample_time"})
     assert switched.gains == DIGITAL_GAINS and switched.sample_time == 1e-4
 

@@ -2,7 +2,7 @@
 
 import click
 
-from .cli import check_output_path, cli, fail
+from . import check_output_path, cli, fail
 
 
 @cli.group()
@@ -25,8 +25,8 @@ def export_c_command(scenario_file, out_dir, force):
     """
     from pathlib import Path
 
-    from .codegen import HEADER, SOURCE, controller_from_scenario, export_c
-    from .scenario import load_scenario
+    from ..codegen import HEADER, SOURCE, controller_from_scenario, export_c
+    from ..scenario import load_scenario
 
     if not out_dir.strip():
         fail("--out: empty directory name; give a path such as build/")
@@ -37,7 +37,7 @@ def export_c_command(scenario_file, out_dir, force):
         for name in (HEADER, SOURCE):
             check_output_path(out / name, force)
     else:
-        from ._files import check_output_folder
+        from .._files import check_output_folder
         check_output_folder(out)
     controller = controller_from_scenario(load_scenario(scenario_file))
     header, source = export_c(controller, out, overwrite=force)

@@ -5,7 +5,7 @@ from pathlib import Path
 
 import click
 
-from .cli import cli, fail
+from . import cli, fail
 
 OUTPUT_NAMES = ("metrics.json", "summary.md", "hand_positions.png", "hand_forces.png",
                 "hand_object.png", "hand_frames.png")
@@ -54,8 +54,8 @@ def load_scenario(path):
 
 
 def _signal(table, source, key, base_dir):
-    from .params import PiezoloopError
-    from .scenario import _Reader, parse_signal
+    from ..params import PiezoloopError
+    from ..scenario import _Reader, parse_signal
     try:
         return parse_signal(_Reader(source, key, table), base_dir)
     except PiezoloopError as exc:
@@ -108,10 +108,10 @@ def hand(out_dir, scenario_file, condition, model_files, push, force_profile, re
 
     Units: µm, V, s, mN.
     """
-    from .hand import figures, grasp, summary_markdown
+    from ..hand import figures, grasp, summary_markdown
 
-    from ._files import StagedFiles, check_destinations, check_output_folder, output_dir
-    from .io import json_text
+    from .._files import StagedFiles, check_destinations, check_output_folder, output_dir
+    from ..io import json_text
 
     if not out_dir.strip():
         fail("--out: empty directory name; give a path such as grasp/")
@@ -141,7 +141,7 @@ def hand(out_dir, scenario_file, condition, model_files, push, force_profile, re
     if not out.parent.exists():
         fail(f"directory {out.parent} does not exist")
     check_output_folder(out)  # before the grasp: an unwritable --out fails at once
-    from .params import PiezoloopError
+    from ..params import PiezoloopError
     try:
         result = grasp(**options)
     except PiezoloopError:

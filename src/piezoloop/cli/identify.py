@@ -4,8 +4,8 @@ from pathlib import Path
 
 import click
 
-from .cli import check_output_path, cli, fail, print_json
-from .excite import DEFAULTS, STAGE_DEFAULTS
+from . import check_output_path, cli, fail, print_json
+from ..excite import DEFAULTS, STAGE_DEFAULTS
 
 PLOT_NAMES = ("identify_loops.png", "identify_time.png", "identify_residuals.png")
 
@@ -91,10 +91,10 @@ def excite(out, duration, rate, u_max, u_min, f_min, f_max, n_freq, simulate, se
     instrument and its sensor recorded (the record identify reads, with the
     instrument's settings in the file's header).
     """
-    from .cli_core import resolve_plant
-    from .excite import excitation, simulate_response, stage_excitation
-    from .io import save_columns
-    from .params import load_params_file
+    from .common import resolve_plant
+    from ..excite import excitation, simulate_response, stage_excitation
+    from ..io import save_columns
+    from ..params import load_params_file
 
     if instrument is not None:
         experiment = dict(duration=duration, rate=rate, u_max=u_max, u_min=u_min, f_min=f_min,
@@ -181,9 +181,9 @@ def _option_value(text):
 
 def _excite_on_instrument(out, experiment, simulate, set_number, params_file, noise_um, seed,
                           spec, instrument_options, force, signal=None):
-    from .cli_core import resolve_plant
-    from .excite import excitation
-    from .instruments import from_spec, record, save_record
+    from .common import resolve_plant
+    from ..excite import excitation
+    from ..instruments import from_spec, record, save_record
 
     given = [flag for flag, value in (("--simulate", simulate), ("--noise-um", noise_um),
                                       ("--seed", seed)) if value]
@@ -267,9 +267,9 @@ def identify(data, columns, validate, validate_file, fit_h0, no_offset, bounded,
     warning: lines and are listed under "warnings" in --out and --json.
     """
     import warnings
-    from .identification import IdentificationWarning
-    from .identification import identify as run_identify
-    from .io import read_measurement, save_toml
+    from ..identification import IdentificationWarning
+    from ..identification import identify as run_identify
+    from ..io import read_measurement, save_toml
 
     mapping = _parse_columns(columns)
     out_path = check_output_path(out, force, (".toml",)) if out is not None else None
@@ -293,7 +293,7 @@ def identify(data, columns, validate, validate_file, fit_h0, no_offset, bounded,
         if out_path is not None:
             save_toml(result.to_toml_dict(), out_path, overwrite=force)
         if as_json:
-            from .identification import _json_safe
+            from ..identification import _json_safe
             print_json(_json_safe(dict(result.to_toml_dict(), stats=result.stats,
                                        candidates=list(result.candidates))))
             return
@@ -362,8 +362,8 @@ def _with_progress(work, quiet):
 
 
 def _save_plots(result, paths, force):
-    from .identification import figures
-    from .plots import save
+    from ..identification import figures
+    from ..plots import save
 
     paths[0].parent.mkdir(exist_ok=True)
     for fig, path in zip(figures(result), paths):

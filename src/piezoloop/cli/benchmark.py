@@ -5,7 +5,7 @@ from pathlib import Path
 
 import click
 
-from .cli import cli, fail
+from . import cli, fail
 
 
 @cli.command("benchmark")
@@ -26,8 +26,8 @@ def benchmark_command(out_dir, quick, scheduler, workers, no_figures, force):
 
     Units: µm, V, s. The method is in docs/baselines.md.
     """
-    from . import benchmark_suite
-    from ._files import check_destinations, check_output_folder
+    from .. import benchmark_suite
+    from .._files import check_destinations, check_output_folder
 
     if not out_dir.strip():   # Path("") is the current folder: never write there by accident
         fail("--out: empty directory name; give a path such as bench/")

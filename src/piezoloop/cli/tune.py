@@ -2,7 +2,7 @@
 
 import click
 
-from .cli import check_output_path, cli, fail, print_json
+from . import check_output_path, cli, fail, print_json
 
 
 def read_stage_file(path):
@@ -10,7 +10,7 @@ def read_stage_file(path):
     import tomllib
     from pathlib import Path
 
-    from .params import PiezoloopError, PlantParams, validate_plant
+    from ..params import PiezoloopError, PlantParams, validate_plant
 
     p = Path(path)
     if not p.is_file():
@@ -43,7 +43,7 @@ def read_stage_file(path):
     unknown = sorted(set(stage) - {"modes", "creep"})
     if unknown:
         fail(f"{p}: [stage] unknown key(s) {', '.join(unknown)} (modes, creep)")
-    from .digital import _creep, _modes
+    from ..digital import _creep, _modes
     try:
         return params, _modes(stage.get("modes", ())), _creep(stage.get("creep", ()))
     except PiezoloopError as exc:
@@ -78,9 +78,9 @@ def tune(stage_file, sample_time, delay_samples, uncertainty, condition, t_end, 
     0.4 p) whose linearised sampled loop keeps Ms <= 1.35 on every corner of
     --uncertainty (docs/identification.md, "Tuning").
     """
-    from .digital import REALISTIC
-    from .io import save_toml
-    from .tuning import tune as run_tune
+    from ..digital import REALISTIC
+    from ..io import save_toml
+    from ..tuning import tune as run_tune
 
     out_path = check_output_path(out, force, (".toml",))
     params, modes, creep = read_stage_file(stage_file)

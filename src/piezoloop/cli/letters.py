@@ -4,8 +4,8 @@ from pathlib import Path
 
 import click
 
-from .cli import cli, fail
-from .letters import LETTERS
+from . import cli, fail
+from ..letters import LETTERS
 
 
 @cli.command()
@@ -28,8 +28,8 @@ def letters(out_dir, names, switches, quick, force):
     piezoloop letters --out letters/ --letter dahl-2023
     piezoloop letters --out atan/ --letter force-barrier-2023 --switch sat=atan
     """
-    from . import letters as L
-    from ._files import check_output_folder
+    from .. import letters as L
+    from .._files import check_output_folder
     if not out_dir.strip():
         fail("--out: empty directory name; give a path such as letters/")
     out = Path(out_dir)

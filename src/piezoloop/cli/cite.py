@@ -2,7 +2,7 @@
 
 import click
 
-from .cli import cli
+from . import cli
 
 
 @cli.command()
@@ -17,6 +17,6 @@ def cite(fmt):
     piezoloop cite > piezoloop.bib
     piezoloop cite --format cff
     """
-    from .citation import bibtex, cff
+    from ..citation import bibtex, cff
 
     click.echo(bibtex() if fmt == "bibtex" else cff(), nl=False)

@@ -6,16 +6,16 @@ from pathlib import Path
 import click
 from click.core import ParameterSource
 
-from .cli import check_output_path, cli, fail, print_json
-from .params import (
+from . import check_output_path, cli, fail, print_json
+from ..params import (
     DISTURBANCES, Gains, InitialConditions, load_params, load_params_file, plant_from_set,
 )
-from .scenario import (
+from ..scenario import (
     ALL_CONTROLLERS, CONDITIONS, RUN_DEFAULTS, RUN_KEYS, SAMPLED_DEFAULTS, SAMPLED_KEYS,
     ScenarioFile, default_gains, field_docs, load_scenario,
 )
-from .laws import LAWS, gain_fields
-from .api import SOLVERS
+from ..laws import LAWS, gain_fields
+from ..api import SOLVERS
 
 _IC = InitialConditions()
 
@@ -41,8 +41,8 @@ def resolve_plant(set_number, params_file):
 
 def _tolerance(ctx, param, value):
     """Click callback: --rtol / --atol finite, > 0 and within float64 (guard.check_tolerance)."""
-    from .guard import check_tolerance
-    from .params import PiezoloopError
+    from ..guard import check_tolerance
+    from ..params import PiezoloopError
     try:
         return check_tolerance(param.name, value)
     except PiezoloopError as exc:
@@ -219,7 +219,7 @@ def apply_options(scenario, options, given, typed=None):
 @click.pass_context
 def simulate(ctx, scenario_file, as_json, save, force, **options):
     """Simulate one scenario and print its metrics."""
-    from .io import save_result
+    from ..io import save_result
 
     typed = {name for name in options
              if ctx.get_parameter_source(name) is not ParameterSource.DEFAULT}
@@ -237,7 +237,7 @@ def simulate(ctx, scenario_file, as_json, save, force, **options):
     if as_json:
         print_json(m)
         return
-    from .report import metrics_table
+    from ..report import metrics_table
     from rich.console import Console
     import sys
     console = Console() if sys.stdout.isatty() else Console(width=160)
@@ -262,7 +262,7 @@ def simulate(ctx, scenario_file, as_json, save, force, **options):
 def reproduce(out_dir, params_file, solver, dt, force):
     """Section V of the paper: Figures 4-9, metrics.json and summary.md, for the corrected
     law, the published law as printed (_published) and as its authors coded it (_as_coded)."""
-    from .reproduce import reproduce as run_reproduce
+    from ..reproduce import reproduce as run_reproduce
     if not out_dir.strip():
         fail("--out: empty directory name; give a path such as results/")
     plant = load_params(params_file) if params_file else None

@@ -2,7 +2,7 @@
 
 import click
 
-from .cli import cli, fail
+from . import cli, fail
 
 
 @cli.command()
@@ -18,8 +18,8 @@ def scenario(file, template):
     """
     import tomli_w
 
-    from .scenario import load_scenario
-    from .scenario import template as make_template
+    from ..scenario import load_scenario
+    from ..scenario import template as make_template
 
     if template == (file is not None):
         fail("give either --template or a scenario FILE to check")

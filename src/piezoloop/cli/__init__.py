@@ -19,8 +19,8 @@ from pathlib import Path
 
 import click
 
-from . import __version__
-from .params import PiezoloopError
+from .. import __version__
+from ..params import PiezoloopError
 
 EXIT_USAGE = 2
 EXIT_INTERRUPTED = 130
@@ -53,7 +53,7 @@ def fail(message):
 
 def check_output_dir(directory, option="--out"):
     """Fail now, before any computation, if no file can be created in ``directory``."""
-    from ._files import check_writable_dir
+    from .._files import check_writable_dir
 
     directory = Path(directory)
     if not directory.exists():
@@ -84,7 +84,7 @@ def check_output_path(path, force, suffixes=None, option="--out"):
 
 def print_json(obj):
     """Print ``obj`` as JSON; non-finite numbers become ``null`` with a warning."""
-    from .io import json_text
+    from ..io import json_text
     click.echo(json_text(obj))
 
 
@@ -117,14 +117,14 @@ _EXPECTED = (KeyboardInterrupt, click.exceptions.Abort, click.ClickException, Pi
 
 def _is_internal(exc):
     """An exception none of the handlers expects: a bug, reported as an internal error."""
-    from . import _numba_cache
+    from .. import _numba_cache
     return isinstance(exc, Exception) and not isinstance(exc, _EXPECTED) \
         and not _numba_cache.is_cache_error(exc)
 
 
 def describe_error(exc):
     """(message, exit status) of the one ``error:`` line for ``exc``; None if not ours."""
-    from . import _numba_cache
+    from .. import _numba_cache
 
     if isinstance(exc, Terminated):
         return "terminated by SIGTERM; no partial output was left", EXIT_TERMINATED
@@ -168,7 +168,7 @@ def _invoke(argv):
 
 def _invoke_recovering_cache(argv):
     """Run the command; if numba's cache fails to load, clear it and run once more."""
-    from . import _numba_cache
+    from .. import _numba_cache
 
     try:
         return _invoke(argv)
@@ -213,12 +213,12 @@ def main(argv=None):
 
 
 # Subcommands register themselves on ``cli`` when imported.
-from . import cli_core  # noqa: E402,F401
-from . import cli_identify  # noqa: E402,F401
-from . import cli_hand  # noqa: E402,F401
-from . import cli_benchmark  # noqa: E402,F401
-from . import cli_scenario  # noqa: E402,F401
-from . import cli_tune  # noqa: E402,F401
-from . import cli_cite  # noqa: E402,F401
-from . import cli_export  # noqa: E402,F401
-from . import cli_letters  # noqa: E402,F401
+from . import common  # noqa: E402,F401
+from . import identify  # noqa: E402,F401
+from . import hand  # noqa: E402,F401
+from . import benchmark  # noqa: E402,F401
+from . import scenario  # noqa: E402,F401
+from . import tune  # noqa: E402,F401
+from . import cite  # noqa: E402,F401
+from . import export  # noqa: E402,F401
+from . import letters  # noqa: E402,F401
