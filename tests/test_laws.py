@@ -218,7 +218,7 @@ def test_cli_and_scenario_keys_are_generated_from_the_registry():
     from piezoloop.cli.common import GAIN_FLAGS
     from piezoloop.scenario import BASELINE_KINDS, ScenarioFile, parse_scenario
     from piezoloop.api import CONTROLLERS
-    params = {p.name: p for p in cli.commands["simulate"].params}
+    params = {p.name: p for p in cli.get_command(None, "simulate").params}
     from piezoloop.digital import SAMPLED_ONLY_LAW_KINDS
     assert list(params["controller"].type.choices) == (list(LAWS) + list(SAMPLED_ONLY_LAW_KINDS)
                                                        + list(BASELINE_KINDS))

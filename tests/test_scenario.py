@@ -297,7 +297,7 @@ def test_open_loop_amplitude_from_the_file():
 
 def test_cli_choices_and_gain_flags_come_from_the_blocks():
     from piezoloop.cli import cli
-    params = {p.name: p for p in cli.commands["simulate"].params}
+    params = {p.name: p for p in cli.get_command(None, "simulate").params}
     from piezoloop.digital import SAMPLED_ONLY_LAW_KINDS
     assert list(params["controller"].type.choices) == (list(CONTROLLERS)
                                                        + list(SAMPLED_ONLY_LAW_KINDS)

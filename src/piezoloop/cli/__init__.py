@@ -1,26 +1,35 @@
-"""Thin command-line layer over the library (click).
+"""The ``piezoloop`` command line (click): the group, :func:`main`, and how failures end.
 
 Every failure ends as one line ``error: ...`` on stderr, without a
 traceback: exit status 2 for bad input, unwritable outputs, arithmetic
 out of range and internal errors; 130 for Ctrl-C, 143 for SIGTERM. No file
 of the user's is overwritten without ``--force``, outputs are checked for
 writability before any computation, and every output is written atomically
-(:mod:`piezoloop._files`). Subcommands live in ``cli_*`` modules and register
-on :data:`cli`.
+(:mod:`piezoloop._files`).
+
+Layout: this module holds the group :data:`cli` and :func:`main`;
+:mod:`piezoloop.cli.common` what the commands share (the one-line failure
+:func:`~piezoloop.cli.common.fail`, output checks, the scenario options of ``simulate``);
+one module per command (``simulate``, ``reproduce``, ``identify`` with ``excite``,
+``hand``, ``benchmark``, ``scenario``, ``tune``, ``cite``, ``export``, ``letters``), each
+defining plain click commands that no module here imports until that command runs
+(:data:`COMMANDS`), so ``piezoloop --help``, ``--version`` and ``cite`` load neither numba
+nor numpy. The command modules import :mod:`~piezoloop.cli.common`, never this module.
 """
 
 import errno
+import importlib
 import os
 import signal
 import sys
+import textwrap
 import threading
 import warnings
-from pathlib import Path
+from typing import NamedTuple
 
 import click
 
 from .. import __version__
-from ..params import PiezoloopError
 
 EXIT_USAGE = 2
 EXIT_INTERRUPTED = 130
@@ -29,12 +38,83 @@ TRACEBACK_ENV = "PIEZOLOOP_TRACEBACK"
 """Set to 1 to let unexpected exceptions propagate with their traceback (debugging, tests)."""
 
 
+class Command(NamedTuple):
+    """Where a command lives and the line ``piezoloop --help`` shows for it."""
+
+    module: str
+    """Its module in :mod:`piezoloop.cli`."""
+    attribute: str
+    """The click command (or group) in that module."""
+    summary: str
+    """The first sentence of its help, as click would shorten it (a test checks they agree)."""
+
+
+COMMANDS = {
+    "benchmark": Command("benchmark", "benchmark_command",
+                         "Every controller x reference x condition x plant; the comparison "
+                         "table."),
+    "cite": Command("cite", "cite", "Print how to cite piezoloop and the letters it implements."),
+    "excite": Command("identify", "excite",
+                      "Write an identification experiment: a decaying multi-sine voltage."),
+    "export": Command("export", "export", "Export a controller for a target: `piezoloop export c "
+                      "--scenario run.toml --out DIR`."),
+    "hand": Command("hand", "hand",
+                    "Grasp an object with three piezoelectric fingers (docs/hand.md)."),
+    "identify": Command("identify", "identify", "Identify d_p, A_bw, B_bw, G_bw and tau of the "
+                        "plant from a recording of (t, u, y)."),
+    "letters": Command("letters", "letters", "Reproduce the sister letters from their Simulink "
+                       "models: one row per compared number (letter, case, quantity, unit, "
+                       "published, reproduced) in results.json."),
+    "reproduce": Command("reproduce", "reproduce", "Section V of the paper: Figures 4-9, "
+                         "metrics.json and summary.md, for the corrected law, the published "
+                         "law as printed (_published) and as its authors coded it (_as_coded)."),
+    "scenario": Command("scenario", "scenario", "Print the scenario template, or check FILE and "
+                        "print it with every default filled in."),
+    "simulate": Command("simulate", "simulate", "Simulate one scenario and print its metrics."),
+    "tune": Command("tune", "tune", "Tune the corrected law's digital gains for an identified "
+                    "stage; write a scenario."),
+}
+"""Every subcommand: name -> :class:`Command`."""
+
+
 class Terminated(KeyboardInterrupt):
     """Raised in the main thread by SIGTERM, so that ``finally`` blocks clean up."""
 
 
 class _Group(click.Group):
-    """A group whose usage errors are reported as one ``error:`` line."""
+    """The top-level group: a command's module is imported when the command is looked up.
+
+    This is click's documented pattern for lazy subcommands (``list_commands`` and
+    ``get_command`` overridden); the help listing is written from :data:`COMMANDS`, which
+    spares ``piezoloop --help`` the imports of every command (numba, numpy, the kernels).
+    """
+
+    def list_commands(self, ctx):
+        return sorted(set(self.commands) | set(COMMANDS))
+
+    def get_command(self, ctx, cmd_name):
+        if cmd_name not in self.commands and cmd_name in COMMANDS:
+            where = COMMANDS[cmd_name]
+            module = importlib.import_module(f"{__name__}.{where.module}")
+            self.add_command(getattr(module, where.attribute), cmd_name)
+        return self.commands.get(cmd_name)
+
+    def format_commands(self, ctx, formatter):
+        names = self.list_commands(ctx)
+        limit = formatter.width - 6 - max(len(n) for n in names)
+        rows = []
+        for name in names:
+            if name in COMMANDS:
+                # click's own shortening (Command.get_short_help_str) of the same sentence
+                text = COMMANDS[name].summary
+                if len(text) > limit:
+                    text = textwrap.shorten(text, limit, placeholder="...",
+                                            break_on_hyphens=False)
+            else:
+                text = self.commands[name].get_short_help_str(limit)
+            rows.append((name, text))
+        with formatter.section("Commands"):
+            formatter.write_dl(rows)
 
 
 @click.group(cls=_Group, context_settings={"help_option_names": ["-h", "--help"]})
@@ -46,85 +126,27 @@ def cli():
     """
 
 
-def fail(message):
-    """Raise the error that :func:`main` prints as ``error: message``."""
-    raise PiezoloopError(message)
-
-
-def check_output_dir(directory, option="--out"):
-    """Fail now, before any computation, if no file can be created in ``directory``."""
-    from .._files import check_writable_dir
-
-    directory = Path(directory)
-    if not directory.exists():
-        fail(f"{option}: directory {directory} does not exist")
-    if not directory.is_dir():
-        fail(f"{option}: {directory} is a file, not a directory")
-    try:
-        check_writable_dir(directory)
-    except OSError as exc:
-        fail(f"{option}: cannot write in {directory}: {_os_reason(exc)}")
-
-
-def check_output_path(path, force, suffixes=None, option="--out"):
-    """Validate an output file path before computing: name, suffix, overwrite, writability."""
-    if path is None or str(path).strip() == "":
-        fail(f"{option}: empty file name; give a path such as run.csv")
-    path = Path(path)
-    if suffixes is not None and path.suffix.lower() not in suffixes:
-        fail(f"{path}: unsupported file type {path.suffix or '(none)'}; use one of "
-             + ", ".join(suffixes))
-    if path.is_dir():
-        fail(f"{path} is a directory")
-    if path.exists() and not force:
-        fail(f"{path} exists; use --force to overwrite it")
-    check_output_dir(path.parent, option)
-    return path
-
-
-def print_json(obj):
-    """Print ``obj`` as JSON; non-finite numbers become ``null`` with a warning."""
-    from ..io import json_text
-    click.echo(json_text(obj))
+_EXPECTED = (KeyboardInterrupt, click.exceptions.Abort, click.ClickException, OSError,
+             OverflowError, FloatingPointError, ZeroDivisionError, MemoryError)
 
 
 def warn_to_stderr(message, category, filename, lineno, file=None, line=None):
     click.echo(f"warning: {message}", err=True)
 
 
-_HINTS = {
-    errno.ENOSPC: "free some space or write somewhere else",
-    errno.EDQUOT: "free some space or write somewhere else",
-    errno.EROFS: "write somewhere else",
-    errno.EACCES: "check the permissions or write somewhere else",
-    errno.EPERM: "check the permissions or write somewhere else",
-    errno.ENOTDIR: "a part of the path is a file, not a directory",
-    errno.EISDIR: "it is a directory; give a file name",
-    errno.ENOENT: "check the path",
-    errno.ENAMETOOLONG: "use a shorter name",
-}
-
-
-def _os_reason(exc):
-    reason = exc.strerror or str(exc) or type(exc).__name__
-    hint = _HINTS.get(exc.errno)
-    return f"{reason}; {hint}" if hint else reason
-
-
-_EXPECTED = (KeyboardInterrupt, click.exceptions.Abort, click.ClickException, PiezoloopError,
-             OSError, OverflowError, FloatingPointError, ZeroDivisionError, MemoryError)
-
-
 def _is_internal(exc):
     """An exception none of the handlers expects: a bug, reported as an internal error."""
     from .. import _numba_cache
-    return isinstance(exc, Exception) and not isinstance(exc, _EXPECTED) \
+    # imported here, not at the top: piezoloop.params loads numba, which --help does without
+    from ..params import PiezoloopError
+    return isinstance(exc, Exception) and not isinstance(exc, (*_EXPECTED, PiezoloopError)) \
         and not _numba_cache.is_cache_error(exc)
 
 
 def describe_error(exc):
     """(message, exit status) of the one ``error:`` line for ``exc``; None if not ours."""
     from .. import _numba_cache
+    from ..params import PiezoloopError
 
     if isinstance(exc, Terminated):
         return "terminated by SIGTERM; no partial output was left", EXIT_TERMINATED
@@ -140,8 +162,9 @@ def describe_error(exc):
         return (f"numba's compile cache is unreadable ({type(exc).__name__}) even after "
                 f"clearing it; delete {_numba_cache.describe_dirs()} and run again"), EXIT_USAGE
     if isinstance(exc, OSError):
+        from .common import os_reason
         where = f" ({exc.filename})" if exc.filename else ""
-        return f"{_os_reason(exc)}{where}", EXIT_USAGE
+        return f"{os_reason(exc)}{where}", EXIT_USAGE
     if isinstance(exc, (OverflowError, FloatingPointError, ZeroDivisionError)):
         return (f"arithmetic out of range ({type(exc).__name__}: "
                 f"{(str(exc).splitlines() or [''])[0]}); the parameters or options drive "
@@ -210,15 +233,3 @@ def main(argv=None):
         warnings.showwarning = old_showwarning
         if in_main_thread:
             signal.signal(signal.SIGTERM, signal.SIG_DFL if old_sigterm is None else old_sigterm)
-
-
-# Subcommands register themselves on ``cli`` when imported.
-from . import common  # noqa: E402,F401
-from . import identify  # noqa: E402,F401
-from . import hand  # noqa: E402,F401
-from . import benchmark  # noqa: E402,F401
-from . import scenario  # noqa: E402,F401
-from . import tune  # noqa: E402,F401
-from . import cite  # noqa: E402,F401
-from . import export  # noqa: E402,F401
-from . import letters  # noqa: E402,F401

@@ -5,10 +5,10 @@ from pathlib import Path
 
 import click
 
-from . import cli, fail
+from .common import fail
 
 
-@cli.command("benchmark")
+@click.command("benchmark")
 @click.option("--out", "out_dir", required=True, type=click.Path(file_okay=False),
               help="Directory for results.json, summary.md and the figures.")
 @click.option("--quick", is_flag=True,

@@ -2,10 +2,8 @@
 
 import click
 
-from . import cli
 
-
-@cli.command()
+@click.command()
 @click.option("--format", "fmt", type=click.Choice(["bibtex", "cff"]), default="bibtex",
               show_default=True,
               help="bibtex: @software for piezoloop and @article for each letter; "

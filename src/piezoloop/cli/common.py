@@ -1,26 +1,95 @@
-"""``piezoloop simulate`` and ``piezoloop reproduce``."""
+"""What the commands share: the one-line failure, output checks, JSON, the scenario options.
 
+:func:`fail` raises the error :func:`piezoloop.cli.main` prints as ``error: ...`` (exit 2);
+:func:`check_output_path` and :func:`check_output_dir` refuse an output before any
+computation; the option decorators and :func:`apply_options` turn ``simulate``'s flags
+(generated from the blocks' registries: :data:`piezoloop.laws.LAWS`,
+:data:`piezoloop.scenario.CONDITIONS`) into a :class:`~piezoloop.scenario.ScenarioFile`.
+This module imports nothing of :mod:`piezoloop.cli` itself.
+"""
+
+import errno
 import re
 from pathlib import Path
 
 import click
-from click.core import ParameterSource
 
-from . import check_output_path, cli, fail, print_json
 from ..params import (
-    DISTURBANCES, Gains, InitialConditions, load_params, load_params_file, plant_from_set,
+    Gains, InitialConditions, PiezoloopError, load_params, load_params_file, plant_from_set,
 )
 from ..scenario import (
-    ALL_CONTROLLERS, CONDITIONS, RUN_DEFAULTS, RUN_KEYS, SAMPLED_DEFAULTS, SAMPLED_KEYS,
-    ScenarioFile, default_gains, field_docs, load_scenario,
+    CONDITIONS, RUN_DEFAULTS, RUN_KEYS, SAMPLED_DEFAULTS, SAMPLED_KEYS, ScenarioFile,
+    default_gains, field_docs,
 )
 from ..laws import LAWS, gain_fields
 from ..api import SOLVERS
 
+
+def fail(message):
+    """Raise the error that :func:`main` prints as ``error: message``."""
+    raise PiezoloopError(message)
+
+
+def check_output_dir(directory, option="--out"):
+    """Fail now, before any computation, if no file can be created in ``directory``."""
+    from .._files import check_writable_dir
+
+    directory = Path(directory)
+    if not directory.exists():
+        fail(f"{option}: directory {directory} does not exist")
+    if not directory.is_dir():
+        fail(f"{option}: {directory} is a file, not a directory")
+    try:
+        check_writable_dir(directory)
+    except OSError as exc:
+        fail(f"{option}: cannot write in {directory}: {os_reason(exc)}")
+
+
+def check_output_path(path, force, suffixes=None, option="--out"):
+    """Validate an output file path before computing: name, suffix, overwrite, writability."""
+    if path is None or str(path).strip() == "":
+        fail(f"{option}: empty file name; give a path such as run.csv")
+    path = Path(path)
+    if suffixes is not None and path.suffix.lower() not in suffixes:
+        fail(f"{path}: unsupported file type {path.suffix or '(none)'}; use one of "
+             + ", ".join(suffixes))
+    if path.is_dir():
+        fail(f"{path} is a directory")
+    if path.exists() and not force:
+        fail(f"{path} exists; use --force to overwrite it")
+    check_output_dir(path.parent, option)
+    return path
+
+
+def print_json(obj):
+    """Print ``obj`` as JSON; non-finite numbers become ``null`` with a warning."""
+    from ..io import json_text
+    click.echo(json_text(obj))
+
+
+_HINTS = {
+    errno.ENOSPC: "free some space or write somewhere else",
+    errno.EDQUOT: "free some space or write somewhere else",
+    errno.EROFS: "write somewhere else",
+    errno.EACCES: "check the permissions or write somewhere else",
+    errno.EPERM: "check the permissions or write somewhere else",
+    errno.ENOTDIR: "a part of the path is a file, not a directory",
+    errno.EISDIR: "it is a directory; give a file name",
+    errno.ENOENT: "check the path",
+    errno.ENAMETOOLONG: "use a shorter name",
+}
+
+
+def os_reason(exc):
+    """The reason of an OSError, with a hint of what to do where one helps."""
+    reason = exc.strerror or str(exc) or type(exc).__name__
+    hint = _HINTS.get(exc.errno)
+    return f"{reason}; {hint}" if hint else reason
+
 _IC = InitialConditions()
 
 
-def _plant_options(f):
+def plant_options(f):
     f = click.option("--params", "params_file", type=click.Path(dir_okay=False),
                      help="TOML file with d_p, A_bw, B_bw, G_bw [, tau, h0, y_offset] instead of "
                           "--set (h0: initial h, µm; y_offset: sensor offset, µm).")(f)
@@ -42,7 +111,6 @@ def resolve_plant(set_number, params_file):
 def _tolerance(ctx, param, value):
     """Click callback: --rtol / --atol finite, > 0 and within float64 (guard.check_tolerance)."""
     from ..guard import check_tolerance
-    from ..params import PiezoloopError
     try:
         return check_tolerance(param.name, value)
     except PiezoloopError as exc:
@@ -68,7 +136,7 @@ def _gain_default(name, laws):
     return LAWS[laws[0]].gains._field_defaults[name]
 
 
-def _gain_options(f):
+def gain_options(f):
     """One ``--flag`` per gain field of the laws (:func:`piezoloop.laws.gain_fields`);
     help and default from the law's gain type, with the laws that use it."""
     fields = gain_fields()
@@ -80,7 +148,7 @@ def _gain_options(f):
     return f
 
 
-def _check_law_flags(controller, typed):
+def check_law_flags(controller, typed):
     """A typed gain flag that ``controller``'s law does not use is an error."""
     law = LAWS.get(controller)
     if law is None:
@@ -91,7 +159,7 @@ def _check_law_flags(controller, typed):
                  + ", ".join(GAIN_FLAGS[n] for n in law.gains._fields) + ")")
 
 
-def _initial_options(f):
+def initial_options(f):
     for name in reversed(InitialConditions._fields):
         unit = "V" if name == "u" else "µm"
         f = click.option(INITIAL_FLAGS[name], f"{name}0", type=float,
@@ -106,7 +174,7 @@ _RUN_HELP = {"t_end": "Horizon, s.",
              "atol": "Absolute tolerance of adaptive and stiff (µm, V), >= 2.2e-14."}
 
 
-def _run_options(f):
+def run_options(f):
     f = click.option("--atol", type=float, default=RUN_DEFAULTS["atol"], show_default=True,
                      callback=_tolerance, help=_RUN_HELP["atol"])(f)
     f = click.option("--rtol", type=float, default=RUN_DEFAULTS["rtol"], show_default=True,
@@ -128,7 +196,7 @@ _SAMPLED_HELP = {
 _SAMPLED_TYPES = {"sample_time": float, "delay_samples": click.IntRange(min=0)}
 
 
-def _sampled_options(f):
+def sampled_options(f):
     """``--sample-time``, ``--delay-samples`` (scenario.SAMPLED_KEYS) and ``--condition``
     (scenario.CONDITIONS)."""
     f = click.option("--condition", type=click.Choice(list(CONDITIONS)), default=None,
@@ -184,7 +252,7 @@ def apply_options(scenario, options, given, typed=None):
     if ((bool(new_ts) != scenario.sampled or new_ctrl != scenario.controller)
             and base_gains == default_gains(scenario.sample_time, scenario.controller)):
         base_gains = default_gains(new_ts, new_ctrl)
-    _check_law_flags(new_ctrl, typed)
+    check_law_flags(new_ctrl, typed)
     gains = {n: options[n] for n in Gains._fields if n in typed}
     if gains or base_gains is not scenario.gains:
         changes["gains"] = base_gains._replace(**gains)
@@ -194,76 +262,3 @@ def apply_options(scenario, options, given, typed=None):
         if name in given and name in options:
             changes[name] = options[name]
     return scenario.replace(**changes)
-
-
-@cli.command()
-@click.option("--scenario", "scenario_file", type=click.Path(dir_okay=False), default=None,
-              help="TOML scenario file (see `piezoloop scenario --template`); options given "
-                   "on the command line override it.")
-@_plant_options
-@click.option("--controller", type=click.Choice(list(ALL_CONTROLLERS)),
-              default=ScenarioFile.controller, show_default=True,
-              help="pi, pi-notch, feedforward, feedforward-pi: baselines of the sampled loop "
-                   "(--sample-time > 0).")
-@click.option("--disturbance", type=click.Choice(list(DISTURBANCES)),
-              default=ScenarioFile.disturbance, show_default=True,
-              help="paper: delta_x = 30, delta_h = 25 sin(t).")
-@_run_options
-@_sampled_options
-@_gain_options
-@_initial_options
-@click.option("--json", "as_json", is_flag=True, help="Print the metrics as JSON.")
-@click.option("--save", type=click.Path(dir_okay=False), default=None,
-              help="Write the trajectory (.csv or .npz by suffix).")
-@click.option("--force", is_flag=True, help="Overwrite --save's file if it exists.")
-@click.pass_context
-def simulate(ctx, scenario_file, as_json, save, force, **options):
-    """Simulate one scenario and print its metrics."""
-    from ..io import save_result
-
-    typed = {name for name in options
-             if ctx.get_parameter_source(name) is not ParameterSource.DEFAULT}
-    if scenario_file is not None:
-        base, given = load_scenario(scenario_file), typed
-    else:
-        base, given = ScenarioFile(), set(options)
-    scenario = apply_options(base, options, given, typed)
-    save_path = (check_output_path(save, force, (".csv", ".npz"), option="--save")
-                 if save is not None else None)
-    result = scenario.run()
-    if save_path is not None:
-        save_result(result, save_path, overwrite=force)
-    m = result.metrics
-    if as_json:
-        print_json(m)
-        return
-    from ..report import metrics_table
-    from rich.console import Console
-    import sys
-    console = Console() if sys.stdout.isatty() else Console(width=160)
-    console.print(metrics_table([m], title="piezoloop simulate"))
-    if result.divergence is not None:
-        d = result.divergence
-        click.echo(f"diverged at t = {d.time_s:.6g} s ({d.reason}); state: "
-                   + ", ".join(f"{k}={v:.4g}" for k, v in d.state.items()))
-    if save_path is not None:
-        click.echo(f"wrote {save_path}")
-
-
-@cli.command()
-@click.option("--out", "out_dir", type=click.Path(file_okay=False), required=True,
-              help="Directory for fig4.png ... fig9.png, metrics.json, summary.md.")
-@click.option("--params", "params_file", type=click.Path(dir_okay=False), default=None,
-              help="Reproduce with this TOML plant in place of set 1 (figures 4-7, 9).")
-@click.option("--solver", type=click.Choice(["ode5", "adaptive", "stiff"]), default="ode5",
-              show_default=True)
-@click.option("--dt", type=float, default=1e-4, show_default=True)
-@click.option("--force", is_flag=True, help="Overwrite files in --out not written by piezoloop.")
-def reproduce(out_dir, params_file, solver, dt, force):
-    """Section V of the paper: Figures 4-9, metrics.json and summary.md, for the corrected
-    law, the published law as printed (_published) and as its authors coded it (_as_coded)."""
-    from ..reproduce import reproduce as run_reproduce
-    if not out_dir.strip():
-        fail("--out: empty directory name; give a path such as results/")
-    plant = load_params(params_file) if params_file else None
-    run_reproduce(Path(out_dir), plant=plant, solver=solver, dt=dt, force=force, echo=click.echo)

@@ -2,10 +2,10 @@
 
 import click
 
-from . import check_output_path, cli, fail
+from .common import check_output_path, fail
 
 
-@cli.group()
+@click.group()
 def export():
     """Export a controller for a target: `piezoloop export c --scenario run.toml --out DIR`."""
 

@@ -5,7 +5,7 @@ from pathlib import Path
 
 import click
 
-from . import cli, fail
+from .common import fail
 
 OUTPUT_NAMES = ("metrics.json", "summary.md", "hand_positions.png", "hand_forces.png",
                 "hand_object.png", "hand_frames.png")
@@ -81,7 +81,7 @@ def _push(text):
     return dict(zip(names, vals))
 
 
-@cli.command()
+@click.command()
 @click.option("--out", "out_dir", type=click.Path(file_okay=False), required=True,
               help="Directory for metrics.json, summary.md and the hand_*.png figures.")
 @click.option("--scenario", "scenario_file", type=click.Path(dir_okay=False), default=None,

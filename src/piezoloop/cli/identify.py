@@ -4,7 +4,7 @@ from pathlib import Path
 
 import click
 
-from . import check_output_path, cli, fail, print_json
+from .common import check_output_path, fail, print_json
 from ..excite import DEFAULTS, STAGE_DEFAULTS
 
 PLOT_NAMES = ("identify_loops.png", "identify_time.png", "identify_residuals.png")
@@ -26,7 +26,7 @@ def _parse_columns(text):
     return mapping
 
 
-@cli.command()
+@click.command()
 @click.option("--out", "out", type=click.Path(dir_okay=False), required=True,
               help="File to write (.csv or .npz): columns t (s), u (V)[, y (µm)].")
 @click.option("--duration", type=float, default=DEFAULTS["duration"], show_default=True,
@@ -221,7 +221,7 @@ def _excite_on_instrument(out, experiment, simulate, set_number, params_file, no
                "columns t, u, y)")
 
 
-@cli.command()
+@click.command()
 @click.argument("data", type=click.Path(dir_okay=False))
 @click.option("--columns", "columns", default=None,
               help="Map t, u, y to the file's column names, e.g. t=time,u=volt,y=pos.")

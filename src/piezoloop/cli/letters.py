@@ -4,11 +4,11 @@ from pathlib import Path
 
 import click
 
-from . import cli, fail
+from .common import fail
 from ..letters import LETTERS
 
 
-@cli.command()
+@click.command()
 @click.option("--out", "out_dir", type=click.Path(file_okay=False), required=True,
               help="Directory for results.json, summary.md and the figures.")
 @click.option("--letter", "names", type=click.Choice(list(LETTERS)), multiple=True,

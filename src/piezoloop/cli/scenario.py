@@ -2,10 +2,10 @@
 
 import click
 
-from . import cli, fail
+from .common import fail
 
 
-@cli.command()
+@click.command()
 @click.argument("file", required=False, type=click.Path(dir_okay=False))
 @click.option("--template", is_flag=True,
               help="Print a commented scenario file holding the defaults.")

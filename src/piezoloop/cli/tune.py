@@ -2,7 +2,7 @@
 
 import click
 
-from . import check_output_path, cli, fail, print_json
+from .common import check_output_path, fail, print_json
 
 
 def read_stage_file(path):
@@ -50,7 +50,7 @@ def read_stage_file(path):
         fail(f"{p}: [stage] {exc}")
 
 
-@cli.command()
+@click.command()
 @click.argument("stage_file", type=click.Path(dir_okay=False))
 @click.option("--sample-time", type=float, required=True, help="Controller sample time Ts, s.")
 @click.option("--delay-samples", type=click.IntRange(0, 100), default=1, show_default=True,
