@@ -313,7 +313,7 @@ def test_the_figures_do_not_hinge_on_the_blocks_minor_step_output():
     m = _m(F.make_loop(h_d_dot="held"))
     assert m["t_stable_s"] == pytest.approx(15.0) and 83.5 < m["max_abs_u_V"] < 85.0
     assert m["max_abs_observer_error_x_um"] < 2.0 and m["max_abs_observer_error_h_um"] < 2.0
-    assert m["max_abs_tracking_error_um"] < 1.0
+    assert m["max_abs_error_um"] < 1.0
 
 
 def test_a_wrong_sign_or_gain_loses_the_loop():
@@ -323,7 +323,7 @@ def test_a_wrong_sign_or_gain_loses_the_loop():
                  base._replace(law=base.law._replace(k_x1=400.0)),
                  base._replace(observer=base.observer._replace(l_1=250.0))):
         m = _m(loop)
-        assert m["t_stable_s"] < 10.0 and m["max_abs_tracking_error_um"] > 40.0
+        assert m["t_stable_s"] < 10.0 and m["max_abs_error_um"] > 40.0
 
 
 def test_f1_the_supplements_bound_in_the_law_crosses_the_denominators_zero():
@@ -338,7 +338,7 @@ def test_f1_the_supplements_bound_in_the_law_crosses_the_denominators_zero():
 
 def test_without_disturbances_u_stays_within_80_V():
     m = _m(F.make_loop(disturbances=0.0))
-    assert m["max_abs_u_V"] < 80.0 and m["max_abs_tracking_error_um"] < 0.1
+    assert m["max_abs_u_V"] < 80.0 and m["max_abs_error_um"] < 0.1
 
 
 def test_unknown_switch_and_bad_values_are_refused():
@@ -408,4 +408,4 @@ def test_the_relay_works_only_near_the_shipped_limit_and_step():
             assert 8.5 < m["t_stable_s"] < 9.5 and m["min_denominator_um_per_V"] < 0.0
     # the held output tracks at 2e-4 s too (max abs(x - x_r) after 1 s: 1.19 µm)
     m = F.metrics(*F.simulate(F.make_loop(h_d_dot="held"), dt=2e-4))
-    assert m["t_stable_s"] == pytest.approx(15.0) and m["max_abs_tracking_error_um"] < 1.5
+    assert m["t_stable_s"] == pytest.approx(15.0) and m["max_abs_error_um"] < 1.5

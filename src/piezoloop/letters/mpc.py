@@ -254,10 +254,10 @@ def metrics(tr, t_from=T_SETTLED):
     """The compared numbers of one closed-loop run (units in the keys)."""
     w = tr.t >= t_from - 1e-12
     e = tr.out[w, O_E]
-    return {"max_abs_e_um": float(np.max(np.abs(e))),
-            "rms_e_um": float(np.sqrt(np.mean(e ** 2))),
+    return {"max_abs_error_um": float(np.max(np.abs(e))),
+            "rms_error_um": float(np.sqrt(np.mean(e ** 2))),
             "max_abs_u_V": float(np.max(np.abs(tr.z[w, Z_U]))),
-            "max_abs_u_dot_V_per_s": float(np.max(np.abs(tr.out[w, O_U_DOT]))),
+            "max_abs_udot_V_per_s": float(np.max(np.abs(tr.out[w, O_U_DOT]))),
             "max_abs_h_um": float(np.max(np.abs(tr.z[w, Z_H]))),
             "max_abs_h_minus_h_d_um": float(np.max(np.abs(tr.z[w, Z_H] - tr.out[w, O_H_D]))),
             "max_abs_eps_1_um": float(np.max(np.abs(tr.out[w, O_EPS_1]))),
@@ -339,14 +339,14 @@ def run(*, quick=False, **switches):
     case = f"set {sw['parameter_set']}, " + ("disturbed" if sw["disturbance_gain"] else "nominal")
     add(case, "max abs(h), t >= 2 s", "µm", 45.0, m["max_abs_h_um"], "Fig. 4: h within ±45 µm")
     add(case, "max abs(u), t >= 2 s", "V", 110.0, m["max_abs_u_V"], "Fig. 5: u within ±110 V")
-    add(case, "max abs(u_dot), t >= 2 s", "V/s", 100.0, m["max_abs_u_dot_V_per_s"],
+    add(case, "max abs(u_dot), t >= 2 s", "V/s", 100.0, m["max_abs_udot_V_per_s"],
         "Fig. 5: u_dot within ±100 V/s")
     add(case, "max abs(u_dot), t >= 0", "V/s", None,
-        metrics(nominal, 0.0)["max_abs_u_dot_V_per_s"],
+        metrics(nominal, 0.0)["max_abs_udot_V_per_s"],
         "the first moves, from h(0) = -2 µm to h_d(0) = -4.58 µm")
-    add(case, "max abs(x - x_d), t >= 2 s", "µm", None, m["max_abs_e_um"],
+    add(case, "max abs(x - x_d), t >= 2 s", "µm", None, m["max_abs_error_um"],
         "the issue's re-run: 1.1 µm, with the output weight unsquared (see output_weight)")
-    add(case, "RMS x - x_d, t >= 2 s", "µm", None, m["rms_e_um"],
+    add(case, "RMS x - x_d, t >= 2 s", "µm", None, m["rms_error_um"],
         "the issue's re-run: 0.77 µm, with the output weight unsquared")
     add(case, "max abs(h - h_d), t >= 2 s", "µm", None, m["max_abs_h_minus_h_d_um"], "Fig. 4")
     add(case, "max abs(x_hat - x), t >= 2 s", "µm", None, m["max_abs_eps_1_um"], "Fig. 3")
@@ -365,9 +365,9 @@ def run(*, quick=False, **switches):
             tr = simulate(*loop(dict(sw, output_weight="as_R")), t_end)
             mr = metrics(tr)
             case_r = case + ", output_weight=as_R"
-            add(case_r, "max abs(x - x_d), t >= 2 s", "µm", None, mr["max_abs_e_um"],
+            add(case_r, "max abs(x - x_d), t >= 2 s", "µm", None, mr["max_abs_error_um"],
                 "the issue's re-run (1.1 µm) is this weighting: 2 e^2, not (2 e)^2")
-            add(case_r, "RMS x - x_d, t >= 2 s", "µm", None, mr["rms_e_um"],
+            add(case_r, "RMS x - x_d, t >= 2 s", "µm", None, mr["rms_error_um"],
                 "the issue's re-run: 0.77 µm")
             add(case_r, "max abs(u), t >= 2 s", "V", 110.0, mr["max_abs_u_V"],
                 "the issue's re-run: 113.8 V")
@@ -377,11 +377,11 @@ def run(*, quick=False, **switches):
             tr = simulate(*loop(dict(sw, parameter_set=other)), t_end)
             mo = metrics(tr)
             note = "Fig. 7: good tracking for every set"
-            if mo["max_abs_e_um"] > 100.0:
+            if mo["max_abs_error_um"] > 100.0:
                 note += ("; lost in the first 0.1 s: the NMPC expects dh/du, the loop moves "
                          "by (d_p - dh/du)/2 per volt, 11 times more for set 3")
             add(f"set {other}, nominal", "max abs(x - x_d), t >= 2 s", "µm", None,
-                mo["max_abs_e_um"], note)
+                mo["max_abs_error_um"], note)
             add(f"set {other}, nominal", "max abs(u), t >= 2 s", "V", None, mo["max_abs_u_V"],
                 "Fig. 7")
         if not sw["disturbance_gain"]:
@@ -389,11 +389,11 @@ def run(*, quick=False, **switches):
                 tr = simulate(*loop(dict(sw, parameter_set=ps, disturbance_gain=1.0)), t_end)
                 md = metrics(tr)
                 note = "Fig. 8b: 'the error due to disturbances is negligible'"
-                if md["max_abs_e_um"] > 100.0:
+                if md["max_abs_error_um"] > 100.0:
                     note += ("; lost at t = 2.5 s: delta_h pushes h past its bound "
                              "A_bw/psi = 72.6 µm, where no u_dot raises h")
                 add(f"set {ps}, disturbed", "max abs(x - x_d), t >= 2 s", "µm", None,
-                    md["max_abs_e_um"], note)
+                    md["max_abs_error_um"], note)
             dist_open = simulate(loop(dict(sw, disturbance_gain=1.0), open_loop=True)[0], law,
                                  20.0)
             w = dist_open.t >= 10.0
