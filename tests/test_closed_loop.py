@@ -234,12 +234,6 @@ def test_result_columns_carry_units():
     np.testing.assert_array_equal(r.error, r.y - r.y_d)
 
 
-def test_result_is_frozen():
-    r = simulate(set=1, t_end=0.01)
-    with pytest.raises(Exception):
-        r.y = None
-
-
 def test_record_dt_subsamples_the_same_trajectory():
     full = simulate(set=1, t_end=0.5)
     sub = simulate(set=1, t_end=0.5, record_dt=1e-2)

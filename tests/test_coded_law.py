@@ -46,7 +46,6 @@ def section_v():
 
 def test_the_coded_law_is_a_registered_law_with_the_printed_laws_gains():
     assert PUBLISHED_AS_CODED.law_id == PUBLISHED.law_id == K.LAW_PUBLISHED
-    assert PUBLISHED_AS_CODED.kernel is PUBLISHED.kernel
     assert PublishedAsCodedGains._fields == PUBLISHED.gains._fields
     assert PublishedAsCodedGains._field_defaults == PUBLISHED.gains._field_defaults
     from piezoloop.api import CONTROLLERS

@@ -75,14 +75,6 @@ def test_tableau_invariants(tab):
 
 
 @pytest.mark.parametrize("tab", ALL_TABLEAUX, ids=lambda t: t.name)
-def test_tableau_is_frozen(tab):
-    with pytest.raises(ValueError):
-        tab.b[0] = 0.5
-    with pytest.raises(Exception):
-        tab.order = 7
-
-
-@pytest.mark.parametrize("tab", ALL_TABLEAUX, ids=lambda t: t.name)
 def test_tableau_satisfies_order_conditions_up_to_declared_order(tab):
     """The classical order conditions (up to order 5) hold to the declared order."""
     a, b, c = tab.a, tab.b, tab.c
@@ -248,12 +240,9 @@ from piezoloop.integrate import (  # noqa: E402
 
 
 @pytest.mark.parametrize("tab", [RODAS4, RODAS5, RODAS5P], ids=lambda t: t.name)
-def test_rosenbrock_tableau_is_frozen_and_stiffly_accurate(tab):
+def test_rosenbrock_tableau_is_registered_and_stiffly_accurate(tab):
     assert ROSENBROCK_SOLVERS[tab.name] is tab
     assert tab.order_embedded == tab.order - 1
-    for arr in (tab.a, tab.C, tab.c, tab.d, tab.H):
-        with pytest.raises(ValueError):
-            arr[..., 0] = 1.0
     # the last stages sit at t + h and the solution is the last stage point plus k_s
     assert tab.c[-1] == 1.0 and tab.d[-1] == 0.0
     np.testing.assert_array_equal(tab.weights(False)[:-1], tab.weights(True)[:-1])

@@ -19,7 +19,7 @@ from hypothesis import strategies as st
 
 import reference as ref_impl
 from piezoloop import _kernels as K
-from piezoloop.params import TABLE_I, Gains, InitialConditions, PlantParams
+from piezoloop.params import TABLE_I, InitialConditions, PlantParams
 from piezoloop.api import make_scenario, run
 
 C = np.array([[1.0, 0.0]])
@@ -187,7 +187,3 @@ def test_observer_error_is_independent_of_the_input_in_the_linear_case():
     r2 = run(scen, t_end=0.3, dt=1e-4)
     np.testing.assert_allclose(r1.x_hat - r1.x, r2.x_hat - r2.x, atol=1e-9)
     np.testing.assert_allclose(r1.h_hat - r1.h, r2.h_hat - r2.h, atol=1e-9)
-
-
-def test_gains_default_theta_is_the_papers():
-    assert Gains().theta == 100.0

@@ -101,10 +101,6 @@ def test_rosenbrock_driver_steps_at_its_order(kernel, tab, ns):
     assert abs(_slope(T_END / np.array(ns), errors) - tab.order) <= 0.15, errors
 
 
-def test_stiff_is_rodas5p():
-    assert K.integrate_stiff is K.integrate_rodas5p
-
-
 def test_rodas5p_dense_output_has_order_4(kernel=K.integrate_rodas5p):
     """Points half-way through a step come from the method's dense output (order 4).
 

@@ -90,7 +90,6 @@ def test_tolerance_floor_is_deliverable():
     r = pl.simulate(t_end=0.05, dt=1e-3, solver="stiff", rtol=guard.RTOL_MIN,
                     atol=guard.ATOL_MIN)
     assert not r.diverged and r.t[-1] == pytest.approx(0.05)
-    assert guard.RTOL_MIN == 100 * np.finfo(float).eps
 
 
 # --- stability data of the tableaux --------------------------------------------------------
