@@ -17,7 +17,6 @@ defining plain click commands that no module here imports until that command run
 nor numpy. The command modules import :mod:`~piezoloop.cli.common`, never this module.
 """
 
-import errno
 import importlib
 import os
 import signal
