@@ -83,3 +83,18 @@ def test_no_command_module_imports_the_group():
             if isinstance(node, ast.ImportFrom):
                 assert not (node.level == 1 and node.module is None), (path.name, node.lineno)
                 assert node.module not in ("piezoloop.cli",), (path.name, node.lineno)
+
+
+def test_every_relative_import_of_the_commands_names_a_module_that_exists():
+    """``from .x`` in ``cli/`` is ``piezoloop.cli.x``, ``from ..x`` is ``piezoloop.x``: an import
+    written for the old flat ``cli_*.py`` files (``from .instruments import ...`` inside a
+    command) fails only when that command runs, so every one, at any depth, is checked here."""
+    package = CLI_DIR.parent
+    for path in CLI_DIR.glob("*.py"):
+        for node in ast.walk(ast.parse(path.read_text(encoding="utf-8"))):
+            if not isinstance(node, ast.ImportFrom) or node.level == 0 or node.module is None:
+                continue
+            base = {1: CLI_DIR, 2: package}[node.level] / node.module.replace(".", "/")
+            assert base.with_suffix(".py").is_file() or (base / "__init__.py").is_file(), (
+                f"{path.name}:{node.lineno}: from {'.' * node.level}{node.module} "
+                "names no module")
