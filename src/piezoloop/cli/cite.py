@@ -2,10 +2,8 @@
 
 import click
 
-from .cli import cli
 
-
-@cli.command()
+@click.command()
 @click.option("--format", "fmt", type=click.Choice(["bibtex", "cff"]), default="bibtex",
               show_default=True,
               help="bibtex: @software for piezoloop and @article for each letter; "
@@ -17,6 +15,6 @@ def cite(fmt):
     piezoloop cite > piezoloop.bib
     piezoloop cite --format cff
     """
-    from .citation import bibtex, cff
+    from ..citation import bibtex, cff
 
     click.echo(bibtex() if fmt == "bibtex" else cff(), nl=False)

@@ -2,10 +2,10 @@
 
 import click
 
-from .cli import cli, fail
+from .common import fail
 
 
-@cli.command()
+@click.command()
 @click.argument("file", required=False, type=click.Path(dir_okay=False))
 @click.option("--template", is_flag=True,
               help="Print a commented scenario file holding the defaults.")
@@ -18,8 +18,8 @@ def scenario(file, template):
     """
     import tomli_w
 
-    from .scenario import load_scenario
-    from .scenario import template as make_template
+    from ..scenario import load_scenario
+    from ..scenario import template as make_template
 
     if template == (file is not None):
         fail("give either --template or a scenario FILE to check")
