@@ -254,10 +254,14 @@ def _excite_on_instrument(out, experiment, simulate, set_number, params_file, no
               help="Hysteresis class (generalized-bouc-wen: (G1) with n_bw = 1); auto fits "
                    "each and keeps the smallest class that no larger one beats by 2 % on "
                    "held-out data.")
+@click.option("--hold", type=click.Choice(["linear", "zoh"]), default=None,
+              help="How u moved between samples: linear, or zoh (each level held over its "
+                   "sample, a DAC's staircase; fitted by the stage fit) [default: the "
+                   "record's '# hold' header line, else linear].")
 @click.option("--json", "as_json", is_flag=True, help="Print the result as JSON.")
 @click.option("--force", is_flag=True, help="Overwrite --out and the --plot files.")
 def identify(data, columns, validate, validate_file, fit_h0, no_offset, bounded, seed, maxiter,
-             popsize, out, plot_dir, modes, creep, hysteresis, as_json, force):
+             popsize, out, plot_dir, modes, creep, hysteresis, hold, as_json, force):
     """Identify d_p, A_bw, B_bw, G_bw and tau of the plant from a recording of (t, u, y).
 
     DATA: .csv/.tsv/.txt/.dat with a header (comma, semicolon, tab, bar or
@@ -275,21 +279,24 @@ def identify(data, columns, validate, validate_file, fit_h0, no_offset, bounded,
     out_path = check_output_path(out, force, (".toml",)) if out is not None else None
     plot_paths = _plot_paths(plot_dir, force) if plot_dir is not None else None
     t, u, y = read_measurement(data, mapping)
+    if hold is None:
+        from .instruments import record_hold
+        hold = record_hold(data) or "linear"
     validation_data = read_measurement(validate_file, mapping) if validate_file else None
     source = click.get_current_context().get_parameter_source("validate")
     if validation_data is not None and source == click.core.ParameterSource.COMMANDLINE:
         fail("give either --validate or --validate-file, not both")
-    if modes or creep or hysteresis != "bouc-wen":
+    if modes or creep or hysteresis != "bouc-wen" or hold != "linear":
         given = [f for f, v in (("--validate-file", validate_file), ("--fit-h0", fit_h0),
                                 ("--no-offset", no_offset), ("--bounded", bounded),
                                 ("--plot", plot_dir)) if v]
         if given:
             fail(f"{', '.join(given)} do not apply to the stage fit (--modes, --creep, "
-                 "--hysteresis) yet")
+                 "--hysteresis, --hold zoh) yet")
         with warnings.catch_warnings():
             warnings.simplefilter("always", IdentificationWarning)
             result = run_identify(t, u, y, seed=seed, validate=validate, modes=modes,
-                                  creep=creep, hysteresis=hysteresis)
+                                  creep=creep, hysteresis=hysteresis, hold=hold)
         if out_path is not None:
             save_toml(result.to_toml_dict(), out_path, overwrite=force)
         if as_json:

@@ -402,7 +402,7 @@ def _threaded_jacobian(fun, pool):
 def identify(t, u, y, *, seed=0, validate=0.2, validation_data=None, fit_h0=False,
              fit_offset=True, bounded=False, substeps=SUBSTEPS, global_samples=GLOBAL_SAMPLES,
              popsize=10, maxiter=200, tol=1e-3, workers=2, diagnose=True, callback=None,
-             hysteresis="bouc-wen", modes=0, creep=0):
+             hysteresis="bouc-wen", modes=0, creep=0, hold="linear"):
     """Identify d_p, A_bw, B_bw, G_bw, tau (and optionally h0, y_offset) from data.
 
     With ``modes=N``, ``creep=M`` or another ``hysteresis`` class, the whole
@@ -424,6 +424,13 @@ def identify(t, u, y, *, seed=0, validate=0.2, validation_data=None, fit_h0=Fals
     creep : int
         Creep terms to identify (``Creep(gain, time_constant_s)``); they need
         a held step in the record.
+    hold : {"linear", "zoh"}
+        How ``u`` moved between samples: ``"linear"`` (the default) or ``"zoh"``,
+        a staircase whose level ``u[k]`` is held over ``[t_k, t_{k+1})`` with
+        ``y[k]`` read at ``t_k`` before it acts (a DAC without interpolation; the
+        records of ``piezoloop excite --instrument simulated``). ``"zoh"`` runs
+        the stage fit (:func:`~piezoloop.stage_identification.identify_stage`),
+        whose linear block is then discretised by zero-order hold.
     t : array_like
         Sample times, s, strictly increasing.
     u : array_like
@@ -498,14 +505,16 @@ def identify(t, u, y, *, seed=0, validate=0.2, validation_data=None, fit_h0=Fals
         raise PiezoloopError(f"validate must be a fraction in [0, 0.9), got {validate!r}")
     modes = integer("modes", modes, minimum=0, maximum=10)
     creep = integer("creep", creep, minimum=0, maximum=5)
-    if modes or creep or hysteresis != "bouc-wen":
+    if hold not in ("linear", "zoh"):
+        raise PiezoloopError(f"hold must be 'linear' or 'zoh', got {hold!r}")
+    if modes or creep or hysteresis != "bouc-wen" or hold != "linear":
         if validation_data is not None or fit_h0 or bounded or not fit_offset:
             raise PiezoloopError("the stage fit (modes, creep or another hysteresis class) "
                                  "takes neither validation_data, fit_h0, bounded nor "
                                  "fit_offset=False yet")
         from .stage_identification import identify_stage
         return identify_stage(t, u, y, hysteresis=hysteresis, modes=modes, creep=creep,
-                              seed=seed, validate=validate, workers=integer(
+                              seed=seed, validate=validate, hold=hold, workers=integer(
                                   "workers", workers, minimum=1))
     substeps = integer("substeps", substeps, minimum=1, maximum=1000)
     global_samples = integer("global_samples", global_samples, minimum=100)

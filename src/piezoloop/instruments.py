@@ -124,6 +124,15 @@ class SimulatedInstrument:
     :meth:`SampledPlant.apply` (the stage advances one sample): a loop of
     ``write_voltage(ctrl.step(read_position()))`` is ``simulate``'s sampled loop, bit for
     bit. :meth:`play` at another ``sample_time`` than the instrument's is refused.
+
+    The amplifier holds each level over a sample (a staircase, with steps of at most
+    ``slew Ts`` and its DAC's codes): after :meth:`play`, :attr:`applied_voltage` holds
+    the levels it applied, which :func:`record` writes as the record's ``u`` (the
+    commanded voltages as ``u_command``). A slew-limited amplifier does not follow a
+    fast command (the default 10 V/ms against a 2 V chirp at 4.5 kHz, which needs
+    57 V/ms, or a 1 ms step of 80 V): a record of the commanded voltage then misstates
+    the input, and the stage fit took the difference for the stage (tau 1.92 ms for
+    1.0, a mode at 1615 Hz for 3000; docs/identification.md, "The instrument's record").
     """
 
     kind = "simulated"
@@ -144,6 +153,7 @@ class SimulatedInstrument:
         self.delay_samples = int(delay_samples)
         self.initial = initial if initial is not None else InitialConditions(x=0.0, h=0.0)
         self._n = int(n_samples)
+        self.applied_voltage = None
         self._make()
 
     def _make(self):
@@ -187,9 +197,11 @@ class SimulatedInstrument:
         self._n = max(self._n, u.size + 1)
         self.reset()
         y = np.empty(u.size)
+        applied = np.empty(u.size)
         for k in range(u.size):
             y[k] = self.plant.measure()
-            self.plant.apply(u[k])
+            applied[k] = self.plant.apply(u[k])
+        self.applied_voltage = applied
         return y
 
     def settings(self):
@@ -197,7 +209,7 @@ class SimulatedInstrument:
              "plant": repr(self.params), "delay_samples": self.delay_samples,
              "sensor": repr(self.sensor), "amplifier": repr(self.amplifier),
              "modes": repr(self.modes), "creep": repr(self.creep),
-             "initial": repr(self.initial)}
+             "initial": repr(self.initial), "hold": "zoh"}
         return s
 
 
@@ -567,11 +579,52 @@ def from_spec(spec, sample_time, **options):
 def record(instrument, u, sample_time, t=None):
     """Play ``u`` on ``instrument``; returns the columns ``t``, ``u``, ``y`` of a record
     ``identify`` reads, and the settings for its header. ``t`` (s): the samples' times
-    (default ``k * sample_time``)."""
+    (default ``k * sample_time``).
+
+    An instrument that knows the voltage it applied (``applied_voltage`` after ``play``:
+    :class:`SimulatedInstrument`, whose amplifier quantises and slew-limits) gives it as
+    ``u``, and the commanded voltage as ``u_command``: the fit needs what reached the
+    piezo. A settings entry ``hold`` (``"zoh"``: each level held over its sample) tells
+    ``piezoloop identify`` how ``u`` moved between samples (:func:`record_hold`)."""
     y = instrument.play(u, sample_time)
+    u = np.asarray(u, dtype=float)
     if t is None:
-        t = np.arange(np.asarray(u).size) * sample_time
-    return {"t": t, "u": np.asarray(u, dtype=float), "y": y}, instrument.settings()
+        t = np.arange(u.size) * sample_time
+    applied = getattr(instrument, "applied_voltage", None)
+    if applied is not None and np.shape(applied) == u.shape:
+        return ({"t": t, "u": np.asarray(applied, dtype=float), "u_command": u, "y": y},
+                instrument.settings())
+    return {"t": t, "u": u, "y": y}, instrument.settings()
+
+
+def record_hold(path):
+    """The ``hold`` a record's header states (``"zoh"``, ``"linear"``), or None.
+
+    Reads the ``# hold = ...`` line of a ``.csv`` written by :func:`save_record` (the
+    header's comment lines only) or the ``settings`` entry of an ``.npz``.
+    """
+    import json
+    from pathlib import Path
+
+    path = Path(path)
+    try:
+        if path.suffix.lower() == ".npz":
+            with np.load(path, allow_pickle=False) as data:
+                if "settings" not in data.files:
+                    return None
+                value = json.loads(str(data["settings"])).get("hold")
+        else:
+            value = None
+            with open(path, encoding="utf-8", errors="replace") as fh:
+                for line in fh:
+                    if not line.startswith("#"):
+                        break
+                    key, sep, rest = line[1:].partition("=")
+                    if sep and key.strip() == "hold":
+                        value = rest.strip()
+    except (OSError, ValueError):
+        return None
+    return value if value in ("linear", "zoh") else None
 
 
 def save_record(columns, settings, path, *, overwrite=False):

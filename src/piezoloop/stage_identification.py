@@ -82,6 +82,12 @@ HYSTERESIS_KINDS = ("bouc-wen", "generalized-bouc-wen", "prandtl-ishlinskii")
 GBW_FIELDS = ("d_p", "A_bw", "B_bw", "G_bw", "beta_2", "beta_3", "beta_4", "beta_5", "beta_6")
 """Fitted fields of the generalized Bouc-Wen model (n_bw is held at 1, the published m)."""
 
+HOLDS = ("linear", "zoh")
+"""How ``u`` moves between samples: ``"linear"`` (first-order hold, the project's convention
+for recorded inputs and the test simulator's), ``"zoh"`` (a staircase: the level ``u[k]`` held
+over ``[t_k, t_{k+1})``, ``y[k]`` read at ``t_k`` before it acts, as a DAC without
+interpolation plays and as ``instruments.SimulatedInstrument`` records)."""
+
 AUTO_TOLERANCE = 0.02
 """``"auto"``: a class with more parameters is chosen only when its held-out RMSE is below
 (1 - AUTO_TOLERANCE) times that of every class with fewer (Bouc-Wen is nested in the
@@ -100,12 +106,15 @@ def linear_block(tau, modes, creep):
             np.asarray(sys.C, float)[:1, :])
 
 
-def discretise(tau, modes, creep, dt):
-    """(Phi, Gam, C, D) of the exact first-order-hold form of :func:`linear_block`."""
+def discretise(tau, modes, creep, dt, hold="linear"):
+    """(Phi, Gam, C, D) of the exact discrete form of :func:`linear_block` for ``v`` linear
+    between samples (``hold="linear"``: first-order hold) or held (``"zoh"``: D = 0, the
+    output at ``t_k`` does not see the level that starts there)."""
     from scipy.signal import cont2discrete
 
     A, B, C = linear_block(tau, modes, creep)
-    Phi, Gam, Cd, Dd, _ = cont2discrete((A, B, C, np.zeros((1, 1))), dt, method="foh")
+    method = {"linear": "foh", "zoh": "zoh"}[hold]
+    Phi, Gam, Cd, Dd, _ = cont2discrete((A, B, C, np.zeros((1, 1))), dt, method=method)
     # expm leaves rounding dust (1e-20) where the block's structure has zeros; cleared, the
     # recursion skips them (``dlti_response``)
     Phi[np.abs(Phi) < 1e-15 * np.max(np.abs(Phi))] = 0.0
@@ -113,9 +122,10 @@ def discretise(tau, modes, creep, dt):
             np.ascontiguousarray(Cd[0]), float(Dd[0, 0]))
 
 
-def linear_response(v, dt, tau, modes=(), creep=()):
-    """Output (µm) of the linear block driven by ``v`` (µm, linear between samples), from rest."""
-    Phi, Gam, C, D = discretise(tau, modes, creep, dt)
+def linear_response(v, dt, tau, modes=(), creep=(), hold="linear"):
+    """Output (µm) of the linear block driven by ``v`` (µm, linear between samples or held,
+    :data:`HOLDS`), from rest."""
+    Phi, Gam, C, D = discretise(tau, modes, creep, dt, hold)
     out = np.full(v.size, np.nan)
     SK.dlti_response(Phi, Gam, C, D, np.ascontiguousarray(v, dtype=float), out)
     return out
@@ -147,8 +157,13 @@ def play_matrix(u, r):
     return SK.play_outputs(np.ascontiguousarray(u, dtype=float), np.ascontiguousarray(r), out)
 
 
-def stage_output(t, u, hysteresis, tau, modes=(), creep=(), y_offset=0.0):
-    """Position (µm) of the stage at ``t`` (s, uniform), ``u`` (V) linear between samples.
+def stage_output(t, u, hysteresis, tau, modes=(), creep=(), y_offset=0.0, hold="linear"):
+    """Position (µm) of the stage at ``t`` (s, uniform), ``u`` (V) linear between samples
+    (``hold="linear"``) or held from each sample to the next (``"zoh"``).
+
+    The hysteresis is rate independent, so its samples are the same under either hold
+    (a held level jumps at ``t_k``, where (1a) is solved exactly across the jump); only
+    the linear block sees the difference.
 
     ``hysteresis``: a :class:`~piezoloop.params.PlantParams`, a
     :class:`~piezoloop.models.GeneralizedBoucWen` with ``n_bw = 1`` (their tau is
@@ -169,7 +184,7 @@ def stage_output(t, u, hysteresis, tau, modes=(), creep=(), y_offset=0.0):
     else:
         v = play_matrix(u, np.asarray(hysteresis.thresholds, float)) @ np.asarray(
             hysteresis.weights, float)
-    return linear_response(v, t[1] - t[0], tau, modes, creep) + y_offset
+    return linear_response(v, t[1] - t[0], tau, modes, creep, hold) + y_offset
 
 
 # ----------------------------------------------------------------------------- record checks
@@ -364,8 +379,9 @@ def creep_start(t, y, seg, n_creep):
 class _StageModel:
     """Internal parameters <-> physical ones, and the residuals of the joint fit."""
 
-    def __init__(self, t, u, y, mask, kind, n_modes, n_creep, thresholds=None):
+    def __init__(self, t, u, y, mask, kind, n_modes, n_creep, thresholds=None, hold="linear"):
         self.t, self.u, self.y, self.mask = t, u, y, mask
+        self.hold = hold
         self.dt = float(t[1] - t[0])
         self.kind, self.N, self.M = kind, n_modes, n_creep
         self.r = thresholds
@@ -434,7 +450,8 @@ class _StageModel:
                 self._v_cache.clear()
             self._v_cache[key] = v
         try:
-            return linear_response(v, self.dt, p["tau"], modes, creep) + p["y_offset"]
+            return (linear_response(v, self.dt, p["tau"], modes, creep, self.hold)
+                    + p["y_offset"])
         except (ValueError, np.linalg.LinAlgError, OverflowError):
             return np.full(self.t.size, np.nan)
 
@@ -567,7 +584,8 @@ class StageIdentification:
 
 
 def identify_stage(t, u, y, *, hysteresis="bouc-wen", modes=0, creep=0, seed=0, validate=0.2,
-                   workers=2, max_nfev=60, pi_operators=PI_OPERATORS, _start=None):
+                   workers=2, max_nfev=60, pi_operators=PI_OPERATORS, hold="linear",
+                   _start=None):
     """The whole stage from one record; see the module docstring and :func:`identify`.
 
     ``t, u, y`` are validated arrays (s, V, µm); ``validate`` is the fraction
@@ -575,17 +593,24 @@ def identify_stage(t, u, y, *, hysteresis="bouc-wen", modes=0, creep=0, seed=0, 
     The generalized Bouc-Wen class fits ``d_p, A_bw, B_bw, G_bw, beta_2..beta_6``
     with ``n_bw = 1``, from the Bouc-Wen start with the betas at 0. ``_start``
     (internal, ``"auto"``): the steps (1)-(3) of an earlier class on the same record.
+    ``hold`` (:data:`HOLDS`): how ``u`` moved between samples; ``"zoh"`` for a record of
+    held levels (a DAC without interpolation, ``instruments.SimulatedInstrument``), where
+    the linear block is discretised by zero-order hold and step 1's five-parameter start,
+    which takes ``u`` linear, is corrected for the half sample by which a held level lags
+    the line through the samples (``tau0 = tau_fit - dt / 2``).
     """
     from .digital import Creep, Mode
     from .identification import IdentificationWarning, fit_metrics, identify
 
+    if hold not in HOLDS:
+        raise PiezoloopError(f"hold must be one of {', '.join(HOLDS)}; got {hold!r}")
     if hysteresis not in HYSTERESIS_KINDS + ("auto",):
         raise PiezoloopError(f"hysteresis must be one of bouc-wen, prandtl-ishlinskii, "
                              f"generalized-bouc-wen, auto; got {hysteresis!r}")
     seg = check_stage_record(t, u, y, modes, creep)
     if hysteresis == "auto":
         return _auto(t, u, y, seg, modes, creep, seed, validate, workers, max_nfev,
-                     pi_operators)
+                     pi_operators, hold)
     stats = {}
     dt = seg["dt"]
     slow_end = seg["slow_end"]
@@ -605,6 +630,14 @@ def identify_stage(t, u, y, *, hysteresis="bouc-wen", modes=0, creep=0, seed=0, 
                              workers=workers)
         stats["hysteresis_start_s"] = time.perf_counter() - wall
         tau0 = first.params.tau
+        if hold == "zoh":
+            # a held level is, to first order, the line through the samples delayed by
+            # dt / 2, and 1/(tau s + 1) e^{-s dt/2} ~ 1/((tau + dt/2) s + 1): the linear
+            # fit's tau holds that half sample
+            import dataclasses
+
+            tau0 = max(tau0 - 0.5 * dt, 0.5 * tau0)
+            first = dataclasses.replace(first, params=first.params._replace(tau=tau0))
 
         # (2) modes, (3) creep
         wall = time.perf_counter()
@@ -624,16 +657,17 @@ def identify_stage(t, u, y, *, hysteresis="bouc-wen", modes=0, creep=0, seed=0, 
     r = None
     if hysteresis == "prandtl-ishlinskii":
         r = pi_thresholds(u, pi_operators)
-        model = _StageModel(t, u, y, mask, hysteresis, modes, creep, r)
+        model = _StageModel(t, u, y, mask, hysteresis, modes, creep, r, hold)
         # weights by linear least squares with the start's linear block
-        lin = [linear_response(model.P[:, i], dt, tau0, mode0, creep0) for i in range(r.size)]
+        lin = [linear_response(model.P[:, i], dt, tau0, mode0, creep0, hold)
+               for i in range(r.size)]
         X = np.column_stack(lin + [np.ones(t.size)])[mask]
         c, *_ = np.linalg.lstsq(X, y[mask], rcond=None)
         for i in range(r.size):
             start[f"w_{i + 1}"] = float(c[i])
         start["y_offset"] = float(c[-1])
     else:
-        model = _StageModel(t, u, y, mask, hysteresis, modes, creep)
+        model = _StageModel(t, u, y, mask, hysteresis, modes, creep, hold=hold)
         p = first.params
         start.update(d_p=p.d_p, A_bw=p.A_bw, B_bw=p.B_bw, G_bw=p.G_bw)
         if hysteresis == "generalized-bouc-wen":
@@ -681,7 +715,8 @@ def identify_stage(t, u, y, *, hysteresis="bouc-wen", modes=0, creep=0, seed=0, 
     return result
 
 
-def _auto(t, u, y, seg, modes, creep, seed, validate, workers, max_nfev, pi_operators):
+def _auto(t, u, y, seg, modes, creep, seed, validate, workers, max_nfev, pi_operators,
+          hold="linear"):
     """Fit every implemented class (one shared start); choose by held-out RMSE.
 
     The rule: order the classes by their number of fitted parameters; keep the
@@ -693,7 +728,7 @@ def _auto(t, u, y, seg, modes, creep, seed, validate, workers, max_nfev, pi_oper
     if not validate > 0:
         raise PiezoloopError("hysteresis='auto' chooses on held-out data: validate must be > 0")
     kw = dict(modes=modes, creep=creep, seed=seed, validate=validate, workers=workers,
-              max_nfev=max_nfev, pi_operators=pi_operators)
+              max_nfev=max_nfev, pi_operators=pi_operators, hold=hold)
     first, start = identify_stage(t, u, y, hysteresis=HYSTERESIS_KINDS[0], _start="keep", **kw)
     fits = [first] + [identify_stage(t, u, y, hysteresis=kind, _start=start, **kw)
                       for kind in HYSTERESIS_KINDS[1:]]
