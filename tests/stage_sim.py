@@ -16,7 +16,10 @@ identification is tested against (issue 19). The stage:
                in_1 = w, in_{j+1} = q_j                         unit DC gain each
     y       = q_last + y_offset + noise, then a 16-bit ADC (clipped to its range)
 
-The input is linear between samples (a DAC's 16-bit codes, recorded as played).
+The input is linear between samples (a DAC's 16-bit codes, recorded as played), or with
+``hold="zoh"`` a staircase: the level ``u[k]`` over ``[t_k, t_{k+1})``, reached by a jump at
+``t_k`` (the hysteresis integrated in ``u`` across it), ``y[k]`` read at ``t_k`` before the
+jump acts on the linear part (a DAC without interpolation, sampled on its own clock edge).
 Integration: the hysteresis first, on a grid of ``2 S`` points per sample
 interval (RK4 in ``u`` for both Bouc-Wen forms, which are rate independent; the exact play
 for PI), then classical RK4 in time with ``S`` steps per sample on the linear
@@ -68,13 +71,14 @@ def _bouc_wen_fine(u, S, A_bw, B_bw, G_bw):
 
 
 @njit(cache=True)
-def _linear_rk4(v, dt, S, tau, g, T, f, zeta):
-    """RK4 of the state [x, c_1..c_M, q_1, qd_1, ..., q_N, qd_N] driven by v (fine grid)."""
+def _linear_rk4(v, dt, S, tau, g, T, f, zeta, held):
+    """RK4 of the state [x, c_1..c_M, q_1, qd_1, ..., q_N, qd_N] driven by v (fine grid);
+    ``held``: v holds one value per sample interval, v[k] over [t_k, t_{k+1})."""
     M = g.shape[0]
     N = f.shape[0]
     n = 1 + M + 2 * N
     h = dt / S
-    n_out = (v.shape[0] - 1) // (2 * S) + 1
+    n_out = v.shape[0] if held else (v.shape[0] - 1) // (2 * S) + 1
     out = np.empty(n_out)
     z = np.zeros(n)
     out[0] = 0.0
@@ -98,7 +102,10 @@ def _linear_rk4(v, dt, S, tau, g, T, f, zeta):
     idx = 0
     for k in range(n_out - 1):
         for s in range(S):
-            va, vm, vb = v[idx], v[idx + 1], v[idx + 2]
+            if held:
+                va = vm = vb = v[k]
+            else:
+                va, vm, vb = v[idx], v[idx + 1], v[idx + 2]
             k1 = rhs(z, va)
             k2 = rhs(z + 0.5 * h * k1, vm)
             k3 = rhs(z + 0.5 * h * k2, vm)
@@ -133,14 +140,16 @@ def quantize(x, bits, lo, hi):
 
 
 def stage_response(t, u, *, hysteresis, tau, modes=(), creep=(), y_offset=0.0, noise_um=0.0,
-                   seed=None, adc_bits=16, adc_range=(-100.0, 100.0), substeps=16):
+                   seed=None, adc_bits=16, adc_range=(-100.0, 100.0), substeps=16,
+                   hold="linear"):
     """Position record y (µm) of the stage above at the uniform times ``t`` (s).
 
     ``hysteresis``: ``("bouc-wen", d_p, A_bw, B_bw, G_bw)``,
     ``("generalized-bouc-wen", d_p, A_bw, B_bw, G_bw, beta_2, ..., beta_6)`` or
     ``("prandtl-ishlinskii", thresholds, weights)``; ``modes`` (f_hz, zeta)
     pairs; ``creep`` (gain, time_constant_s) pairs. ``adc_bits=None`` skips
-    the converter. The noise is Gaussian, ``noise_um`` RMS, from ``seed``.
+    the converter. The noise is Gaussian, ``noise_um`` RMS, from ``seed``. ``hold``:
+    ``"linear"`` or ``"zoh"`` (see the module docstring).
     """
     t = np.asarray(t, float)
     u = np.asarray(u, float)
@@ -163,7 +172,11 @@ def stage_response(t, u, *, hysteresis, tau, modes=(), creep=(), y_offset=0.0, n
     T = np.array([c[1] for c in creep], float)
     f = np.array([md[0] for md in modes], float)
     z = np.array([md[1] for md in modes], float)
-    y = _linear_rk4(v, dt, S, tau, g, T, f, z) + y_offset
+    held = hold == "zoh"
+    if held:
+        # the level of interval k is v at its start node, after the jump to u[k]
+        v = np.ascontiguousarray(v[::m])
+    y = _linear_rk4(v, dt, S, tau, g, T, f, z, held) + y_offset
     if noise_um:
         y = y + np.random.default_rng(seed).normal(0.0, noise_um, y.size)
     if adc_bits:

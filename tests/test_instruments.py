@@ -322,10 +322,16 @@ def test_excite_on_the_simulated_instrument_writes_the_record_identify_reads(tmp
 
     t, u, y = read_measurement(out, None)
     t_ref, u_ref = excitation(duration=1.0)
-    np.testing.assert_array_equal(u, u_ref)
+    np.testing.assert_array_equal(read_measurement(out, {"u": "u_command"})[1], u_ref)
     np.testing.assert_array_equal(t, t_ref)
     inst = SimulatedInstrument(pl.TABLE_I[1], 1e-4, n_samples=t.size + 1)
     np.testing.assert_array_equal(y, inst.play(u_ref, 1e-4))
+    # u is what the amplifier applied: the commanded voltage on the DAC's codes
+    np.testing.assert_array_equal(u, inst.applied_voltage)
+    q = R["amplifier"].quantum_V
+    assert np.max(np.abs(u - u_ref)) <= 0.5 * q + 1e-12
+    assert "# hold = zoh" in header
+    assert instruments.record_hold(out) == "zoh"
 
 
 def test_excite_stage_on_the_simulated_instrument_plays_the_whole_stage_experiment(tmp_path,
@@ -343,9 +349,15 @@ def test_excite_stage_on_the_simulated_instrument_plays_the_whole_stage_experime
 
     t, u, y = read_measurement(out, None)
     t_ref, u_ref, _ = stage_excitation(rate=1e4, hysteresis_s=1.0, mode_s=0.2, creep_s=0.4)
-    np.testing.assert_array_equal(u, u_ref)
+    np.testing.assert_array_equal(read_measurement(out, {"u": "u_command"})[1], u_ref)
     inst = SimulatedInstrument(pl.TABLE_I[1], 1e-4, n_samples=t.size + 1)
     np.testing.assert_array_equal(y, inst.play(u_ref, 1e-4))
+    np.testing.assert_array_equal(u, inst.applied_voltage)
+    # the 10 V/ms amplifier takes 8 ms for the 1 ms step of 80 V: the applied level lags
+    # the command by up to 70 V there, by a quantum of the DAC where it can follow
+    slew_step = R["amplifier"].slew_V_per_s * 1e-4
+    assert np.max(np.abs(np.diff(u))) <= slew_step * (1 + 1e-9) + R["amplifier"].quantum_V
+    assert np.max(np.abs(u - u_ref)) > 10.0
     assert any(line.startswith("# experiment = ") and "stage=1" in line
                for line in out.read_text().splitlines())
 

@@ -337,3 +337,59 @@ def test_cli_identifies_a_generalized_stage_into_a_scenario_file(tmp_path, capsy
     assert isinstance(p, GeneralizedBoucWen)
     for name in ("d_p", "A_bw", "B_bw", "beta_2", "tau"):
         assert getattr(p, name) == pytest.approx(getattr(GBW, name), rel=0.01), name
+
+
+def test_held_input_model_agrees_with_the_independent_simulator_and_the_instrument():
+    """hold="zoh": the fit's model of a staircase input (zero-order hold of the linear block,
+    D = 0) against the independent simulator's RK4 under held levels and against the
+    project's sampled plant (``SimulatedInstrument``, ideal converters); the linear-hold
+    model of the same record is microns away, the mismatch the hold removes."""
+    from piezoloop import digital
+    from piezoloop.instruments import SimulatedInstrument
+
+    t, u, _ = stage_excitation(rate=10_000.0, hysteresis_s=4.0, mode_s=1.0, creep_s=2.0)
+    y_fit = stage_output(t, u, TRUE, TRUE.tau, MODES, CREEP, hold="zoh")
+    y_sim = stage_response(t, u, hysteresis=("bouc-wen",) + tuple(TRUE[:4]), tau=TRUE.tau,
+                           modes=MODES, creep=CREEP, adc_bits=None, hold="zoh")
+    inst = SimulatedInstrument(TRUE, 1e-4, sensor=pl.Sensor(), amplifier=digital.Amplifier(),
+                               modes=MODES, creep=CREEP, n_samples=t.size + 1)
+    y_inst = inst.play(u, 1e-4)
+    np.testing.assert_array_equal(inst.applied_voltage, u)
+    assert np.max(np.abs(y_fit - y_sim)) < 1e-4          # µm, on a 110 µm record
+    assert np.max(np.abs(y_fit - y_inst)) < 1e-9
+    assert np.max(np.abs(stage_output(t, u, TRUE, TRUE.tau, MODES, CREEP) - y_sim)) > 1.0
+
+
+def test_excite_on_the_simulated_instrument_then_identify_recovers_its_stage(tmp_path, capsys):
+    """The chain of the issue: ``piezoloop excite --stage --instrument simulated`` at 20 kHz
+    (set 1, the realistic sensor, 16-bit DAC, 10 V/ms amplifier, modes (1, 3 kHz, zeta 0.02),
+    creep (0.03, 10 s)), then ``piezoloop identify rec.csv --modes 2 --creep 1``: the
+    record holds the levels the slew-limited amplifier applied and says they were held
+    (``# hold = zoh``); every parameter within the issue's tolerances, the residual the
+    sensor's noise."""
+    import tomllib
+
+    from cli_helpers import call
+    from piezoloop.digital import REALISTIC
+
+    rec, out = tmp_path / "rec.csv", tmp_path / "stage.toml"
+    rc, _, err = call(capsys, "excite", "--stage", "--instrument", "simulated", "--rate",
+                      "20000", "--out", rec)
+    assert rc == 0, err
+    rc, _, err = call(capsys, "identify", rec, "--modes", "2", "--creep", "1", "--out", out)
+    assert rc == 0, err
+    d = tomllib.loads(out.read_text())
+    truth = pl.TABLE_I[1]
+    for name in ("d_p", "A_bw", "B_bw", "G_bw", "tau"):
+        assert d["plant"][name] == pytest.approx(getattr(truth, name), rel=0.01), name
+    for (f, zeta), (f_true, zeta_true) in zip(d["stage"]["modes"], REALISTIC["modes"]):
+        assert f == pytest.approx(f_true, rel=0.005)
+        assert zeta == pytest.approx(zeta_true, rel=0.10)
+    ((g, T),) = d["stage"]["creep"]
+    (g_true, T_true), = REALISTIC["creep"]
+    assert g == pytest.approx(g_true, rel=0.10)
+    assert T == pytest.approx(T_true, rel=0.20)
+    sensor = REALISTIC["sensor"]
+    noise = math.sqrt(sensor.noise_um ** 2 + sensor.quantum_um ** 2 / 12)
+    assert d["identification"]["fit"]["rmse_um"] == pytest.approx(noise, rel=0.05)
+    assert d["identification"]["validation"]["rmse_um"] == pytest.approx(noise, rel=0.05)
