@@ -9,7 +9,8 @@ same number of evaluations would take on the baseline.
 
 Run: ``.venv/bin/python benchmarks/identify.py`` (add ``--quick`` for one set;
 ``--stage`` for the whole-stage figures of issue 19 only; ``--auto`` for the class
-table of ``hysteresis="auto"``).
+table of ``hysteresis="auto"``; ``--instrument`` for the trace of the gap between
+``excite --stage --instrument simulated`` and ``identify``, one suspect at a time).
 
 The stage figures (issue 19): a record of the independent simulator of
 ``tests/stage_sim.py`` (Table I set 1, modes (1000 Hz, 0.02) and (3000 Hz, 0.04),
@@ -200,8 +201,66 @@ def auto_table():
         print(f"  auto on the {name} stage: {wall:.2f} s wall")
 
 
+def instrument_trace():
+    """``excite --stage --instrument simulated`` (20 kHz) -> ``identify(modes=2, creep=1)``,
+    each suspect of the gap apart: the input the record holds (commanded or applied by the
+    slew-limited amplifier), how the fit takes it between samples (``hold``), the
+    amplifier's slew limit, the creep. Truth: set 1, modes (1000, 0.02), (3000, 0.02),
+    creep (0.03, 10 s) (``digital.REALISTIC``)."""
+    import warnings
+
+    from piezoloop import digital
+    from piezoloop.excite import stage_excitation
+    from piezoloop.instruments import SimulatedInstrument
+
+    R = digital.REALISTIC
+    p = TABLE_I[1]
+    t, u, _ = stage_excitation(rate=20_000.0)
+    dt = t[1] - t[0]
+    no_slew = digital.Amplifier(u_min=-150.0, u_max=150.0, bits=16)
+    cases = [("slew 10 V/ms, creep", None, None, "commanded", "linear"),
+             ("slew 10 V/ms, creep", None, None, "applied", "linear"),
+             ("slew 10 V/ms, creep", None, None, "commanded", "zoh"),
+             ("no slew limit, creep", no_slew, None, "commanded", "linear"),
+             ("no slew limit, no creep", no_slew, (), "commanded", "linear"),
+             ("no slew limit, creep", no_slew, None, "commanded", "zoh"),
+             ("slew 10 V/ms, creep", None, None, "applied", "zoh")]
+    print("| instrument | u in the record | hold | tau ms | G_bw | f_1 Hz | zeta_1 | f_2 Hz | "
+          "zeta_2 | creep (g, T s) | fit RMSE µm | wall s |")
+    played = {}
+    for label, amp, creep, which, hold in cases:
+        key = (label, which)
+        if key not in played:
+            inst = SimulatedInstrument(p, dt, amplifier=amp, creep=creep, n_samples=t.size + 1)
+            y = inst.play(u, dt)
+            played[key] = (y, u if which == "commanded" else inst.applied_voltage,
+                           np.max(np.abs(inst.applied_voltage - u)))
+        y, uu, gap = played[key]
+        t0 = time.perf_counter()
+        try:
+            with warnings.catch_warnings():
+                warnings.simplefilter("ignore")
+                r = identify(t, uu, y, modes=2, creep=1, hold=hold)
+        except Exception as exc:                      # a failed fit is a row of the table
+            print(f"| {label} (max |applied - commanded| {gap:.3g} V) | {which} | {hold} | "
+                  f"error: {str(exc)[:90]} |")
+            continue
+        wall = time.perf_counter() - t0
+        m = [(f"{x.f_hz:.1f}", f"{x.zeta:.4f}") for x in r.modes]
+        c = r.creep[0]
+        print(f"| {label} (max |applied - commanded| {gap:.3g} V) | {which} | {hold} | "
+              f"{1e3 * r.params.tau:.4f} | {r.params.G_bw:.5f} | {m[0][0]} | {m[0][1]} | "
+              f"{m[1][0]} | {m[1][1]} | ({c.gain:.4f}, {c.time_constant_s:.2f}) | "
+              f"{r.metrics['rmse_um']:.4f} | {wall:.1f} |")
+    print(f"truth: tau {1e3 * p.tau:g} ms, G_bw {p.G_bw:g}, modes {R['modes']}, "
+          f"creep {R['creep']}; noise {R['sensor'].noise_um} µm")
+
+
 def main(argv):
     quick = "--quick" in argv
+    if "--instrument" in argv:
+        instrument_trace()
+        return
     if "--auto" in argv:
         auto_table()
         return
