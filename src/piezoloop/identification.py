@@ -399,6 +399,29 @@ def _threaded_jacobian(fun, pool):
     return jac
 
 
+def one_blas_thread(func):
+    """Run ``func`` with the BLAS/LAPACK library on one thread (``threadpoolctl``).
+
+    The fits call LAPACK on tiny matrices (``expm`` of the stage's 6 x 6 linear block
+    in every cost evaluation, the 4 x 4 solves) and on tall thin ones (the TRF step's
+    SVD of the N x p Jacobian, ``J^T J``), from the Jacobian's own worker threads. On
+    this 2-core machine shared with other work, OpenBLAS's second thread turned a
+    0.16 ms ``expm`` into 2-12 ms, and one ``J^T J`` of the stage fit took 19 s at
+    load 8 (docs/identification.md, "Speed"). One thread per call is what the fits
+    want: their parallelism is their own (the Jacobian's columns).
+    """
+    import functools
+
+    @functools.wraps(func)
+    def wrapper(*args, **kwargs):
+        from threadpoolctl import threadpool_limits
+
+        with threadpool_limits(limits=1, user_api="blas"):
+            return func(*args, **kwargs)
+    return wrapper
+
+
+@one_blas_thread
 def identify(t, u, y, *, seed=0, validate=0.2, validation_data=None, fit_h0=False,
              fit_offset=True, bounded=False, substeps=SUBSTEPS, global_samples=GLOBAL_SAMPLES,
              popsize=10, maxiter=200, tol=1e-3, workers=2, diagnose=True, callback=None,
