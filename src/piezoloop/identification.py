@@ -59,8 +59,17 @@ REVERSAL_FRACTION = 0.01
 SUBSTEPS = 2
 """RK4 steps per sample interval in the local stage (enough at tau = 10 dt)."""
 
-GLOBAL_SAMPLES = 10_000
-"""Samples of the resampled record the global stage simulates."""
+GLOBAL_SAMPLES = 3_000
+"""Samples of the resampled record the global stage simulates. The global stage only has
+to land in the local stage's basin, which refits every sample: 3 000 (300 Hz on the default
+10 s record, 30 samples a period of its 10 Hz sine) reach the same optimum as 10 000 on
+sets 1-3 x DE seeds 0-2 at a third of the cost per candidate (docs/identification.md,
+"Speed")."""
+
+GLOBAL_TOL = 0.05
+"""Relative tolerance of the global stage (``differential_evolution``'s ``tol``): it stops
+once the population's costs spread by less than 5 % of their mean. 1e-3 (before) spent
+~40 % more generations refining what the local stage refines anyway."""
 
 SHAPE_BOUND = 10.0
 """|B_bw|, |G_bw| <= SHAPE_BOUND / U with U the input half-range (V)."""
@@ -424,7 +433,7 @@ def one_blas_thread(func):
 @one_blas_thread
 def identify(t, u, y, *, seed=0, validate=0.2, validation_data=None, fit_h0=False,
              fit_offset=True, bounded=False, substeps=SUBSTEPS, global_samples=GLOBAL_SAMPLES,
-             popsize=10, maxiter=200, tol=1e-3, workers=2, diagnose=True, callback=None,
+             popsize=10, maxiter=200, tol=GLOBAL_TOL, workers=2, diagnose=True, callback=None,
              hysteresis="bouc-wen", modes=0, creep=0, hold="linear"):
     """Identify d_p, A_bw, B_bw, G_bw, tau (and optionally h0, y_offset) from data.
 
