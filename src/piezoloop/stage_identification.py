@@ -382,6 +382,7 @@ class _StageModel:
     def __init__(self, t, u, y, mask, kind, n_modes, n_creep, thresholds=None, hold="linear"):
         self.t, self.u, self.y, self.mask = t, u, y, mask
         self.hold = hold
+        self.y_fit = y[mask]
         self.dt = float(t[1] - t[0])
         self.kind, self.N, self.M = kind, n_modes, n_creep
         self.r = thresholds
@@ -457,7 +458,7 @@ class _StageModel:
 
     def __call__(self, theta):
         self.nfev += 1
-        r = self.output(theta)[self.mask] - self.y[self.mask]
+        r = self.output(theta)[self.mask] - self.y_fit
         bad = ~np.isfinite(r)
         if bad.any():
             r[bad] = 1e6
@@ -487,8 +488,14 @@ def _joint_fit(model, start, workers, max_nfev=60):
     pool = ThreadPoolExecutor(max_workers=workers) if workers > 1 else None
     try:
         jac = _threaded_jacobian(model, pool) if pool else "2-point"
+        # the trust-region subproblem by LSMR, not by the SVD of the N x p Jacobian
+        # ("exact"): on the 444 001 x 13 Jacobian of the default record one SVD cost 0.17 s
+        # at load 6, nine of them 1.5 s of a 7.5 s fit; LSMR reached the same optimum
+        # (worst parameter error 0.6566 % against 0.6568 %, fit RMSE equal to 1e-12 µm,
+        # 84 evaluations against 85) in 6.0-6.4 s (docs/identification.md, "Speed")
         ls = least_squares(model, theta0, jac=jac, method="trf", x_scale="jac",
-                           xtol=1e-8, ftol=1e-8, gtol=1e-8, max_nfev=max_nfev)
+                           tr_solver="lsmr", xtol=1e-8, ftol=1e-8, gtol=1e-8,
+                           max_nfev=max_nfev)
     finally:
         if pool is not None:
             pool.shutdown()
