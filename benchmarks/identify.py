@@ -10,7 +10,13 @@ same number of evaluations would take on the baseline.
 Run: ``.venv/bin/python benchmarks/identify.py`` (add ``--quick`` for one set;
 ``--stage`` for the whole-stage figures of issue 19 only; ``--auto`` for the class
 table of ``hysteresis="auto"``; ``--instrument`` for the trace of the gap between
-``excite --stage --instrument simulated`` and ``identify``, one suspect at a time).
+``excite --stage --instrument simulated`` and ``identify``, one suspect at a time;
+``--speed`` for the fits against their former settings in the same run).
+
+``--speed``: the baseline is the same fit as it ran before this change, in the same
+process and interleaved with the current one: OpenBLAS on its default threads
+(``identify.__wrapped__``, without ``one_blas_thread``), the global stage on 10 000
+samples with DE ``tol=1e-3``, the stage's joint fit with ``tr_solver="exact"``.
 
 The stage figures (issue 19): a record of the independent simulator of
 ``tests/stage_sim.py`` (Table I set 1, modes (1000 Hz, 0.02) and (3000 Hz, 0.04),
@@ -256,8 +262,105 @@ def instrument_trace():
           f"creep {R['creep']}; noise {R['sensor'].noise_um} µm")
 
 
+def speed_figures(quick, repeat=2):
+    """Wall times of the five-parameter fits (sets 1-3) and of the stage fit, each against
+    its former settings (module docstring) in the same run, interleaved."""
+    import os
+    from pathlib import Path
+
+    from threadpoolctl import threadpool_limits
+
+    from piezoloop import stage_identification as S
+
+    sys.path.insert(0, str(Path(__file__).resolve().parent.parent / "tests"))
+    from stage_sim import quantize, stage_response
+
+    from piezoloop.excite import stage_excitation
+
+    p = TABLE_I[1]
+    # (1) one discretisation of the stage's linear block (expm of an 8 x 8 matrix)
+    modes, creep = ((1000.0, 0.02), (3000.0, 0.04)), ((0.03, 2.0),)
+    def median_of(f, repeat):
+        times = []
+        for _ in range(repeat):
+            t0 = time.perf_counter()
+            f()
+            times.append(time.perf_counter() - t0)
+        return float(np.median(times))
+
+    S.discretise(p.tau, modes, creep, 5e-5)
+    print(f"load average {os.getloadavg()[0]:.1f}")
+    for _ in range(repeat):
+        t_many = median_of(lambda: S.discretise(p.tau, modes, creep, 5e-5), 200)
+        with threadpool_limits(limits=1, user_api="blas"):
+            t_one = median_of(lambda: S.discretise(p.tau, modes, creep, 5e-5), 200)
+        print(f"stage block discretisation (expm), median of 200, BLAS on 1 thread: "
+              f"{1e3 * t_one:7.3f} ms (ratio {t_one / t_many:.3f}); on its default threads "
+              f"(baseline): {1e3 * t_many:7.3f} ms")
+
+    # (2) the five-parameter fits
+    t, u = excitation()
+    ys = {s: simulate_response(t, u, TABLE_I[s], noise_um=NOISE_UM, seed=100 + s)
+          for s in (1, 2, 3)}
+    identify(t, u, ys[1])
+    old = dict(global_samples=10_000, tol=1e-3)
+    for _ in range(repeat):
+        for s in ((1,) if quick else (1, 2, 3)):
+            t0 = time.perf_counter()
+            r_old = identify.__wrapped__(t, u, ys[s], **old)
+            w_old = time.perf_counter() - t0
+            t0 = time.perf_counter()
+            r = identify(t, u, ys[s])
+            w = time.perf_counter() - t0
+            err = max(abs(getattr(r.params, k) - getattr(TABLE_I[s], k))
+                      / (abs(getattr(TABLE_I[s], k)) or abs(TABLE_I[s].B_bw))
+                      for k in r.params._fields)
+            err_old = max(abs(getattr(r_old.params, k) - getattr(TABLE_I[s], k))
+                          / (abs(getattr(TABLE_I[s], k)) or abs(TABLE_I[s].B_bw))
+                          for k in r.params._fields)
+            print(f"identify set {s}: {w:5.2f} s (ratio to the former settings {w / w_old:.2f}; "
+                  f"to the 1 s target {w:.2f}); former settings (baseline) {w_old:5.2f} s; "
+                  f"DE evals {r.stats['global']['nfev']} vs {r_old.stats['global']['nfev']}, "
+                  f"local {r.stats['local']['nfev']} vs {r_old.stats['local']['nfev']}; max rel. "
+                  f"error {err:.1e} vs {err_old:.1e}; load {os.getloadavg()[0]:.1f}", flush=True)
+
+    # (3) the whole stage (the record of --stage, seed 1)
+    ts, us, _ = stage_excitation(rate=20_000.0)
+    us = quantize(us, 16, -150.0, 150.0)
+    yc = stage_response(ts, us, hysteresis=("bouc-wen",) + tuple(p[:4]), tau=p.tau,
+                        modes=modes, creep=creep, adc_bits=None)
+    y = quantize(yc + np.random.default_rng(1).normal(0.0, NOISE_UM, ts.size), 16, -100.0,
+                 100.0)
+    identify(ts, us, y, modes=2, creep=1)
+    for _ in range(repeat):
+        S.JOINT_TR_SOLVER = "exact"
+        t0 = time.perf_counter()
+        r_old = identify.__wrapped__(ts, us, y, modes=2, creep=1)
+        w_old = time.perf_counter() - t0
+        t0 = time.perf_counter()
+        identify(ts, us, y, modes=2, creep=1)
+        w_exact = time.perf_counter() - t0
+        S.JOINT_TR_SOLVER = "lsmr"
+        t0 = time.perf_counter()
+        r = identify(ts, us, y, modes=2, creep=1)
+        w = time.perf_counter() - t0
+        print(f"  the BLAS threads alone: 1 thread, tr_solver exact {w_exact:5.2f} s (ratio to "
+              f"the baseline {w_exact / w_old:.2f})")
+        print(f"identify stage (modes=2, creep=1): {w:5.2f} s (ratio to the former settings "
+              f"{w / w_old:.2f}; to the {BUDGET_S:g} s budget {w / BUDGET_S:.2f}; start "
+              f"{r.stats['hysteresis_start_s']:.2f} s, joint {r.stats['joint_s']:.2f} s / "
+              f"{r.stats['joint_nfev']} evals); former settings (baseline) {w_old:5.2f} s (start "
+              f"{r_old.stats['hysteresis_start_s']:.2f} s, joint {r_old.stats['joint_s']:.2f} s "
+              f"/ {r_old.stats['joint_nfev']} evals); tau {r.params.tau:.6e} vs "
+              f"{r_old.params.tau:.6e} s, f_2 {r.modes[1].f_hz:.3f} vs {r_old.modes[1].f_hz:.3f} "
+              f"Hz; load {os.getloadavg()[0]:.1f}", flush=True)
+
+
 def main(argv):
     quick = "--quick" in argv
+    if "--speed" in argv:
+        speed_figures(quick)
+        return
     if "--instrument" in argv:
         instrument_trace()
         return

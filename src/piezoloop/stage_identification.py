@@ -88,6 +88,10 @@ for recorded inputs and the test simulator's), ``"zoh"`` (a staircase: the level
 over ``[t_k, t_{k+1})``, ``y[k]`` read at ``t_k`` before it acts, as a DAC without
 interpolation plays and as ``instruments.SimulatedInstrument`` records)."""
 
+JOINT_TR_SOLVER = "lsmr"
+"""Trust-region subproblem solver of the joint fit (``least_squares``'s ``tr_solver``):
+LSMR, not ``"exact"`` (an SVD of the N x p Jacobian at every step; see ``_joint_fit``)."""
+
 AUTO_TOLERANCE = 0.02
 """``"auto"``: a class with more parameters is chosen only when its held-out RMSE is below
 (1 - AUTO_TOLERANCE) times that of every class with fewer (Bouc-Wen is nested in the
@@ -494,7 +498,7 @@ def _joint_fit(model, start, workers, max_nfev=60):
         # (worst parameter error 0.6566 % against 0.6568 %, fit RMSE equal to 1e-12 µm,
         # 84 evaluations against 85) in 6.0-6.4 s (docs/identification.md, "Speed")
         ls = least_squares(model, theta0, jac=jac, method="trf", x_scale="jac",
-                           tr_solver="lsmr", xtol=1e-8, ftol=1e-8, gtol=1e-8,
+                           tr_solver=JOINT_TR_SOLVER, xtol=1e-8, ftol=1e-8, gtol=1e-8,
                            max_nfev=max_nfev)
     finally:
         if pool is not None:
