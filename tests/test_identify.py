@@ -322,3 +322,6 @@ def test_local_stage_pass_agrees_with_the_rk4_simulator(s):
 def test_count_reversals_of_a_sine(half_periods):
     u = np.sin(np.linspace(0.0, half_periods * np.pi, 50 * half_periods + 1) + 0.5 * np.pi)
     assert count_reversals(u) == half_periods - 1
+    # counting can stop early: the record checks only ask whether there is a reversal
+    for stop in (1, 3):
+        assert count_reversals(u, stop_at=stop) == min(stop, half_periods - 1)

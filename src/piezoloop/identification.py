@@ -130,14 +130,16 @@ def _check_data(t, u, y, what="data"):
         k = int(np.argmax(~(dt > 0)))
         raise PiezoloopError(f"{what}: time is not strictly increasing (t[{k + 1}] = "
                              f"{t[k + 1]:.9g} s after t[{k}] = {t[k]:.9g} s)")
-    if count_reversals(u) == 0:
+    if count_reversals(u, stop_at=1) == 0:
         raise PiezoloopError(f"{what}: the input u never reverses, so it draws no hysteresis "
                              "loop and there is nothing to identify")
     return t, u, y
 
 
-def count_reversals(u, fraction=REVERSAL_FRACTION):
-    """Number of reversals of ``u`` that swing back by ``fraction`` of its range."""
+def count_reversals(u, fraction=REVERSAL_FRACTION, stop_at=None):
+    """Number of reversals of ``u`` that swing back by ``fraction`` of its range (counting
+    stops at ``stop_at``: the checks of a record only ask whether there is one, and the
+    full pass over 100 000 samples in Python cost 45 ms of a 1 s fit)."""
     u = np.asarray(u, dtype=float)
     span = float(np.max(u) - np.min(u))
     if span <= 0.0:
@@ -155,6 +157,8 @@ def count_reversals(u, fraction=REVERSAL_FRACTION):
                 extreme = v
             elif direction * (extreme - v) > thr:
                 n, direction, extreme = n + 1, -direction, v
+                if n == stop_at:
+                    return n
     return n
 
 
@@ -570,7 +574,7 @@ def identify(t, u, y, *, seed=0, validate=0.2, validation_data=None, fit_h0=Fals
             raise PiezoloopError(f"validate = {validate} leaves {n_fit} samples to fit; "
                                  f"need {MIN_SAMPLES}")
     tf, uf, yf = t[:n_fit], u[:n_fit], y[:n_fit]
-    if count_reversals(uf) == 0:
+    if count_reversals(uf, stop_at=1) == 0:
         raise PiezoloopError("the fit part of the record (before the held-out part) has no "
                              "input reversal; lower --validate")
     report = callback or (lambda stage, fraction: None)
@@ -655,7 +659,8 @@ def identify(t, u, y, *, seed=0, validate=0.2, validation_data=None, fit_h0=Fals
         jac = _threaded_jacobian(sim, pool) if pool else "2-point"
         from scipy.optimize import least_squares
         ls = least_squares(counted, theta0, jac=jac, bounds=(lo, hi), method="trf",
-                           x_scale="jac", xtol=1e-12, ftol=LOCAL_FTOL, gtol=1e-12, max_nfev=100)
+                           x_scale="jac", xtol=1e-12, ftol=LOCAL_FTOL, gtol=1e-12,
+                           max_nfev=100)
         vals = sim.physical(ls.x)
         stats["local"] = {"nfev": int(sim.nfev), "njev": int(ls.njev or 0),
                           "wall_s": time.perf_counter() - wall, "status": int(ls.status)}
