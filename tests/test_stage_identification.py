@@ -393,3 +393,27 @@ def test_excite_on_the_simulated_instrument_then_identify_recovers_its_stage(tmp
     noise = math.sqrt(sensor.noise_um ** 2 + sensor.quantum_um ** 2 / 12)
     assert d["identification"]["fit"]["rmse_um"] == pytest.approx(noise, rel=0.05)
     assert d["identification"]["validation"]["rmse_um"] == pytest.approx(noise, rel=0.05)
+
+
+def test_a_slew_limited_experiment_is_played_as_commanded():
+    """stage_excitation(slew_V_per_ms=10): the chirp's amplitude and the steps' rise stay
+    under the amplifier's limit, so the realistic (10 V/ms) instrument applies what was
+    commanded, to a quantum of its DAC; without the option it lags by tens of volts. A
+    multi-sine that is itself too fast is refused, naming its segment."""
+    from piezoloop.digital import REALISTIC
+    from piezoloop.instruments import SimulatedInstrument
+
+    kw = dict(rate=20_000.0, hysteresis_s=2.0, mode_s=1.0, creep_s=1.0)
+    amp = REALISTIC["amplifier"]
+    for slew, lag in ((10.0, 0.5 * amp.quantum_V), (None, 10.0)):
+        t, u, _ = stage_excitation(slew_V_per_ms=slew, **kw)
+        inst = SimulatedInstrument(pl.TABLE_I[1], 5e-5, n_samples=t.size + 1)
+        inst.play(u, 5e-5)
+        gap = np.max(np.abs(inst.applied_voltage - u))
+        if slew is None:
+            assert gap > lag
+        else:
+            assert np.max(np.abs(np.diff(u))) / 5e-5 <= 1e3 * slew
+            assert gap <= lag + 1e-12
+    with pytest.raises(PiezoloopError, match="hysteresis segment moves at .* V/ms"):
+        stage_excitation(slew_V_per_ms=1.0, **kw)

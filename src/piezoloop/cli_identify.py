@@ -78,10 +78,14 @@ def _parse_columns(text):
               show_default=True, help="With --stage: total length of the held steps, s (0: none).")
 @click.option("--creep-level", type=float, default=STAGE_DEFAULTS["creep_level"],
               show_default=True, help="With --stage: voltage of the first held step, V.")
+@click.option("--slew-V-per-ms", "slew_V_per_ms", type=float, default=None,
+              help="With --stage: the amplifier's slew limit, V/ms; the chirp and the steps "
+                   "stay under it, so the commanded voltage is the applied one.")
 @click.option("--force", is_flag=True, help="Overwrite --out if it exists.")
 def excite(out, duration, rate, u_max, u_min, f_min, f_max, n_freq, simulate, set_number,
            params_file, noise_um, seed, instrument, instrument_options, stage, mode_seconds,
-           mode_amplitude, mode_level, mode_f_max, creep_seconds, creep_level, force):
+           mode_amplitude, mode_level, mode_f_max, creep_seconds, creep_level, slew_V_per_ms,
+           force):
     """Write an identification experiment: a decaying multi-sine voltage.
 
     With --stage, a small-signal chirp (the modes) and held steps (creep)
@@ -105,7 +109,7 @@ def excite(out, duration, rate, u_max, u_min, f_min, f_max, n_freq, simulate, se
                 rate=rate, hysteresis_s=duration, mode_s=mode_seconds,
                 mode_amplitude=mode_amplitude, mode_level=mode_level, mode_f_max=mode_f_max,
                 creep_s=creep_seconds, creep_level=creep_level, u_max=u_max, u_min=u_min,
-                f_min=f_min, f_max=f_max, n_freq=n_freq)
+                f_min=f_min, f_max=f_max, n_freq=n_freq, slew_V_per_ms=slew_V_per_ms)
             signal = (t, u)
             experiment.update(stage=1, mode_seconds=mode_seconds,
                               mode_amplitude=mode_amplitude, mode_level=mode_level,
@@ -121,7 +125,7 @@ def excite(out, duration, rate, u_max, u_min, f_min, f_max, n_freq, simulate, se
     source = click.get_current_context().get_parameter_source
     stage_flags = [f"--{n.replace('_', '-')}" for n in (
         "mode_seconds", "mode_amplitude", "mode_level", "mode_f_max", "creep_seconds",
-        "creep_level") if source(n) == click.core.ParameterSource.COMMANDLINE]
+        "creep_level", "slew_V_per_ms") if source(n) == click.core.ParameterSource.COMMANDLINE]
     if stage_flags and not stage:
         fail(f"{', '.join(stage_flags)} only make sense with --stage")
     if stage and simulate:
@@ -133,7 +137,7 @@ def excite(out, duration, rate, u_max, u_min, f_min, f_max, n_freq, simulate, se
             rate=rate, hysteresis_s=duration, mode_s=mode_seconds, mode_amplitude=mode_amplitude,
             mode_level=mode_level, mode_f_max=mode_f_max, creep_s=creep_seconds,
             creep_level=creep_level, u_max=u_max, u_min=u_min, f_min=f_min, f_max=f_max,
-            n_freq=n_freq)
+            n_freq=n_freq, slew_V_per_ms=slew_V_per_ms)
         save_columns({"t": t, "u": u}, path, overwrite=force)
         click.echo(f"wrote {path} ({t.size} samples, {t[-1]:.6g} s; columns t, u)")
         for sgm in segments:

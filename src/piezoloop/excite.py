@@ -167,6 +167,11 @@ _STEP_S = 1e-3
 """Rise time of a creep step, s (fast against creep, slower than a few samples)."""
 
 
+SLEW_MARGIN = 0.8
+"""With ``slew_V_per_ms``, the chirp and the steps use at most this fraction of the slew
+rate (the chirp's taper and its amplitude's own change add to the sine's slope)."""
+
+
 def _ramp(u_from, u_to, n):
     s = 0.5 - 0.5 * np.cos(np.linspace(0.0, math.pi, n + 1)[1:])
     return u_from + (u_to - u_from) * s
@@ -179,7 +184,7 @@ def stage_excitation(rate=STAGE_DEFAULTS["rate"], hysteresis_s=STAGE_DEFAULTS["h
                      mode_f_min=STAGE_DEFAULTS["mode_f_min"], mode_f_max=None,
                      creep_s=STAGE_DEFAULTS["creep_s"], creep_level=STAGE_DEFAULTS["creep_level"],
                      u_max=DEFAULTS["u_max"], u_min=DEFAULTS["u_min"], f_min=DEFAULTS["f_min"],
-                     f_max=DEFAULTS["f_max"], n_freq=DEFAULTS["n_freq"]):
+                     f_max=DEFAULTS["f_max"], n_freq=DEFAULTS["n_freq"], slew_V_per_ms=None):
     """Identification voltage of the whole stage: hysteresis, mode and creep segments.
 
     Parameters
@@ -199,6 +204,12 @@ def stage_excitation(rate=STAGE_DEFAULTS["rate"], hysteresis_s=STAGE_DEFAULTS["h
     creep_s : float
         Total length of the held steps, s (0: no creep segment): half at
         ``creep_level`` (V), half at 0 V, each reached by a 1 ms half-cosine step.
+    slew_V_per_ms : float, optional
+        The amplifier's slew-rate limit, V/ms: the chirp's amplitude is lowered where
+        its frequency asks for more (``a <= SLEW_MARGIN slew / (2 pi f)``), the steps
+        are lengthened to ``pi |du| / (2 SLEW_MARGIN slew)``, and a voltage still
+        faster than the limit (the multi-sine, a transition) is a PiezoloopError: a
+        record of the commanded voltage is then what the piezo got. None: no limit.
 
     Returns
     -------
@@ -233,6 +244,8 @@ def stage_excitation(rate=STAGE_DEFAULTS["rate"], hysteresis_s=STAGE_DEFAULTS["h
         raise PiezoloopError("hysteresis_s must be > 0: every stage fit starts from the "
                              "hysteresis segment")
     dt = 1.0 / rate
+    slew = None if slew_V_per_ms is None else 1e3 * real("slew_V_per_ms", slew_V_per_ms,
+                                                             minimum=0.0, strict=True)
     _, u = excitation(duration=hysteresis_s, rate=rate, u_max=u_max, u_min=u_min,
                       f_min=f_min, f_max=f_max, n_freq=n_freq)
     parts = [u]
@@ -252,7 +265,12 @@ def stage_excitation(rate=STAGE_DEFAULTS["rate"], hysteresis_s=STAGE_DEFAULTS["h
         m = max(1, int(0.05 * n))
         taper[:m] = 0.5 - 0.5 * np.cos(np.linspace(0.0, math.pi, m))
         taper[-m:] = taper[:m][::-1]
-        chirp = mode_level + mode_amplitude * taper * np.sin(phase)
+        amplitude = np.full(n, mode_amplitude)
+        if slew is not None:
+            # the instantaneous frequency f_min e^{k t} asks 2 pi f a of the slew rate
+            f_inst = mode_f_min * np.exp(k * tt)
+            amplitude = np.minimum(amplitude, SLEW_MARGIN * slew / (2.0 * math.pi * f_inst))
+        chirp = mode_level + amplitude * taper * np.sin(phase)
         segments.append(dict(name="modes", start_s=count * dt, end_s=(count + n - 1) * dt,
                              informs=SEGMENT_INFORMS["modes"]))
         parts.append(chirp)
@@ -263,6 +281,11 @@ def stage_excitation(rate=STAGE_DEFAULTS["rate"], hysteresis_s=STAGE_DEFAULTS["h
         # each step a 1 ms half-cosine, not one sample: within a sample the model takes
         # v = d_p u - h as linear, and h bends across a jump of the whole range
         m = max(1, min(int(round(_STEP_S * rate)), n // 2))
+        if slew is not None:
+            # a half-cosine over T rises at most pi |du| / (2 T)
+            rise = math.pi * max(abs(creep_level - last), abs(creep_level)) / (
+                2.0 * SLEW_MARGIN * slew)
+            m = max(m, min(int(math.ceil(rise * rate)), n // 2))
         parts += [_ramp(last, creep_level, m), np.full(n - m, creep_level),
                   _ramp(creep_level, 0.0, m), np.zeros(n - m)]
         segments.append(dict(name="creep", start_s=count * dt, end_s=(count + 2 * n - 1) * dt,
@@ -270,4 +293,14 @@ def stage_excitation(rate=STAGE_DEFAULTS["rate"], hysteresis_s=STAGE_DEFAULTS["h
         count += 2 * n
     u = np.concatenate(parts)
     t = np.arange(u.size) * dt
+    if slew is not None:
+        rate_of = np.abs(np.diff(u)) / dt
+        k = int(np.argmax(rate_of))
+        if rate_of[k] > slew * (1.0 + 1e-9):
+            where = next((g["name"] for g in segments
+                          if g["start_s"] - dt <= t[k] <= g["end_s"]), "a transition")
+            raise PiezoloopError(
+                f"the {where} segment moves at {1e-3 * rate_of[k]:.4g} V/ms at t = {t[k]:.4g} s, "
+                f"faster than the amplifier's slew limit {slew_V_per_ms:g} V/ms: lower its "
+                "voltage (u_max) or its frequencies (f_max)")
     return t, u, segments
