@@ -221,7 +221,8 @@ def instrument_trace():
 
     R = digital.REALISTIC
     p = TABLE_I[1]
-    t, u, _ = stage_excitation(rate=20_000.0)
+    t, u_plain, _ = stage_excitation(rate=20_000.0)
+    u_slew = stage_excitation(rate=20_000.0, slew_V_per_ms=10.0)[1]
     dt = t[1] - t[0]
     no_slew = digital.Amplifier(u_min=-150.0, u_max=150.0, bits=16)
     cases = [("slew 10 V/ms, creep", None, None, "commanded", "linear"),
@@ -230,12 +231,17 @@ def instrument_trace():
              ("no slew limit, creep", no_slew, None, "commanded", "linear"),
              ("no slew limit, no creep", no_slew, (), "commanded", "linear"),
              ("no slew limit, creep", no_slew, None, "commanded", "zoh"),
-             ("slew 10 V/ms, creep", None, None, "applied", "zoh")]
+             ("slew 10 V/ms, creep", None, None, "applied", "zoh"),
+             ("slew 10 V/ms, creep, experiment --slew-V-per-ms 10", None, None, "commanded",
+              "zoh"),
+             ("slew 10 V/ms, creep, experiment --slew-V-per-ms 10", None, None, "commanded",
+              "linear")]
     print("| instrument | u in the record | hold | tau ms | G_bw | f_1 Hz | zeta_1 | f_2 Hz | "
           "zeta_2 | creep (g, T s) | fit RMSE µm | wall s |")
     played = {}
     for label, amp, creep, which, hold in cases:
         key = (label, which)
+        u = u_slew if "experiment" in label else u_plain
         if key not in played:
             inst = SimulatedInstrument(p, dt, amplifier=amp, creep=creep, n_samples=t.size + 1)
             y = inst.play(u, dt)
