@@ -303,6 +303,16 @@ def speed_figures(quick, repeat=2):
         print(f"stage block discretisation (expm), median of 200, BLAS on 1 thread: "
               f"{1e3 * t_one:7.3f} ms (ratio {t_one / t_many:.3f}); on its default threads "
               f"(baseline): {1e3 * t_many:7.3f} ms")
+    # the standard errors' J^T J on the stage fit's Jacobian shape (403 001 x 13)
+    J = np.random.default_rng(0).normal(size=(403_001, 13))
+    for _ in range(repeat):
+        t_many = median_of(lambda: J.T @ J, 20)
+        with threadpool_limits(limits=1, user_api="blas"):
+            t_one = median_of(lambda: J.T @ J, 20)
+        print(f"J^T J of a 403 001 x 13 Jacobian, median of 20, BLAS on 1 thread: "
+              f"{1e3 * t_one:7.2f} ms (ratio {t_one / t_many:.3f}); default threads "
+              f"(baseline): {1e3 * t_many:7.2f} ms")
+    del J
 
     # (2) the five-parameter fits
     t, u = excitation()
