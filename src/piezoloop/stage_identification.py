@@ -534,6 +534,8 @@ class StageIdentification:
         With ``hysteresis="auto"``: each class's held-out figures.
     stats : dict
         Wall time (s) and evaluations of each step.
+    hold : str
+        How the fit took ``u`` between samples (:data:`HOLDS`).
     """
 
     params: object
@@ -548,6 +550,7 @@ class StageIdentification:
     candidates: tuple = ()
     warnings: tuple = ()
     y_model: np.ndarray = field(default=None, repr=False)
+    hold: str = "linear"
 
     def stage(self):
         """``dict(params=..., modes=..., creep=...)``: keywords of :func:`piezoloop.simulate`."""
@@ -720,7 +723,7 @@ def identify_stage(t, u, y, *, hysteresis="bouc-wen", modes=0, creep=0, seed=0, 
     result = StageIdentification(
         params=hyst, hysteresis=hysteresis, modes=mds, creep=crp, y_offset=phys["y_offset"],
         standard_errors=se, metrics=metrics, validation_metrics=validation, stats=stats,
-        warnings=tuple(found), y_model=y_model)
+        warnings=tuple(found), y_model=y_model, hold=hold)
     if _start == "keep":
         return result, (first, mode0, creep0)
     return result
