@@ -59,8 +59,17 @@ REVERSAL_FRACTION = 0.01
 SUBSTEPS = 2
 """RK4 steps per sample interval in the local stage (enough at tau = 10 dt)."""
 
-GLOBAL_SAMPLES = 10_000
-"""Samples of the resampled record the global stage simulates."""
+GLOBAL_SAMPLES = 3_000
+"""Samples of the resampled record the global stage simulates. The global stage only has
+to land in the local stage's basin, which refits every sample: 3 000 (300 Hz on the default
+10 s record, 30 samples a period of its 10 Hz sine) reach the same optimum as 10 000 on
+sets 1-3 x DE seeds 0-2 at a third of the cost per candidate (docs/identification.md,
+"Speed")."""
+
+GLOBAL_TOL = 0.05
+"""Relative tolerance of the global stage (``differential_evolution``'s ``tol``): it stops
+once the population's costs spread by less than 5 % of their mean. 1e-3 (before) spent
+~40 % more generations refining what the local stage refines anyway."""
 
 SHAPE_BOUND = 10.0
 """|B_bw|, |G_bw| <= SHAPE_BOUND / U with U the input half-range (V)."""
@@ -121,14 +130,16 @@ def _check_data(t, u, y, what="data"):
         k = int(np.argmax(~(dt > 0)))
         raise PiezoloopError(f"{what}: time is not strictly increasing (t[{k + 1}] = "
                              f"{t[k + 1]:.9g} s after t[{k}] = {t[k]:.9g} s)")
-    if count_reversals(u) == 0:
+    if count_reversals(u, stop_at=1) == 0:
         raise PiezoloopError(f"{what}: the input u never reverses, so it draws no hysteresis "
                              "loop and there is nothing to identify")
     return t, u, y
 
 
-def count_reversals(u, fraction=REVERSAL_FRACTION):
-    """Number of reversals of ``u`` that swing back by ``fraction`` of its range."""
+def count_reversals(u, fraction=REVERSAL_FRACTION, stop_at=None):
+    """Number of reversals of ``u`` that swing back by ``fraction`` of its range (counting
+    stops at ``stop_at``: the checks of a record only ask whether there is one, and the
+    full pass over 100 000 samples in Python cost 45 ms of a 1 s fit)."""
     u = np.asarray(u, dtype=float)
     span = float(np.max(u) - np.min(u))
     if span <= 0.0:
@@ -146,6 +157,8 @@ def count_reversals(u, fraction=REVERSAL_FRACTION):
                 extreme = v
             elif direction * (extreme - v) > thr:
                 n, direction, extreme = n + 1, -direction, v
+                if n == stop_at:
+                    return n
     return n
 
 
@@ -399,10 +412,33 @@ def _threaded_jacobian(fun, pool):
     return jac
 
 
+def one_blas_thread(func):
+    """Run ``func`` with the BLAS/LAPACK library on one thread (``threadpoolctl``).
+
+    The fits call LAPACK on tiny matrices (``expm`` of the stage's 6 x 6 linear block
+    in every cost evaluation, the 4 x 4 solves) and on tall thin ones (the TRF step's
+    SVD of the N x p Jacobian, ``J^T J``), from the Jacobian's own worker threads. On
+    this 2-core machine shared with other work, OpenBLAS's second thread turned a
+    0.16 ms ``expm`` into 2-12 ms, and one ``J^T J`` of the stage fit took 19 s at
+    load 8 (docs/identification.md, "Speed"). One thread per call is what the fits
+    want: their parallelism is their own (the Jacobian's columns).
+    """
+    import functools
+
+    @functools.wraps(func)
+    def wrapper(*args, **kwargs):
+        from threadpoolctl import threadpool_limits
+
+        with threadpool_limits(limits=1, user_api="blas"):
+            return func(*args, **kwargs)
+    return wrapper
+
+
+@one_blas_thread
 def identify(t, u, y, *, seed=0, validate=0.2, validation_data=None, fit_h0=False,
              fit_offset=True, bounded=False, substeps=SUBSTEPS, global_samples=GLOBAL_SAMPLES,
-             popsize=10, maxiter=200, tol=1e-3, workers=2, diagnose=True, callback=None,
-             hysteresis="bouc-wen", modes=0, creep=0):
+             popsize=10, maxiter=200, tol=GLOBAL_TOL, workers=2, diagnose=True, callback=None,
+             hysteresis="bouc-wen", modes=0, creep=0, hold="linear"):
     """Identify d_p, A_bw, B_bw, G_bw, tau (and optionally h0, y_offset) from data.
 
     With ``modes=N``, ``creep=M`` or another ``hysteresis`` class, the whole
@@ -424,6 +460,13 @@ def identify(t, u, y, *, seed=0, validate=0.2, validation_data=None, fit_h0=Fals
     creep : int
         Creep terms to identify (``Creep(gain, time_constant_s)``); they need
         a held step in the record.
+    hold : {"linear", "zoh"}
+        How ``u`` moved between samples: ``"linear"`` (the default) or ``"zoh"``,
+        a staircase whose level ``u[k]`` is held over ``[t_k, t_{k+1})`` with
+        ``y[k]`` read at ``t_k`` before it acts (a DAC without interpolation; the
+        records of ``piezoloop excite --instrument simulated``). ``"zoh"`` runs
+        the stage fit (:func:`~piezoloop.stage_identification.identify_stage`),
+        whose linear block is then discretised by zero-order hold.
     t : array_like
         Sample times, s, strictly increasing.
     u : array_like
@@ -498,14 +541,16 @@ def identify(t, u, y, *, seed=0, validate=0.2, validation_data=None, fit_h0=Fals
         raise PiezoloopError(f"validate must be a fraction in [0, 0.9), got {validate!r}")
     modes = integer("modes", modes, minimum=0, maximum=10)
     creep = integer("creep", creep, minimum=0, maximum=5)
-    if modes or creep or hysteresis != "bouc-wen":
+    if hold not in ("linear", "zoh"):
+        raise PiezoloopError(f"hold must be 'linear' or 'zoh', got {hold!r}")
+    if modes or creep or hysteresis != "bouc-wen" or hold != "linear":
         if validation_data is not None or fit_h0 or bounded or not fit_offset:
             raise PiezoloopError("the stage fit (modes, creep or another hysteresis class) "
                                  "takes neither validation_data, fit_h0, bounded nor "
                                  "fit_offset=False yet")
         from .stage_identification import identify_stage
         return identify_stage(t, u, y, hysteresis=hysteresis, modes=modes, creep=creep,
-                              seed=seed, validate=validate, workers=integer(
+                              seed=seed, validate=validate, hold=hold, workers=integer(
                                   "workers", workers, minimum=1))
     substeps = integer("substeps", substeps, minimum=1, maximum=1000)
     global_samples = integer("global_samples", global_samples, minimum=100)
@@ -529,7 +574,7 @@ def identify(t, u, y, *, seed=0, validate=0.2, validation_data=None, fit_h0=Fals
             raise PiezoloopError(f"validate = {validate} leaves {n_fit} samples to fit; "
                                  f"need {MIN_SAMPLES}")
     tf, uf, yf = t[:n_fit], u[:n_fit], y[:n_fit]
-    if count_reversals(uf) == 0:
+    if count_reversals(uf, stop_at=1) == 0:
         raise PiezoloopError("the fit part of the record (before the held-out part) has no "
                              "input reversal; lower --validate")
     report = callback or (lambda stage, fraction: None)
@@ -614,7 +659,8 @@ def identify(t, u, y, *, seed=0, validate=0.2, validation_data=None, fit_h0=Fals
         jac = _threaded_jacobian(sim, pool) if pool else "2-point"
         from scipy.optimize import least_squares
         ls = least_squares(counted, theta0, jac=jac, bounds=(lo, hi), method="trf",
-                           x_scale="jac", xtol=1e-12, ftol=LOCAL_FTOL, gtol=1e-12, max_nfev=100)
+                           x_scale="jac", xtol=1e-12, ftol=LOCAL_FTOL, gtol=1e-12,
+                           max_nfev=100)
         vals = sim.physical(ls.x)
         stats["local"] = {"nfev": int(sim.nfev), "njev": int(ls.njev or 0),
                           "wall_s": time.perf_counter() - wall, "status": int(ls.status)}

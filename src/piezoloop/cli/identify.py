@@ -78,10 +78,14 @@ def _parse_columns(text):
               show_default=True, help="With --stage: total length of the held steps, s (0: none).")
 @click.option("--creep-level", type=float, default=STAGE_DEFAULTS["creep_level"],
               show_default=True, help="With --stage: voltage of the first held step, V.")
+@click.option("--slew-V-per-ms", "slew_V_per_ms", type=float, default=None,
+              help="With --stage: the amplifier's slew limit, V/ms; the chirp and the steps "
+                   "stay under it, so the commanded voltage is the applied one.")
 @click.option("--force", is_flag=True, help="Overwrite --out if it exists.")
 def excite(out, duration, rate, u_max, u_min, f_min, f_max, n_freq, simulate, set_number,
            params_file, noise_um, seed, instrument, instrument_options, stage, mode_seconds,
-           mode_amplitude, mode_level, mode_f_max, creep_seconds, creep_level, force):
+           mode_amplitude, mode_level, mode_f_max, creep_seconds, creep_level, slew_V_per_ms,
+           force):
     """Write an identification experiment: a decaying multi-sine voltage.
 
     With --stage, a small-signal chirp (the modes) and held steps (creep)
@@ -105,7 +109,7 @@ def excite(out, duration, rate, u_max, u_min, f_min, f_max, n_freq, simulate, se
                 rate=rate, hysteresis_s=duration, mode_s=mode_seconds,
                 mode_amplitude=mode_amplitude, mode_level=mode_level, mode_f_max=mode_f_max,
                 creep_s=creep_seconds, creep_level=creep_level, u_max=u_max, u_min=u_min,
-                f_min=f_min, f_max=f_max, n_freq=n_freq)
+                f_min=f_min, f_max=f_max, n_freq=n_freq, slew_V_per_ms=slew_V_per_ms)
             signal = (t, u)
             experiment.update(stage=1, mode_seconds=mode_seconds,
                               mode_amplitude=mode_amplitude, mode_level=mode_level,
@@ -121,7 +125,7 @@ def excite(out, duration, rate, u_max, u_min, f_min, f_max, n_freq, simulate, se
     source = click.get_current_context().get_parameter_source
     stage_flags = [f"--{n.replace('_', '-')}" for n in (
         "mode_seconds", "mode_amplitude", "mode_level", "mode_f_max", "creep_seconds",
-        "creep_level") if source(n) == click.core.ParameterSource.COMMANDLINE]
+        "creep_level", "slew_V_per_ms") if source(n) == click.core.ParameterSource.COMMANDLINE]
     if stage_flags and not stage:
         fail(f"{', '.join(stage_flags)} only make sense with --stage")
     if stage and simulate:
@@ -133,7 +137,7 @@ def excite(out, duration, rate, u_max, u_min, f_min, f_max, n_freq, simulate, se
             rate=rate, hysteresis_s=duration, mode_s=mode_seconds, mode_amplitude=mode_amplitude,
             mode_level=mode_level, mode_f_max=mode_f_max, creep_s=creep_seconds,
             creep_level=creep_level, u_max=u_max, u_min=u_min, f_min=f_min, f_max=f_max,
-            n_freq=n_freq)
+            n_freq=n_freq, slew_V_per_ms=slew_V_per_ms)
         save_columns({"t": t, "u": u}, path, overwrite=force)
         click.echo(f"wrote {path} ({t.size} samples, {t[-1]:.6g} s; columns t, u)")
         for sgm in segments:
@@ -254,10 +258,14 @@ def _excite_on_instrument(out, experiment, simulate, set_number, params_file, no
               help="Hysteresis class (generalized-bouc-wen: (G1) with n_bw = 1); auto fits "
                    "each and keeps the smallest class that no larger one beats by 2 % on "
                    "held-out data.")
+@click.option("--hold", type=click.Choice(["linear", "zoh"]), default=None,
+              help="How u moved between samples: linear, or zoh (each level held over its "
+                   "sample, a DAC's staircase; fitted by the stage fit) [default: the "
+                   "record's '# hold' header line, else linear].")
 @click.option("--json", "as_json", is_flag=True, help="Print the result as JSON.")
 @click.option("--force", is_flag=True, help="Overwrite --out and the --plot files.")
 def identify(data, columns, validate, validate_file, fit_h0, no_offset, bounded, seed, maxiter,
-             popsize, out, plot_dir, modes, creep, hysteresis, as_json, force):
+             popsize, out, plot_dir, modes, creep, hysteresis, hold, as_json, force):
     """Identify d_p, A_bw, B_bw, G_bw and tau of the plant from a recording of (t, u, y).
 
     DATA: .csv/.tsv/.txt/.dat with a header (comma, semicolon, tab, bar or
@@ -275,21 +283,24 @@ def identify(data, columns, validate, validate_file, fit_h0, no_offset, bounded,
     out_path = check_output_path(out, force, (".toml",)) if out is not None else None
     plot_paths = _plot_paths(plot_dir, force) if plot_dir is not None else None
     t, u, y = read_measurement(data, mapping)
+    if hold is None:
+        from ..instruments import record_hold
+        hold = record_hold(data) or "linear"
     validation_data = read_measurement(validate_file, mapping) if validate_file else None
     source = click.get_current_context().get_parameter_source("validate")
     if validation_data is not None and source == click.core.ParameterSource.COMMANDLINE:
         fail("give either --validate or --validate-file, not both")
-    if modes or creep or hysteresis != "bouc-wen":
+    if modes or creep or hysteresis != "bouc-wen" or hold != "linear":
         given = [f for f, v in (("--validate-file", validate_file), ("--fit-h0", fit_h0),
                                 ("--no-offset", no_offset), ("--bounded", bounded),
                                 ("--plot", plot_dir)) if v]
         if given:
             fail(f"{', '.join(given)} do not apply to the stage fit (--modes, --creep, "
-                 "--hysteresis) yet")
+                 "--hysteresis, --hold zoh) yet")
         with warnings.catch_warnings():
             warnings.simplefilter("always", IdentificationWarning)
             result = run_identify(t, u, y, seed=seed, validate=validate, modes=modes,
-                                  creep=creep, hysteresis=hysteresis)
+                                  creep=creep, hysteresis=hysteresis, hold=hold)
         if out_path is not None:
             save_toml(result.to_toml_dict(), out_path, overwrite=force)
         if as_json:
