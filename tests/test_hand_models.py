@@ -44,6 +44,70 @@ def test_a_model_that_missed_the_approach_is_reported(factor):
     assert all(abs(d) < 0.01 for d in m["approach_deficit_um"][1:])
 
 
+@pytest.mark.parametrize("condition", [None, "realistic"])
+def test_a_finger_touching_at_rest_is_detected_within_5ms(condition):
+    """Gaps 0/30/40: finger 0 presses from the first sample, so its deficit grows with
+    the motion like a gain error and the deficit fit absorbs it (detected after 57 ms,
+    the object pushed 29 µm, 8 % force error before the envelope). Beyond what a 5 %
+    model error can give at the current voltage (E1)-(E3), it is a contact within 5 ms,
+    and the grasp meets its targets; the other fingers are detected at their own
+    contacts, none falsely."""
+    m = H.grasp(gaps_um=(0.0, 30.0, 40.0), condition=condition).metrics
+    assert m["false_contact"] == [False, False, False]
+    assert 0.0 <= m["detection_delay_s"][0] <= 5e-3
+    assert m["targets"]["detected_within_5ms"] is True
+    assert max(m["force_error_pct"]) <= 2.0
+    assert m["targets"]["force_within_2pct"] is True
+    assert m["object_displacement_um"] <= 1.0
+
+
+def test_a_spread_stated_below_the_models_error_is_what_fools_the_envelope():
+    """The issue's finger, d_p 10 % below its model: with the models' spread stated at
+    the issue's 20 % (the default for given models) no false contact; stated as 0 %
+    (exact models), the deficit the model error leaves is 'beyond any model error' and
+    the envelope confirms a false contact in free space."""
+    true = _with_d_p(0.9)
+    ok = H.grasp(fingers=true, models=H.default_fingers(), t_end=0.3, release_s=0.25)
+    assert ok.settings["model_spread"] == H.MODEL_SPREAD_GIVEN
+    assert ok.metrics["false_contact"] == [False, False, False]
+    bad = H.grasp(fingers=true, models=H.default_fingers(), model_spread=0.0, t_end=0.3,
+                  release_s=0.25)
+    assert bad.metrics["false_contact"][0] is True
+
+
+@pytest.mark.parametrize("compiled", [True, False])
+def test_deficit_envelope_bounds_every_stage_in_the_box_and_is_reached(compiled):
+    """(E1) at rest of the lag (x_m_dot = 0): for seeded stages drawn in model * [1 - s,
+    1 + s], the static deficit static_elongation(model) - static_elongation(true) on the
+    rising branch never exceeds the envelope, and the corner (d_p low, A_bw high,
+    B_bw and G_bw low) reaches it. The lag term: a stage of tau (1 + s) after a ramp
+    of x_m_dot lags by at most s tau x_m_dot."""
+    from piezoloop import _hand_kernels as HK
+    env = HK.deficit_envelope if compiled else HK.deficit_envelope.py_func
+    model = H.default_fingers()[1]
+    s = 0.2
+    fp = np.zeros((3, HK.N_FP))
+    fp[0, HK.FP_M_D_P:HK.FP_M_G_BW + 1] = model.d_p, model.A_bw, model.B_bw, model.G_bw
+    fp[0, HK.FP_M_A], fp[0, HK.FP_M_B] = -1.0 / model.tau, 1.0 / model.tau
+    hp = np.zeros(HK.N_HP)
+    hp[HK.HP_SPREAD] = s
+    rng = np.random.default_rng(11)
+    draws = model.to_array() * rng.uniform(1 - s, 1 + s, size=(200, 5))
+    for u in (0.5, 5.0, 30.0, 70.0):
+        x_m = H.static_elongation(model, u)
+        h_m = model.d_p * u - x_m
+        E = env(u, h_m, 0.0, 0, fp, hp)
+        worst = max(x_m - H.static_elongation(pl.PlantParams(*d), u) for d in draws)
+        corner = model._replace(d_p=model.d_p * (1 - s), A_bw=model.A_bw * (1 + s),
+                                B_bw=model.B_bw * (1 - s), G_bw=model.G_bw * (1 - s))
+        assert worst <= E
+        assert x_m - H.static_elongation(corner, u) == pytest.approx(E, rel=1e-9)
+    # the lag: tau' x' + x' = v on a ramp v = a t settles to x' = a (t - tau'), so the
+    # deficit against the model's lag is (tau' - tau) a <= s tau x_m_dot
+    a = 500.0
+    assert env(0.0, 0.0, a, 0, fp, hp) == pytest.approx(s * model.tau * a, rel=1e-12)
+
+
 def test_contact_statistic_is_standard_normal_in_free_motion():
     """Exact models, object out of reach: the deficit fit's statistic is the innovation
     over its own standard deviation, so on white sensor noise it has unit variance."""
@@ -64,6 +128,11 @@ def test_detection_statistics_on_seeded_draws():
     assert np.all(t["max_detection_delay_s"] >= 0.0)
     assert np.all(t["max_detection_delay_s"] <= 5e-3)
     assert np.all(t["max_free_statistic"] < 6.0)
+    # the deficit never exceeds the model-error envelope by more than the noise's tail,
+    # and its cumulative sum stays far below the limit that confirms a contact (E3)
+    from piezoloop import _hand_kernels as HK
+    assert np.all(t["max_free_excess"] < 6.0)
+    assert np.all(t["max_free_cusum"] < 0.5 * HK.EXCESS_LIMIT)
     # the compliance draws: the assumed one fixed, the true one within +-10 %
     ratio = t["compliance_um_per_mN"] / t["assumed_compliance_um_per_mN"]
     assert np.all((ratio >= 0.9) & (ratio <= 1.1)) and ratio.std() > 0.01

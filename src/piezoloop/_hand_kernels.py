@@ -76,7 +76,8 @@ HP_SIGMA, HP_Z_THRESH, HP_FIT = 37, 38, 39    # fit's noise (µm), its threshold
 HP_PUSH_EX, HP_PUSH_EY = 40, 41               # direction of the push on the object
 HP_SHARE = 42                                 # regulate the grasp's mean force estimate
 HP_NORM = 43                                  # force loop gain by the grasp's stiffness estimate
-N_HP = 44
+HP_SPREAD = 44                                # stated relative error of every model parameter
+N_HP = 45
 
 # --- estimators of the contact force (docs/hand.md 2) -------------------------
 EST_STIFFNESS, EST_OBSERVER, EST_BOTH = 0, 1, 2
@@ -91,7 +92,10 @@ D_TH = 12                       # theta, N_PHI slots
 D_P = D_TH + N_PHI              # P, N_PHI * N_PHI slots (row-major)
 D_K_EST = D_P + N_PHI * N_PHI  # the grasp's stiffness estimate (mN/µm), 0 until frozen
 D_K_F0, D_K_Y0, D_K_SET = D_K_EST + 1, D_K_EST + 2, D_K_EST + 3  # its first snapshot
-N_D = D_K_EST + 4
+D_XD_MAX = D_K_EST + 4          # largest |x_m_dot| of the approach so far (µm/s)
+D_EXCESS = D_K_EST + 5          # the deficit's excess over the model-error envelope (sigmas)
+D_CUSUM = D_K_EST + 6           # its one-sided cumulative sum (E3), sigmas
+N_D = D_K_EST + 7
 K_EST_AT = 1.0
 """Share of the force ramp after which the grasp's stiffness estimate is frozen
 (docs/hand.md 3.3): at its end, where the set-point's own rate is zero and the
@@ -106,11 +110,17 @@ of Table I set 1 stays within one of these)."""
 FIT_GATE = 3.0
 """A sample whose statistic exceeds this many sigma does not update the fit (it may
 already carry the contact)."""
+EXCESS_DRIFT, EXCESS_LIMIT = 2.0, 10.0
+"""The cumulative sum of the deficit's excess over the model-error envelope (E3):
+``S_k = max(0, S_{k-1} + excess_k - EXCESS_DRIFT)`` confirms a contact above
+``EXCESS_LIMIT`` (sigmas; Page's CUSUM, docs/hand.md 3.2)."""
 
 # --- recorded outputs, rec_o[k, i, :] per finger --------------------------------
 O_Y, O_F, O_F_HAT, O_Y_D, O_U, O_RES, O_MODE, O_F_CMD, O_U_DOT = 0, 1, 2, 3, 4, 5, 6, 7, 8
 O_STAT = 9            # the contact statistic of the deficit fit (sigmas)
-N_O = 10
+O_EXCESS = 10         # the deficit's excess over the model-error envelope (sigmas)
+O_CUSUM = 11          # its cumulative sum (E3), sigmas
+N_O = 12
 
 STATUS_OK, STATUS_NONFINITE, STATUS_BOUND = 0, 1, 2
 
@@ -405,6 +415,8 @@ def hand_rhs(t, z, fp, hp, dsc, t_all, y_noise, hold, use_hold, dz, out, fsig, p
         out[i, O_F_CMD] = F_cmd if mode == MODE_CONTACT else 0.0
         out[i, O_U_DOT] = u_dot
         out[i, O_STAT] = dsc[i, D_STAT]
+        out[i, O_EXCESS] = dsc[i, D_EXCESS]
+        out[i, O_CUSUM] = dsc[i, D_CUSUM]
     # (10) object, eq. (H5)-(H6), with the push
     P = signal_eval(psig, t)[0]
     object_rate(fx + P * hp[HP_PUSH_EX], fy + P * hp[HP_PUSH_EY], z, hp, dz)
@@ -469,6 +481,27 @@ def fit_update(d, x_m, h_m, u, i, fp, hp, dsc):
     return stat
 
 
+@njit(**INLINE)
+def deficit_envelope(u, h_m, x_m_dot_max, i, fp, hp):
+    """The largest free-motion deficit ``x_m - x`` (µm) that a true stage within
+    ``model * [1 - s, 1 + s]`` (every one of d_p, A_bw, B_bw, G_bw, tau; ``s`` =
+    ``HP_SPREAD``) can show at the model's voltage ``u`` (V) and hysteresis ``h_m`` (µm)
+    on a monotone approach from rest, eq. (E1) of docs/hand.md 3.2::
+
+        E = s d_p u + H(u; (1 + s) A_bw, (1 - s) beta) - h_m + s tau max |x_m_dot|
+
+    with ``H(u; A, beta) = A / beta (1 - exp(-beta u))`` the rising branch of (1a),
+    ``beta = B_bw + G_bw``. The branch term is clipped at 0 (conservative where the
+    approach was not monotone)."""
+    s = hp[HP_SPREAD]
+    u_p = max(u, 0.0)
+    A_hi = (1.0 + s) * fp[i, FP_M_A_BW]
+    b_lo = (1.0 - s) * (fp[i, FP_M_B_BW] + fp[i, FP_M_G_BW])
+    H_hi = A_hi * u_p if abs(b_lo) * u_p < 1e-9 else A_hi / b_lo * -math.expm1(-b_lo * u_p)
+    tau = -1.0 / fp[i, FP_M_A]
+    return s * fp[i, FP_M_D_P] * u_p + max(0.0, H_hi - h_m) + s * tau * x_m_dot_max
+
+
 @njit(**JIT)
 def _events(t, z, fp, hp, dsc, t_all, y_noise, out_res):
     """Mode switches at a step boundary (10 kHz at the default step); returns t_all.
@@ -488,8 +521,19 @@ def _events(t, z, fp, hp, dsc, t_all, y_noise, out_res):
             # directions (recursive least squares, prior FIT_PRIOR): a model error is
             # in their span, a contact (s_a F, growing with the indentation) is not
             y_k = z[o + S_X_HAT] - out_res[i]
-            stat = fit_update(z[o + S_X_M] - y_k, z[o + S_X_M], z[o + S_H_M], z[o + S_U],
-                              i, fp, hp, dsc)
+            d = z[o + S_X_M] - y_k
+            stat = fit_update(d, z[o + S_X_M], z[o + S_H_M], z[o + S_U], i, fp, hp, dsc)
+            # the deficit beyond what any model error within the stated spread explains at
+            # the current motion (E1): a contact, whatever the fit absorbed (a finger
+            # already pressing at rest shows no jump and no misfit, docs/hand.md 3.2)
+            x_m_dot = (fp[i, FP_M_A] * z[o + S_X_M]
+                       + fp[i, FP_M_B] * (fp[i, FP_M_D_P] * z[o + S_U] - z[o + S_H_M]))
+            dsc[i, D_XD_MAX] = max(dsc[i, D_XD_MAX], abs(x_m_dot))
+            excess = (d - deficit_envelope(z[o + S_U], z[o + S_H_M], dsc[i, D_XD_MAX], i, fp,
+                                           hp)) / hp[HP_SIGMA]
+            dsc[i, D_EXCESS] = excess
+            cusum = max(0.0, dsc[i, D_CUSUM] + excess - EXCESS_DRIFT)
+            dsc[i, D_CUSUM] = cusum
             # the residual's own free-motion trend (model error makes it drift
             # with the position) is predicted one sample ahead and removed
             pred = dsc[i, D_LEVEL] + dsc[i, D_TREND]
@@ -497,11 +541,17 @@ def _events(t, z, fp, hp, dsc, t_all, y_noise, out_res):
             dsc[i, D_LEVEL] = pred + hp[HP_HOLT_A] * jump
             dsc[i, D_TREND] += hp[HP_HOLT_B] * jump
             res = jump
-            if res > hp[HP_THRESH] and stat > hp[HP_Z_THRESH]:
+            by_fit = res > hp[HP_THRESH] and stat > hp[HP_Z_THRESH]
+            if by_fit or cusum > EXCESS_LIMIT:
                 dsc[i, D_COUNT] += 1.0
             else:
                 dsc[i, D_COUNT] = 0.0
             if dsc[i, D_COUNT] >= hp[HP_N_DEBOUNCE]:
+                if not by_fit:
+                    # confirmed by the envelope alone: the trend removal has absorbed the
+                    # compression, the deficit against the model is s_a F (and model error)
+                    res = d
+                    dsc[i, D_E] = d
                 dsc[i, D_MODE] = MODE_CONTACT
                 dsc[i, D_T_DET] = t
                 dsc[i, D_JUMP] = res
@@ -837,6 +887,8 @@ def integrate_hand_digital(z, n_samples, n_obj, fp, hp, dsc, ps, pp, cs, cp, fm,
             out[i, O_F_CMD] = F_cmd if mode == MODE_CONTACT else 0.0
             out[i, O_U_DOT] = cs[i, DK.CS_U_DOT]
             out[i, O_STAT] = dsc[i, D_STAT]
+            out[i, O_EXCESS] = dsc[i, D_EXCESS]
+            out[i, O_CUSUM] = dsc[i, D_CUSUM]
             # (5) delay line, amplifier, plant over [t_k, t_{k+1})
             level = DK._plant_apply(ps[i], pp[i], u_cmd)
             x1[i] = DK._plant_output(ps[i], pp[i], 0)

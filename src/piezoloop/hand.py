@@ -87,6 +87,13 @@ class HandResult:
     contact_statistic : ndarray (n, 3)
         The deficit fit's statistic (innovation over its standard deviation)
         during the approach; frozen after the contact (docs/hand.md 3.2).
+    contact_excess : ndarray (n, 3)
+        The free-motion deficit's excess over the largest one a model error
+        within ``model_spread`` can give, in sigmas of the reading (E2); frozen
+        after the contact.
+    contact_cusum : ndarray (n, 3)
+        Its one-sided cumulative sum (E3), sigmas: a contact above
+        ``_hand_kernels.EXCESS_LIMIT``; frozen after the contact.
     metrics : dict
         See :func:`grasp_metrics`.
     settings : dict
@@ -104,6 +111,8 @@ class HandResult:
     mode: np.ndarray
     object_xy: np.ndarray
     contact_statistic: np.ndarray
+    contact_excess: np.ndarray
+    contact_cusum: np.ndarray
     metrics: dict = field(repr=False)
     settings: dict = field(repr=False)
     diverged: bool = False
@@ -129,6 +138,12 @@ SIGMA_FLOOR_UM = 2e-3
 still carry the fit's own second-order misfit)."""
 PUSH_EDGE_S = 1e-3
 """Rise and fall time of a step push, s."""
+MODEL_SPREAD_IDENTIFIED = 0.05
+"""Default ``model_spread`` where the models are identified (the fingers' own, or a
+:class:`HandCalibration`): "each within a few per cent" (issue 21)."""
+MODEL_SPREAD_GIVEN = 0.2
+"""Default ``model_spread`` for models given as stages, files or "nominal": the issue's
++-20 %."""
 
 
 def _is_signal(value):
@@ -214,7 +229,7 @@ def grasp(object_stiffness_mN_per_um=K_OB_DEFAULT, object_damping=C_OB_DEFAULT,
           condition=None, sample_time=None, sensor=None, amplifier=None, modes=None,
           creep=None, model_creep=True, push_mN=0.0, push_direction_deg=0.0,
           push_start_s=0.8, push_duration_s=0.2, detection_sigmas=6.0,
-          force_regulation="finger"):
+          force_regulation="finger", model_spread=None):
     """Close three fingers on an object, hold a grasp force, release.
 
     Parameters
@@ -367,6 +382,17 @@ def grasp(object_stiffness_mN_per_um=K_OB_DEFAULT, object_damping=C_OB_DEFAULT,
     detection_sigmas : float
         Threshold of the deficit fit's statistic (innovation over its standard
         deviation) that a contact must also pass (docs/hand.md 3.2).
+    model_spread : float, optional
+        The stated relative error of every model parameter (the true ``d_p``,
+        ``A_bw``, ``B_bw``, ``G_bw``, ``tau`` within ``model * [1 - s, 1 + s]``), in
+        [0, 1): a free-motion deficit beyond the largest one such an error can
+        give at the current voltage confirms a contact, at once where the
+        excess is large (a finger that touches at rest, docs/hand.md 3.2,
+        (E1)-(E3)). Default
+        ``MODEL_SPREAD_IDENTIFIED`` (0.05) where the models are the fingers'
+        own or a :class:`HandCalibration`, ``MODEL_SPREAD_GIVEN`` (0.2, the
+        issue's spread) for models given as stages, files or "nominal". A spread
+        stated below the true error can confirm a false contact.
 
     Returns
     -------
@@ -417,6 +443,12 @@ def grasp(object_stiffness_mN_per_um=K_OB_DEFAULT, object_damping=C_OB_DEFAULT,
     psig = _push_signal(push_mN, push_start_s, push_duration_s)
     push_dir = math.radians(_finite("push_direction_deg", push_direction_deg))
     detection_sigmas = _positive("detection_sigmas", detection_sigmas)
+    if model_spread is None:
+        model_spread = (MODEL_SPREAD_IDENTIFIED if models is None
+                        or isinstance(models, HandCalibration) else MODEL_SPREAD_GIVEN)
+    model_spread = _positive("model_spread", model_spread, allow_zero=True)
+    if model_spread >= 1.0:
+        raise PiezoloopError(f"model_spread must be in [0, 1), got {model_spread}")
     if force_regulation not in ("finger", "grasp"):
         raise PiezoloopError(f"force_regulation must be 'finger' or 'grasp', "
                              f"got {force_regulation!r}")
@@ -538,6 +570,7 @@ def grasp(object_stiffness_mN_per_um=K_OB_DEFAULT, object_damping=C_OB_DEFAULT,
     hp[HK.HP_OMEGA_C], hp[HK.HP_F_MIN_C] = centering_gain, 0.2 * F_lo
     hp[HK.HP_PUSH_EX], hp[HK.HP_PUSH_EY] = math.cos(push_dir), math.sin(push_dir)
     hp[HK.HP_Z_THRESH] = detection_sigmas
+    hp[HK.HP_SPREAD] = model_spread
     hp[HK.HP_SHARE] = float(force_regulation == "grasp")
     hp[HK.HP_SAMPLED], hp[HK.HP_DELAY], hp[HK.HP_Q_Y] = float(bool(sampled)), delay_samples, \
         adc_step_um
@@ -564,6 +597,7 @@ def grasp(object_stiffness_mN_per_um=K_OB_DEFAULT, object_damping=C_OB_DEFAULT,
                     fsig[2] != 0, push_mN=_describe(push_mN),
                     push_direction_deg=float(push_direction_deg),
                     detection_sigmas=detection_sigmas, force_regulation=force_regulation,
+                    model_spread=model_spread,
                     actuator_compliance_um_per_mN=s_a,
                     assumed_compliance_um_per_mN=s_a_hat,
                     assumed_stiffness_mN_per_um=k_hat, object_mass=mass,
@@ -764,7 +798,8 @@ def _wrap(n, status, t_all, dsc, t, z, o, settings, psig, hp):
                   force=o[:, :, HK.O_F], force_hat=o[:, :, HK.O_F_HAT],
                   force_cmd=o[:, :, HK.O_F_CMD], residual=o[:, :, HK.O_RES],
                   mode=o[:, :, HK.O_MODE].astype(int), object_xy=obj,
-                  contact_statistic=o[:, :, HK.O_STAT])
+                  contact_statistic=o[:, :, HK.O_STAT], contact_excess=o[:, :, HK.O_EXCESS],
+                  contact_cusum=o[:, :, HK.O_CUSUM])
     diverged = status != HK.STATUS_OK
     from .signals import evaluate_pack
     P = evaluate_pack(psig, t)[0]
@@ -1023,7 +1058,8 @@ MC_DTYPE = np.dtype(
      ("max_grasp_force_error_pct", np.float64), ("compliance_um_per_mN", np.float64),
      ("assumed_compliance_um_per_mN", np.float64), ("all_estimates_valid", np.bool_),
      ("max_free_statistic", np.float64), ("max_scaled_force_error_pct", np.float64),
-     ("all_models_consistent", np.bool_)]
+     ("all_models_consistent", np.bool_), ("max_free_excess", np.float64),
+     ("max_free_cusum", np.float64)]
     + [(f"f{i}_{name}", np.float64) for i in range(3) for name in PlantParams._fields])
 """Columns of :func:`monte_carlo` (NaN where a metric does not exist)."""
 
@@ -1071,19 +1107,23 @@ def _mc_row(k, fingers, noise_seed, s_a, calibrated, options):
             r.settings["actuator_compliance_um_per_mN"],
             r.settings["assumed_compliance_um_per_mN"], all(m["force_estimate_valid"]),
             max_free_statistic(r), grasp_force_error_pct(r, scaled=True, mean=False),
-            all(v is True for v in m["model_consistent"]))
+            all(v is True for v in m["model_consistent"]), max_free_statistic(r, "excess"), max_free_statistic(r, "cusum"))
 
 
-def max_free_statistic(result):
+def max_free_statistic(result, which="fit"):
     """Largest contact statistic of any finger before its true contact (sigmas): the
-    margin of the detector against a false alarm in free motion."""
+    margin of the detector against a false alarm in free motion. ``which``: "fit" the
+    deficit fit's (D2), "excess" the deficit's excess over the model-error envelope
+    (E2), "cusum" its cumulative sum (E3)."""
+    stat = {"fit": result.contact_statistic, "excess": result.contact_excess,
+            "cusum": result.contact_cusum}[which]
     out = -math.inf
     for i in range(3):
         c = result.metrics["contact_time_s"][i]
         free = result.t < (c if c is not None else math.inf)
         free &= result.mode[:, i] == HK.MODE_APPROACH
         if free.any():
-            out = max(out, float(result.contact_statistic[free, i].max()))
+            out = max(out, float(stat[free, i].max()))
     return out
 
 
@@ -1188,7 +1228,8 @@ def monte_carlo(n_runs=32, seed=0, *, stiffness_factor=(1.0 / 3.0, 3.0), finger_
                                                  "assumed_compliance_um_per_mN",
                                                  "all_estimates_valid", "max_free_statistic",
                                                  "max_scaled_force_error_pct",
-                                                 "all_models_consistent"]
+                                                 "all_models_consistent", "max_free_excess",
+                                                 "max_free_cusum"]
     for j, row in enumerate(rows):
         for name, value in zip(names, row):
             table[name][j] = value
