@@ -75,6 +75,11 @@ def main(argv=None):
               adapt_stiffness=True))
     print(row("F_d = 20 mN", force_mN=20.0))
     print(row("gaps 0/30/40 (one finger touching at rest)", gaps_um=(0, 30, 40)))
+    print(row("gaps 0/30/40, noise 20 nm RMS", gaps_um=(0, 30, 40), noise_um=0.02))
+    print(row("gaps 0/30/40, nominal models (model_spread 0.2)", gaps_um=(0, 30, 40),
+              models="nominal"))
+    print(row("gaps 0/30/40, nominal models, model_spread 0.05", gaps_um=(0, 30, 40),
+              models="nominal", model_spread=0.05))
     print(row("k_ob x1, no centring loop", centering_gain=0.0))
     print(row("k_ob x1/3, no centring loop", centering_gain=0.0,
               object_stiffness_mN_per_um=K0 / 3, gaps_um=(40, 20, 30)))
@@ -294,6 +299,7 @@ def realistic(mc_runs):
     print(row("realistic, k_ob x3, gaps 30/40/20", object_stiffness_mN_per_um=K0 * 3,
               gaps_um=(30, 40, 20), **R))
     print(row("realistic, noise seed 7", seed=7, **R))
+    print(row("realistic, gaps 0/30/40 (one finger touching at rest)", gaps_um=(0, 30, 40), **R))
     print(row("realistic, sensor noise 20 nm RMS",
               sensor=pl.Sensor(noise_um=0.02, bits=16, range_um=(-100.0, 100.0)), **R))
     print(row("realistic, no modes, no creep (digital loop only)", modes=(), creep=(), **R))
