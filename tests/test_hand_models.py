@@ -321,7 +321,36 @@ def test_cli_models_push_and_profile(tmp_path, capsys):
     assert "force estimate valid" in summary
 
 
+def test_cli_sets_the_force_gain_normalisation_and_the_model_spread(tmp_path, capsys):
+    """--no-normalise-force-gain keeps the assumed stiffness (no estimate is made) and
+    --model-spread reaches the grasp; the scenario file sets the same keys, and the
+    grasp's own defaults are what the CLI gives without them."""
+    args = ("--scenario", tmp_path / "s.toml")
+    (tmp_path / "s.toml").write_text("t_end = 0.5\nrelease_s = 0.4\n")
+    rc, _, err = call(capsys, "hand", "--out", tmp_path / "a", *args)
+    assert rc == 0, err
+    a = json.loads((tmp_path / "a" / "metrics.json").read_text())
+    assert a["stiffness_estimate_mN_per_um"] is not None
+    rc, _, err = call(capsys, "hand", "--out", tmp_path / "b", *args,
+                      "--no-normalise-force-gain", "--model-spread", "0.1")
+    assert rc == 0, err
+    b = json.loads((tmp_path / "b" / "metrics.json").read_text())
+    assert b["stiffness_estimate_mN_per_um"] is None
+    direct = H.grasp(t_end=0.5, release_s=0.4, normalise_force_gain=False,
+                     model_spread=0.1).metrics
+    assert b["force_error_pct"] == pytest.approx(direct["force_error_pct"], rel=1e-12)
+    (tmp_path / "s2.toml").write_text("t_end = 0.5\nrelease_s = 0.4\n"
+                                      "normalise_force_gain = false\nmodel_spread = 0.1\n")
+    rc, _, err = call(capsys, "hand", "--out", tmp_path / "c", "--scenario", tmp_path / "s2.toml")
+    assert rc == 0, err
+    c = json.loads((tmp_path / "c" / "metrics.json").read_text())
+    assert c["force_error_pct"] == b["force_error_pct"]
+
+
 @pytest.mark.parametrize("argv, match", [
+    (["--model-spread", "1.5"], "model_spread"),
+    (["--model-spread", "x"], "--model-spread"),
+    (["--scenario", "flag.toml"], "normalise_force_gain"),
     (["--models", "m.toml"], "three parameter files"),
     (["--push", "two"], "--push"),
     (["--push", "1,2,3,4,5"], "--push"),
@@ -332,6 +361,7 @@ def test_cli_bad_hand_options_are_one_error_line(tmp_path, capsys, monkeypatch, 
     monkeypatch.chdir(tmp_path)
     (tmp_path / "m.toml").write_text("d_p = 1.0\nA_bw = 0.4\nB_bw = 0.008\nG_bw = 0.008\n")
     (tmp_path / "s20.toml").write_text("force_mN = 20.0\n")
+    (tmp_path / "flag.toml").write_text('normalise_force_gain = "yes"\n')
     line = assert_one_error_line(*call(capsys, "hand", "--out", "o", *argv))
     assert match in line
     assert not (tmp_path / "o").exists()
@@ -345,6 +375,10 @@ def test_cli_bad_hand_options_are_one_error_line(tmp_path, capsys, monkeypatch, 
     (dict(assumed_compliance_um_per_mN=0.0), "assumed_compliance"),
     (dict(push_mN=1.0, push_duration_s=1e-4), "push_duration_s"),
     (dict(detection_sigmas=-1.0), "detection_sigmas"),
+    (dict(model_spread=1.0), "model_spread"),
+    (dict(model_spread=-0.1), "model_spread"),
+    (dict(normalise_force_gain="no"), "normalise_force_gain"),
+    (dict(adapt_stiffness=1), "adapt_stiffness"),
 ])
 def test_bad_model_and_profile_input_raises(bad, match):
     with pytest.raises(pl.PiezoloopError, match=match):

@@ -19,7 +19,8 @@ SCENARIO_KEYS = ("object_stiffness_mN_per_um", "object_damping", "gaps_um", "fin
                  "calibrate", "centering_gain", "sampled", "delay_samples", "adc_step_um",
                  "omega_approach", "omega_force", "condition", "model_creep",
                  "assumed_compliance_um_per_mN", "push_mN", "push_direction_deg",
-                 "push_start_s", "push_duration_s", "force_regulation", "detection_sigmas")
+                 "push_start_s", "push_duration_s", "force_regulation", "detection_sigmas",
+                 "normalise_force_gain", "adapt_stiffness", "model_spread", "record_every")
 """Keys a scenario file may set: keywords of :func:`piezoloop.hand.grasp`."""
 
 
@@ -101,9 +102,17 @@ def _push(text):
 @click.option("--regulation", type=click.Choice(["finger", "grasp"]), default=None,
               help="Each finger regulates its own force estimate, or every finger the "
                    "grasp's mean (holds the object against pushes).")
+@click.option("--normalise-force-gain/--no-normalise-force-gain", "normalise_force_gain",
+              default=None,
+              help="Divide the force loop's gain by the grasp's own stiffness estimate "
+                   "(default) or keep the assumed stiffness throughout (docs/hand.md 3.3).")
+@click.option("--model-spread", "model_spread", type=float, default=None, metavar="S",
+              help="Stated relative error of every model parameter, in [0, 1): a deficit "
+                   "beyond what it can explain confirms a contact (docs/hand.md 3.2; "
+                   "default 0.05 for the fingers' own models, 0.2 with --models).")
 @click.option("--force", is_flag=True, help="Overwrite existing output files.")
 def hand(out_dir, scenario_file, condition, model_files, push, force_profile, regulation,
-         force):
+         normalise_force_gain, model_spread, force):
     """Grasp an object with three piezoelectric fingers (docs/hand.md).
 
     Units: µm, V, s, mN.
@@ -129,6 +138,10 @@ def hand(out_dir, scenario_file, condition, model_files, push, force_profile, re
         options["force_mN"] = _signal_file(force_profile, "--force-profile")
     if regulation is not None:
         options["force_regulation"] = regulation
+    if normalise_force_gain is not None:
+        options["normalise_force_gain"] = normalise_force_gain
+    if model_spread is not None:
+        options["model_spread"] = model_spread
     out = Path(out_dir)
     if out.exists() and not out.is_dir():
         fail(f"{out} exists and is not a directory")

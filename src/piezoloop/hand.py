@@ -452,6 +452,10 @@ def grasp(object_stiffness_mN_per_um=K_OB_DEFAULT, object_damping=C_OB_DEFAULT,
     if force_regulation not in ("finger", "grasp"):
         raise PiezoloopError(f"force_regulation must be 'finger' or 'grasp', "
                              f"got {force_regulation!r}")
+    for name, flag in (("normalise_force_gain", normalise_force_gain),
+                       ("adapt_stiffness", adapt_stiffness)):
+        if not isinstance(flag, (bool, np.bool_)):
+            raise PiezoloopError(f"{name} must be true or false, got {flag!r}")
     if calibrate not in (True, False, "fit"):
         raise PiezoloopError(f"calibrate must be True, False or 'fit', got {calibrate!r}")
     mass = _positive("object_mass", object_mass, allow_zero=True)
