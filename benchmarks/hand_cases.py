@@ -4,6 +4,7 @@
     PYTHONPATH=src python benchmarks/hand_cases.py --models-only [--mc-runs 64] [--cal-runs 64]
     PYTHONPATH=src python benchmarks/hand_cases.py --models-only --mc-only   # 8.2 and 10 only
     PYTHONPATH=src python benchmarks/hand_cases.py --models-only --no-mc     # 7 and 9 only
+    PYTHONPATH=src python benchmarks/hand_cases.py --bound [--mc-runs 64]    # 8.3 only
 
 Every number in docs/hand.md sections 4-6 is printed by this script
 (``--realistic-only``: section 6, the realistic digital condition;
@@ -47,9 +48,14 @@ def main(argv=None):
                     help="With --models-only: only the Monte Carlo tables (8.2) and 10.")
     ap.add_argument("--no-mc", action="store_true",
                     help="With --models-only: sections 7 and 9 only, no Monte Carlo.")
+    ap.add_argument("--bound", action="store_true",
+                    help="Only the force interval's Monte Carlo table (docs/hand.md 8.3).")
     ap.add_argument("--cal-runs", type=int, default=64,
                     help="Monte Carlo runs with calibrate() on each draw (4 s each).")
     args = ap.parse_args(argv)
+    if args.bound:
+        bound_mc(args.mc_runs)
+        return
     if args.models_only and args.mc_only:
         models_mc(args.mc_runs, args.cal_runs)
         return
@@ -263,12 +269,51 @@ def models_mc(mc_runs, cal_runs):
           f"{max(abs(a / b - 1) for m, f in zip(cal.models, fingers) for a, b in zip(m, f)):.2e}")
 
 
+def bound_mc(mc_runs):
+    """docs/hand.md 8.3: what the readings alone prove about the force, and the detector,
+    on the issue's Monte Carlo (+-20 % models, +-10 % compliance)."""
+    import time
+    print(f"\n## The force interval from the readings alone (8.3): {mc_runs} grasps, seed 0, "
+          "every finger +-20 % off its model, compliance +-10 %\n")
+    print("| condition, models | false contacts | max delay (ms) | max free z (D2) | "
+          "max free excess (E2) | max free CUSUM (E3) | max force error (%) | "
+          "true force inside the interval | max bound (%) | median / max half-width (%) | "
+          "median / max half-width, compliance known (%) | wall (s) |\n"
+          "|---|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|")
+    for name, opts in (("continuous, nominal, gain calibration", dict(models="nominal")),
+                       ("continuous, nominal, deficit fit", dict(models="nominal",
+                                                                 calibrate="fit")),
+                       ("continuous, exact models", dict()),
+                       ("realistic, nominal, gain calibration",
+                        dict(models="nominal", condition="realistic"))):
+        interval = "condition" not in opts
+        t0 = time.perf_counter()
+        t = H.monte_carlo(mc_runs, seed=0, finger_spread=0.2, compliance_spread=0.1,
+                          interval=interval, **opts)
+        wall = time.perf_counter() - t0
+        if interval:
+            cols = (f"{int(t['force_inside_interval'].sum())} / {t.size} | "
+                    f"{np.max(t['force_bound_pct']):.3g} | "
+                    f"{np.median(t['force_half_width_pct']):.3g} / "
+                    f"{np.max(t['force_half_width_pct']):.3g} | "
+                    f"{np.median(t['force_model_half_width_pct']):.3g} / "
+                    f"{np.max(t['force_model_half_width_pct']):.3g}")
+        else:
+            cols = "- | - | - | -"
+        print(f"| {name} | {int(t['false_contact'].sum())} / {t.size} | "
+              f"{1e3 * np.nanmax(t['max_detection_delay_s']):.2g} | "
+              f"{np.max(t['max_free_statistic']):.3g} | {np.max(t['max_free_excess']):.3g} | "
+              f"{np.max(t['max_free_cusum']):.3g} | {np.nanmax(t['max_force_error_pct']):.3g} | "
+              f"{cols} | {wall:.0f} |", flush=True)
+
+
 def _mc_table2(t):
     ratio = t["assumed_compliance_um_per_mN"] / t["compliance_um_per_mN"]
     print("| quantity | median | worst |\n|---|---:|---:|")
     for name in ("max_force_error_pct", "max_scaled_force_error_pct",
                  "max_grasp_force_error_pct", "max_settling_time_s",
-                 "max_detection_delay_s", "max_free_statistic", "object_displacement_um"):
+                 "max_detection_delay_s", "max_free_statistic", "max_free_excess",
+                 "max_free_cusum", "object_displacement_um"):
         v = t[name]
         print(f"| {name} | {np.nanmedian(v):.4g} | {np.nanmax(v):.4g} |")
     bound = 100 * (np.abs(ratio - 1) + 0.02 * ratio)

@@ -108,6 +108,35 @@ def test_deficit_envelope_bounds_every_stage_in_the_box_and_is_reached(compiled)
     assert env(0.0, 0.0, a, 0, fp, hp) == pytest.approx(s * model.tau * a, rel=1e-12)
 
 
+def test_force_interval_holds_the_true_force_on_seeded_draws():
+    """Every finger's d_p, A_bw, B_bw, G_bw, tau within +-20 % of its nominal model, the
+    compliance within +-10 %: the interval the readings alone give (8.3) holds the true
+    force at every hold time of every run, so its bound is at least the true error;
+    the compliance's spread widens it beyond the model's alone, which it cannot remove
+    (8.1)."""
+    t = H.monte_carlo(4, seed=5, finger_spread=0.2, compliance_spread=0.1, models="nominal",
+                      interval=True, t_end=0.8, release_s=0.7, workers=1)
+    assert t["force_inside_interval"].all()
+    assert np.all(t["force_bound_pct"] >= t["force_error_at_interval_pct"])
+    rho = t["assumed_compliance_um_per_mN"] / t["compliance_um_per_mN"]
+    assert np.all(t["force_bound_pct"] >= 100.0 * np.abs(rho - 1.0) - 1e-9)
+    assert np.all(t["force_half_width_pct"] > t["force_model_half_width_pct"] + 5.0)
+
+
+def test_force_interval_collapses_to_the_deficit_on_exact_models():
+    """With the models exact and both spreads 0, the interval is the deficit of the
+    identification's stage (driven by the recorded voltages) over the compliance, plus
+    and minus 3 sigma of the reading: it holds the simulation's own force, an
+    independent path to it, and its width is the noise's alone."""
+    r = H.grasp(t_end=0.8, release_s=0.7)
+    fi = H.force_interval(r, model_spread=0.0, compliance_spread=0.0)
+    noise = 3.0 * r.settings["noise_um"] / r.settings["actuator_compliance_um_per_mN"]
+    assert np.all((fi.force >= fi.force_lo) & (fi.force <= fi.force_hi))
+    np.testing.assert_allclose(fi.force_hi - fi.force_lo, 2.0 * noise, rtol=1e-6)
+    with pytest.raises(pl.PiezoloopError, match="continuous"):
+        H.force_interval(H.grasp(condition="realistic", t_end=0.5, release_s=0.4))
+
+
 def test_contact_statistic_is_standard_normal_in_free_motion():
     """Exact models, object out of reach: the deficit fit's statistic is the innovation
     over its own standard deviation, so on white sensor noise it has unit variance."""

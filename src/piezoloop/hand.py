@@ -698,6 +698,172 @@ def approach_blind_spread(stage, u_contact, u_hold, n_samples, noise_um=0.005,
     return best, best_f
 
 
+FI_STEP = 1e-6
+"""Finite-difference step on the parameter factors of :func:`force_interval`."""
+
+
+@dataclass(frozen=True)
+class ForceInterval:
+    """What the readings alone prove about each finger's true force (docs/hand.md 8.3).
+
+    Attributes
+    ----------
+    t : ndarray (m,)
+        The hold's times the interval is taken at, s.
+    force_lo, force_hi : ndarray (m, 3)
+        The true force lies in ``[force_lo, force_hi]`` (mN) for every stage in the
+        stated box whose free approach the readings do not reject.
+    force : ndarray (m, 3)
+        The true force at those times (the simulation's, for checking), mN.
+    force_cmd : ndarray (m, 3)
+        The set-point then, mN.
+    bound_pct : ndarray (3,)
+        Per finger, the largest ``|F / F_cmd - 1|`` the interval allows, %: the proven
+        bound on the force error.
+    half_width_pct : ndarray (3,)
+        Per finger, the largest half-width of the interval over ``F_cmd``, %: how well
+        the force can be known from the readings (an estimator at the interval's
+        centre errs by at most this).
+    approach_samples : tuple of 3 int
+        Readings of the free approach each finger's fit used.
+    """
+
+    t: np.ndarray
+    force_lo: np.ndarray
+    force_hi: np.ndarray
+    force: np.ndarray
+    force_cmd: np.ndarray
+    bound_pct: np.ndarray
+    half_width_pct: np.ndarray
+    approach_samples: tuple
+
+
+def force_interval(result, *, model_spread=None, compliance_spread=0.1, sigmas=3.0,
+                   n_times=5, guard_s=1e-3):
+    """Bound each finger's true force during the hold from the readings alone.
+
+    Every true parameter (``d_p``, ``A_bw``, ``B_bw``, ``G_bw``, ``tau``) is taken within
+    ``model * [1 - model_spread, 1 + model_spread]`` and the true compliance within
+    ``s_a_hat * [1 - compliance_spread, 1 + compliance_spread]``. The free approach (the
+    readings up to ``guard_s`` before the detection) is fitted by those stages driven by
+    the recorded voltages (``_stage_kernels.bouc_wen_lag_response``, the identification's
+    exact stage): the stages it accepts are those whose chi-square exceeds the best one's
+    by at most ``sigmas**2`` (the profile-likelihood interval of a scalar). Over them, the
+    free elongation at each hold time ranges over ``[x_lo, x_hi]`` (SLSQP from scipy, from
+    the best fit, both ways), and by (H1) the true force over
+    ``[(x_lo - y - sigmas sigma) / s_a_max, (x_hi - y + sigmas sigma) / s_a_min]``
+    (docs/hand.md 8.3, (B3)-(B4)).
+
+    Parameters
+    ----------
+    result : HandResult
+        A continuous-loop grasp recorded at every step (``record_every=1``).
+    model_spread : float, optional
+        Default: the grasp's own ``model_spread``.
+    compliance_spread : float
+        Relative half-width of the true compliance around the assumed one.
+    sigmas : float
+        Confidence of the interval, in standard deviations (3: 99.7 %).
+    n_times : int
+        Hold times, spread evenly over the force error's window.
+    guard_s : float
+        Readings this long before the detection are left out of the fit (the contact
+        may have begun a few samples before it was confirmed), s.
+
+    Returns
+    -------
+    ForceInterval
+    """
+    from scipy.optimize import least_squares
+    from ._stage_kernels import bouc_wen_lag_response
+    s, m = result.settings, result.metrics
+    if s.get("sample_time") is not None or s["sampled"]:
+        raise PiezoloopError("force_interval needs the continuous loop (the realistic "
+                             "condition's creep and modes are not in its stage family)")
+    if s.get("record_every", 1) != 1 or result.t.size < 2 or not np.allclose(
+            np.diff(result.t[:3]), s["dt"]):
+        raise PiezoloopError("force_interval needs a grasp recorded at every step")
+    spread = s["model_spread"] if model_spread is None else float(model_spread)
+    t_all = m["grasp_start_s"]
+    t0 = None if t_all is None else t_all + s["ramp_s"] + s["settle_window_s"]
+    t1 = min(s["release_s"], float(result.t[-1]))
+    if t0 is None or t0 >= t1:
+        raise PiezoloopError("force_interval: the grasp never held (no force window)")
+    dt = s["dt"]
+    sigma = max(s["noise_um"], SIGMA_FLOOR_UM)
+    s_a_hat = s["assumed_compliance_um_per_mN"]
+    ks = np.searchsorted(result.t, np.linspace(t0, t1, int(n_times)) - 1e-12)
+    lo_box, hi_box = 1.0 - spread, 1.0 + spread
+    F_lo = np.full((ks.size, 3), np.nan)
+    F_hi = np.full((ks.size, 3), np.nan)
+    n_app = []
+    for i in range(3):
+        th0 = np.array([s["models"][i][n] for n in PlantParams._fields])
+        u = np.ascontiguousarray(result.u[:ks[-1] + 1, i])
+        y = result.y[:, i]
+        t_det = m["contact_detected_s"][i]
+        n_a = 0 if t_det is None else int(np.searchsorted(result.t, t_det - guard_s))
+        n_app.append(n_a)
+        out = np.empty(u.size)
+
+        def elong(f, n):
+            p = th0 * f
+            bouc_wen_lag_response(u[:n], p[0], p[1], p[2], p[3], p[4] / dt, 0.0, 0.0, out)
+            return out[:n]
+
+        f_best = np.ones(5)
+        M = np.zeros((5, 5))
+        if n_a >= 10 and spread > 0.0:
+            fit = least_squares(lambda f: (elong(f, n_a) - y[:n_a]) / sigma, np.ones(5),
+                                bounds=(lo_box, hi_box), x_scale=spread or 1.0)
+            f_best = fit.x
+            # the approach's information on the factors: J^T J of the whitened residuals
+            # (the chi-square rises by d^T M d for a move d, to second order)
+            J = fit.jac
+            M = J.T @ J
+        for q, k in enumerate(ks):
+            x_best = elong(f_best, k + 1)[-1]
+            x_lo = x_hi = x_best
+            if spread > 0.0:
+                x_lo, x_hi = _profile_range(elong, f_best, M, x_best, k, spread, sigmas)
+            F_lo[q, i] = (x_lo - y[k] - sigmas * sigma) / (s_a_hat * (1.0 + compliance_spread))
+            F_hi[q, i] = (x_hi - y[k] + sigmas * sigma) / (s_a_hat * (1.0 - compliance_spread))
+    cmd = result.force_cmd[ks]
+    bound = 100.0 * np.maximum(F_hi / cmd - 1.0, 1.0 - F_lo / cmd).max(axis=0)
+    half = 100.0 * (0.5 * (F_hi - F_lo) / cmd).max(axis=0)
+    return ForceInterval(t=result.t[ks], force_lo=F_lo, force_hi=F_hi, force=result.force[ks],
+                         force_cmd=cmd, bound_pct=bound, half_width_pct=half,
+                         approach_samples=tuple(n_app))
+
+
+def _profile_range(elong, f_best, M, x_best, k, spread, sigmas):
+    """(x_lo, x_hi), µm: the free elongation at sample ``k`` over the factors the approach
+    accepts, linearised about the best fit ``f_best`` (information ``M``), within the box."""
+    from scipy.optimize import minimize
+    lo_box, hi_box = 1.0 - spread, 1.0 + spread
+    G = np.empty(5)
+    for j in range(5):
+        e = np.zeros(5)
+        e[j] = FI_STEP
+        G[j] = (elong(f_best + e, k + 1)[-1] - x_best) / FI_STEP
+    ext = []
+    for sgn in (-1.0, 1.0):
+        # the linearised profile bound: extremise G . d over d^T M d <= sigmas^2 within
+        # the box (SLSQP on a linear objective and a quadratic constraint, both with
+        # their exact gradients)
+        res = minimize(lambda d: -sgn * (G @ d), np.zeros(5), jac=lambda d: -sgn * G,
+                       method="SLSQP", bounds=[(lo_box - fb, hi_box - fb) for fb in f_best],
+                       constraints=[{"type": "ineq",
+                                     "fun": lambda d: sigmas * sigmas - d @ M @ d,
+                                     "jac": lambda d: -2.0 * (M @ d)}])
+        d = res.x
+        x_lin = x_best + G @ d
+        x_nl = elong(np.clip(f_best + d, lo_box, hi_box), k + 1)[-1]
+        # the worse of the linear prediction and the stage itself at that corner
+        ext.append(min(x_lin, x_nl) if sgn < 0 else max(x_lin, x_nl))
+    return ext[0], ext[1]
+
+
 def _check_reach(F_max, gaps, models, k_hat, s_a_hat, sensor, amplifier, sigma):
     """Refuse, before the run, a grasp force the sensor's range or the amplifier cannot
     give (docs/hand.md 7): as the controller knows the hand (its models, k_hat, s_a_hat)."""
@@ -1063,7 +1229,9 @@ MC_DTYPE = np.dtype(
      ("assumed_compliance_um_per_mN", np.float64), ("all_estimates_valid", np.bool_),
      ("max_free_statistic", np.float64), ("max_scaled_force_error_pct", np.float64),
      ("all_models_consistent", np.bool_), ("max_free_excess", np.float64),
-     ("max_free_cusum", np.float64)]
+     ("max_free_cusum", np.float64), ("force_bound_pct", np.float64),
+     ("force_half_width_pct", np.float64), ("force_model_half_width_pct", np.float64),
+     ("force_error_at_interval_pct", np.float64), ("force_inside_interval", np.bool_)]
     + [(f"f{i}_{name}", np.float64) for i in range(3) for name in PlantParams._fields])
 """Columns of :func:`monte_carlo` (NaN where a metric does not exist)."""
 
@@ -1085,7 +1253,19 @@ def draw_hand(n_runs, seed, stiffness_factor=(1.0 / 3.0, 3.0), finger_spread=0.1
     return k, fingers, seeds
 
 
-def _mc_row(k, fingers, noise_seed, s_a, calibrated, options):
+def _interval_columns(r, compliance_spread):
+    """The force interval's columns of a Monte Carlo row (NaN where none was asked for)."""
+    if compliance_spread is None:
+        return (math.nan,) * 4 + (False,)
+    fi = force_interval(r, compliance_spread=compliance_spread)
+    model = force_interval(r, compliance_spread=0.0)
+    inside = bool(np.all((fi.force >= fi.force_lo) & (fi.force <= fi.force_hi)))
+    err = float(100.0 * np.max(np.abs(fi.force / fi.force_cmd - 1.0)))
+    return (float(fi.bound_pct.max()), float(fi.half_width_pct.max()),
+            float(model.half_width_pct.max()), err, inside)
+
+
+def _mc_row(k, fingers, noise_seed, s_a, calibrated, options, interval=None):
     stages = [PlantParams(*row) for row in fingers]
     extra = {}
     if s_a is not None:
@@ -1111,7 +1291,8 @@ def _mc_row(k, fingers, noise_seed, s_a, calibrated, options):
             r.settings["actuator_compliance_um_per_mN"],
             r.settings["assumed_compliance_um_per_mN"], all(m["force_estimate_valid"]),
             max_free_statistic(r), grasp_force_error_pct(r, scaled=True, mean=False),
-            all(v is True for v in m["model_consistent"]), max_free_statistic(r, "excess"), max_free_statistic(r, "cusum"))
+            all(v is True for v in m["model_consistent"]), max_free_statistic(r, "excess"),
+            max_free_statistic(r, "cusum")) + _interval_columns(r, interval)
 
 
 def max_free_statistic(result, which="fit"):
@@ -1158,7 +1339,8 @@ def grasp_force_error_pct(result, scaled=False, mean=True):
 
 
 def monte_carlo(n_runs=32, seed=0, *, stiffness_factor=(1.0 / 3.0, 3.0), finger_spread=0.1,
-                workers=None, compliance_spread=0.0, calibrated=False, **options):
+                workers=None, compliance_spread=0.0, calibrated=False, interval=False,
+                **options):
     """Grasps with the object stiffness and the fingers drawn at random.
 
     Parameters
@@ -1182,6 +1364,13 @@ def monte_carlo(n_runs=32, seed=0, *, stiffness_factor=(1.0 / 3.0, 3.0), finger_
     calibrated : bool
         Run :func:`calibrate` on each draw's fingers (10 nm noise, the draw's
         true compliance) and grasp with its models and compliance.
+    interval : bool
+        Also bound each run's true force from its readings alone
+        (:func:`force_interval` with the draw's ``compliance_spread`` and the grasp's
+        ``model_spread``): columns ``force_bound_pct``, ``force_half_width_pct``,
+        ``force_model_half_width_pct`` (the same with the compliance known),
+        ``force_error_at_interval_pct`` (the true error at the interval's times) and
+        ``force_inside_interval``; NaN and False without it.
     **options
         Keywords of :func:`grasp` applied to every run (not
         ``object_stiffness_mN_per_um``, ``fingers``, ``seed``).
@@ -1218,7 +1407,8 @@ def monte_carlo(n_runs=32, seed=0, *, stiffness_factor=(1.0 / 3.0, 3.0), finger_
             workers = len(os.sched_getaffinity(0))
         except AttributeError:
             workers = os.cpu_count() or 1
-    jobs = [(k[j], fingers[j], seeds[j], s_a[j], calibrated, options) for j in range(n_runs)]
+    jobs = [(k[j], fingers[j], seeds[j], s_a[j], calibrated, options,
+             compliance_spread if interval else None) for j in range(n_runs)]
     if int(workers) <= 1:
         rows = [_mc_row(*job) for job in jobs]
     else:
@@ -1233,7 +1423,11 @@ def monte_carlo(n_runs=32, seed=0, *, stiffness_factor=(1.0 / 3.0, 3.0), finger_
                                                  "all_estimates_valid", "max_free_statistic",
                                                  "max_scaled_force_error_pct",
                                                  "all_models_consistent", "max_free_excess",
-                                                 "max_free_cusum"]
+                                                 "max_free_cusum", "force_bound_pct",
+                                                 "force_half_width_pct",
+                                                 "force_model_half_width_pct",
+                                                 "force_error_at_interval_pct",
+                                                 "force_inside_interval"]
     for j, row in enumerate(rows):
         for name, value in zip(names, row):
             table[name][j] = value
