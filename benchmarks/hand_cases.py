@@ -5,6 +5,7 @@
     PYTHONPATH=src python benchmarks/hand_cases.py --models-only --mc-only   # 8.2 and 10 only
     PYTHONPATH=src python benchmarks/hand_cases.py --models-only --no-mc     # 7 and 9 only
     PYTHONPATH=src python benchmarks/hand_cases.py --bound [--mc-runs 64]    # 8.3 only
+    PYTHONPATH=src python benchmarks/hand_cases.py --push-sweep              # 9, push edges
 
 Every number in docs/hand.md sections 4-6 is printed by this script
 (``--realistic-only``: section 6, the realistic digital condition;
@@ -48,11 +49,16 @@ def main(argv=None):
                     help="With --models-only: only the Monte Carlo tables (8.2) and 10.")
     ap.add_argument("--no-mc", action="store_true",
                     help="With --models-only: sections 7 and 9 only, no Monte Carlo.")
+    ap.add_argument("--push-sweep", action="store_true",
+                    help="Only the push against its rise time (docs/hand.md 9).")
     ap.add_argument("--bound", action="store_true",
                     help="Only the force interval's Monte Carlo table (docs/hand.md 8.3).")
     ap.add_argument("--cal-runs", type=int, default=64,
                     help="Monte Carlo runs with calibrate() on each draw (4 s each).")
     args = ap.parse_args(argv)
+    if args.push_sweep:
+        push_sweep()
+        return
     if args.bound:
         bound_mc(args.mc_runs)
         return
@@ -267,6 +273,22 @@ def models_mc(mc_runs, cal_runs):
           f"computing {cal.wall_s:.1f} s; s_a_hat {cal.compliance_um_per_mN:.5f} µm/mN "
           f"(true {H.S_A_DEFAULT}); largest relative parameter error "
           f"{max(abs(a / b - 1) for m, f in zip(cal.models, fingers) for a, b in zip(m, f)):.2e}")
+
+
+def push_sweep():
+    """docs/hand.md 9: a 2 mN push for 0.2 s along x, its edges swept, force_regulation
+    "grasp" with the default centring rate (200 1/s)."""
+    print("\n## A 2 mN push for 0.2 s against its rise time (regulation grasp)\n")
+    print("| condition | push edges (ms) | object (µm) | squeeze force error (%) | "
+          "worst finger against its share (%) | push target |\n|---|---:|---:|---:|---:|---|")
+    for name, kw in CONDITIONS:
+        for rise in (1e-3, 5e-3, 10e-3, 20e-3, 30e-3, 40e-3, 50e-3):
+            P = pl.signals.Steps(times=(0.8, 1.0), levels=(2.0, 0.0), rise_time=rise)
+            m = H.grasp(push_mN=P, force_regulation="grasp", **kw).metrics
+            print(f"| {name} | {1e3 * rise:.0f} | {m['object_displacement_um']:.3g} | "
+                  f"{m['squeeze_force_error_pct']:.3g} | {max(m['push_force_error_pct']):.3g} | "
+                  f"{m['targets']['push_force_within_5pct'] and m['targets']['object_within_1um']} |",
+                  flush=True)
 
 
 def bound_mc(mc_runs):
