@@ -384,7 +384,7 @@ def test_cli_realistic_condition(tmp_path):
     assert "Digital loop" in (out / "summary.md").read_text()
 
 
-@pytest.mark.parametrize("fn", [H.grasp, H.force_loop])
+@pytest.mark.parametrize("fn", [H.grasp, H.force_loop, H.force_interval])
 def test_docstring_names_every_keyword(fn):
     import inspect
     import re

@@ -390,10 +390,14 @@ def test_the_printed_scenario_reads_back(capsys, in_tmp):
 
 
 def test_a_grasp_above_the_memory_limit_is_refused_before_allocating(monkeypatch):
-    """A 100 s grasp recording every step needs 0.54 GiB: refused under a 50 MB limit, with
-    the figure; recording every 100th step fits."""
+    """A 100 s grasp recording every step needs 0.61 GiB (the noise and the record of
+    ``_hand_kernels.N_Z`` states and ``N_O`` outputs per finger): refused under a 50 MB limit,
+    with the figure; recording every 100th step fits."""
+    from piezoloop import _hand_kernels as HK
     monkeypatch.setenv("PIEZOLOOP_MEMORY_LIMIT", "50MB")
-    with pytest.raises(pl.PiezoloopError, match=r"needs 0\.5\d+ GiB, above the memory limit"):
+    n = 1_000_001
+    gib = 8 * (3 * n + n * (1 + HK.N_Z + 3 * HK.N_O)) / 2 ** 30
+    with pytest.raises(pl.PiezoloopError, match=rf"needs {gib:.3g} GiB, above the memory limit"):
         pl.hand.grasp(t_end=100.0)
     r = pl.hand.grasp(t_end=20.0, record_every=100)
     assert not r.metrics["diverged"]
