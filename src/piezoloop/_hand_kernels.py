@@ -506,9 +506,12 @@ def deficit_envelope(u, h_m, x_m_dot_max, i, fp, hp):
 def _events(t, z, fp, hp, dsc, t_all, y_noise, out_res):
     """Mode switches at a step boundary (10 kHz at the default step); returns t_all.
 
-    Contact: the residual ``x_hat - y`` (the observer's free-motion
-    prediction minus the measurement) above ``HP_THRESH`` for
-    ``HP_N_DEBOUNCE`` samples in a row. The contact point ``g_hat`` is the
+    Contact, for ``HP_N_DEBOUNCE`` samples in a row (docs/hand.md 3.2): the
+    trend-removed residual ``x_hat - y`` (the observer's free-motion
+    prediction minus the measurement) above ``HP_THRESH`` and the deficit
+    fit's statistic (D2) above ``HP_Z_THRESH``; or the cumulative sum (E3) of
+    the deficit's excess over the model-error envelope (E1) above
+    ``EXCESS_LIMIT``, which a finger pressing from rest passes. The contact point ``g_hat`` is the
     measured position then, less the compression the residual already shows
     (estimator ``both``/``observer``). Bumpless: ``r, r_dot`` continue.
     """
