@@ -700,6 +700,8 @@ def approach_blind_spread(stage, u_contact, u_hold, n_samples, noise_um=0.005,
 
 FI_STEP = 1e-6
 """Finite-difference step on the parameter factors of :func:`force_interval`."""
+FI_SPLITS = 7
+"""Values of the split ``B_bw / (B_bw + G_bw)`` :func:`force_interval` scans."""
 
 
 @dataclass(frozen=True)
@@ -739,7 +741,7 @@ class ForceInterval:
 
 
 def force_interval(result, *, model_spread=None, compliance_spread=0.1, sigmas=3.0,
-                   n_times=5, guard_s=1e-3):
+                   n_times=5, guard_s=1e-3, n_split=FI_SPLITS):
     """Bound each finger's true force during the hold from the readings alone.
 
     Every true parameter (``d_p``, ``A_bw``, ``B_bw``, ``G_bw``, ``tau``) is taken within
@@ -747,10 +749,14 @@ def force_interval(result, *, model_spread=None, compliance_spread=0.1, sigmas=3
     ``s_a_hat * [1 - compliance_spread, 1 + compliance_spread]``. The free approach (the
     readings up to ``guard_s`` before the detection) is fitted by those stages driven by
     the recorded voltages (``_stage_kernels.bouc_wen_lag_response``, the identification's
-    exact stage): the stages it accepts are those whose chi-square exceeds the best one's
-    by at most ``sigmas**2`` (the profile-likelihood interval of a scalar). Over them, the
-    free elongation at each hold time ranges over ``[x_lo, x_hi]`` (SLSQP from scipy, from
-    the best fit, both ways), and by (H1) the true force over
+    exact stage). On a rising branch from rest ``B_bw`` and ``G_bw`` enter only as
+    ``beta = B_bw + G_bw``, so the fit is of ``(d_p, A_bw, beta, tau)``, and the split
+    ``B_bw / beta``, which the approach cannot see and a reversal of ``u`` during the
+    hold can, is scanned over all that the box allows (``n_split`` values). The
+    accepted stages are those whose chi-square exceeds the best one's by at most
+    ``sigmas**2`` (the profile-likelihood interval of a scalar), linearised about the
+    best fit; over them and the split, the free elongation at each hold time ranges
+    over ``[x_lo, x_hi]``, and by (H1) the true force over
     ``[(x_lo - y - sigmas sigma) / s_a_max, (x_hi - y + sigmas sigma) / s_a_min]``
     (docs/hand.md 8.3, (B3)-(B4)).
 
@@ -769,6 +775,8 @@ def force_interval(result, *, model_spread=None, compliance_spread=0.1, sigmas=3
     guard_s : float
         Readings this long before the detection are left out of the fit (the contact
         may have begun a few samples before it was confirmed), s.
+    n_split : int
+        Values of the split ``B_bw / (B_bw + G_bw)`` scanned.
 
     Returns
     -------
@@ -780,8 +788,7 @@ def force_interval(result, *, model_spread=None, compliance_spread=0.1, sigmas=3
     if s.get("sample_time") is not None or s["sampled"]:
         raise PiezoloopError("force_interval needs the continuous loop (the realistic "
                              "condition's creep and modes are not in its stage family)")
-    if s.get("record_every", 1) != 1 or result.t.size < 2 or not np.allclose(
-            np.diff(result.t[:3]), s["dt"]):
+    if result.t.size < 2 or not np.allclose(np.diff(result.t[:3]), s["dt"]):
         raise PiezoloopError("force_interval needs a grasp recorded at every step")
     spread = s["model_spread"] if model_spread is None else float(model_spread)
     t_all = m["grasp_start_s"]
@@ -798,7 +805,9 @@ def force_interval(result, *, model_spread=None, compliance_spread=0.1, sigmas=3
     F_hi = np.full((ks.size, 3), np.nan)
     n_app = []
     for i in range(3):
-        th0 = np.array([s["models"][i][n] for n in PlantParams._fields])
+        md = s["models"][i]
+        beta0 = md["B_bw"] + md["G_bw"]
+        share0 = md["B_bw"] / beta0
         u = np.ascontiguousarray(result.u[:ks[-1] + 1, i])
         y = result.y[:, i]
         t_det = m["contact_detected_s"][i]
@@ -806,26 +815,36 @@ def force_interval(result, *, model_spread=None, compliance_spread=0.1, sigmas=3
         n_app.append(n_a)
         out = np.empty(u.size)
 
-        def elong(f, n):
-            p = th0 * f
-            bouc_wen_lag_response(u[:n], p[0], p[1], p[2], p[3], p[4] / dt, 0.0, 0.0, out)
+        def elong(g, share, n):
+            # g: factors on (d_p, A_bw, beta, tau); share = B_bw / beta
+            beta = beta0 * g[2]
+            bouc_wen_lag_response(u[:n], md["d_p"] * g[0], md["A_bw"] * g[1], share * beta,
+                                  (1.0 - share) * beta, md["tau"] * g[3] / dt, 0.0, 0.0, out)
             return out[:n]
 
-        f_best = np.ones(5)
-        M = np.zeros((5, 5))
+        g_best = np.ones(4)
+        M = np.zeros((4, 4))
         if n_a >= 10 and spread > 0.0:
-            fit = least_squares(lambda f: (elong(f, n_a) - y[:n_a]) / sigma, np.ones(5),
-                                bounds=(lo_box, hi_box), x_scale=spread or 1.0)
-            f_best = fit.x
+            fit = least_squares(lambda g: (elong(g, share0, n_a) - y[:n_a]) / sigma,
+                                np.ones(4), bounds=(lo_box, hi_box), x_scale=spread)
+            g_best = fit.x
             # the approach's information on the factors: J^T J of the whitened residuals
             # (the chi-square rises by d^T M d for a move d, to second order)
-            J = fit.jac
-            M = J.T @ J
+            M = fit.jac.T @ fit.jac
+        # the split the box allows at the fitted beta: B and G each within their box
+        b = beta0 * g_best[2]
+        s_lo = max(lo_box * md["B_bw"] / b, 1.0 - hi_box * md["G_bw"] / b)
+        s_hi = min(hi_box * md["B_bw"] / b, 1.0 - lo_box * md["G_bw"] / b)
+        shares = np.linspace(s_lo, s_hi, int(n_split)) if spread > 0.0 else [share0]
         for q, k in enumerate(ks):
-            x_best = elong(f_best, k + 1)[-1]
-            x_lo = x_hi = x_best
-            if spread > 0.0:
-                x_lo, x_hi = _profile_range(elong, f_best, M, x_best, k, spread, sigmas)
+            x_lo, x_hi = math.inf, -math.inf
+            for share in shares:
+                x_best = elong(g_best, share, k + 1)[-1]
+                lo, hi = x_best, x_best
+                if spread > 0.0:
+                    lo, hi = _profile_range(lambda g: elong(g, share, k + 1)[-1], g_best, M,
+                                            x_best, spread, sigmas)
+                x_lo, x_hi = min(x_lo, lo), max(x_hi, hi)
             F_lo[q, i] = (x_lo - y[k] - sigmas * sigma) / (s_a_hat * (1.0 + compliance_spread))
             F_hi[q, i] = (x_hi - y[k] + sigmas * sigma) / (s_a_hat * (1.0 - compliance_spread))
     cmd = result.force_cmd[ks]
@@ -836,32 +855,52 @@ def force_interval(result, *, model_spread=None, compliance_spread=0.1, sigmas=3
                          approach_samples=tuple(n_app))
 
 
-def _profile_range(elong, f_best, M, x_best, k, spread, sigmas):
-    """(x_lo, x_hi), µm: the free elongation at sample ``k`` over the factors the approach
-    accepts, linearised about the best fit ``f_best`` (information ``M``), within the box."""
+def _profile_range(x_of, g_best, M, x_best, spread, sigmas):
+    """(x_lo, x_hi), µm: ``x_of(g)`` over the factors the approach accepts,
+    ``d^T M d <= sigmas^2`` about the best fit ``g_best`` and within the box, linearised.
+
+    Solved in the approach's own coordinates, ``d = V diag(lambda)^(-1/2) w`` with
+    ``M = V diag(lambda) V^T``: the accepted set is the ball ``|w| <= sigmas`` and the box
+    eight linear constraints, so SLSQP sees a round problem (in the raw factors the
+    ellipsoid's axes differ by 1e4 and its line search stalls). Without the box the
+    extremum is the closed form ``sigmas sqrt(G M^-1 G)``; where SLSQP does not converge
+    that and the box's own extent, the wider of them, are used. The worse of the linear
+    value and the stage itself at the extremal factors is returned."""
     from scipy.optimize import minimize
     lo_box, hi_box = 1.0 - spread, 1.0 + spread
-    G = np.empty(5)
-    for j in range(5):
-        e = np.zeros(5)
+    n = g_best.size
+    G = np.empty(n)
+    for j in range(n):
+        e = np.zeros(n)
         e[j] = FI_STEP
-        G[j] = (elong(f_best + e, k + 1)[-1] - x_best) / FI_STEP
-    ext = []
+        G[j] = (x_of(g_best + e) - x_best) / FI_STEP
+    lam, V = np.linalg.eigh(M)
+    # a direction the approach leaves free (lambda ~ 0) is held by the box alone
+    T = V / np.sqrt(np.maximum(lam, 1e-12 * max(lam.max(), 1e-300)))
+    Gw = T.T @ G
+    lo_d, hi_d = lo_box - g_best, hi_box - g_best
+    cons = [{"type": "ineq", "fun": lambda w: sigmas * sigmas - w @ w,
+             "jac": lambda w: -2.0 * w},
+            {"type": "ineq", "fun": lambda w: hi_d - T @ w, "jac": lambda w: -T},
+            {"type": "ineq", "fun": lambda w: T @ w - lo_d, "jac": lambda w: T}]
+    box_hi = float(np.sum(np.maximum(G * lo_d, G * hi_d)))
+    box_lo = float(np.sum(np.minimum(G * lo_d, G * hi_d)))
+    out = []
     for sgn in (-1.0, 1.0):
-        # the linearised profile bound: extremise G . d over d^T M d <= sigmas^2 within
-        # the box (SLSQP on a linear objective and a quadratic constraint, both with
-        # their exact gradients)
-        res = minimize(lambda d: -sgn * (G @ d), np.zeros(5), jac=lambda d: -sgn * G,
-                       method="SLSQP", bounds=[(lo_box - fb, hi_box - fb) for fb in f_best],
-                       constraints=[{"type": "ineq",
-                                     "fun": lambda d: sigmas * sigmas - d @ M @ d,
-                                     "jac": lambda d: -2.0 * (M @ d)}])
-        d = res.x
-        x_lin = x_best + G @ d
-        x_nl = elong(np.clip(f_best + d, lo_box, hi_box), k + 1)[-1]
-        # the worse of the linear prediction and the stage itself at that corner
-        ext.append(min(x_lin, x_nl) if sgn < 0 else max(x_lin, x_nl))
-    return ext[0], ext[1]
+        res = minimize(lambda w: -sgn * (Gw @ w), np.zeros(n), jac=lambda w: -sgn * Gw,
+                       method="SLSQP", constraints=cons)
+        d = T @ res.x
+        ok = (res.success and res.x @ res.x <= sigmas * sigmas * (1 + 1e-6)
+              and np.all(d <= hi_d + 1e-9) and np.all(d >= lo_d - 1e-9))
+        if ok:
+            x_lin = x_best + G @ d
+        else:
+            span = sigmas * math.sqrt(max(float(Gw @ Gw), 0.0))
+            x_lin = x_best + (max(-span, box_lo) if sgn < 0 else min(span, box_hi))
+            d = np.zeros(n)
+        x_nl = x_of(np.clip(g_best + d, lo_box, hi_box))
+        out.append(min(x_lin, x_nl) if sgn < 0 else max(x_lin, x_nl))
+    return out[0], out[1]
 
 
 def _check_reach(F_max, gaps, models, k_hat, s_a_hat, sensor, amplifier, sigma):
