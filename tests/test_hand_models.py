@@ -135,6 +135,11 @@ def test_force_interval_collapses_to_the_deficit_on_exact_models():
     np.testing.assert_allclose(fi.force_hi - fi.force_lo, 2.0 * noise, rtol=1e-6)
     with pytest.raises(pl.PiezoloopError, match="continuous"):
         H.force_interval(H.grasp(condition="realistic", t_end=0.5, release_s=0.4))
+    for bad, match in ((dict(compliance_spread=1.0), "compliance_spread"),
+                       (dict(model_spread=-0.1), "model_spread"), (dict(sigmas=0.0), "sigmas"),
+                       (dict(n_times=0), "n_times")):
+        with pytest.raises(pl.PiezoloopError, match=match):
+            H.force_interval(r, **bad)
 
 
 def test_contact_statistic_is_standard_normal_in_free_motion():

@@ -790,7 +790,15 @@ def force_interval(result, *, model_spread=None, compliance_spread=0.1, sigmas=3
                              "condition's creep and modes are not in its stage family)")
     if result.t.size < 2 or not np.allclose(np.diff(result.t[:3]), s["dt"]):
         raise PiezoloopError("force_interval needs a grasp recorded at every step")
-    spread = s["model_spread"] if model_spread is None else float(model_spread)
+    spread = s["model_spread"] if model_spread is None else _finite("model_spread",
+                                                                     model_spread)
+    for name, v in (("model_spread", spread),
+                    ("compliance_spread", _finite("compliance_spread", compliance_spread))):
+        if not 0.0 <= v < 1.0:
+            raise PiezoloopError(f"{name} must be in [0, 1), got {v}")
+    sigmas = _positive("sigmas", sigmas)
+    n_times = integer("n_times", n_times, minimum=1)
+    n_split = integer("n_split", n_split, minimum=1)
     t_all = m["grasp_start_s"]
     t0 = None if t_all is None else t_all + s["ramp_s"] + s["settle_window_s"]
     t1 = min(s["release_s"], float(result.t[-1]))
