@@ -44,6 +44,104 @@ def test_a_model_that_missed_the_approach_is_reported(factor):
     assert all(abs(d) < 0.01 for d in m["approach_deficit_um"][1:])
 
 
+@pytest.mark.parametrize("condition", [None, "realistic"])
+def test_a_finger_touching_at_rest_is_detected_within_5ms(condition):
+    """Gaps 0/30/40: finger 0 presses from the first sample, so its deficit grows with
+    the motion like a gain error and the deficit fit absorbs it (detected after 57 ms,
+    the object pushed 29 µm, 8 % force error before the envelope). Beyond what a 5 %
+    model error can give at the current voltage (E1)-(E3), it is a contact within 5 ms,
+    and the grasp meets its targets; the other fingers are detected at their own
+    contacts, none falsely."""
+    m = H.grasp(gaps_um=(0.0, 30.0, 40.0), condition=condition).metrics
+    assert m["false_contact"] == [False, False, False]
+    assert 0.0 <= m["detection_delay_s"][0] <= 5e-3
+    assert m["targets"]["detected_within_5ms"] is True
+    assert max(m["force_error_pct"]) <= 2.0
+    assert m["targets"]["force_within_2pct"] is True
+    assert m["object_displacement_um"] <= 1.0
+
+
+def test_a_spread_stated_below_the_models_error_is_what_fools_the_envelope():
+    """The issue's finger, d_p 10 % below its model: with the models' spread stated at
+    the issue's 20 % (the default for given models) no false contact; stated as 0 %
+    (exact models), the deficit the model error leaves is 'beyond any model error' and
+    the envelope confirms a false contact in free space."""
+    true = _with_d_p(0.9)
+    ok = H.grasp(fingers=true, models=H.default_fingers(), t_end=0.3, release_s=0.25)
+    assert ok.settings["model_spread"] == H.MODEL_SPREAD_GIVEN
+    assert ok.metrics["false_contact"] == [False, False, False]
+    bad = H.grasp(fingers=true, models=H.default_fingers(), model_spread=0.0, t_end=0.3,
+                  release_s=0.25)
+    assert bad.metrics["false_contact"][0] is True
+
+
+@pytest.mark.parametrize("compiled", [True, False])
+def test_deficit_envelope_bounds_every_stage_in_the_box_and_is_reached(compiled):
+    """(E1) at rest of the lag (x_m_dot = 0): for seeded stages drawn in model * [1 - s,
+    1 + s], the static deficit static_elongation(model) - static_elongation(true) on the
+    rising branch never exceeds the envelope, and the corner (d_p low, A_bw high,
+    B_bw and G_bw low) reaches it. The lag term: a stage of tau (1 + s) after a ramp
+    of x_m_dot lags by at most s tau x_m_dot."""
+    from piezoloop import _hand_kernels as HK
+    env = HK.deficit_envelope if compiled else HK.deficit_envelope.py_func
+    model = H.default_fingers()[1]
+    s = 0.2
+    fp = np.zeros((3, HK.N_FP))
+    fp[0, HK.FP_M_D_P:HK.FP_M_G_BW + 1] = model.d_p, model.A_bw, model.B_bw, model.G_bw
+    fp[0, HK.FP_M_A], fp[0, HK.FP_M_B] = -1.0 / model.tau, 1.0 / model.tau
+    hp = np.zeros(HK.N_HP)
+    hp[HK.HP_SPREAD] = s
+    rng = np.random.default_rng(11)
+    draws = model.to_array() * rng.uniform(1 - s, 1 + s, size=(200, 5))
+    for u in (0.5, 5.0, 30.0, 70.0):
+        x_m = H.static_elongation(model, u)
+        h_m = model.d_p * u - x_m
+        E = env(u, h_m, 0.0, 0, fp, hp)
+        worst = max(x_m - H.static_elongation(pl.PlantParams(*d), u) for d in draws)
+        corner = model._replace(d_p=model.d_p * (1 - s), A_bw=model.A_bw * (1 + s),
+                                B_bw=model.B_bw * (1 - s), G_bw=model.G_bw * (1 - s))
+        assert worst <= E
+        assert x_m - H.static_elongation(corner, u) == pytest.approx(E, rel=1e-9)
+    # the lag: tau' x' + x' = v on a ramp v = a t settles to x' = a (t - tau'), so the
+    # deficit against the model's lag is (tau' - tau) a <= s tau x_m_dot
+    a = 500.0
+    assert env(0.0, 0.0, a, 0, fp, hp) == pytest.approx(s * model.tau * a, rel=1e-12)
+
+
+def test_force_interval_holds_the_true_force_on_seeded_draws():
+    """Every finger's d_p, A_bw, B_bw, G_bw, tau within +-20 % of its nominal model, the
+    compliance within +-10 %: the interval the readings alone give (8.3) holds the true
+    force at every hold time of every run, so its bound is at least the true error;
+    the compliance's spread widens it beyond the model's alone, which it cannot remove
+    (8.1)."""
+    t = H.monte_carlo(4, seed=5, finger_spread=0.2, compliance_spread=0.1, models="nominal",
+                      interval=True, t_end=0.8, release_s=0.7, workers=1)
+    assert t["force_inside_interval"].all()
+    assert np.all(t["force_bound_pct"] >= t["force_error_at_interval_pct"])
+    rho = t["assumed_compliance_um_per_mN"] / t["compliance_um_per_mN"]
+    assert np.all(t["force_bound_pct"] >= 100.0 * np.abs(rho - 1.0) - 1e-9)
+    assert np.all(t["force_half_width_pct"] > t["force_model_half_width_pct"] + 5.0)
+
+
+def test_force_interval_collapses_to_the_deficit_on_exact_models():
+    """With the models exact and both spreads 0, the interval is the deficit of the
+    identification's stage (driven by the recorded voltages) over the compliance, plus
+    and minus 3 sigma of the reading: it holds the simulation's own force, an
+    independent path to it, and its width is the noise's alone."""
+    r = H.grasp(t_end=0.8, release_s=0.7)
+    fi = H.force_interval(r, model_spread=0.0, compliance_spread=0.0)
+    noise = 3.0 * r.settings["noise_um"] / r.settings["actuator_compliance_um_per_mN"]
+    assert np.all((fi.force >= fi.force_lo) & (fi.force <= fi.force_hi))
+    np.testing.assert_allclose(fi.force_hi - fi.force_lo, 2.0 * noise, rtol=1e-6)
+    with pytest.raises(pl.PiezoloopError, match="continuous"):
+        H.force_interval(H.grasp(condition="realistic", t_end=0.5, release_s=0.4))
+    for bad, match in ((dict(compliance_spread=1.0), "compliance_spread"),
+                       (dict(model_spread=-0.1), "model_spread"), (dict(sigmas=0.0), "sigmas"),
+                       (dict(n_times=0), "n_times")):
+        with pytest.raises(pl.PiezoloopError, match=match):
+            H.force_interval(r, **bad)
+
+
 def test_contact_statistic_is_standard_normal_in_free_motion():
     """Exact models, object out of reach: the deficit fit's statistic is the innovation
     over its own standard deviation, so on white sensor noise it has unit variance."""
@@ -64,6 +162,11 @@ def test_detection_statistics_on_seeded_draws():
     assert np.all(t["max_detection_delay_s"] >= 0.0)
     assert np.all(t["max_detection_delay_s"] <= 5e-3)
     assert np.all(t["max_free_statistic"] < 6.0)
+    # the deficit never exceeds the model-error envelope by more than the noise's tail,
+    # and its cumulative sum stays far below the limit that confirms a contact (E3)
+    from piezoloop import _hand_kernels as HK
+    assert np.all(t["max_free_excess"] < 6.0)
+    assert np.all(t["max_free_cusum"] < 0.5 * HK.EXCESS_LIMIT)
     # the compliance draws: the assumed one fixed, the true one within +-10 %
     ratio = t["compliance_um_per_mN"] / t["assumed_compliance_um_per_mN"]
     assert np.all((ratio >= 0.9) & (ratio <= 1.1)) and ratio.std() > 0.01
@@ -252,7 +355,36 @@ def test_cli_models_push_and_profile(tmp_path, capsys):
     assert "force estimate valid" in summary
 
 
+def test_cli_sets_the_force_gain_normalisation_and_the_model_spread(tmp_path, capsys):
+    """--no-normalise-force-gain keeps the assumed stiffness (no estimate is made) and
+    --model-spread reaches the grasp; the scenario file sets the same keys, and the
+    grasp's own defaults are what the CLI gives without them."""
+    args = ("--scenario", tmp_path / "s.toml")
+    (tmp_path / "s.toml").write_text("t_end = 0.5\nrelease_s = 0.4\n")
+    rc, _, err = call(capsys, "hand", "--out", tmp_path / "a", *args)
+    assert rc == 0, err
+    a = json.loads((tmp_path / "a" / "metrics.json").read_text())
+    assert a["stiffness_estimate_mN_per_um"] is not None
+    rc, _, err = call(capsys, "hand", "--out", tmp_path / "b", *args,
+                      "--no-normalise-force-gain", "--model-spread", "0.1")
+    assert rc == 0, err
+    b = json.loads((tmp_path / "b" / "metrics.json").read_text())
+    assert b["stiffness_estimate_mN_per_um"] is None
+    direct = H.grasp(t_end=0.5, release_s=0.4, normalise_force_gain=False,
+                     model_spread=0.1).metrics
+    assert b["force_error_pct"] == pytest.approx(direct["force_error_pct"], rel=1e-12)
+    (tmp_path / "s2.toml").write_text("t_end = 0.5\nrelease_s = 0.4\n"
+                                      "normalise_force_gain = false\nmodel_spread = 0.1\n")
+    rc, _, err = call(capsys, "hand", "--out", tmp_path / "c", "--scenario", tmp_path / "s2.toml")
+    assert rc == 0, err
+    c = json.loads((tmp_path / "c" / "metrics.json").read_text())
+    assert c["force_error_pct"] == b["force_error_pct"]
+
+
 @pytest.mark.parametrize("argv, match", [
+    (["--model-spread", "1.5"], "model_spread"),
+    (["--model-spread", "x"], "--model-spread"),
+    (["--scenario", "flag.toml"], "normalise_force_gain"),
     (["--models", "m.toml"], "three parameter files"),
     (["--push", "two"], "--push"),
     (["--push", "1,2,3,4,5"], "--push"),
@@ -263,6 +395,7 @@ def test_cli_bad_hand_options_are_one_error_line(tmp_path, capsys, monkeypatch, 
     monkeypatch.chdir(tmp_path)
     (tmp_path / "m.toml").write_text("d_p = 1.0\nA_bw = 0.4\nB_bw = 0.008\nG_bw = 0.008\n")
     (tmp_path / "s20.toml").write_text("force_mN = 20.0\n")
+    (tmp_path / "flag.toml").write_text('normalise_force_gain = "yes"\n')
     line = assert_one_error_line(*call(capsys, "hand", "--out", "o", *argv))
     assert match in line
     assert not (tmp_path / "o").exists()
@@ -276,6 +409,10 @@ def test_cli_bad_hand_options_are_one_error_line(tmp_path, capsys, monkeypatch, 
     (dict(assumed_compliance_um_per_mN=0.0), "assumed_compliance"),
     (dict(push_mN=1.0, push_duration_s=1e-4), "push_duration_s"),
     (dict(detection_sigmas=-1.0), "detection_sigmas"),
+    (dict(model_spread=1.0), "model_spread"),
+    (dict(model_spread=-0.1), "model_spread"),
+    (dict(normalise_force_gain="no"), "normalise_force_gain"),
+    (dict(adapt_stiffness=1), "adapt_stiffness"),
 ])
 def test_bad_model_and_profile_input_raises(bad, match):
     with pytest.raises(pl.PiezoloopError, match=match):

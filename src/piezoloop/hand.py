@@ -87,6 +87,13 @@ class HandResult:
     contact_statistic : ndarray (n, 3)
         The deficit fit's statistic (innovation over its standard deviation)
         during the approach; frozen after the contact (docs/hand.md 3.2).
+    contact_excess : ndarray (n, 3)
+        The free-motion deficit's excess over the largest one a model error
+        within ``model_spread`` can give, in sigmas of the reading (E2); frozen
+        after the contact.
+    contact_cusum : ndarray (n, 3)
+        Its one-sided cumulative sum (E3), sigmas: a contact above
+        ``_hand_kernels.EXCESS_LIMIT``; frozen after the contact.
     metrics : dict
         See :func:`grasp_metrics`.
     settings : dict
@@ -104,6 +111,8 @@ class HandResult:
     mode: np.ndarray
     object_xy: np.ndarray
     contact_statistic: np.ndarray
+    contact_excess: np.ndarray
+    contact_cusum: np.ndarray
     metrics: dict = field(repr=False)
     settings: dict = field(repr=False)
     diverged: bool = False
@@ -129,6 +138,12 @@ SIGMA_FLOOR_UM = 2e-3
 still carry the fit's own second-order misfit)."""
 PUSH_EDGE_S = 1e-3
 """Rise and fall time of a step push, s."""
+MODEL_SPREAD_IDENTIFIED = 0.05
+"""Default ``model_spread`` where the models are identified (the fingers' own, or a
+:class:`HandCalibration`): "each within a few per cent" (issue 21)."""
+MODEL_SPREAD_GIVEN = 0.2
+"""Default ``model_spread`` for models given as stages, files or "nominal": the issue's
++-20 %."""
 
 
 def _is_signal(value):
@@ -214,7 +229,7 @@ def grasp(object_stiffness_mN_per_um=K_OB_DEFAULT, object_damping=C_OB_DEFAULT,
           condition=None, sample_time=None, sensor=None, amplifier=None, modes=None,
           creep=None, model_creep=True, push_mN=0.0, push_direction_deg=0.0,
           push_start_s=0.8, push_duration_s=0.2, detection_sigmas=6.0,
-          force_regulation="finger"):
+          force_regulation="finger", model_spread=None):
     """Close three fingers on an object, hold a grasp force, release.
 
     Parameters
@@ -367,6 +382,17 @@ def grasp(object_stiffness_mN_per_um=K_OB_DEFAULT, object_damping=C_OB_DEFAULT,
     detection_sigmas : float
         Threshold of the deficit fit's statistic (innovation over its standard
         deviation) that a contact must also pass (docs/hand.md 3.2).
+    model_spread : float, optional
+        The stated relative error of every model parameter (the true ``d_p``,
+        ``A_bw``, ``B_bw``, ``G_bw``, ``tau`` within ``model * [1 - s, 1 + s]``), in
+        [0, 1): a free-motion deficit beyond the largest one such an error can
+        give at the current voltage confirms a contact, at once where the
+        excess is large (a finger that touches at rest, docs/hand.md 3.2,
+        (E1)-(E3)). Default
+        ``MODEL_SPREAD_IDENTIFIED`` (0.05) where the models are the fingers'
+        own or a :class:`HandCalibration`, ``MODEL_SPREAD_GIVEN`` (0.2, the
+        issue's spread) for models given as stages, files or "nominal". A spread
+        stated below the true error can confirm a false contact.
 
     Returns
     -------
@@ -417,9 +443,19 @@ def grasp(object_stiffness_mN_per_um=K_OB_DEFAULT, object_damping=C_OB_DEFAULT,
     psig = _push_signal(push_mN, push_start_s, push_duration_s)
     push_dir = math.radians(_finite("push_direction_deg", push_direction_deg))
     detection_sigmas = _positive("detection_sigmas", detection_sigmas)
+    if model_spread is None:
+        model_spread = (MODEL_SPREAD_IDENTIFIED if models is None
+                        or isinstance(models, HandCalibration) else MODEL_SPREAD_GIVEN)
+    model_spread = _positive("model_spread", model_spread, allow_zero=True)
+    if model_spread >= 1.0:
+        raise PiezoloopError(f"model_spread must be in [0, 1), got {model_spread}")
     if force_regulation not in ("finger", "grasp"):
         raise PiezoloopError(f"force_regulation must be 'finger' or 'grasp', "
                              f"got {force_regulation!r}")
+    for name, flag in (("normalise_force_gain", normalise_force_gain),
+                       ("adapt_stiffness", adapt_stiffness)):
+        if not isinstance(flag, (bool, np.bool_)):
+            raise PiezoloopError(f"{name} must be true or false, got {flag!r}")
     if calibrate not in (True, False, "fit"):
         raise PiezoloopError(f"calibrate must be True, False or 'fit', got {calibrate!r}")
     mass = _positive("object_mass", object_mass, allow_zero=True)
@@ -538,6 +574,7 @@ def grasp(object_stiffness_mN_per_um=K_OB_DEFAULT, object_damping=C_OB_DEFAULT,
     hp[HK.HP_OMEGA_C], hp[HK.HP_F_MIN_C] = centering_gain, 0.2 * F_lo
     hp[HK.HP_PUSH_EX], hp[HK.HP_PUSH_EY] = math.cos(push_dir), math.sin(push_dir)
     hp[HK.HP_Z_THRESH] = detection_sigmas
+    hp[HK.HP_SPREAD] = model_spread
     hp[HK.HP_SHARE] = float(force_regulation == "grasp")
     hp[HK.HP_SAMPLED], hp[HK.HP_DELAY], hp[HK.HP_Q_Y] = float(bool(sampled)), delay_samples, \
         adc_step_um
@@ -564,6 +601,7 @@ def grasp(object_stiffness_mN_per_um=K_OB_DEFAULT, object_damping=C_OB_DEFAULT,
                     fsig[2] != 0, push_mN=_describe(push_mN),
                     push_direction_deg=float(push_direction_deg),
                     detection_sigmas=detection_sigmas, force_regulation=force_regulation,
+                    model_spread=model_spread,
                     actuator_compliance_um_per_mN=s_a,
                     assumed_compliance_um_per_mN=s_a_hat,
                     assumed_stiffness_mN_per_um=k_hat, object_mass=mass,
@@ -658,6 +696,219 @@ def approach_blind_spread(stage, u_contact, u_hold, n_samples, noise_um=0.005,
         if gap > best:
             best, best_f = float(gap), res.x
     return best, best_f
+
+
+FI_STEP = 1e-6
+"""Finite-difference step on the parameter factors of :func:`force_interval`."""
+FI_SPLITS = 7
+"""Values of the split ``B_bw / (B_bw + G_bw)`` :func:`force_interval` scans."""
+
+
+@dataclass(frozen=True)
+class ForceInterval:
+    """What the readings alone prove about each finger's true force (docs/hand.md 8.3).
+
+    Attributes
+    ----------
+    t : ndarray (m,)
+        The hold's times the interval is taken at, s.
+    force_lo, force_hi : ndarray (m, 3)
+        The true force lies in ``[force_lo, force_hi]`` (mN) for every stage in the
+        stated box whose free approach the readings do not reject.
+    force : ndarray (m, 3)
+        The true force at those times (the simulation's, for checking), mN.
+    force_cmd : ndarray (m, 3)
+        The set-point then, mN.
+    bound_pct : ndarray (3,)
+        Per finger, the largest ``|F / F_cmd - 1|`` the interval allows, %: the proven
+        bound on the force error.
+    half_width_pct : ndarray (3,)
+        Per finger, the largest half-width of the interval over ``F_cmd``, %: how well
+        the force can be known from the readings (an estimator at the interval's
+        centre errs by at most this).
+    approach_samples : tuple of 3 int
+        Readings of the free approach each finger's fit used.
+    """
+
+    t: np.ndarray
+    force_lo: np.ndarray
+    force_hi: np.ndarray
+    force: np.ndarray
+    force_cmd: np.ndarray
+    bound_pct: np.ndarray
+    half_width_pct: np.ndarray
+    approach_samples: tuple
+
+
+def force_interval(result, *, model_spread=None, compliance_spread=0.1, sigmas=3.0,
+                   n_times=5, guard_s=1e-3, n_split=FI_SPLITS):
+    """Bound each finger's true force during the hold from the readings alone.
+
+    Every true parameter (``d_p``, ``A_bw``, ``B_bw``, ``G_bw``, ``tau``) is taken within
+    ``model * [1 - model_spread, 1 + model_spread]`` and the true compliance within
+    ``s_a_hat * [1 - compliance_spread, 1 + compliance_spread]``. The free approach (the
+    readings up to ``guard_s`` before the detection) is fitted by those stages driven by
+    the recorded voltages (``_stage_kernels.bouc_wen_lag_response``, the identification's
+    exact stage). On a rising branch from rest ``B_bw`` and ``G_bw`` enter only as
+    ``beta = B_bw + G_bw``, so the fit is of ``(d_p, A_bw, beta, tau)``, and the split
+    ``B_bw / beta``, which the approach cannot see and a reversal of ``u`` during the
+    hold can, is scanned over all that the box allows (``n_split`` values). The
+    accepted stages are those whose chi-square exceeds the best one's by at most
+    ``sigmas**2`` (the profile-likelihood interval of a scalar), linearised about the
+    best fit; over them and the split, the free elongation at each hold time ranges
+    over ``[x_lo, x_hi]``, and by (H1) the true force over
+    ``[(x_lo - y - sigmas sigma) / s_a_max, (x_hi - y + sigmas sigma) / s_a_min]``
+    (docs/hand.md 8.3, (B3)-(B4)).
+
+    Parameters
+    ----------
+    result : HandResult
+        A continuous-loop grasp recorded at every step (``record_every=1``).
+    model_spread : float, optional
+        Default: the grasp's own ``model_spread``.
+    compliance_spread : float
+        Relative half-width of the true compliance around the assumed one.
+    sigmas : float
+        Confidence of the interval, in standard deviations (3: 99.7 %).
+    n_times : int
+        Hold times, spread evenly over the force error's window.
+    guard_s : float
+        Readings this long before the detection are left out of the fit (the contact
+        may have begun a few samples before it was confirmed), s.
+    n_split : int
+        Values of the split ``B_bw / (B_bw + G_bw)`` scanned.
+
+    Returns
+    -------
+    ForceInterval
+    """
+    from scipy.optimize import least_squares
+    from ._stage_kernels import bouc_wen_lag_response
+    s, m = result.settings, result.metrics
+    if s.get("sample_time") is not None or s["sampled"]:
+        raise PiezoloopError("force_interval needs the continuous loop (the realistic "
+                             "condition's creep and modes are not in its stage family)")
+    if result.t.size < 2 or not np.allclose(np.diff(result.t[:3]), s["dt"]):
+        raise PiezoloopError("force_interval needs a grasp recorded at every step")
+    spread = s["model_spread"] if model_spread is None else _finite("model_spread",
+                                                                     model_spread)
+    for name, v in (("model_spread", spread),
+                    ("compliance_spread", _finite("compliance_spread", compliance_spread))):
+        if not 0.0 <= v < 1.0:
+            raise PiezoloopError(f"{name} must be in [0, 1), got {v}")
+    sigmas = _positive("sigmas", sigmas)
+    n_times = integer("n_times", n_times, minimum=1)
+    n_split = integer("n_split", n_split, minimum=1)
+    t_all = m["grasp_start_s"]
+    t0 = None if t_all is None else t_all + s["ramp_s"] + s["settle_window_s"]
+    t1 = min(s["release_s"], float(result.t[-1]))
+    if t0 is None or t0 >= t1:
+        raise PiezoloopError("force_interval: the grasp never held (no force window)")
+    dt = s["dt"]
+    sigma = max(s["noise_um"], SIGMA_FLOOR_UM)
+    s_a_hat = s["assumed_compliance_um_per_mN"]
+    ks = np.searchsorted(result.t, np.linspace(t0, t1, int(n_times)) - 1e-12)
+    lo_box, hi_box = 1.0 - spread, 1.0 + spread
+    F_lo = np.full((ks.size, 3), np.nan)
+    F_hi = np.full((ks.size, 3), np.nan)
+    n_app = []
+    for i in range(3):
+        md = s["models"][i]
+        beta0 = md["B_bw"] + md["G_bw"]
+        share0 = md["B_bw"] / beta0
+        u = np.ascontiguousarray(result.u[:ks[-1] + 1, i])
+        y = result.y[:, i]
+        t_det = m["contact_detected_s"][i]
+        n_a = 0 if t_det is None else int(np.searchsorted(result.t, t_det - guard_s))
+        n_app.append(n_a)
+        out = np.empty(u.size)
+
+        def elong(g, share, n):
+            # g: factors on (d_p, A_bw, beta, tau); share = B_bw / beta
+            beta = beta0 * g[2]
+            bouc_wen_lag_response(u[:n], md["d_p"] * g[0], md["A_bw"] * g[1], share * beta,
+                                  (1.0 - share) * beta, md["tau"] * g[3] / dt, 0.0, 0.0, out)
+            return out[:n]
+
+        g_best = np.ones(4)
+        M = np.zeros((4, 4))
+        if n_a >= 10 and spread > 0.0:
+            fit = least_squares(lambda g: (elong(g, share0, n_a) - y[:n_a]) / sigma,
+                                np.ones(4), bounds=(lo_box, hi_box), x_scale=spread)
+            g_best = fit.x
+            # the approach's information on the factors: J^T J of the whitened residuals
+            # (the chi-square rises by d^T M d for a move d, to second order)
+            M = fit.jac.T @ fit.jac
+        # the split the box allows at the fitted beta: B and G each within their box
+        b = beta0 * g_best[2]
+        s_lo = max(lo_box * md["B_bw"] / b, 1.0 - hi_box * md["G_bw"] / b)
+        s_hi = min(hi_box * md["B_bw"] / b, 1.0 - lo_box * md["G_bw"] / b)
+        shares = np.linspace(s_lo, s_hi, int(n_split)) if spread > 0.0 else [share0]
+        for q, k in enumerate(ks):
+            x_lo, x_hi = math.inf, -math.inf
+            for share in shares:
+                x_best = elong(g_best, share, k + 1)[-1]
+                lo, hi = x_best, x_best
+                if spread > 0.0:
+                    lo, hi = _profile_range(lambda g: elong(g, share, k + 1)[-1], g_best, M,
+                                            x_best, spread, sigmas)
+                x_lo, x_hi = min(x_lo, lo), max(x_hi, hi)
+            F_lo[q, i] = (x_lo - y[k] - sigmas * sigma) / (s_a_hat * (1.0 + compliance_spread))
+            F_hi[q, i] = (x_hi - y[k] + sigmas * sigma) / (s_a_hat * (1.0 - compliance_spread))
+    cmd = result.force_cmd[ks]
+    bound = 100.0 * np.maximum(F_hi / cmd - 1.0, 1.0 - F_lo / cmd).max(axis=0)
+    half = 100.0 * (0.5 * (F_hi - F_lo) / cmd).max(axis=0)
+    return ForceInterval(t=result.t[ks], force_lo=F_lo, force_hi=F_hi, force=result.force[ks],
+                         force_cmd=cmd, bound_pct=bound, half_width_pct=half,
+                         approach_samples=tuple(n_app))
+
+
+def _profile_range(x_of, g_best, M, x_best, spread, sigmas):
+    """(x_lo, x_hi), µm: ``x_of(g)`` over the factors the approach accepts,
+    ``d^T M d <= sigmas^2`` about the best fit ``g_best`` and within the box, linearised.
+
+    Solved in the approach's own coordinates, ``d = V diag(lambda)^(-1/2) w`` with
+    ``M = V diag(lambda) V^T``: the accepted set is the ball ``|w| <= sigmas`` and the box
+    eight linear constraints, so SLSQP sees a round problem (in the raw factors the
+    ellipsoid's axes differ by 1e4 and its line search stalls). Without the box the
+    extremum is the closed form ``sigmas sqrt(G M^-1 G)``; where SLSQP does not converge
+    that and the box's own extent, the wider of them, are used. The worse of the linear
+    value and the stage itself at the extremal factors is returned."""
+    from scipy.optimize import minimize
+    lo_box, hi_box = 1.0 - spread, 1.0 + spread
+    n = g_best.size
+    G = np.empty(n)
+    for j in range(n):
+        e = np.zeros(n)
+        e[j] = FI_STEP
+        G[j] = (x_of(g_best + e) - x_best) / FI_STEP
+    lam, V = np.linalg.eigh(M)
+    # a direction the approach leaves free (lambda ~ 0) is held by the box alone
+    T = V / np.sqrt(np.maximum(lam, 1e-12 * max(lam.max(), 1e-300)))
+    Gw = T.T @ G
+    lo_d, hi_d = lo_box - g_best, hi_box - g_best
+    cons = [{"type": "ineq", "fun": lambda w: sigmas * sigmas - w @ w,
+             "jac": lambda w: -2.0 * w},
+            {"type": "ineq", "fun": lambda w: hi_d - T @ w, "jac": lambda w: -T},
+            {"type": "ineq", "fun": lambda w: T @ w - lo_d, "jac": lambda w: T}]
+    box_hi = float(np.sum(np.maximum(G * lo_d, G * hi_d)))
+    box_lo = float(np.sum(np.minimum(G * lo_d, G * hi_d)))
+    out = []
+    for sgn in (-1.0, 1.0):
+        res = minimize(lambda w: -sgn * (Gw @ w), np.zeros(n), jac=lambda w: -sgn * Gw,
+                       method="SLSQP", constraints=cons)
+        d = T @ res.x
+        ok = (res.success and res.x @ res.x <= sigmas * sigmas * (1 + 1e-6)
+              and np.all(d <= hi_d + 1e-9) and np.all(d >= lo_d - 1e-9))
+        if ok:
+            x_lin = x_best + G @ d
+        else:
+            span = sigmas * math.sqrt(max(float(Gw @ Gw), 0.0))
+            x_lin = x_best + (max(-span, box_lo) if sgn < 0 else min(span, box_hi))
+            d = np.zeros(n)
+        x_nl = x_of(np.clip(g_best + d, lo_box, hi_box))
+        out.append(min(x_lin, x_nl) if sgn < 0 else max(x_lin, x_nl))
+    return out[0], out[1]
 
 
 def _check_reach(F_max, gaps, models, k_hat, s_a_hat, sensor, amplifier, sigma):
@@ -764,7 +1015,8 @@ def _wrap(n, status, t_all, dsc, t, z, o, settings, psig, hp):
                   force=o[:, :, HK.O_F], force_hat=o[:, :, HK.O_F_HAT],
                   force_cmd=o[:, :, HK.O_F_CMD], residual=o[:, :, HK.O_RES],
                   mode=o[:, :, HK.O_MODE].astype(int), object_xy=obj,
-                  contact_statistic=o[:, :, HK.O_STAT])
+                  contact_statistic=o[:, :, HK.O_STAT], contact_excess=o[:, :, HK.O_EXCESS],
+                  contact_cusum=o[:, :, HK.O_CUSUM])
     diverged = status != HK.STATUS_OK
     from .signals import evaluate_pack
     P = evaluate_pack(psig, t)[0]
@@ -1023,7 +1275,10 @@ MC_DTYPE = np.dtype(
      ("max_grasp_force_error_pct", np.float64), ("compliance_um_per_mN", np.float64),
      ("assumed_compliance_um_per_mN", np.float64), ("all_estimates_valid", np.bool_),
      ("max_free_statistic", np.float64), ("max_scaled_force_error_pct", np.float64),
-     ("all_models_consistent", np.bool_)]
+     ("all_models_consistent", np.bool_), ("max_free_excess", np.float64),
+     ("max_free_cusum", np.float64), ("force_bound_pct", np.float64),
+     ("force_half_width_pct", np.float64), ("force_model_half_width_pct", np.float64),
+     ("force_error_at_interval_pct", np.float64), ("force_inside_interval", np.bool_)]
     + [(f"f{i}_{name}", np.float64) for i in range(3) for name in PlantParams._fields])
 """Columns of :func:`monte_carlo` (NaN where a metric does not exist)."""
 
@@ -1045,7 +1300,19 @@ def draw_hand(n_runs, seed, stiffness_factor=(1.0 / 3.0, 3.0), finger_spread=0.1
     return k, fingers, seeds
 
 
-def _mc_row(k, fingers, noise_seed, s_a, calibrated, options):
+def _interval_columns(r, compliance_spread):
+    """The force interval's columns of a Monte Carlo row (NaN where none was asked for)."""
+    if compliance_spread is None:
+        return (math.nan,) * 4 + (False,)
+    fi = force_interval(r, compliance_spread=compliance_spread)
+    model = force_interval(r, compliance_spread=0.0)
+    inside = bool(np.all((fi.force >= fi.force_lo) & (fi.force <= fi.force_hi)))
+    err = float(100.0 * np.max(np.abs(fi.force / fi.force_cmd - 1.0)))
+    return (float(fi.bound_pct.max()), float(fi.half_width_pct.max()),
+            float(model.half_width_pct.max()), err, inside)
+
+
+def _mc_row(k, fingers, noise_seed, s_a, calibrated, options, interval=None):
     stages = [PlantParams(*row) for row in fingers]
     extra = {}
     if s_a is not None:
@@ -1071,19 +1338,24 @@ def _mc_row(k, fingers, noise_seed, s_a, calibrated, options):
             r.settings["actuator_compliance_um_per_mN"],
             r.settings["assumed_compliance_um_per_mN"], all(m["force_estimate_valid"]),
             max_free_statistic(r), grasp_force_error_pct(r, scaled=True, mean=False),
-            all(v is True for v in m["model_consistent"]))
+            all(v is True for v in m["model_consistent"]), max_free_statistic(r, "excess"),
+            max_free_statistic(r, "cusum")) + _interval_columns(r, interval)
 
 
-def max_free_statistic(result):
+def max_free_statistic(result, which="fit"):
     """Largest contact statistic of any finger before its true contact (sigmas): the
-    margin of the detector against a false alarm in free motion."""
+    margin of the detector against a false alarm in free motion. ``which``: "fit" the
+    deficit fit's (D2), "excess" the deficit's excess over the model-error envelope
+    (E2), "cusum" its cumulative sum (E3)."""
+    stat = {"fit": result.contact_statistic, "excess": result.contact_excess,
+            "cusum": result.contact_cusum}[which]
     out = -math.inf
     for i in range(3):
         c = result.metrics["contact_time_s"][i]
         free = result.t < (c if c is not None else math.inf)
         free &= result.mode[:, i] == HK.MODE_APPROACH
         if free.any():
-            out = max(out, float(result.contact_statistic[free, i].max()))
+            out = max(out, float(stat[free, i].max()))
     return out
 
 
@@ -1114,7 +1386,8 @@ def grasp_force_error_pct(result, scaled=False, mean=True):
 
 
 def monte_carlo(n_runs=32, seed=0, *, stiffness_factor=(1.0 / 3.0, 3.0), finger_spread=0.1,
-                workers=None, compliance_spread=0.0, calibrated=False, **options):
+                workers=None, compliance_spread=0.0, calibrated=False, interval=False,
+                **options):
     """Grasps with the object stiffness and the fingers drawn at random.
 
     Parameters
@@ -1138,6 +1411,13 @@ def monte_carlo(n_runs=32, seed=0, *, stiffness_factor=(1.0 / 3.0, 3.0), finger_
     calibrated : bool
         Run :func:`calibrate` on each draw's fingers (10 nm noise, the draw's
         true compliance) and grasp with its models and compliance.
+    interval : bool
+        Also bound each run's true force from its readings alone
+        (:func:`force_interval` with the draw's ``compliance_spread`` and the grasp's
+        ``model_spread``): columns ``force_bound_pct``, ``force_half_width_pct``,
+        ``force_model_half_width_pct`` (the same with the compliance known),
+        ``force_error_at_interval_pct`` (the true error at the interval's times) and
+        ``force_inside_interval``; NaN and False without it.
     **options
         Keywords of :func:`grasp` applied to every run (not
         ``object_stiffness_mN_per_um``, ``fingers``, ``seed``).
@@ -1174,7 +1454,8 @@ def monte_carlo(n_runs=32, seed=0, *, stiffness_factor=(1.0 / 3.0, 3.0), finger_
             workers = len(os.sched_getaffinity(0))
         except AttributeError:
             workers = os.cpu_count() or 1
-    jobs = [(k[j], fingers[j], seeds[j], s_a[j], calibrated, options) for j in range(n_runs)]
+    jobs = [(k[j], fingers[j], seeds[j], s_a[j], calibrated, options,
+             compliance_spread if interval else None) for j in range(n_runs)]
     if int(workers) <= 1:
         rows = [_mc_row(*job) for job in jobs]
     else:
@@ -1188,7 +1469,12 @@ def monte_carlo(n_runs=32, seed=0, *, stiffness_factor=(1.0 / 3.0, 3.0), finger_
                                                  "assumed_compliance_um_per_mN",
                                                  "all_estimates_valid", "max_free_statistic",
                                                  "max_scaled_force_error_pct",
-                                                 "all_models_consistent"]
+                                                 "all_models_consistent", "max_free_excess",
+                                                 "max_free_cusum", "force_bound_pct",
+                                                 "force_half_width_pct",
+                                                 "force_model_half_width_pct",
+                                                 "force_error_at_interval_pct",
+                                                 "force_inside_interval"]
     for j, row in enumerate(rows):
         for name, value in zip(names, row):
             table[name][j] = value
