@@ -109,7 +109,7 @@ def test_digital_pack_holds_minus_kappa_and_the_printed_step():
                                       law="published")
     assert np.array_equal(coded, printed)
     assert coded[digital.DK.CP_LAW] == digital.DK.LAW_PUBLISHED
-    assert digital.Controller("published-as-coded").gains == pl.Gains()
+    assert pl.Controller("published-as-coded").gains == pl.Gains()
 
 
 def test_sampled_coded_run_is_the_sampled_printed_run_with_minus_kappa():

@@ -18,7 +18,7 @@ from scipy.integrate import solve_ivp
 from scipy.signal import cont2discrete
 
 import piezoloop as pl
-from piezoloop import TABLE_I, Gains, PiezoloopError, analysis, digital
+from piezoloop import TABLE_I, Gains, PiezoloopError, analysis, digital, sampled
 from piezoloop import _digital_kernels as DK
 
 SET1 = TABLE_I[1]
@@ -31,7 +31,7 @@ def realistic(**kw):
     if key not in _cache:
         opts = dict(digital.REALISTIC, warn=False)
         opts.update(kw)
-        _cache[key] = digital.simulate_sampled(1, **opts)
+        _cache[key] = sampled.simulate_sampled(1, **opts)
     return _cache[key]
 
 
@@ -116,9 +116,9 @@ def test_sensor_bandwidth_is_a_first_order_lag_of_the_true_position():
 
 def test_amplifier_bandwidth_runs_close_to_the_staircase():
     """A 20 kHz amplifier lag barely changes the loop; the plant then takes substeps."""
-    fast = digital.simulate_sampled(1, sample_time=1e-4, delay_samples=1, t_end=3.0, warn=False,
+    fast = sampled.simulate_sampled(1, sample_time=1e-4, delay_samples=1, t_end=3.0, warn=False,
                                     amplifier=pl.Amplifier(bandwidth_hz=2e4))
-    zoh_ = digital.simulate_sampled(1, sample_time=1e-4, delay_samples=1, t_end=3.0, warn=False)
+    zoh_ = sampled.simulate_sampled(1, sample_time=1e-4, delay_samples=1, t_end=3.0, warn=False)
     assert fast.metrics["max_abs_error_um"] < 0.002
     assert np.max(np.abs(fast.y - zoh_.y)) < 0.05
 
@@ -231,7 +231,7 @@ def test_signal_layout_constants_agree():
 
 def test_a_signal_reference_drives_the_digital_loop():
     from piezoloop import signals
-    r = digital.simulate_sampled(1, sample_time=1e-4, delay_samples=0, t_end=6.0, warn=False,
+    r = sampled.simulate_sampled(1, sample_time=1e-4, delay_samples=0, t_end=6.0, warn=False,
                                  reference=signals.Triangle(40.0, 0.5))
     v, _, _ = signals.evaluate_pack(signals.Triangle(40.0, 0.5).kernel_pack(), r.t)
     assert np.array_equal(r.y_d, v) or np.max(np.abs(r.y_d - v)) < 1e-12
@@ -257,7 +257,7 @@ def test_sensor_quantises_clips_and_seeds_its_noise():
 
 def test_noise_reaches_the_record_and_is_reproducible():
     a = realistic()
-    b = digital.simulate_sampled(1, **dict(digital.REALISTIC, warn=False))
+    b = sampled.simulate_sampled(1, **dict(digital.REALISTIC, warn=False))
     assert np.array_equal(a.y_meas, b.y_meas) and np.array_equal(a.y, b.y)
     q = 200.0 / 2 ** 16
     codes = (a.y_meas + 100.0) / q
@@ -288,21 +288,21 @@ def test_amplifier_dac_clip_and_slew():
 def test_saturation_freezes_the_integral_and_clips_the_voltage():
     """A ±20 V amplifier cannot follow 80 µm: u sits at the limit, xi does not wind up."""
     amp = pl.Amplifier(u_min=-20.0, u_max=20.0)
-    r = digital.simulate_sampled(1, sample_time=1e-4, delay_samples=1, amplifier=amp,
+    r = sampled.simulate_sampled(1, sample_time=1e-4, delay_samples=1, amplifier=amp,
                                  t_end=4.0, warn=False)
     assert np.max(np.abs(r.u)) <= 20.0 and np.max(np.abs(r.u_cmd)) <= 20.0
     at_limit = np.abs(r.u_cmd) >= 20.0
     assert at_limit.sum() > 1000
     frozen = at_limit[1:] & at_limit[:-1]
     assert np.all(np.diff(r.xi)[frozen[:len(r.xi) - 1]] == 0.0)
-    wound = digital.simulate_sampled(1, sample_time=1e-4, delay_samples=1, amplifier=amp,
+    wound = sampled.simulate_sampled(1, sample_time=1e-4, delay_samples=1, amplifier=amp,
                                      t_end=4.0, warn=False, freeze_integral=False)
     assert np.max(np.abs(wound.xi)) > 10 * np.max(np.abs(r.xi))
 
 
 def test_slew_clamp_bounds_the_command_rate():
     amp = pl.Amplifier(slew_V_per_ms=1.0)
-    r = digital.simulate_sampled(1, sample_time=1e-4, delay_samples=1, amplifier=amp,
+    r = sampled.simulate_sampled(1, sample_time=1e-4, delay_samples=1, amplifier=amp,
                                  t_end=1.0, warn=False)
     assert np.max(np.abs(r.u_dot)) <= 1e3 * (1 + 1e-12)
     assert np.max(np.abs(np.diff(r.u))) <= 1e3 * 1e-4 + 1e-12
@@ -326,7 +326,7 @@ def test_tiny_sample_time_approaches_the_continuous_loop():
 
 def test_simulate_dispatches_and_keeps_continuous_defaults():
     r = pl.simulate(1, t_end=0.01, sample_time=1e-4, warn=False)
-    assert isinstance(r, digital.SampledResult)
+    assert isinstance(r, pl.Result) and r.sampled and r.u_cmd.shape == r.t.shape
     assert r.scenario.gains == digital.DIGITAL_GAINS
     c = pl.simulate(1, t_end=0.01, warn=False, sample_time=0)
     assert c.scenario.gains == Gains()
@@ -347,7 +347,7 @@ def test_simulate_dispatches_and_keeps_continuous_defaults():
 def test_observer_is_driven_by_the_applied_voltage():
     """With a coarse DAC the observer's h_hat follows the quantised staircase, not u_cmd."""
     amp = pl.Amplifier(u_min=-150.0, u_max=150.0, bits=10)
-    r = digital.simulate_sampled(1, sample_time=1e-4, delay_samples=1, amplifier=amp,
+    r = sampled.simulate_sampled(1, sample_time=1e-4, delay_samples=1, amplifier=amp,
                                  t_end=3.0, warn=False)
     assert r.metrics["max_abs_error_um"] < 0.5
     # the observer's h_hat stays within a DAC step's worth of h
@@ -375,7 +375,7 @@ def test_discrete_observer_is_the_zoh_of_observer_4():
 def test_the_dither_is_not_taken_for_a_limit_cycle():
     """Set 2 under the paper's disturbances: the dither (C7) acts about 3 s and puts a
     500 Hz line on the error; that line is not an oscillation."""
-    r = digital.simulate_sampled(2, "corrected", "paper", sample_time=1e-4, delay_samples=0,
+    r = sampled.simulate_sampled(2, "corrected", "paper", sample_time=1e-4, delay_samples=0,
                                  warn=False)
     assert 2.0 < r.metrics["dither_s"] < 4.0
     assert not r.metrics["oscillating"]
@@ -421,7 +421,7 @@ def test_open_loop_feedforward_on_the_pi_plant_does_not_oscillate():
 def test_controller_step_closed_by_hand_reproduces_the_simulation(delay):
     opts = dict(digital.REALISTIC, delay_samples=delay)
     t_end = 0.3
-    sim = digital.simulate_sampled(1, t_end=t_end, warn=False, disturbance="paper", **opts)
+    sim = sampled.simulate_sampled(1, t_end=t_end, warn=False, disturbance="paper", **opts)
     n = sim.t.size
     ctrl = pl.Controller("corrected", model=SET1, sample_time=opts["sample_time"],
                          amplifier=opts["amplifier"], delay_samples=delay)
@@ -531,11 +531,11 @@ def test_loop_analysis_matches_the_simulation_on_stability():
     assert math.isnan(bad.phase_margin_deg)
     assert bad.min_damping < 0.0 < good.min_damping
     assert good.gain_margin > 2.0 and good.peak_sensitivity < 2.0
-    r = digital.simulate_sampled(1, sample_time=1e-4, delay_samples=1, modes=((500.0, 0.01),),
+    r = sampled.simulate_sampled(1, sample_time=1e-4, delay_samples=1, modes=((500.0, 0.01),),
                                  gains=g, t_end=3.0, warn=False)
     assert r.metrics["oscillating"]
     assert r.diverged or 400.0 < r.metrics["limit_cycle_hz"] < 600.0
-    r = digital.simulate_sampled(1, sample_time=1e-4, delay_samples=1, modes=MODES, gains=g,
+    r = sampled.simulate_sampled(1, sample_time=1e-4, delay_samples=1, modes=MODES, gains=g,
                                  t_end=3.0, warn=False)
     assert not r.metrics["oscillating"]
 
@@ -543,12 +543,12 @@ def test_loop_analysis_matches_the_simulation_on_stability():
 # --- the issue's targets (accuracy properties) ---------------------------------------------
 
 def test_target_ideal_sampling_10kHz():
-    r = digital.simulate_sampled(1, sample_time=1e-4, delay_samples=0, warn=False)
+    r = sampled.simulate_sampled(1, sample_time=1e-4, delay_samples=0, warn=False)
     assert r.metrics["max_abs_error_um"] <= 1e-3
 
 
 def test_target_paper_disturbances_ideal_sampling():
-    r = digital.simulate_sampled(1, "corrected", "paper", sample_time=1e-4, delay_samples=0,
+    r = sampled.simulate_sampled(1, "corrected", "paper", sample_time=1e-4, delay_samples=0,
                                  warn=False)
     assert r.metrics["max_abs_error_um"] <= 5e-3
 
@@ -571,7 +571,7 @@ def test_target_realistic_four_corners():
     worst_family = [SET1._replace(d_p=SET1.d_p * 0.8, A_bw=SET1.A_bw * 1.2, G_bw=SET1.G_bw * 1.2,
                                   B_bw=SET1.B_bw * fb, tau=SET1.tau * ft)
                     for fb in (0.8, 1.2) for ft in (0.8, 1.2)]
-    rows = digital.corners(1, plants=worst_family, **digital.REALISTIC)
+    rows = sampled.corners(1, plants=worst_family, **digital.REALISTIC)
     assert len(rows) == 4
     assert not any(r["oscillating"] for r in rows)
     assert worst(rows) <= 0.02
@@ -580,7 +580,7 @@ def test_target_realistic_four_corners():
 @pytest.mark.slow       # 32 corners x 2 (the 4-corner test covers it in make test)
 @pytest.mark.parametrize("Ts", [1e-4, 2e-4])
 def test_target_realistic_all_32_corners(Ts):
-    rows = digital.corners(1, **dict(digital.REALISTIC, sample_time=Ts))
+    rows = sampled.corners(1, **dict(digital.REALISTIC, sample_time=Ts))
     assert len(rows) == 32
     assert not any(r["oscillating"] for r in rows)
     assert worst(rows) <= 0.02
@@ -610,10 +610,11 @@ def test_target_single_mode_does_not_oscillate(f):
 
 # --- the public entry points document every parameter --------------------------------------
 
-@pytest.mark.parametrize("func", [digital.simulate_sampled, digital.corners,
-                                  digital.make_sampled_scenario, digital.controller_pack,
+@pytest.mark.parametrize("func", [sampled.simulate_sampled, sampled.corners,
+                                  sampled.make_sampled_scenario, digital.controller_pack,
                                   digital.linear_plant, digital.plant_pack, analysis.loop,
-                                  pl.Controller, pl.Sensor, pl.Amplifier, digital.SampledPlant],
+                                  pl.Controller, digital.LawController, pl.Sensor, pl.Amplifier,
+                                  digital.SampledPlant],
                          ids=lambda f: f.__name__)
 def test_digital_entry_points_document_every_parameter(func):
     import inspect
@@ -636,7 +637,7 @@ def test_bad_sampled_inputs_are_rejected(kw):
     args = dict(set=1, t_end=0.01, sample_time=1e-4)
     args.update(kw)
     with pytest.raises(PiezoloopError):
-        digital.simulate_sampled(**args)
+        sampled.simulate_sampled(**args)
 
 
 def test_gains_as_a_mapping_override_the_digital_defaults():

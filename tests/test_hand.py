@@ -302,7 +302,7 @@ def test_digital_grasp_reuses_the_digital_loop_bit_for_bit():
     for i, stage in enumerate(H.default_fingers()):
         plant = D.SampledPlant(stage, Ts, 1, R["amplifier"], R["sensor"], R["modes"],
                                R["creep"], initial=rest, n_samples=n)
-        ctrl = D.Controller(model=stage, sample_time=Ts, amplifier=R["amplifier"],
+        ctrl = D.LawController(model=stage, sample_time=Ts, amplifier=R["amplifier"],
                             delay_samples=1, initial=rest, reference=H._QuadraticPiece())
         rr = rr_dot = 0.0
         y, u = np.empty(n), np.empty(n)

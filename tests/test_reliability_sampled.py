@@ -26,7 +26,7 @@ import numpy as np
 import pytest
 
 import piezoloop as pl
-from piezoloop import _files, baselines, digital
+from piezoloop import _files, baselines, digital, sampled
 from piezoloop.params import PiezoloopError
 from cli_helpers import assert_one_error_line, call
 
@@ -83,7 +83,7 @@ def test_bad_scenario_blocks_are_one_error_line(capsys, in_tmp, body, key):
 def test_a_huge_delay_is_refused_with_the_bound_before_allocating(capsys, in_tmp):
     tracemalloc.start()
     try:
-        for make in (lambda: digital.simulate_sampled(sample_time=1e-4, delay_samples=10 ** 12),
+        for make in (lambda: sampled.simulate_sampled(sample_time=1e-4, delay_samples=10 ** 12),
                      lambda: pl.Controller(delay_samples=10 ** 12),
                      lambda: pl.Controller("pi", delay_samples=10 ** 12),
                      lambda: digital.SampledPlant(pl.TABLE_I[1], 1e-4, 10 ** 12)):
@@ -121,10 +121,10 @@ def test_feedforward_pi_on_set_4_is_refused_before_the_run_with_the_reason(capsy
 # --- 2. the continuous loop's checks in the sampled loop and the hand -------------------------
 
 SAMPLED_RUNS = {
-    "corrected": lambda **kw: digital.simulate_sampled(1, "corrected", t_end=0.01,
+    "corrected": lambda **kw: sampled.simulate_sampled(1, "corrected", t_end=0.01,
                                                        sample_time=1e-4, **kw),
     "pi": lambda **kw: pl.simulate(1, "pi", t_end=0.01, sample_time=1e-4, **kw),
-    "corners": lambda **kw: digital.corners(1, t_end=0.01, sample_time=1e-4, workers=1,
+    "corners": lambda **kw: sampled.corners(1, t_end=0.01, sample_time=1e-4, workers=1,
                                             fields=("tau",), **kw),
 }
 
@@ -169,7 +169,7 @@ def test_a_horizon_of_too_few_or_partial_samples_is_refused_naming_both(capsys, 
     for w in words:
         assert w in line, line
     with pytest.raises(PiezoloopError, match="fewer than 2 samples"):
-        digital.simulate_sampled(t_end=10.0, sample_time=20.0)
+        sampled.simulate_sampled(t_end=10.0, sample_time=20.0)
     with pytest.raises(PiezoloopError, match="whole number of samples"):
         pl.simulate(1, "pi", t_end=1.0, sample_time=3e-4)
 
@@ -177,7 +177,7 @@ def test_a_horizon_of_too_few_or_partial_samples_is_refused_naming_both(capsys, 
 def test_a_run_shorter_than_the_metric_window_reports_none(capsys):
     """1 s of run, the window from 2 s: no error, no limit cycle was measured (was
     oscillating: false, limit_cycle_um: 0.0)."""
-    r = digital.simulate_sampled(1, "corrected", t_end=1.0, sample_time=1e-4)
+    r = sampled.simulate_sampled(1, "corrected", t_end=1.0, sample_time=1e-4)
     m = r.metrics
     assert not r.diverged
     for key in ("max_abs_error_um", "rms_error_um", "limit_cycle_um", "limit_cycle_hz",
@@ -203,9 +203,9 @@ def test_a_metric_window_of_too_few_samples_measures_no_limit_cycle():
 def test_a_mode_far_above_the_sampling_frequency_is_refused():
     """A 1e15 Hz mode changed the stage's DC gain by 3 % through the ZOH in float64."""
     with pytest.raises(PiezoloopError, match=r"f_hz = 1e\+15 Hz .*100 x the sampling"):
-        digital.simulate_sampled(t_end=0.01, sample_time=1e-4, modes=[(1e15, 0.02)])
+        sampled.simulate_sampled(t_end=0.01, sample_time=1e-4, modes=[(1e15, 0.02)])
     with pytest.raises(PiezoloopError, match="bandwidth_hz"):
-        digital.simulate_sampled(t_end=0.01, sample_time=1e-4,
+        sampled.simulate_sampled(t_end=0.01, sample_time=1e-4,
                                  sensor=pl.Sensor(bandwidth_hz=1e9))
     with pytest.raises(PiezoloopError, match="f_hz"):
         digital.SampledPlant(pl.TABLE_I[1], 1e-4, modes=[(1e15, 0.02)])

@@ -431,7 +431,7 @@ def test_realistic_scenario_is_simulate_realistic_bit_for_bit():
     assert parse_scenario(tomllib.loads(tomli_w.dumps(sf.to_dict()))) == sf
 
 
-def test_baseline_scenario_is_simulate_baseline_bit_for_bit():
+def test_baseline_scenario_is_simulate_of_the_baseline_bit_for_bit():
     sf = parse('[controller]\nkind = "pi-notch"\n' + REALISTIC_TOML)
     same_sampled(sf.run(), simulate(controller="pi-notch", t_end=0.3, **digital.REALISTIC))
 

@@ -28,12 +28,12 @@ _EXPORTS = {
     "batch": ("monte_carlo", "run_long"),
     "scenario": ("ScenarioFile", "load_scenario"),
     "codegen": ("export_c",),
-    "digital": ("DIGITAL_GAINS", "Amplifier", "Controller", "Creep", "Mode", "SampledResult",
-                "Sensor"),
+    "digital": ("DIGITAL_GAINS", "Amplifier", "Creep", "Mode", "Sensor"),
+    "sampled": ("Controller", "SampledController", "SampledResult"),
 }
 _HOME = {name: module for module, names in _EXPORTS.items() for name in names}
-_SUBMODULES = ("analysis", "digital", "hand", "instruments", "laws", "letters", "signals",
-               "solvers")
+_SUBMODULES = ("analysis", "digital", "hand", "instruments", "laws", "letters", "result",
+               "sampled", "signals", "solvers")
 
 __all__ = sorted(_HOME) + list(_SUBMODULES)
 

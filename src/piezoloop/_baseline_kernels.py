@@ -23,10 +23,11 @@ side of the move, which is known: ``v`` is increasing in ``u`` where the
 branch slope ``dv/du`` is positive). With the true plant equal to the model,
 ``v = w`` at every sample: the plant left is the linear stage.
 
-The driver :func:`simulate_baseline` is ``_digital_kernels.simulate_sampled``
-with this step: the same plant blocks, in the same order, the same record
-columns (``R_X_HAT`` holds ``w``, ``R_H_HAT`` the compensator's ``h_hat``,
-``R_XI`` the PI integral, ``R_H_D`` the PI output ``c``). Units: µm, V, s.
+The sampled-data loop runs this step through the one driver of every controller kind,
+``_sampled_kernels.sample_loop`` (entry ``simulate_baseline``): the same plant blocks, in
+the same order, the same record columns (``R_X_HAT`` holds ``w``, ``R_H_HAT`` the
+compensator's ``h_hat``, ``R_XI`` the PI integral, ``R_H_D`` the PI output ``c``).
+Units: µm, V, s.
 
 References
 ----------
@@ -39,11 +40,7 @@ import math
 
 from numba import njit
 
-from ._digital_kernels import (
-    N_REC, PS_H, PS_LEVEL, PS_S, R_H, R_H_D, R_H_HAT, R_U, R_U_CMD, R_U_DOT, R_X, R_X_HAT,
-    R_XI, R_Y, R_Y_D, R_Y_MEAS, STATUS_BOUND, STATUS_NONFINITE, STATUS_OK, _plant_apply,
-    SIG_SINES, _plant_measure, _plant_output, amp_level, bw_jump, signal_eval, sine_phase,
-)
+from ._digital_kernels import SIG_SINES, amp_level, bw_jump, signal_eval, sine_phase  # noqa: F401
 from ._kernels import INLINE, JIT
 
 # --- baseline controller pack ----------------------------------------------------------
@@ -271,42 +268,7 @@ def _baseline_step(cs, cp, y, u_applied):
     return u
 
 
-@njit(**JIT)
-def simulate_baseline(n_samples, cs, cp, ps, pp, noise, bound, rec):
-    """Closed sampled-data loop of a baseline; ``_digital_kernels.simulate_sampled``'s
-    driver with :func:`baseline_step`. Returns ``(rows written, status)``."""
-    status = STATUS_OK
-    n_done = 0
-    for k in range(n_samples):
-        y_true = _plant_output(ps, pp, 0)
-        y_m = _plant_measure(ps, pp, noise[k])
-        h = ps[PS_H]
-        x = ps[PS_S]
-        u_cmd = _baseline_step(cs, cp, y_m, ps[PS_LEVEL])
-        n_done = k + 1
-        if not (math.isfinite(y_true) and math.isfinite(u_cmd) and math.isfinite(h)):
-            status = STATUS_NONFINITE
-        elif abs(y_true) > bound or abs(u_cmd) > bound or abs(h) > bound:
-            status = STATUS_BOUND
-        level = _plant_apply(ps, pp, u_cmd) if status == STATUS_OK else ps[PS_LEVEL]
-        rec[k, R_Y] = y_true
-        rec[k, R_Y_MEAS] = y_m
-        rec[k, R_Y_D] = cs[BS_Y_D]
-        rec[k, R_U_CMD] = u_cmd
-        rec[k, R_U] = level
-        rec[k, R_U_DOT] = cs[BS_U_DOT]
-        rec[k, R_H] = h
-        rec[k, R_X] = x
-        rec[k, R_X_HAT] = cs[BS_W]
-        rec[k, R_H_HAT] = cs[BS_H_FF]
-        rec[k, R_XI] = cs[BS_XI]
-        rec[k, R_H_D] = cs[BS_C]
-        if status != STATUS_OK:
-            break
-    return n_done, status
-
-
-__all__ = ["N_REC", "baseline_step", "compensate", "simulate_baseline"]
+__all__ = ["baseline_step", "compensate"]
 
 
 # Last step of the import: drop this module's cached kernels if its sources changed.

@@ -569,8 +569,8 @@ def controller_step(cs, cp, y, u_applied):
 
 
 # The sample's two steps, _controller_step and _plant_apply, are ordinary compiled functions
-# (JIT), not IR-inlined: every driver (simulate_sampled, the hand's, the baselines', the
-# entry points) calls the one compiled copy. Inlined, each driver typed them again: the cold
+# (JIT), not IR-inlined: every driver (``_sampled_kernels.sample_loop``'s entries, the hand's,
+# the entry points) calls the one compiled copy. Inlined, each driver typed them again: the cold
 # compile of the sampled loop, a baseline, the digital hand and the two entry points took
 # 86 s against 23 s now, for about 5 % more per sample (a call with its arrays' reference
 # counts, once per sample rather than once per stage).
@@ -811,62 +811,6 @@ def controller_steps(cs, cp, y, u_applied, out):
     """:func:`controller_step` over arrays ``y``, ``u_applied`` into ``out`` (benchmarks)."""
     for i in range(y.shape[0]):
         out[i] = _controller_step(cs, cp, y[i], u_applied[i])
-
-
-# ======================================================================================
-# the sampled-data driver
-# ======================================================================================
-
-@njit(**JIT)
-def simulate_sampled(n_samples, cs, cp, ps, pp, noise, bound, rec):
-    """Closed sampled-data loop over ``n_samples`` samples; one record row per sample.
-
-    ``rec[k]`` (``R_*`` columns) holds, at t_k: true position, measured
-    position, reference, command, applied staircase level over
-    [t_k, t_{k+1}), the command's rate, h, x, the controller's x_hat, h_hat,
-    xi and h_d. Returns ``(rows written, status)``.
-
-    Notes
-    -----
-    Per sample: (1) the sensor reads the sensed position plus ``noise[k]``;
-    (2) :func:`controller_step`, told the voltage applied over the last
-    sample; (3) the command enters the plant's delay line, the command
-    issued ``delay`` samples ago passes the amplifier and the plant advances
-    over the sample (:func:`plant_apply`). :class:`piezoloop.digital.SampledPlant`
-    calls the same three functions.
-    """
-    status = STATUS_OK
-    n_done = 0
-    for k in range(n_samples):
-        # (1) sensor
-        y_true = _plant_output(ps, pp, 0)
-        y_m = _plant_measure(ps, pp, noise[k])
-        h = ps[PS_H]
-        x = ps[PS_S]
-        # (2) controller, told what was applied over the last sample
-        u_cmd = _controller_step(cs, cp, y_m, ps[PS_LEVEL])
-        n_done = k + 1
-        if not (math.isfinite(y_true) and math.isfinite(u_cmd) and math.isfinite(h)):
-            status = STATUS_NONFINITE
-        elif abs(y_true) > bound or abs(u_cmd) > bound or abs(h) > bound:
-            status = STATUS_BOUND
-        # (3) delay line, amplifier, plant over [t_k, t_{k+1})
-        level = _plant_apply(ps, pp, u_cmd) if status == STATUS_OK else ps[PS_LEVEL]
-        rec[k, R_Y] = y_true
-        rec[k, R_Y_MEAS] = y_m
-        rec[k, R_Y_D] = cs[CS_Y_D]
-        rec[k, R_U_CMD] = u_cmd
-        rec[k, R_U] = level
-        rec[k, R_U_DOT] = cs[CS_U_DOT]
-        rec[k, R_H] = h
-        rec[k, R_X] = x
-        rec[k, R_X_HAT] = cs[CS_X_HAT]
-        rec[k, R_H_HAT] = cs[CS_H_HAT]
-        rec[k, R_XI] = cs[CS_XI]
-        rec[k, R_H_D] = cs[CS_H_D]
-        if status != STATUS_OK:
-            break
-    return n_done, status
 
 
 # Last step of the import: drop this module's cached kernels if its sources changed.

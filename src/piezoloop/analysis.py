@@ -23,7 +23,7 @@ import numpy as np
 
 from . import _digital_kernels as DK
 from .digital import (
-    Controller, SampledPlant, _check_sampling, _creep, _digital_gains, _modes, linear_plant,
+    LawController, SampledPlant, _check_sampling, _creep, _digital_gains, _modes, linear_plant,
     notch_of,
 )
 from .params import PiezoloopError, plant_from_set, validate_plant
@@ -117,7 +117,7 @@ def operating_point(model, gains, sample_time, delay_samples, plant=None, t_op=0
     pack, the measurement there (µm) and the true plant's h (µm).
     """
     plant = plant or model
-    ctrl = Controller(controller, model=model, sample_time=sample_time,
+    ctrl = LawController(controller, model=model, sample_time=sample_time,
                       delay_samples=delay_samples, gains=gains,
                       **({"notch_hz": notch[0], "notch_zeta": notch[1]} if notch else {}))
     n = int(round(t_op / sample_time))

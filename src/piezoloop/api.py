@@ -29,14 +29,13 @@ from .params import (
     to_pack, validate_plant, warn_if_unbounded,
 )
 from .params import set_number as validate_set_number
+from .result import METRICS_FROM_S, Divergence, Result, compute_metrics  # noqa: F401
 
 PrandtlIshlinskii = M.PrandtlIshlinskii
 
 CONTROLLERS = {name: law.law_id for name, law in LAWS.items()}
 """Kernel law id by controller name, generated from :data:`piezoloop.laws.LAWS`."""
 SOLVERS = ("ode5", "ode4", "ode2", "ode1", "adaptive", "stiff", "rodas4", "rodas5")
-METRICS_FROM_S = 2.0
-"""Tracking metrics ignore the transient before this time (core contract)."""
 DIVERGENCE_BOUND = 1e6
 """A state component beyond this magnitude (µm or V) counts as divergence."""
 STATUS_TEXT = {
@@ -386,126 +385,6 @@ def make_scenario(set=1, controller="corrected", disturbance="none", *, params=N
                     disturbance_name=dist_name, signals=signals or None)
 
 
-@dataclass(frozen=True)
-class Divergence:
-    """Where and why a run stopped early.
-
-    Attributes
-    ----------
-    time_s : float
-        Time reached, s.
-    reason : str
-    state : dict
-        The state there (µm, V).
-    kind : {"loop", "solver"}
-        ``"loop"``: the closed loop itself left the bound (an error-controlled
-        or L-stable solver agrees). ``"solver"``: the solver failed (a fixed
-        step beyond its stability limit, a collapsed step, an exhausted step
-        budget); it says nothing about the law.
-    """
-
-    time_s: float
-    reason: str
-    state: dict
-    kind: str = "loop"
-
-
-@dataclass(frozen=True)
-class Result:
-    """A recorded trajectory (µm, V, s) and its metrics.
-
-    Attributes
-    ----------
-    t, y, y_d, u, u_dot, x, h, x_hat, h_hat, h_d, xi : ndarray
-        Recorded signals. ``h_d`` is the hysteresis state the law asks for
-        (eq. (8) for ``published``, with ``A - kappa_1`` for ``published-as-coded``;
-        ``d_p u - v_d`` for ``corrected``).
-        For a Prandtl-Ishlinskii plant, which has no ``h``, ``h`` is
-        ``d_p u - v`` with the controller model's ``d_p`` and the plant's
-        lumped input ``v = sum w_i p_i``: the quantity ``h_hat`` estimates.
-    metrics : dict
-        The core contract (see :func:`compute_metrics`).
-    divergence : Divergence or None
-    stats : dict
-        Solver counters (steps, rhs evaluations).
-    states : ndarray
-        Every recorded state, (n, layout.size), columns in ``layout.names`` order.
-    layout : Layout
-        The blocks of the state vector; :meth:`block` gives one by name.
-    """
-
-    scenario: Scenario
-    t: np.ndarray
-    y: np.ndarray
-    y_d: np.ndarray
-    u: np.ndarray
-    u_dot: np.ndarray
-    x: np.ndarray
-    h: np.ndarray
-    x_hat: np.ndarray
-    h_hat: np.ndarray
-    h_d: np.ndarray
-    xi: np.ndarray
-    metrics: dict = field(repr=False)
-    divergence: Divergence | None = None
-    stats: dict = field(default_factory=dict)
-    states: np.ndarray | None = field(default=None, repr=False)
-    layout: Layout | None = field(default=None, repr=False)
-
-    def block(self, name):
-        """The recorded states of block ``name`` ("plant", "observer", "controller"),
-        as a dict of state name -> array (µm, V)."""
-        try:
-            sl = self.layout.blocks[name]
-        except KeyError:
-            raise KeyError(f"no block {name!r}; blocks: {', '.join(self.layout.blocks)}") from None
-        return {n: self.states[:, i] for n, i in zip(self.layout.names[sl], range(sl.start, sl.stop))}
-
-    @property
-    def diverged(self):
-        return self.divergence is not None
-
-    @property
-    def error(self):
-        """Tracking error y - y_d (µm)."""
-        return self.y - self.y_d
-
-    def columns(self):
-        """Named columns with units, as written to CSV / npz."""
-        return {"t_s": self.t, "y_um": self.y, "y_d_um": self.y_d, "u_V": self.u,
-                "u_dot_V_per_s": self.u_dot, "x_um": self.x, "h_um": self.h,
-                "x_hat_um": self.x_hat, "h_hat_um": self.h_hat, "h_d_um": self.h_d}
-
-
-def compute_metrics(scenario, t, y, y_d, u, u_dot, divergence, metrics_from=METRICS_FROM_S):
-    """The metrics of the core contract.
-
-    ``max_abs_error_um`` and ``rms_error_um`` are |y - y_d| over
-    ``t >= metrics_from``, None when the run diverged or never got there.
-    ``divergence_kind`` is None, ``"loop"`` or ``"solver"`` (:class:`Divergence`).
-    """
-    diverged = divergence is not None
-    mask = t >= metrics_from - 1e-12
-    if diverged or not mask.any() or scenario.controller == "open-loop":
-        max_err = rms_err = None
-    else:
-        err = y[mask] - y_d[mask]
-        max_err = float(np.max(np.abs(err)))
-        rms_err = float(np.sqrt(np.mean(err ** 2)))
-    return {
-        "set": scenario.set_number,
-        "controller": scenario.controller,
-        "disturbance": scenario.disturbance_name,
-        "diverged": diverged,
-        "diverged_at_s": float(divergence.time_s) if diverged else None,
-        "divergence_kind": divergence.kind if diverged else None,
-        "max_abs_error_um": max_err,
-        "rms_error_um": rms_err,
-        "max_abs_u_V": float(np.max(np.abs(u))) if u.size else None,
-        "max_abs_udot_V_per_s": float(np.max(np.abs(u_dot))) if u_dot.size else None,
-    }
-
-
 def _check_run_options(t_end, dt, solver, record_dt, rtol=1e-8, atol=1e-8, dt_max=None,
                        bound=DIVERGENCE_BOUND, max_steps=50_000_000, memory_limit=None,
                        metrics_from=METRICS_FROM_S):
@@ -716,11 +595,11 @@ def simulate(set=1, controller="corrected", disturbance="none", t_end=10.0, dt=1
         ``memory_limit``). Unknown keywords raise
         TypeError.
         ``sample_time=Ts > 0`` (s) runs the sampled-data loop of the digital
-        law instead (:func:`piezoloop.digital.simulate_sampled`, with
-        ``delay_samples``, ``sensor``, ``amplifier``, ``modes``, ``creep``;
-        ``dt`` and ``solver`` do not apply) and returns a
-        :class:`~piezoloop.digital.SampledResult`. Its gains default to
-        :data:`piezoloop.digital.DIGITAL_GAINS`, not the paper's.
+        loop instead (:func:`piezoloop.sampled.simulate_sampled`, every controller
+        kind of the sampled loop, with ``delay_samples``, ``sensor``, ``amplifier``,
+        ``modes``, ``creep``; ``dt`` and ``solver`` do not apply); it returns the same
+        :class:`Result`, with ``y_meas``, ``u_cmd`` and ``faults`` filled. Its gains
+        default to :data:`piezoloop.digital.DIGITAL_GAINS`, not the paper's.
 
     Examples
     --------
@@ -729,8 +608,8 @@ def simulate(set=1, controller="corrected", disturbance="none", t_end=10.0, dt=1
     True
     """
     if options.get("sample_time"):
-        from . import digital
-        return digital.simulate_sampled(set, controller, disturbance, t_end, **options)
+        from . import sampled
+        return sampled.simulate_sampled(set, controller, disturbance, t_end, **options)
     options.pop("sample_time", None)
     run_opts = {k: options.pop(k) for k in _RUN_OPTIONS if k in options}
     scenario = make_scenario(set, controller, disturbance, **options)

@@ -49,7 +49,7 @@ from typing import ClassVar
 import numpy as np
 
 from . import _baseline_kernels as BK
-from . import _digital_kernels as DK
+from .digital import NOTCH_ZETA_POLE, notch  # noqa: F401  (the notch of the baselines and of corrected-notch)
 from .params import (
     InitialConditions, PiezoloopError, PlantParams, _finite, plant_from_set, validate_plant,
 )
@@ -59,8 +59,6 @@ KINDS = ("pi", "pi-notch", "feedforward", "feedforward-pi")
 
 MS_TARGET = 1.35
 """Peak sensitivity allowed at the worst ±20 % corner slope (the corrected law's 1.33)."""
-NOTCH_ZETA_POLE = 0.5
-"""Damping of the notch's poles: the notch's width (its zeros take the mode's damping)."""
 DESIGN_CONDITION = dict(sample_time=1e-4, delay_samples=1,
                         modes=((1000.0, 0.02), (3000.0, 0.02)), creep=((0.03, 10.0),))
 """The condition the default crossovers are designed for: ``digital.REALISTIC``'s
@@ -188,42 +186,6 @@ def slope_ratios(model, kind, spread=CORNER_SPREAD):
 # notch and tuning
 # ======================================================================================
 
-def notch(f_hz, zeta_zero, sample_time, zeta_pole=NOTCH_ZETA_POLE):
-    """Discrete notch ``(b0, b1, b2, a1, a2)`` at ``f_hz``.
-
-    Parameters
-    ----------
-    f_hz : float
-        Centre frequency, Hz (the mode's).
-    zeta_zero : float
-        Damping of the zeros: the mode's damping, so that the zeros cancel it.
-    sample_time : float
-        Ts, s.
-    zeta_pole : float
-        Damping of the poles (the width).
-
-    Notes
-    -----
-    ``N(s) = (s^2 + 2 zeta_zero w s + w^2) / (s^2 + 2 zeta_pole w s + w^2)``,
-    unit gain at DC and at high frequency, ``zeta_zero / zeta_pole`` at ``w``;
-    discretised by the bilinear transform prewarped at ``w`` (python-control
-    ``c2d(method="tustin", prewarp_frequency=w)``), so that the discrete
-    notch sits exactly at ``f_hz``.
-    """
-    import control
-
-    w = 2.0 * math.pi * _finite("notch f_hz", f_hz)
-    if not 0.0 < f_hz < 0.5 / sample_time:
-        raise PiezoloopError(f"notch f_hz must be in (0, Nyquist = {0.5 / sample_time:g}) Hz, "
-                             f"got {f_hz}")
-    N = control.tf([1.0, 2.0 * zeta_zero * w, w * w], [1.0, 2.0 * zeta_pole * w, w * w])
-    Nd = control.c2d(N, sample_time, method="tustin", prewarp_frequency=w)
-    num = np.atleast_1d(np.squeeze(Nd.num[0][0]))
-    den = np.atleast_1d(np.squeeze(Nd.den[0][0]))
-    num, den = num / den[0], den / den[0]
-    return (float(num[0]), float(num[1]), float(num[2]), float(den[1]), float(den[2]))
-
-
 @dataclass(frozen=True)
 class Tuning:
     """A baseline's tuning (what :func:`tune` derived; written down in docs/baselines.md).
@@ -258,8 +220,8 @@ class Tuning:
     anti_windup: bool
     lead: bool
     sample_time: float
-    # a SampledResult's scenario holds the tuning where the corrected law's gains go;
-    # digital._wrap reads the dither (C7) from it: the baselines have none
+    # a sampled run's scenario holds the tuning where the corrected law's gains go;
+    # sampled._wrap reads the dither (C7) from it: the baselines have none
     dither_V: ClassVar[float] = 0.0
     dither_hz: ClassVar[float] = 0.0
     b_warn: ClassVar[float] = 0.0
@@ -559,7 +521,8 @@ def _tuning_for(kind, model, sample_time, modes, tuning, crossover_hz, notch_hz,
 
 
 class BaselineController:
-    """A baseline as an object for real loops (what ``pl.Controller(kind)`` returns).
+    """A baseline as an object for real loops (what ``pl.Controller(kind)`` returns for
+    the kinds of :data:`KINDS`; the protocol :class:`piezoloop.sampled.SampledController`).
 
     Parameters
     ----------
@@ -586,15 +549,20 @@ class BaselineController:
 
     Notes
     -----
-    ``u = ctrl.step(y)`` as :class:`piezoloop.Controller`; ``ctrl.state`` and
-    ``ctrl.pack`` are what ``_baseline_kernels.baseline_step`` takes.
+    ``u = ctrl.step(y)`` as :class:`piezoloop.digital.LawController`; ``ctrl.state`` and
+    ``ctrl.pack`` are what :attr:`kernel` (``_baseline_kernels.baseline_step``) takes.
     """
+
+    family = "baseline"
+    """What ``export_c`` translates: the baselines' step ``_baseline_step``."""
+    kernel = staticmethod(BK.baseline_step)
+    """The compiled step ``u = kernel(state, pack, y, u_applied)``."""
 
     def __init__(self, kind="pi", *, model=None, sample_time=1e-4, reference=None,
                  amplifier=None, delay_samples=1, initial=None, tuning=None, crossover_hz=None,
                  modes=DESIGN_CONDITION["modes"], notch_hz=None, anti_windup=True, lead=True,
                  measurement_range_um=None):
-        from .digital import Amplifier, _check_sampling
+        from .digital import Amplifier, _check_sampling, fast_step
 
         self.kind = _check_kind(kind)
         self.model = validate_plant(model or plant_from_set(1))
@@ -608,7 +576,8 @@ class BaselineController:
         self.pack = controller_pack(self.tuning, self.model, self.delay_samples, amplifier,
                                     reference, measurement_range_um)
         self.state = controller_state(self.initial)
-        self._step = BK.baseline_step
+        self.step = fast_step(self.state, self.pack, BK.baseline_step)
+        self.step.__doc__ = BaselineController.step.__doc__
 
     def reset(self):
         """Back to the initial state."""
@@ -618,12 +587,21 @@ class BaselineController:
         """Voltage command (V) from the position ``y`` measured now (µm).
 
         A ``y`` that is NaN, inf or outside ``measurement_range_um`` holds the last
-        command (counted in :attr:`faults`); the command is always finite.
+        command (counted in :attr:`faults`); the command is always finite. (Each
+        object's ``step`` is the closure ``digital.fast_step`` makes, which does this.)
         """
         from .digital import as_measurement
 
-        return self._step(self.state, self.pack, as_measurement("y", y),
-                          as_measurement("u_applied", u_applied))
+        return BK.baseline_step(self.state, self.pack, as_measurement("y", y),
+                                as_measurement("u_applied", u_applied))
+
+    def steps(self, y, u_applied=None):
+        """:meth:`step` over a sequence of measurements (µm) in one compiled call; returns
+        the commands (V). ``u_applied`` is unused by the baselines (accepted per sample)."""
+        from . import _sampled_kernels as SK
+        from .digital import run_steps
+
+        return run_steps(SK.baseline_steps, self.state, self.pack, y, u_applied)
 
     @property
     def faults(self):
@@ -636,65 +614,7 @@ class BaselineController:
         return self.state[BK.BS_K] * self.sample_time
 
 
-def simulate_baseline(set=1, controller="pi", disturbance="none", t_end=10.0, *, sample_time,
-                      delay_samples=1, sensor=None, amplifier=None, modes=(), creep=(),
-                      reference=None, substeps=None, metrics_from=2.0, bound=1e6, params=None,
-                      model=None, initial=None, tuning=None, crossover_hz=None, notch_hz=None,
-                      design_modes=None, anti_windup=True, lead=True, warn=True):
-    """Sampled-data loop of a baseline; returns a :class:`~piezoloop.digital.SampledResult`.
-
-    Parameters
-    ----------
-    set, disturbance, t_end, sample_time, delay_samples, sensor, amplifier, modes, creep, reference, substeps, metrics_from, bound, params, model, initial, warn
-        As :func:`piezoloop.digital.simulate_sampled` (``params`` a Bouc-Wen set or a
-        Prandtl-Ishlinskii model; ``model``, the compensator's and the tuning's, Bouc-Wen).
-    controller : {"pi", "pi-notch", "feedforward", "feedforward-pi"}
-    tuning : Tuning, optional
-        Default :func:`tune` of the model (``crossover_hz``, ``notch_hz``,
-        ``anti_windup``, ``lead``); the notch goes on the first of
-        ``design_modes`` (default: ``modes`` if given, else the realistic ones).
-
-    Notes
-    -----
-    Record columns as the corrected law's, with ``x_hat`` = the compensator's
-    target ``w`` (µm), ``h_hat`` = its model state (µm), ``xi`` = the PI
-    integral (µm s), ``h_d`` = the PI output ``c``.
-    """
-    from .digital import (
-        IDEAL_AMPLIFIER, IDEAL_SENSOR, SampledScenario, _check_sampling, _creep, _modes,
-        _sampled_blocks, _wrap, check_sampled_run, plant_pack, warn_if_unbounded,
-    )
-
-    _check_kind(controller)
-    Ts, d = _check_sampling(sample_time, delay_samples)
-    plant, set_no, model, dist, name = _sampled_blocks(set, params, model, disturbance,
-                                                       sensor, amplifier)
-    t_end, n, bound, metrics_from = check_sampled_run(t_end, Ts, bound, metrics_from)
-    if warn:
-        warn_if_unbounded(plant, stacklevel=3)
-    modes, creep = _modes(modes), _creep(creep)
-    if design_modes is None:
-        design_modes = modes or DESIGN_CONDITION["modes"]
-    tuning = _tuning_for(controller, model, Ts, design_modes, tuning, crossover_hz, notch_hz,
-                         anti_windup, lead)
-    sensor = sensor or IDEAL_SENSOR
-    amplifier = amplifier or IDEAL_AMPLIFIER
-    initial = initial or InitialConditions()
-    sc = SampledScenario(plant=plant, model=model, gains=tuning, sample_time=Ts,
-                         delay_samples=d, sensor=sensor, amplifier=amplifier, modes=modes,
-                         creep=creep, disturbance=dist, disturbance_name=name, initial=initial,
-                         set_number=set_no, controller=controller)
-    pp, ps = plant_pack(plant, Ts, d, amplifier, sensor, modes, creep, dist, initial, substeps,
-                        model=model)
-    cp = controller_pack(tuning, model, d, None if amplifier is IDEAL_AMPLIFIER else amplifier,
-                         reference)
-    cs = controller_state(initial)
-    rec = np.empty((n, DK.N_REC))
-    n_done, status = BK.simulate_baseline(n, cs, cp, ps, pp, sensor.noise(n), float(bound), rec)
-    return _wrap(sc, rec, n_done, status, metrics_from, reference)
-
-
 __all__ = ["BaselineController", "DESIGN_CONDITION", "KINDS", "MS_TARGET", "Tuning",
            "branch_slopes", "controller_tf", "design_crossover", "design_slope",
-           "loop_analysis", "notch", "simulate_baseline", "slope_ratios", "tune",
+           "loop_analysis", "notch", "slope_ratios", "tune",
            "PlantParams"]

@@ -142,7 +142,7 @@ def monte_carlo(n_runs=1000, set=1, controller="corrected", spread=0.2, seed=0, 
         Scenario options of :func:`piezoloop.make_scenario` (``params``,
         ``gains``, ``initial``, ``reference`` and the :class:`Gains` fields),
         applied to every run. With ``sample_time > 0`` the runs are the
-        sampled-data loop of :func:`piezoloop.digital.simulate_sampled` and
+        sampled-data loop of :func:`piezoloop.sampled.simulate_sampled` and
         ``options`` are its keywords (``sample_time``, ``delay_samples``,
         ``sensor``, ``amplifier``, ``modes``, ``creep``, ...); ``rtol``,
         ``atol``, ``dt_max``, ``record_dt`` and ``max_steps`` do not apply
@@ -248,14 +248,14 @@ SAMPLED_TABLE_DTYPE = np.dtype(TABLE_DTYPE.descr + [("limit_cycle_um", np.float6
 """Columns of a sampled-data :func:`monte_carlo` table: :data:`TABLE_DTYPE`
 (``steps`` is the number of samples, ``rhs_evaluations`` 0) plus the
 limit-cycle amplitude (µm) and the oscillation flag of
-:func:`piezoloop.digital.simulate_sampled`, and whether they were measured: where the
+:func:`piezoloop.sampled.simulate_sampled`, and whether they were measured: where the
 metric window held too few samples (the run's metrics say None), ``limit_cycle_measured``
 is False, ``limit_cycle_um`` NaN and ``oscillating`` False (a boolean column has no None)."""
 
 
 def _sampled_rows(plants, job):
     """Metrics dicts of the sampled-data runs of the rows of ``plants`` (one thread)."""
-    from .digital import corners
+    from .sampled import corners
     set_no, t_end, options = job
     return corners(set_no, t_end=t_end, workers=1, plants=[PlantParams(*row) for row in plants],
                    **options)
@@ -263,7 +263,7 @@ def _sampled_rows(plants, job):
 
 def _monte_carlo_sampled(n_runs, set_no, controller, spread, seed, t_end, disturbance, draw,
                          metrics_from, bound, workers, scheduler, chunk_size, options):
-    """:func:`monte_carlo` on the sampled-data loop (``digital.corners`` per chunk)."""
+    """:func:`monte_carlo` on the sampled-data loop (``sampled.corners`` per chunk)."""
     from .params import plant_from_set, set_number, validate_plant
     custom = options.get("params") is not None
     nominal = validate_plant(options["params"] if custom else plant_from_set(set_no))

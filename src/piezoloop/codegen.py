@@ -148,12 +148,11 @@ def c_literal(value):
 
 def _family(controller):
     from .baselines import BaselineController
-    from .digital import Controller
+    from .digital import LawController
 
-    if isinstance(controller, BaselineController):
-        return "baseline"
-    if isinstance(controller, Controller):
-        return "digital"
+    # the two classes of the protocol sampled.SampledController; ``family`` names the step
+    if isinstance(controller, (LawController, BaselineController)):
+        return controller.family
     raise PiezoloopError(f"export_c takes a piezoloop.Controller, got {controller!r}")
 
 
@@ -463,7 +462,8 @@ def controller_from_scenario(scenario):
         A continuous-time scenario (``sample_time = 0``), or one that does not check.
     """
     from .baselines import DESIGN_CONDITION
-    from .digital import BASELINE_KINDS, Controller, _sampled_blocks, notch_of
+    from .digital import BASELINE_KINDS, _sampled_blocks, notch_of
+    from .sampled import Controller
 
     if not scenario.sampled:
         raise PiezoloopError("the C export is of the sampled controller: the scenario needs "

@@ -3,9 +3,13 @@
 The corrected law of ``docs/corrected-law.md`` run as a discrete-time
 controller at ``sample_time`` Ts, with ``delay_samples`` of computation
 delay, an ADC (:class:`Sensor`), a DAC and amplifier (:class:`Amplifier`),
-structural modes and creep on the stage, and a :class:`Controller` that runs
+structural modes and creep on the stage, and a :class:`LawController` that runs
 the same compiled step (``controller_step_kernel``) in the user's own loop.
 The design and the default digital gains are derived in ``docs/digital.md``.
+
+This module holds the blocks of the sampled-data loop and imports none of the modules
+above it (``analysis``, ``baselines``, ``sampled``, ``api``); the loop itself, every
+controller kind through one driver, is :mod:`piezoloop.sampled`.
 
 Plant (Flores & Rakotondrabe 2021, eq. (1)) with the extensions::
 
@@ -36,8 +40,7 @@ import functools
 import math
 import numbers
 from typing import NamedTuple
-from concurrent.futures import ThreadPoolExecutor
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 from collections.abc import Mapping
 from itertools import product
 
@@ -51,7 +54,6 @@ from .params import (
     _finite, check_law_divisors, integer, plant_from_set, real, to_pack, validate_gains,
     validate_plant,
 )
-from .signals import fundamental_hz
 
 DIGITAL_GAINS = Gains(kappa_1=1500.0, kappa_I=562500.0, lambda_=300.0, theta=300.0)
 PREVIEW_GAINS = DIGITAL_GAINS
@@ -100,7 +102,7 @@ controller_step_kernel = DK.controller_step
 """The compiled step ``u = controller_step_kernel(cs, cp, y, u_applied)``.
 
 Call it from your own ``numba.njit`` loop with ``cs = ctrl.state`` and
-``cp = ctrl.pack`` of a :class:`Controller`; ``u_applied = nan`` uses the
+``cp = ctrl.pack`` of a :class:`LawController`; ``u_applied = nan`` uses the
 controller's amplifier model. The sampled-data simulation runs this function."""
 
 
@@ -111,7 +113,7 @@ def controller_step_cfunc():
     -------
     numba.core.ccallback.CFunc
         ``double step(double *cs, int n_cs, double *cp, int n_cp, double y, double u_applied)``
-        with ``cs``, ``cp`` the arrays ``Controller.state``, ``Controller.pack``
+        with ``cs``, ``cp`` the arrays ``LawController.state``, ``LawController.pack``
         (and their lengths); ``.address`` is the function pointer, ``.ctypes``
         a ctypes callable. It runs :data:`controller_step_kernel`'s code.
 
@@ -122,7 +124,7 @@ def controller_step_cfunc():
     than the controller needs (``n_cp < N_CP_FIXED + 1``, or ``n_cs`` below the
     fixed slots and the delay line of ``cp``) return NaN and change nothing, a
     wrong call to catch once at start-up. Every valid call returns a finite
-    voltage (faults hold the last command, see :meth:`Controller.step`).
+    voltage (faults hold the last command, see :meth:`LawController.step`).
     """
     from numba import carray, cfunc, types
 
@@ -503,6 +505,49 @@ LAW_OPTIONS = ("observer_input", "freeze_integral", "clamp_slew")
 """Switches of the digital law, for studies of what each safeguard buys (docs/digital.md)."""
 
 
+NOTCH_ZETA_POLE = 0.5
+"""Damping of the notch's poles: the notch's width (its zeros take the mode's damping)."""
+
+
+def notch(f_hz, zeta_zero, sample_time, zeta_pole=NOTCH_ZETA_POLE):
+    """Discrete notch ``(b0, b1, b2, a1, a2)`` at ``f_hz``.
+
+    Parameters
+    ----------
+    f_hz : float
+        Centre frequency, Hz (the mode's).
+    zeta_zero : float
+        Damping of the zeros: the mode's damping, so that the zeros cancel it.
+    sample_time : float
+        Ts, s.
+    zeta_pole : float
+        Damping of the poles (the width).
+
+    Notes
+    -----
+    ``N(s) = (s^2 + 2 zeta_zero w s + w^2) / (s^2 + 2 zeta_pole w s + w^2)``,
+    unit gain at DC and at high frequency, ``zeta_zero / zeta_pole`` at ``w``;
+    discretised by the bilinear transform prewarped at ``w`` (python-control
+    ``c2d(method="tustin", prewarp_frequency=w)``), so that the discrete
+    notch sits exactly at ``f_hz``.
+    """
+    import control
+
+    w = 2.0 * math.pi * _finite("notch f_hz", f_hz)
+    if not 0.0 < f_hz < 0.5 / sample_time:
+        raise PiezoloopError(f"notch f_hz must be in (0, Nyquist = {0.5 / sample_time:g}) Hz, "
+                             f"got {f_hz}")
+    N = control.tf([1.0, 2.0 * zeta_zero * w, w * w], [1.0, 2.0 * zeta_pole * w, w * w])
+    Nd = control.c2d(N, sample_time, method="tustin", prewarp_frequency=w)
+    num = np.atleast_1d(np.squeeze(Nd.num[0][0]))
+    den = np.atleast_1d(np.squeeze(Nd.den[0][0]))
+    num, den = num / den[0], den / den[0]
+    return (float(num[0]), float(num[1]), float(num[2]), float(den[1]), float(den[2]))
+
+
+_notch = notch   # controller_pack's argument ``notch`` (the mode) shadows the function
+
+
 def notch_of(kind, modes=(), notch_hz=None, notch_zeta=0.02):
     """The (f_hz, zeta) the ``corrected-notch`` law notches: ``notch_hz`` (with
     ``notch_zeta``) if given, else the first of ``modes``; None for the other kinds."""
@@ -549,7 +594,7 @@ def controller_pack(model, gains, sample_time, delay_samples, amplifier, referen
         None: :data:`MEASUREMENT_BOUND_UM` either side.
     notch : (f_hz, zeta) or None
         ``corrected-notch``: the mode the innovation's notch cancels
-        (:func:`piezoloop.baselines.notch`, the baselines' discretisation).
+        (:func:`notch`, the baselines' discretisation).
     """
     if law not in LAW_KINDS:
         raise PiezoloopError(f"law must be one of {', '.join(LAW_KINDS)}, got {law!r}")
@@ -593,7 +638,6 @@ def controller_pack(model, gains, sample_time, delay_samples, amplifier, referen
     cp[DK.CP_MIDPOINT] = float(law in SAMPLED_ONLY_LAW_KINDS)
     cp[DK.CP_INV_TS] = 1.0 / Ts
     if law == "corrected-notch":
-        from .baselines import notch as _notch
         if notch is None:
             raise PiezoloopError("the corrected-notch law needs the mode to notch: give "
                                  "modes=[(f_hz, zeta), ...] (the first is notched) or "
@@ -705,7 +749,7 @@ def check_sampled_run(t_end, sample_time, bound=1e6, metrics_from=2.0):
     sample_time : float
         Ts, s (already checked, :func:`_check_sampling`).
     bound, metrics_from : float
-        As :func:`simulate_sampled`; the continuous loop's checks
+        As :func:`piezoloop.sampled.simulate_sampled`; the continuous loop's checks
         (``guard.check_bound``, ``guard.check_metrics_from``).
 
     Raises
@@ -761,16 +805,20 @@ def check_fast_dynamics(modes, sensor, sample_time):
 # the controller object
 # ======================================================================================
 
-class Controller:
-    """The digital corrected law as an object for real loops.
+class LawController:
+    """A digital law (corrected, published, preview, notch) as an object for real loops.
+
+    ``pl.Controller(kind, ...)`` (:func:`piezoloop.sampled.Controller`) returns one for
+    the kinds of :data:`LAW_KINDS`; both it and
+    :class:`piezoloop.baselines.BaselineController` follow the protocol
+    :class:`piezoloop.sampled.SampledController`.
 
     Parameters
     ----------
-    kind : {"corrected", "published", "published-as-coded", "pi", "pi-notch", "feedforward", ...}
+    kind : {"corrected", "published", "published-as-coded", "corrected-preview", "corrected-notch"}
         The law (``"published"``: eq. (8), (21) as printed, which diverges;
         ``"published-as-coded"``: with ``(A - kappa_1)`` in (8); their gains
-        default to the paper's); a baseline kind returns a
-        :class:`piezoloop.baselines.BaselineController` instead.
+        default to the paper's).
     model : PlantParams
         The controller's and observer's plant model (default: Table I set 1).
     sample_time : float
@@ -806,15 +854,14 @@ class Controller:
     the command for the DAC (V), applied ``delay_samples`` later.
     ``ctrl.step(y, u_applied=v)`` tells the observer the voltage the hardware
     applied over the last sample instead of the controller's model of it.
-    ``ctrl.state`` and ``ctrl.pack`` are the arrays that
-    :data:`controller_step_kernel` takes in compiled loops.
+    ``ctrl.state`` and ``ctrl.pack`` are the arrays that :attr:`kernel`
+    (:data:`controller_step_kernel`) takes in compiled loops.
     """
 
-    def __new__(cls, kind="corrected", **options):
-        if kind in BASELINE_KINDS:
-            from .baselines import BaselineController
-            return BaselineController(kind, **options)
-        return super().__new__(cls)
+    family = "digital"
+    """What ``export_c`` translates: the laws' step ``_controller_step``."""
+    kernel = staticmethod(DK.controller_step)
+    """The compiled step ``u = kernel(state, pack, y, u_applied)``."""
 
     def __init__(self, kind="corrected", *, model=None, sample_time=1e-4, reference=None,
                  amplifier=None, delay_samples=1, initial=None, gains=None,
@@ -842,20 +889,8 @@ class Controller:
                                     kind, measurement_range_um,
                                     notch_of(kind, (), notch_hz, notch_zeta))
         self.state = controller_state(self.delay_samples, self.initial)
-        # The fast path: a closure over the two arrays saves the attribute look-ups
-        # of a method call (about 0.4 µs of a 0.5-1.2 µs call); it shadows the
-        # method below, which documents it and behaves the same.
-        state, pack, kernel = self.state, self.pack, DK.controller_step
-
-        def step(y, u_applied=math.nan):
-            # exact floats go straight to the kernel; anything else is checked first,
-            # so that a string is one error, not a compilation for its type
-            if type(y) is not float or type(u_applied) is not float:
-                y, u_applied = as_measurement("y", y), as_measurement("u_applied", u_applied)
-            return kernel(state, pack, y, u_applied)
-
-        step.__doc__ = Controller.step.__doc__
-        self.step = step
+        self.step = fast_step(self.state, self.pack, DK.controller_step)
+        self.step.__doc__ = LawController.step.__doc__
 
     def reset(self):
         """Back to the initial state (observer, voltage, integral, sample counter)."""
@@ -869,9 +904,15 @@ class Controller:
         A ``y`` that is NaN, inf or outside ``measurement_range_um`` is a fault:
         the last command is returned again and :attr:`faults` counts it; the
         next valid ``y`` resumes the law. The command is always finite.
+        (Each object's ``step`` is the closure :func:`fast_step` makes, which does this.)
         """
         return DK.controller_step(self.state, self.pack, as_measurement("y", y),
                                   as_measurement("u_applied", u_applied))
+
+    def steps(self, y, u_applied=None):
+        """:meth:`step` over a sequence of measurements (µm) in one compiled call; returns
+        the commands (V). ``u_applied``: the levels reported per sample (V), or None."""
+        return run_steps(DK.controller_steps, self.state, self.pack, y, u_applied)
 
     @property
     def faults(self):
@@ -889,14 +930,40 @@ class Controller:
         return self.state[DK.CS_X_HAT], self.state[DK.CS_H_HAT]
 
 
-def _init_signature(cls):
-    import inspect
-    params = list(inspect.signature(cls.__init__).parameters.values())[1:]
-    return inspect.Signature(params)
+def fast_step(state, pack, kernel):
+    """``step(y, u_applied=nan)`` of a controller: a closure over its two arrays.
+
+    The closure saves the attribute look-ups of a method call (about 0.4 µs of a
+    0.5-1.2 µs call, ``benchmarks/controller_step.py``); it shadows the class's
+    ``step``, which documents it and behaves the same. Exact floats go straight to the
+    kernel; anything else is checked first (:func:`as_measurement`), so that a string
+    is one error, not a compilation for its type.
+    """
+    def step(y, u_applied=math.nan):
+        if type(y) is not float or type(u_applied) is not float:
+            y, u_applied = as_measurement("y", y), as_measurement("u_applied", u_applied)
+        return kernel(state, pack, y, u_applied)
+
+    return step
 
 
-# ``__new__`` dispatches the baseline kinds; the signature users see is ``__init__``'s
-Controller.__signature__ = _init_signature(Controller)
+def run_steps(kernel_steps, state, pack, y, u_applied=None):
+    """The commands (V) of ``kernel_steps(state, pack, y, u_applied, out)`` over the
+    measurements ``y`` (µm, 1-D); ``u_applied`` the same length, or None (NaN: the
+    controller's amplifier model). PiezoloopError for anything not such an array."""
+    try:
+        y = np.ascontiguousarray(y, dtype=float)
+        ua = (np.full(y.shape, math.nan) if u_applied is None
+              else np.ascontiguousarray(u_applied, dtype=float))
+    except (TypeError, ValueError):
+        raise PiezoloopError("steps takes arrays of real numbers (y in µm, u_applied in V)") \
+            from None
+    if y.ndim != 1 or ua.shape != y.shape:
+        raise PiezoloopError(f"steps takes 1-D y and u_applied of one length, got shapes "
+                             f"{y.shape} and {ua.shape}")
+    out = np.empty_like(y)
+    kernel_steps(state, pack, y, ua, out)
+    return out
 
 
 # ======================================================================================
@@ -931,7 +998,7 @@ class SampledPlant:
     One sample: ``y = plant.measure()`` then ``plant.apply(u)`` (advances to
     the next sample). These call the kernels the sampled-data simulation
     calls, in the same order, so ``plant.apply(ctrl.step(plant.measure()))``
-    in a loop reproduces :func:`simulate_sampled` bit for bit.
+    in a loop reproduces :func:`piezoloop.sampled.simulate_sampled` bit for bit.
     """
 
     def __init__(self, params, sample_time, delay_samples=1, amplifier=None, sensor=None,
@@ -1066,76 +1133,6 @@ def plant_pack(params, Ts, delay, amplifier, sensor, modes, creep, dist, initial
 # simulation
 # ======================================================================================
 
-@dataclass(frozen=True)
-class SampledResult:
-    """A sampled-data run (µm, V, s), one row per sample t_k.
-
-    Attributes
-    ----------
-    t : ndarray
-        Sample times, s.
-    y : ndarray
-        True position (after creep and modes), µm: what the metrics score.
-    y_meas : ndarray
-        ADC reading the controller received, µm.
-    y_d : ndarray
-        Reference, µm.
-    u_cmd : ndarray
-        Command the controller issued at t_k, V.
-    u : ndarray
-        Voltage level applied over [t_k, t_{k+1}), V (after delay, DAC, slew, limits).
-    u_dot : ndarray
-        Rate of the command, V/s.
-    x, h : ndarray
-        Stage state of (1b) and Bouc-Wen state, µm.
-    x_hat, h_hat, xi, h_d : ndarray
-        Controller's observer estimates (µm), integral (µm s) and h_d (µm).
-    metrics : dict
-        Core-contract metrics on the true position plus ``limit_cycle_um``,
-        ``limit_cycle_hz`` (the largest spectral line of the error above
-        200 Hz, the dither's harmonics excluded where it acted),
-        ``oscillating`` (that line above 2 nm, or divergence) and
-        ``dither_s`` (time the dither's band was occupied, s). Metrics whose
-        window holds too few samples are None: ``max_abs_error_um``,
-        ``rms_error_um`` with no sample at ``t >= metrics_from``, the
-        limit-cycle ones (``oscillating`` too) with fewer than
-        :data:`LIMIT_CYCLE_MIN_SAMPLES`.
-    """
-
-    scenario: object
-    t: np.ndarray
-    y: np.ndarray
-    y_meas: np.ndarray
-    y_d: np.ndarray
-    u_cmd: np.ndarray
-    u: np.ndarray
-    u_dot: np.ndarray
-    x: np.ndarray
-    h: np.ndarray
-    x_hat: np.ndarray
-    h_hat: np.ndarray
-    xi: np.ndarray
-    h_d: np.ndarray
-    metrics: dict = field(repr=False)
-    divergence: object = None
-    stats: dict = field(default_factory=dict)
-
-    @property
-    def diverged(self):
-        return self.divergence is not None
-
-    @property
-    def error(self):
-        """True tracking error y - y_d, µm."""
-        return self.y - self.y_d
-
-    def columns(self):
-        return {"t_s": self.t, "y_um": self.y, "y_meas_um": self.y_meas, "y_d_um": self.y_d,
-                "u_cmd_V": self.u_cmd, "u_V": self.u, "u_dot_V_per_s": self.u_dot,
-                "x_um": self.x, "h_um": self.h, "x_hat_um": self.x_hat,
-                "h_hat_um": self.h_hat, "h_d_um": self.h_d}
-
-
 def limit_cycle(t, err, metrics_from=2.0, f_min=LIMIT_CYCLE_HZ, exclude_hz=None,
                 reference_hz=None):
     """(amplitude µm, frequency Hz) of the largest spectral line of ``err`` above ``f_min``.
@@ -1173,28 +1170,6 @@ def limit_cycle(t, err, metrics_from=2.0, f_min=LIMIT_CYCLE_HZ, exclude_hz=None,
         return None, None
     i = np.argmax(spec[band])
     return float(spec[band][i]), float(f[band][i])
-
-
-@dataclass(frozen=True)
-class SampledScenario:
-    """What a sampled-data run was given (for reports)."""
-
-    plant: PlantParams
-    model: PlantParams
-    gains: Gains
-    sample_time: float
-    delay_samples: int
-    sensor: Sensor
-    amplifier: Amplifier
-    modes: tuple
-    creep: tuple
-    disturbance: Disturbance
-    disturbance_name: str
-    initial: InitialConditions
-    set_number: int | None
-    controller: str = "corrected"
-    law_options: tuple = ()
-    notch: tuple | None = None
 
 
 SAMPLED_PLANT_KINDS = {PlantParams: DK.PLANT_BOUC_WEN,
@@ -1255,178 +1230,6 @@ def _sampled_blocks(set, params, model, disturbance, sensor, amplifier):
     return plant, set_no, model, dist, name
 
 
-def make_sampled_scenario(set=1, controller="corrected", disturbance="none", *, sample_time,
-                          delay_samples=1, sensor=None, amplifier=None, modes=(), creep=(),
-                          params=None, model=None, gains=None, initial=None, warn=True,
-                          observer_input="applied", freeze_integral=True, clamp_slew=True,
-                          notch_hz=None, notch_zeta=0.02, **gain_options):
-    """Validate the inputs of a sampled-data run into a :class:`SampledScenario`.
-
-    Parameters
-    ----------
-    set, controller, disturbance, sample_time, delay_samples, sensor, amplifier, modes, creep
-        As :func:`simulate_sampled`.
-    params, model, gains, initial, warn
-        As :func:`piezoloop.make_scenario`; ``gains`` default to :data:`DIGITAL_GAINS`.
-    observer_input, freeze_integral, clamp_slew
-        The law's switches (:func:`controller_pack`).
-    notch_hz, notch_zeta : float, optional
-        ``corrected-notch``: the mode its innovation notch cancels (default the first
-        of ``modes``).
-    **gain_options
-        Any :class:`~piezoloop.Gains` field; unknown keywords raise TypeError.
-    """
-    from .params import validate_finite_pack
-
-    if controller not in LAW_KINDS:
-        raise PiezoloopError(f"sample_time > 0 needs controller "
-                             f"{', '.join(map(repr, LAW_KINDS))} or one "
-                             f"of {', '.join(BASELINE_KINDS)}, got {controller!r}")
-    unknown = sorted(k for k in gain_options if k not in Gains._fields)
-    if unknown:
-        raise TypeError(f"unknown option(s): {', '.join(unknown)}")
-    Ts, d = _check_sampling(sample_time, delay_samples)
-    plant, set_no, model, dist, name = _sampled_blocks(set, params, model, disturbance,
-                                                       sensor, amplifier)
-    g = _digital_gains(gains, gain_options, controller)
-    if controller in PRINTED_LAW_KINDS:
-        check_law_divisors(model, controller)
-    initial = validate_finite_pack(initial or InitialConditions(), "initial")
-    if warn:
-        warn_if_unbounded(plant, stacklevel=4)
-    return SampledScenario(plant=plant, model=model, gains=g, sample_time=Ts, delay_samples=d,
-                           sensor=sensor or IDEAL_SENSOR, amplifier=amplifier or IDEAL_AMPLIFIER,
-                           modes=_modes(modes), creep=_creep(creep), disturbance=dist,
-                           disturbance_name=name, initial=initial or InitialConditions(),
-                           set_number=set_no, controller=controller,
-                           law_options=(observer_input, bool(freeze_integral), bool(clamp_slew),
-                                        controller),
-                           notch=notch_of(controller, modes, notch_hz, notch_zeta))
-
-
-def _kernel_job(sc, reference, t_end, substeps, bound):
-    """The kernel's arguments for ``t_end`` (a whole number of samples,
-    :func:`check_sampled_run`), and the record they fill."""
-    n = int(round(t_end / sc.sample_time)) + 1
-    pp, ps = plant_pack(sc.plant, sc.sample_time, sc.delay_samples, sc.amplifier, sc.sensor,
-                        sc.modes, sc.creep, sc.disturbance, sc.initial, substeps, model=sc.model)
-    amp = None if sc.amplifier is IDEAL_AMPLIFIER else sc.amplifier
-    cp = controller_pack(sc.model, sc.gains, sc.sample_time, sc.delay_samples, amp, reference,
-                         *sc.law_options, notch=sc.notch)
-    cs = controller_state(sc.delay_samples, sc.initial)
-    rec = np.empty((n, DK.N_REC))
-    return (n, cs, cp, ps, pp, sc.sensor.noise(n), float(bound), rec), rec
-
-
-def _wrap(sc, rec, n_done, status, metrics_from, reference=None):
-    from .api import Divergence, compute_metrics
-
-    rec = rec[:n_done]
-    t = np.arange(n_done) * sc.sample_time
-    divergence = None
-    if status != DK.STATUS_OK:
-        divergence = Divergence(time_s=float(t[-1]), reason=("non-finite state"
-                                if status == DK.STATUS_NONFINITE else "state beyond bound"),
-                                state={"y": float(rec[-1, DK.R_Y]), "h": float(rec[-1, DK.R_H]),
-                                       "u": float(rec[-1, DK.R_U_CMD])})
-    y, y_d = rec[:, DK.R_Y], rec[:, DK.R_Y_D]
-    metrics = compute_metrics(sc, t, y, y_d, rec[:, DK.R_U], rec[:, DK.R_U_DOT], divergence,
-                              metrics_from)
-    # where the dither (C7) acts it is a commanded 500 Hz line, not a limit cycle
-    # (the published laws have none)
-    lo, hi = (_dither_band(sc.model, sc.gains) if sc.controller not in PRINTED_LAW_KINDS
-              else (math.inf, math.inf))
-    h_hat = np.abs(rec[:, DK.R_H_HAT])
-    dither_s = float(np.count_nonzero((h_hat > lo) & (h_hat < hi)) * sc.sample_time)
-    exclude = sc.gains.dither_hz if dither_s > 0 else None
-    amp, f = ((None, None) if divergence
-              else limit_cycle(t, y - y_d, metrics_from, exclude_hz=exclude,
-                               reference_hz=fundamental_hz(reference)))
-    # a window too short (or sampled too slowly) to hold a line above 200 Hz measured
-    # nothing: None (JSON null), not "no oscillation"
-    oscillating = (True if divergence is not None
-                   else None if amp is None else bool(amp > LIMIT_CYCLE_UM))
-    metrics.update(limit_cycle_um=amp, limit_cycle_hz=f, dither_s=dither_s,
-                   oscillating=oscillating, sample_time_s=sc.sample_time,
-                   delay_samples=sc.delay_samples)
-    return SampledResult(scenario=sc, t=t, y=y, y_meas=rec[:, DK.R_Y_MEAS], y_d=y_d,
-                         u_cmd=rec[:, DK.R_U_CMD], u=rec[:, DK.R_U], u_dot=rec[:, DK.R_U_DOT],
-                         x=rec[:, DK.R_X], h=rec[:, DK.R_H], x_hat=rec[:, DK.R_X_HAT],
-                         h_hat=rec[:, DK.R_H_HAT], xi=rec[:, DK.R_XI], h_d=rec[:, DK.R_H_D],
-                         metrics=metrics, divergence=divergence,
-                         stats={"solver": "sampled", "samples": n_done})
-
-
-def simulate_sampled(set=1, controller="corrected", disturbance="none", t_end=10.0, *,
-                     sample_time, delay_samples=1, sensor=None, amplifier=None, modes=(),
-                     creep=(), reference=None, substeps=None, metrics_from=2.0,
-                     bound=1e6, **options):
-    """Sampled-data closed loop of the digital corrected law; returns a :class:`SampledResult`.
-
-    Parameters
-    ----------
-    set : int
-        Table I set (or ``params=``: a PlantParams, or a
-        :class:`~piezoloop.models.PrandtlIshlinskii` true plant, the controller's
-        ``model`` then Bouc-Wen, default Table I ``set``).
-    controller : {"corrected", "published", "published-as-coded", "pi", "pi-notch", ...}
-        A baseline runs :func:`piezoloop.baselines.simulate_baseline`; "published"
-        the published law as printed (it diverges; gains default to the paper's),
-        "published-as-coded" the same step with ``(A - kappa_1)`` in (8).
-    disturbance : {"none", "paper"} or Disturbance
-    t_end : float
-        Horizon, s: a whole number of samples, at least one (:func:`check_sampled_run`).
-    sample_time : float
-        Ts, s (> 0).
-    delay_samples : int
-        Samples between a command and its application (0 ... :data:`MAX_DELAY_SAMPLES`).
-    sensor : Sensor, optional
-        Default: exact measurement.
-    amplifier : Amplifier, optional
-        Default: ideal (no limit, no DAC, no slew).
-    modes : sequence of (f_hz, zeta)
-        Structural modes in series at the output, each at most
-        :data:`FAST_DYNAMICS_FACTOR` x the sampling frequency.
-    creep : sequence of (gain, time_constant_s)
-        Creep branches (see :func:`linear_plant`).
-    reference : Reference or signal, optional
-        Default the paper's 80 sin(0.2 pi t) µm.
-    substeps : int, optional
-        Plant substeps per sample (default 1 where ZOH is exact, else
-        :data:`SUBSTEPS`).
-    metrics_from : float
-        Start of the metric window, s (finite).
-    bound : float
-        ``|y|``, ``|u|`` or ``|h|`` beyond it counts as divergence (> 0; inf: none).
-    **options
-        ``params``, ``model``, ``gains``, ``initial``, ``warn``, the law's
-        switches ``observer_input``, ``freeze_integral``, ``clamp_slew``
-        (:func:`controller_pack`) and every :class:`~piezoloop.Gains` field. The gains default to
-        :data:`DIGITAL_GAINS`, not the paper's. Unknown keywords raise TypeError.
-
-    Notes
-    -----
-    The loop and the plant blocks are in ``_digital_kernels.simulate_sampled``;
-    the controller is :data:`controller_step_kernel`, the function
-    :meth:`Controller.step` calls.
-    """
-    if controller in BASELINE_KINDS:
-        from .baselines import simulate_baseline
-        return simulate_baseline(set, controller, disturbance, t_end, sample_time=sample_time,
-                                 delay_samples=delay_samples, sensor=sensor,
-                                 amplifier=amplifier, modes=modes, creep=creep,
-                                 reference=reference, substeps=substeps,
-                                 metrics_from=metrics_from, bound=bound, **options)
-    sc = make_sampled_scenario(set, controller, disturbance, sample_time=sample_time,
-                               delay_samples=delay_samples, sensor=sensor, amplifier=amplifier,
-                               modes=modes, creep=creep, **options)
-    t_end, _, bound, metrics_from = check_sampled_run(t_end, sc.sample_time, bound,
-                                                      metrics_from)
-    args, rec = _kernel_job(sc, reference, t_end, substeps, bound)
-    n_done, status = DK.simulate_sampled(*args)
-    return _wrap(sc, rec, n_done, status, metrics_from, reference)
-
-
 REALISTIC = dict(sample_time=1e-4, delay_samples=1,
                  sensor=Sensor(noise_um=0.01, bits=16, range_um=(-100.0, 100.0), seed=0),
                  amplifier=Amplifier(u_min=-150.0, u_max=150.0, slew_V_per_ms=10.0, bits=16),
@@ -1446,62 +1249,3 @@ def corner_plants(nominal, spread=0.2, fields=CORNER_FIELDS):
                                 for f, s in zip(fields, signs)})
         out.append(p)
     return out
-
-
-def corners(set=1, spread=0.2, t_end=10.0, *, workers=None, fields=CORNER_FIELDS, plants=None,
-            **options):
-    """Sampled-data runs on every ±spread corner of the plant, the model nominal.
-
-    Parameters
-    ----------
-    set : int
-        Table I set of the nominal plant (the controller's model).
-    spread : float
-        Relative deviation of each field.
-    t_end : float
-        Horizon, s.
-    workers : int, optional
-        Threads (the kernels release the GIL); default the usable cores.
-    fields : tuple of str
-        The PlantParams fields varied (default all five: 32 corners).
-    plants : sequence of PlantParams, optional
-        Run these true plants instead of the corners (the model stays nominal).
-    **options
-        Everything :func:`simulate_sampled` takes (``sample_time`` needed).
-
-    Returns
-    -------
-    list of dict
-        Per corner: the plant's fields and the run's metrics.
-    """
-    import os
-
-    nominal = validate_plant(options.pop("params", None) or plant_from_set(set))
-    reference = options.pop("reference", None)
-    substeps = options.pop("substeps", None)
-    metrics_from = options.pop("metrics_from", 2.0)
-    bound = options.pop("bound", 1e6)
-    options.setdefault("warn", False)
-    plants = (corner_plants(nominal, spread, fields) if plants is None
-              else [validate_plant(p) for p in plants])
-    scs = [make_sampled_scenario(None, params=p, model=nominal, **options) for p in plants]
-    if not scs:
-        return []
-    t_end, _, bound, metrics_from = check_sampled_run(t_end, scs[0].sample_time, bound,
-                                                      metrics_from)
-
-    def one(sc):
-        args, rec = _kernel_job(sc, reference, t_end, substeps, bound)
-        n_done, status = DK.simulate_sampled(*args)
-        r = _wrap(sc, rec, n_done, status, metrics_from, reference)
-        return dict(sc.plant._asdict(), **r.metrics)
-
-    if workers is None:
-        try:
-            workers = len(os.sched_getaffinity(0))
-        except AttributeError:
-            workers = os.cpu_count() or 1
-    if workers <= 1:
-        return [one(sc) for sc in scs]
-    with ThreadPoolExecutor(max_workers=workers) as pool:
-        return list(pool.map(one, scs))

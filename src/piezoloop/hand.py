@@ -32,6 +32,7 @@ from .params import TABLE_I, Gains, PiezoloopError, PlantParams, Reference, load
 from .params import InitialConditions, _finite, integer, validate_plant
 from . import digital as DG
 from .digital import Sensor
+from .sampled import make_sampled_scenario
 from .guard import call_interruptibly, check_memory
 
 K_OB_DEFAULT = 1.0 / 3.738
@@ -583,7 +584,7 @@ def grasp(object_stiffness_mN_per_um=K_OB_DEFAULT, object_damping=C_OB_DEFAULT,
         return _run(fp, hp, noise, n_steps, dt, record_every, settings, sigs)
     if record_every != 1:
         raise PiezoloopError("the digital loop records every sample: leave record_every out")
-    jobs = [DG.make_sampled_scenario(params=st, model=md, gains=g, warn=False,
+    jobs = [make_sampled_scenario(params=st, model=md, gains=g, warn=False,
                                      **{**digital_opts, "sensor": sens,
                                         "delay_samples": (1 if digital_opts["delay_samples"]
                                                           is None

@@ -42,7 +42,7 @@ from .params import (
     DISTURBANCES, TABLE_I, Gains, InitialConditions, PiezoloopError, PlantParams,
     Reference, load_params_file, validate_finite_pack, validate_gains,
 )
-from . import digital, models
+from . import digital, models, sampled
 from .laws import LAWS, gain_fields
 from .laws import gain_key  # noqa: F401  (re-exported: the TOML key of a gain field)
 from .digital import (
@@ -63,9 +63,9 @@ IDENTIFICATION_KEYS = ("hysteresis", "y_offset", "warnings", "standard_errors", 
                        "validation", "candidates")
 RUN_KEYS = ("t_end", "dt", "solver", "record_dt", "rtol", "atol")
 SAMPLED_KEYS = ("sample_time", "delay_samples")
-"""``[run]`` keys of the sampled-data loop (:func:`piezoloop.digital.simulate_sampled`)."""
+"""``[run]`` keys of the sampled-data loop (:func:`piezoloop.sampled.simulate_sampled`)."""
 SAMPLED_DEFAULTS = {"sample_time": 0.0, "delay_samples": inspect.signature(
-    digital.simulate_sampled).parameters["delay_samples"].default}
+    sampled.simulate_sampled).parameters["delay_samples"].default}
 """``sample_time = 0``: the continuous loop; ``> 0``: the sampled one."""
 STAGE_KEYS = {"modes": ("f_hz", "zeta"), "creep": ("gain", "time_constant_s")}
 """``[stage]`` keys: arrays of pairs (:func:`piezoloop.digital.linear_plant`)."""
@@ -180,7 +180,7 @@ class ScenarioFile:
         Run options of :func:`piezoloop.api.run` (s, s, name, s, -, -).
     sample_time : float
         Ts, s; 0: the continuous loop, > 0: the sampled-data loop
-        (:func:`piezoloop.digital.simulate_sampled`; ``dt``, ``solver``,
+        (:func:`piezoloop.sampled.simulate_sampled`; ``dt``, ``solver``,
         ``record_dt``, ``rtol``, ``atol`` do not apply).
     delay_samples : int
         Samples between a command and its application (sampled loop).
