@@ -448,7 +448,7 @@ def test_controller_reset_and_reported_voltage():
     c = [ctrl.step(3.0 + 0.01 * k, u_applied=a[k - 2] if k >= 2 else 0.0) for k in range(50)]
     assert c == a    # reporting what the model predicts changes nothing
     ctrl.reset()
-    assert [pl.Controller.step(ctrl, 3.0 + 0.01 * k) for k in range(50)] == a  # the method
+    assert [type(ctrl).step(ctrl, 3.0 + 0.01 * k) for k in range(50)] == a  # the method
     with pytest.raises(TypeError):
         pl.Controller("corrected", model=SET1, kapa=1.0)
     with pytest.raises(PiezoloopError):
