@@ -27,7 +27,7 @@ import warnings
 import numpy as np
 
 import piezoloop as pl
-from piezoloop import Gains, TABLE_I, analysis, digital, signals
+from piezoloop import Gains, TABLE_I, analysis, digital, sampled, signals
 from piezoloop import _digital_kernels as DK
 
 SET1 = TABLE_I[1]
@@ -60,7 +60,7 @@ def worst(rows):
 def sim(**kw):
     opts = dict(warn=False)
     opts.update(kw)
-    return digital.simulate_sampled(1, **opts)
+    return sampled.simulate_sampled(1, **opts)
 
 
 def targets():
@@ -73,7 +73,7 @@ def targets():
     row("realistic, nominal: RMS e (t >= 2 s)", m["rms_error_um"], "<= 0.003",
         m["rms_error_um"] <= 0.003)
     for Ts in (1e-4, 2e-4):
-        w, n_osc = worst(digital.corners(1, **dict(R, sample_time=Ts)))
+        w, n_osc = worst(sampled.corners(1, **dict(R, sample_time=Ts)))
         row(f"realistic, 32 corners ±20 %, Ts = {Ts:g} s: worst max |e|", w, "<= 0.02",
             w <= 0.02 and n_osc == 0, note=f"{n_osc} of 32 oscillate")
     worst_mode, n_osc = 0.0, 0
@@ -122,7 +122,7 @@ def speed():
     t, _ = best_of(lambda: DK.controller_steps(ctrl.state, ctrl.pack, ys, u, out), 7)
     row("compiled step in a compiled loop, per call", t / ys.size * 1e9, "<= 100",
         t / ys.size * 1e9 <= 100, unit="ns")
-    t, rows = best_of(lambda: digital.corners(1, **R), 3)
+    t, rows = best_of(lambda: sampled.corners(1, **R), 3)
     row("32-corner study (10 s each), wall", t, "a few s", t <= 5.0, unit="s")
 
 
@@ -130,10 +130,10 @@ def verify():
     """The independent study's claims, with this package's discretisation."""
     paper = Gains()
     for Ts in (1e-4, 2e-4, 4e-4):
-        w, n_osc = worst(digital.corners(1, **dict(R, sample_time=Ts), gains=paper))
+        w, n_osc = worst(sampled.corners(1, **dict(R, sample_time=Ts), gains=paper))
         print(f"paper's gains, realistic, 32 corners, Ts = {Ts:g}: worst max |e| {w:.4g} µm, "
               f"{n_osc} of 32 oscillate")
-        w, n_osc = worst(digital.corners(1, **dict(R, sample_time=Ts)))
+        w, n_osc = worst(sampled.corners(1, **dict(R, sample_time=Ts)))
         print(f"digital gains, realistic, 32 corners, Ts = {Ts:g}: worst max |e| {w:.4g} µm, "
               f"{n_osc} of 32 oscillate")
     a = analysis.loop(SET1, paper, 1e-4, 1, R["modes"])
@@ -204,33 +204,62 @@ def design():
                    for p in digital.corner_plants(SET1))
         sing = [analysis.loop(SET1, g, 1e-4, 1, m) for m in singles]
         ms_s = max(a.peak_sensitivity if a.stable else math.inf for a in sing)
-        w1, o1 = worst(digital.corners(1, **R, gains=g))
-        w2, o2 = worst(digital.corners(1, **dict(R, sample_time=2e-4), gains=g))
+        w1, o1 = worst(sampled.corners(1, **R, gains=g))
+        w2, o2 = worst(sampled.corners(1, **dict(R, sample_time=2e-4), gains=g))
         wm = max(sim(**dict(R, modes=m), gains=g).metrics["max_abs_error_um"] or math.inf
                  for m in singles)
         print(f"| {label} | {ms_c:.2f} | {ms_s:.2f} | {w1:.4f} ({o1} osc.) | "
               f"{w2:.4f} ({o2} osc.) | {wm:.4f} |", flush=True)
 
 
-def _kernel_jobs(pkg):
-    """The compiled driver of ``pkg`` (a piezoloop package) on three Bouc-Wen runs, and the
-    Prandtl-Ishlinskii plant where the package has it."""
+def _kernel_job(pkg, kind, kw, t_end):
+    """(compiled driver, its arguments) of one run in ``pkg``: the one driver's entry
+    (``sampled._kernel_job``) where the package has it, else the two drivers of before
+    (``_digital_kernels.simulate_sampled``, ``_baseline_kernels.simulate_baseline``) on
+    the packs their builders made."""
     D = pkg.digital
-    R = dict(D.REALISTIC)
-    cases = [("realistic 10 s", {}, 10.0),
-             ("realistic + amplifier 5 kHz, 10 s",
-              dict(amplifier=D.Amplifier(-150, 150, 10.0, 16, bandwidth_hz=5000.0)), 10.0),
-             ("ideal 100 kHz, 2 s", dict(sample_time=1e-5, delay_samples=0, sensor=None,
-                                        amplifier=None, modes=(), creep=()), 2.0)]
-    if hasattr(D, "true_plant"):
-        cases.append(("PI plant (10 plays), realistic 10 s",
-                      dict(params=pkg.models.PrandtlIshlinskii.approximating(SET1),
-                           model=SET1), 10.0))
-    out = {}
-    for name, kw, t_end in cases:
-        sc = D.make_sampled_scenario(1, **{**R, **kw}, warn=False)
+    opts = {**dict(D.REALISTIC), **kw}
+    if hasattr(pkg, "sampled"):
+        sc = pkg.sampled.make_sampled_scenario(1, kind, **opts, warn=False)
+        entry, args, _ = pkg.sampled._kernel_job(sc, None, t_end, None, 1e6)
+        return entry, args
+    if kind not in pkg.baselines.KINDS:
+        sc = D.make_sampled_scenario(1, kind, **opts, warn=False)
         args, _ = D._kernel_job(sc, None, t_end, None, 1e6)
-        out[name] = (pkg._digital_kernels.simulate_sampled, args, args[1].copy(), args[3].copy())
+        return pkg._digital_kernels.simulate_sampled, args
+    B = pkg.baselines
+    Ts, d = opts["sample_time"], opts["delay_samples"]
+    sens, amp = opts["sensor"] or D.IDEAL_SENSOR, opts["amplifier"] or D.IDEAL_AMPLIFIER
+    set1 = pkg.TABLE_I[1]
+    tuning = B.tune(kind, set1, sample_time=Ts, modes=opts["modes"] or B.DESIGN_CONDITION["modes"])
+    n = int(round(t_end / Ts)) + 1
+    pp, ps = D.plant_pack(set1, Ts, d, amp, sens, D._modes(opts["modes"]),
+                          D._creep(opts["creep"]), pkg.Disturbance(), pkg.InitialConditions())
+    cp = B.controller_pack(tuning, set1, d, None if amp is D.IDEAL_AMPLIFIER else amp, None)
+    args = (n, B.controller_state(), cp, ps, pp, sens.noise(n), 1e6, np.empty((n, DK.N_REC)))
+    return pkg._baseline_kernels.simulate_baseline, args
+
+
+def _kernel_jobs(pkg):
+    """The compiled driver of ``pkg`` (a piezoloop package) on three Bouc-Wen runs of the
+    corrected law, one of a baseline, and the Prandtl-Ishlinskii plant where the package
+    has it."""
+    D = pkg.digital
+    cases = [("realistic 10 s", "corrected", {}, 10.0),
+             ("realistic + amplifier 5 kHz, 10 s", "corrected",
+              dict(amplifier=D.Amplifier(-150, 150, 10.0, 16, bandwidth_hz=5000.0)), 10.0),
+             ("ideal 100 kHz, 2 s", "corrected",
+              dict(sample_time=1e-5, delay_samples=0, sensor=None, amplifier=None, modes=(),
+                   creep=()), 2.0),
+             ("pi-notch realistic 10 s", "pi-notch", {}, 10.0)]
+    if hasattr(D, "true_plant"):
+        cases.append(("PI plant (10 plays), realistic 10 s", "corrected",
+                      dict(params=pkg.models.PrandtlIshlinskii.approximating(pkg.TABLE_I[1]),
+                           model=pkg.TABLE_I[1]), 10.0))
+    out = {}
+    for name, kind, kw, t_end in cases:
+        f, args = _kernel_job(pkg, kind, kw, t_end)
+        out[name] = (f, args, args[1].copy(), args[3].copy())
     return out
 
 

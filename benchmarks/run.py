@@ -25,11 +25,14 @@ Targets (issue 3):
    Prandtl-Ishlinskii plant) against the fast path, ode5 1e-4 s, 10 s;
 7. (info) ``monte_carlo`` before and after the open-architecture refactor
    (``--old-src``: the ``src`` of a checkout of the commit before it, run
-   alternately with this one in child processes, best of N).
+   alternately with this one in child processes, best of N);
+8. the realistic sampled-data run (``digital.REALISTIC``, 10 kHz, 10 s, corrected law)
+   through ``pl.simulate`` within 0.6x of ode5 at 1e-4 s through ``pl.simulate`` (issue
+   16), interleaved; a baseline (``pi-notch``) on the same driver for information.
 
 Run: ``.venv/bin/python benchmarks/run.py`` (``--quick`` for under a minute,
 ``--json`` for machine-readable rows on stdout, ``--markdown`` to add the
-table of ``docs/performance.md``, ``--only 1 3`` for some targets,
+table of ``docs/performance.md``, ``--only 1 3`` for some targets (1-8),
 ``--old-src /tmp/old/src`` for target 7).
 """
 
@@ -328,11 +331,36 @@ def bench_refactor(quick):
             ratio=best["new"] / best["old"])
 
 
+def bench_sampled(quick):
+    """8. The realistic sampled-data run against ode5, both through pl.simulate, 10 s."""
+    print("8. sampled-data loop, realistic condition, 10 kHz, 10 s") if not ARGS.json else None
+    R = pl.digital.REALISTIC
+
+    def sampled(kind="corrected"):
+        return pl.simulate(1, kind, t_end=10.0, warn=False, **R)
+
+    def ode5():
+        return pl.simulate(t_end=10.0)
+
+    for f in (sampled, ode5, lambda: sampled("pi-notch")):   # compile or load the cache
+        f()
+    t_s = t_o = t_b = math.inf
+    for _ in range(5 if quick else 11):     # interleaved: the load weighs on both alike
+        t_s = min(t_s, best_of(sampled, 1)[0])
+        t_o = min(t_o, best_of(ode5, 1)[0])
+        t_b = min(t_b, best_of(lambda: sampled("pi-notch"), 1)[0])
+    row(8, "sampled realistic, corrected (simulate, 100k samples)", t_s, "s",
+        "ode5 1e-4 s (simulate, 600k evals)", t_o, "<= 0.6", ratio=t_s / t_o)
+    row(8, "sampled realistic, pi-notch (simulate, 100k samples)", t_b, "s",
+        "ode5 1e-4 s (simulate, 600k evals)", t_o, "(info)", "the same driver, another step",
+        ratio=t_b / t_o)
+
+
 if __name__ == "__main__":
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--quick", action="store_true", help="shorter baselines, under a minute")
     ap.add_argument("--json", action="store_true", help="print the rows as JSON")
-    ap.add_argument("--only", nargs="*", type=int, help="targets to run (1-7)")
+    ap.add_argument("--only", nargs="*", type=int, help="targets to run (1-8)")
     ap.add_argument("--markdown", action="store_true", help="also print a Markdown table")
     ap.add_argument("--old-src", help="src of a checkout before the refactor, for target 7")
     ARGS = ap.parse_args()
@@ -340,7 +368,8 @@ if __name__ == "__main__":
         print(f"piezoloop {pl.__version__} on {os.cpu_count()} cores; "
               f"load average {os.getloadavg()[0]:.2f}")
     for k, bench in enumerate((bench_single, bench_fixed, bench_batch, bench_long,
-                               bench_startup, bench_general, bench_refactor), start=1):
+                               bench_startup, bench_general, bench_refactor, bench_sampled),
+                              start=1):
         if not ARGS.only or k in ARGS.only:
             bench(ARGS.quick)
     if ARGS.json:

@@ -21,7 +21,14 @@ argument (its type is keyed by the dispatcher object: every process would compil
 again, measured: a cache miss on every run). So :func:`sample_loop` is compiled into one
 two-line cached entry per step, :func:`simulate_law` and :func:`simulate_baseline`; the
 Python side (``piezoloop.sampled``) picks the entry of the controller's kind. Each entry is
-one specialisation, as each of the two copies of the loop was before. Units: µm, V, s.
+one specialisation, as each of the two copies of the loop was before.
+
+**Why the entries type the steps first.** Typed for the first time from inside the
+driver (a function of a dispatcher argument, compiled inside the entry), the plant's
+``_plant_apply`` and the step took 2-3 times as long to compile as from a plain caller
+(cold: 35 s against 10-12 s for ``_plant_apply`` alone, ``docs/digital.md`` section 9);
+so each entry names them once in a branch that never runs, before the driver, and numba
+compiles them there. Units: µm, V, s.
 """
 
 import math
@@ -128,6 +135,9 @@ def sample_steps(step, cs, cp, y, u_applied, out):
 @njit(**JIT)
 def simulate_law(n_samples, cs, cp, ps, pp, noise, bound, rec):
     """:func:`sample_loop` with the digital laws' step (corrected, published, preview, notch)."""
+    if n_samples < 0:      # never runs: types the two steps here, before the driver (below)
+        DK._controller_step(cs, cp, 0.0, 0.0)
+        _plant_apply(ps, pp, 0.0)
     return sample_loop(DK._controller_step, LAW_SLOTS, n_samples, cs, cp, ps, pp, noise, bound,
                        rec)
 
@@ -135,6 +145,9 @@ def simulate_law(n_samples, cs, cp, ps, pp, noise, bound, rec):
 @njit(**JIT)
 def simulate_baseline(n_samples, cs, cp, ps, pp, noise, bound, rec):
     """:func:`sample_loop` with the baselines' step (pi, pi-notch, feedforward, feedforward-pi)."""
+    if n_samples < 0:      # never runs: types the two steps here, before the driver
+        BK._baseline_step(cs, cp, 0.0, 0.0)
+        _plant_apply(ps, pp, 0.0)
     return sample_loop(BK._baseline_step, BASELINE_SLOTS, n_samples, cs, cp, ps, pp, noise,
                        bound, rec)
 

@@ -49,7 +49,7 @@ from typing import ClassVar
 import numpy as np
 
 from . import _baseline_kernels as BK
-from .digital import NOTCH_ZETA_POLE, notch  # noqa: F401  (the notch of the baselines and of corrected-notch)
+from .digital import NOTCH_ZETA_POLE, as_measurement, notch  # noqa: F401  (notch: the baselines' and corrected-notch's)
 from .params import (
     InitialConditions, PiezoloopError, PlantParams, _finite, plant_from_set, validate_plant,
 )
@@ -590,8 +590,6 @@ class BaselineController:
         command (counted in :attr:`faults`); the command is always finite. (Each
         object's ``step`` is the closure ``digital.fast_step`` makes, which does this.)
         """
-        from .digital import as_measurement
-
         return BK.baseline_step(self.state, self.pack, as_measurement("y", y),
                                 as_measurement("u_applied", u_applied))
 
