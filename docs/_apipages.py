@@ -20,7 +20,8 @@ SECTIONS = {
     "identification": "Identification",
     "batch": "Batch studies",
     "scenario": "Scenario files",
-    "digital": "The sampled-data (digital) loop",
+    "digital": "The sampled-data (digital) loop's blocks",
+    "sampled": "The sampled-data loop: every controller kind, one Controller protocol",
 }
 """Section titles of the home modules; a module missing here is titled by its docstring."""
 
