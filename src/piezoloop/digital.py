@@ -934,17 +934,46 @@ def fast_step(state, pack, kernel):
     """``step(y, u_applied=nan)`` of a controller: a closure over its two arrays.
 
     The closure saves the attribute look-ups of a method call (about 0.4 µs of a
-    0.5-1.2 µs call, ``benchmarks/controller_step.py``); it shadows the class's
-    ``step``, which documents it and behaves the same. Exact floats go straight to the
-    kernel; anything else is checked first (:func:`as_measurement`), so that a string
-    is one error, not a compilation for its type.
+    0.5-1.2 µs call); it shadows the class's ``step``, which documents it and behaves the
+    same. Exact floats go straight to the kernel; anything else is checked first
+    (:func:`as_measurement`), so that a string is one error, not a compilation for its
+    type. From the first call on it calls the kernel's compiled function for these
+    argument types directly (:func:`_entry_point`), without the dispatcher's typing of
+    its four arguments: 0.36 against 0.52 µs a call (``benchmarks/controller_step.py``).
     """
+    def first(state, pack, y, u_applied):
+        nonlocal call
+        call = _entry_point(kernel, state, pack, y, u_applied)
+        return call(state, pack, y, u_applied)
+
+    call = first
+
     def step(y, u_applied=math.nan):
         if type(y) is not float or type(u_applied) is not float:
             y, u_applied = as_measurement("y", y), as_measurement("u_applied", u_applied)
-        return kernel(state, pack, y, u_applied)
+        return call(state, pack, y, u_applied)
 
     return step
+
+
+def _entry_point(kernel, *args):
+    """The compiled function behind the dispatcher ``kernel`` for the types of ``args``
+    (numba's ``overloads[signature].entry_point``), or ``kernel`` itself where numba
+    offers none.
+
+    Written by hand because numba has no public call that skips the dispatcher's typing
+    of the arguments, a third of a call from Python (0.16 of 0.52 µs, measured there);
+    the types are those of the controller's own arrays and of floats, fixed for its life,
+    so the dispatcher's choice would be this one at every call.
+    """
+    import numba
+
+    try:
+        sig = tuple(numba.typeof(a) for a in args)
+        kernel.compile(sig)
+        return kernel.overloads[sig].entry_point
+    except (AttributeError, KeyError, TypeError):    # another numba: the dispatcher
+        return kernel
 
 
 def run_steps(kernel_steps, state, pack, y, u_applied=None):
