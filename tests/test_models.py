@@ -37,6 +37,18 @@ def test_kinds_name_the_models_and_their_states():
         M.from_dict("bouc-wen", {"d_p": 1.0, "A_bw": 0.4, "B_bw": 0.0, "G_bw": 0.0, "k": 1.0})
 
 
+def test_every_model_registers_its_plant_block_once_under_its_kinds_position():
+    for code, (name, cls) in enumerate(M.KINDS.items()):
+        assert M.KERNEL_KIND[name] == code and cls in K.PLANT_BLOCKS
+    assert [c for c, _ in K.plant_entries("rate")] == list(range(len(M.KINDS)))
+    # the first three keep the codes the letters name (_kernels.KIND_*)
+    assert (M.KERNEL_KIND["bouc-wen"], M.KERNEL_KIND["generalized-bouc-wen"],
+            M.KERNEL_KIND["prandtl-ishlinskii"]) == (
+        K.KIND_BOUC_WEN, K.KIND_GENERALIZED_BOUC_WEN, K.KIND_PRANDTL_ISHLINSKII)
+    with pytest.raises(ValueError, match="already registered"):
+        K.register_plant(M.PrandtlIshlinskii, K.PLANT_BLOCKS[M.PrandtlIshlinskii].rate)
+
+
 def test_generalized_rate_at_zero_betas_is_bouc_wen_bits(kernel, rng):
     for p in pl.TABLE_I.values():
         pk = M.GeneralizedBoucWen.from_bouc_wen(p).kernel_pack()

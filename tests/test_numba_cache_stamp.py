@@ -98,6 +98,27 @@ def test_the_package_hashes_its_kernel_modules_and_integrate_not_the_cache_modul
     assert "_hand_kernels.py" not in closures["_kernels.py"]
 
 
+def test_a_closure_mark_adds_the_registered_modules_it_names(tmp_path):
+    """``# numba-cache-closure: models/__init__.py`` follows that module as an import: the
+    drivers' compiled code holds the plant blocks the models register, so an edit of a
+    model must drop them (and only the modules the mark names are added)."""
+    (tmp_path / "_k.py").write_text("from numba import njit\n# numba-cache-closure: models/__init__.py\n")
+    sub = tmp_path / "models"
+    sub.mkdir()
+    (sub / "__init__.py").write_text("from .m import M\n")
+    (sub / "m.py").write_text("M = 1\n")
+    (tmp_path / "other.py").write_text("O = 1\n")
+    assert C.kernel_closures(tmp_path) == {
+        "_k.py": ["_k.py", "models/__init__.py", "models/m.py"]}
+    d0 = C.module_digests(tmp_path)
+    (sub / "m.py").write_text("M = 2\n")
+    assert C.module_digests(tmp_path)["_k.py"] != d0["_k.py"]
+    # in the package: every model module is in the closure of the drivers that run it
+    closures = C.kernel_closures()
+    for kernel in ("_kernels.py", "_digital_kernels.py", "_baseline_kernels.py"):
+        assert {"models/prandtl_ishlinskii.py", "models/bouc_wen.py"} <= set(closures[kernel])
+
+
 def _cached_of(cache_dir, stem):
     return [p for p in _cached(cache_dir) if p.name.startswith(stem + ".")]
 

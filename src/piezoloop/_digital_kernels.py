@@ -34,7 +34,7 @@ import math
 from numba import njit
 
 from ._kernels import (INLINE, JIT, LawGains, LawModel, bouc_wen_rate,  # noqa: F401
-                       corrected_law, published_law, sgn)
+                       corrected_law, plant_advance, published_law, sgn)
 
 SIG_SINES, SIG_PPOLY = 0, 1  # signal pack layouts (docs/architecture.md, "Signals"; as signals.py)
 
@@ -85,9 +85,10 @@ PP_U_MIN, PP_U_MAX, PP_SLEW, PP_DAC_Q, PP_WC = 4, 5, 6, 7, 8    # amplifier (V, 
 PP_LO, PP_HI, PP_ADC_Q = 9, 10, 11                              # sensor ADC (µm)
 PP_TS, PP_N_SUB, PP_N, PP_DELAY = 12, 13, 14, 15
 PP_DIST = 16         # 8 slots: params.Disturbance (offset, amplitude, omega, phase) x (x, h)
-PP_KIND, PP_N_OP = 24, 25   # the true hysteresis (PLANT_*), Prandtl-Ishlinskii plays
-PP_MAT = 26          # Phi (n x n), Gam (n x 2), c_pos (n), c_sens (n), row-major; then for a
-                     # Prandtl-Ishlinskii plant its thresholds r (n_op, V) and weights w (n_op, µm/V)
+PP_KIND, PP_N_OP = 24, 25   # the true plant's kernel kind (models.KERNEL_KIND), PI plays
+PP_MAT = 26          # Phi (n x n), Gam (n x 2), c_pos (n), c_sens (n), row-major; then the
+                     # model's own part (its sampled_pack: a Prandtl-Ishlinskii plant's
+                     # thresholds r (n_op, V) and weights w (n_op, µm/V))
 N_PP_FIXED = PP_MAT
 
 # --- the true plant's hysteresis (PP_KIND; the codes of _kernels.KIND_*) ---------------
@@ -96,7 +97,7 @@ PLANT_BOUC_WEN, PLANT_PRANDTL_ISHLINSKII = 0, 2
 # --- plant state -------------------------------------------------------------------------
 PS_H, PS_U_A, PS_LEVEL, PS_K = 0, 1, 2, 3   # h (µm), amplifier output, staircase level (V)
 PS_S = 4             # linear state (n), then work storage (n), then the delay line, then
-                     # for a Prandtl-Ishlinskii plant its play outputs p (n_op, V)
+                     # the model's own states (a Prandtl-Ishlinskii plant's plays p, n_op, V)
 N_PS_FIXED = PS_S
 
 # --- driver records (columns of rec) -------------------------------------------------
@@ -441,11 +442,9 @@ def _plant_apply(ps, pp, u_cmd):
     level = amp_level(out, ps[PS_LEVEL], pp[PP_U_MIN], pp[PP_U_MAX], pp[PP_DAC_Q],
                       pp[PP_SLEW] * ts)
     ps[PS_LEVEL] = level
-    # the plant kind is a constant of the run: a branch the predictor always gets right
-    if pp[PP_KIND] == PLANT_BOUC_WEN:
-        _plant_advance(ps, pp, level, ps[PS_K] * ts)
-    else:
-        _plant_advance_pi(ps, pp, level, ps[PS_K] * ts)
+    # the model's registered advance (models/*.py): the kind is a constant of the run,
+    # so the generated chain of kind tests is a branch the predictor always gets right
+    plant_advance(int(pp[PP_KIND]), ps, pp, level, ps[PS_K] * ts)
     ps[PS_K] += 1.0
     return level
 

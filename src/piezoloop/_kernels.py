@@ -789,31 +789,129 @@ def signal_eval(pack, t):
     return _ppoly_horner(pack, lo, tt - pack[4 + lo], n, k)
 
 
+# --- plant blocks: one registry, the dispatch generated from it (issue 16) -----------
+# A plant model registers its compiled functions once, in its own module:
+#   rate(z, u, u_dot, delta_x, delta_h, pk, lay, dz) -> v   the plant block's rates into dz
+#       (x and the model's slots lay[L_M0]:lay[L_M1]), the lumped input v returned (µm);
+#       ``pk`` is the model's ``kernel_pack()``
+#   advance(ps, pp, level, t0)    the sampled plant over one sample under the held voltage
+#       ``level`` (``_digital_kernels`` layout), or None when the model has no sampled plant.
+# The kernel code of a model is its position in ``models.KINDS``. ``_plant_rates`` (and
+# ``_digital_kernels._plant_apply``) call a chain ``if kind == 0: rate_0(...) elif ...``
+# that is generated, at numba's typing time, from that registry: no kernel names a model,
+# every model shares one compiled driver (kind stays a runtime switch, as before), and the
+# chain is compiled into the caller's cache. The numba-cache marker below puts
+# ``models/__init__.py`` (and so every model module it imports) into this module's
+# import closure: an edit of a model recompiles the drivers that hold its equations.
+# numba-cache-closure: models/__init__.py
+
+
+class PlantBlock(NamedTuple):
+    """A plant model's compiled functions (see the comment above)."""
+
+    rate: object
+    advance: object = None
+
+
+PLANT_BLOCKS = {}
+"""Model class -> :class:`PlantBlock`, filled by :func:`register_plant` in each model module."""
+
+
+def register_plant(cls, rate, advance=None):
+    """Make ``rate`` (and ``advance``) the compiled plant functions of model class ``cls``.
+
+    Registering a class twice is refused: one home per equation. Returns ``cls``.
+    """
+    if cls in PLANT_BLOCKS:
+        raise ValueError(f"register_plant: {cls.__name__} is already registered")
+    PLANT_BLOCKS[cls] = PlantBlock(rate, advance)
+    return cls
+
+
+def plant_entries(what):
+    """``((kernel kind, function), ...)`` of every registered model that has ``what``
+    (``"rate"`` or ``"advance"``), in the kind order of ``models.KINDS``."""
+    from . import models   # its import registers every model's block
+
+    out = []
+    for code, cls in enumerate(models.KINDS.values()):
+        fn = getattr(PLANT_BLOCKS[cls], what) if cls in PLANT_BLOCKS else None
+        if fn is not None:
+            out.append((code, fn))
+    return tuple(out)
+
+
+# numba needs the chain as code; a loop over a tuple of functions cannot be typed with a
+# runtime index. So it is built by recursion, each link a closure over (code, fn, next).
+_CHAIN = dict(ASSEMBLER, cache=False)   # compiled into (and cached with) the caller
+
+
+def _rate_chain(entries):
+    code, fn = entries[0]
+    if len(entries) == 1:   # the last one: kinds are checked in Python (models.validate)
+        def last(kind, z, u, u_dot, delta_x, delta_h, pk, lay, dz):
+            return fn(z, u, u_dot, delta_x, delta_h, pk, lay, dz)
+        return last
+    rest = njit(**_CHAIN)(_rate_chain(entries[1:]))
+
+    def link(kind, z, u, u_dot, delta_x, delta_h, pk, lay, dz):
+        if kind == code:
+            return fn(z, u, u_dot, delta_x, delta_h, pk, lay, dz)
+        return rest(kind, z, u, u_dot, delta_x, delta_h, pk, lay, dz)
+    return link
+
+
+def plant_rate(kind, z, u, u_dot, delta_x, delta_h, pk, lay, dz):
+    """The registered rate of model ``kind`` (compiled code only; see :func:`_plant_rates`)."""
+    raise NotImplementedError("plant_rate runs only in compiled code")
+
+
+@overload(plant_rate, jit_options=_CHAIN)
+def _plant_rate_overload(kind, z, u, u_dot, delta_x, delta_h, pk, lay, dz):
+    return _rate_chain(plant_entries("rate"))
+
+
+def _advance_chain(entries):
+    code, fn = entries[0]
+    if len(entries) == 1:
+        def last(kind, ps, pp, level, t0):
+            fn(ps, pp, level, t0)
+        return last
+    rest = njit(**_CHAIN)(_advance_chain(entries[1:]))
+
+    def link(kind, ps, pp, level, t0):
+        if kind == code:
+            fn(ps, pp, level, t0)
+        else:
+            rest(kind, ps, pp, level, t0)
+    return link
+
+
+def plant_advance(kind, ps, pp, level, t0):
+    """The registered sampled-plant advance of model ``kind`` (compiled code only)."""
+    raise NotImplementedError("plant_advance runs only in compiled code")
+
+
+@overload(plant_advance, jit_options=_CHAIN)
+def _plant_advance_overload(kind, ps, pp, level, t0):
+    return _advance_chain(plant_entries("advance"))
+
+
+@njit(**INLINE)
+def stage_1b(x, v, delta_x, pk):
+    """x_dot of (1b), ``A x + B v + delta_x`` (µm/s), with ``A, B`` of the pack (PK_A, PK_B)."""
+    return pk[PK_A] * x + pk[PK_B] * v + delta_x
+
+
 @njit(**ASSEMBLER)
 def _plant_rates(z, u, u_dot, delta_x, delta_h, kind, pk, lay, dz):
-    """(1b) with the plant's hysteresis block into ``dz``; returns the lumped input v (µm).
+    """The plant block of model ``kind`` (its rates into ``dz``); returns the lumped input v (µm).
 
-    Bouc-Wen and its generalization: ``v = d_p u - h``; Prandtl-Ishlinskii:
-    ``v = sum w_i p_i`` (``docs/models.md``).
+    ``kind`` is the model's kernel code (``models.KERNEL_KIND``), ``pk`` its
+    ``kernel_pack()``; the model's own registered ``rate`` does the work
+    (``models/*.py``; ``docs/models.md``).
     """
-    x = z[lay[L_X]]
-    m0 = lay[L_M0]
-    if kind == KIND_PRANDTL_ISHLINSKII:
-        n = int(pk[PK_N_OP])
-        v = 0.0
-        for i in range(n):
-            p = z[m0 + i]
-            dz[m0 + i] = play_rate(p, u, u_dot, pk[3 + i])
-            v += pk[3 + n + i] * p
-        dz[lay[L_X]] = pk[PK_A] * x + pk[PK_B] * v + delta_x
-        return v
-    h = z[m0]
-    if kind == KIND_BOUC_WEN:
-        dz[m0] = bouc_wen_rate(h, u_dot, pk[PK_A_BW], pk[PK_B_BW], pk[PK_G_BW]) + delta_h
-    else:
-        dz[m0] = generalized_bouc_wen_rate(h, u, u_dot, pk) + delta_h
-    dz[lay[L_X]] = pk[PK_A] * x + pk[PK_B] * (pk[PK_D_P] * u - h) + delta_x
-    return pk[PK_D_P] * u - h
+    return plant_rate(kind, z, u, u_dot, delta_x, delta_h, pk, lay, dz)
 
 
 @njit(**ASSEMBLER)

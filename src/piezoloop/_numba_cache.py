@@ -91,6 +91,10 @@ def describe_dirs():
 # them. numba has no option for this (its ``cache=True`` is per function and per file).
 STAMP = "piezoloop-kernel-sources.json"
 _NUMBA_IMPORT = re.compile(rb"^(?:from\s+numba[\s.]|import\s+numba\b)", re.M)
+_CLOSURE_MARK = re.compile(rb"^# numba-cache-closure: (\S+)\s*$", re.M)
+"""A kernel module whose compiled code holds functions registered from modules it does not
+import (``_kernels.plant_rate``: the models' plant blocks) names them on such a line, a path
+relative to its folder; the closure follows it as an import."""
 _RELATIVE_IMPORT = re.compile(
     rb"^from\s+(\.+)([\w.]*)\s+import\s+([\w\s,()]+?)(?:#.*)?$", re.M)
 
@@ -115,6 +119,7 @@ def _imported_modules(text, parent):
                 w = w.strip().split()[0].decode() if w.strip() else ""
                 if w:
                     names += [base / (w + ".py"), base / w / "__init__.py"]
+    names += [parent.joinpath(*m.decode().split("/")) for m in _CLOSURE_MARK.findall(text)]
     return names
 
 

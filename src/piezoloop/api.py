@@ -681,8 +681,8 @@ def wrap_result(scenario, rec_t, rec_z, rec_o, status, t_stop, z_end, stats, met
     plant = lay.blocks["plant"]
     if "h" in lay.names:
         h = rec_z[:, lay.index("h")]
-    else:   # Prandtl-Ishlinskii: d_p u - v, what h_hat estimates (see Result)
-        h = scenario.model.d_p * u - scenario.plant.output(rec_z[:, plant.start + 1:plant.stop])
+    else:   # the model says (Prandtl-Ishlinskii: d_p u - v, what h_hat estimates; see Result)
+        h = scenario.plant.recorded_h(rec_z[:, plant.start + 1:plant.stop], u, scenario.model)
     return Result(scenario=scenario, t=rec_t, y=y, y_d=y_d, u=u, u_dot=u_dot,
                   x=rec_z[:, lay.index("x")], h=h, x_hat=rec_z[:, lay.index("x_hat")],
                   h_hat=rec_z[:, lay.index("h_hat")], h_d=rec_o[:, K.O_H_D],

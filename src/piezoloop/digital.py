@@ -44,6 +44,7 @@ from itertools import product
 import numpy as np
 
 from . import _digital_kernels as DK
+from . import _kernels as K
 from . import models as M
 from .laws.published_as_coded import printed_kappa_1
 from .params import (
@@ -1015,12 +1016,14 @@ def plant_pack(params, Ts, delay, amplifier, sensor, modes, creep, dist, initial
     the continuous path), moved onto the initial voltage (``|u - p_i| <= r_i``);
     ``initial.h`` does not apply to it.
     """
-    kind = SAMPLED_PLANT_KINDS[type(params)]
+    kind = M.KERNEL_KIND[params.kind]
     check_fast_dynamics(modes, sensor, Ts)
-    sys = linear_plant(params.tau, modes, creep, sensor.bandwidth_hz)
+    # a model that is its own stage (no (1b), no tau) writes the stage slot itself; its
+    # sampled_pack refuses a linear part beyond that slot
+    sys = linear_plant(getattr(params, "tau", 1.0), modes, creep, sensor.bandwidth_hz)
     dist_pack = np.asarray(dist.to_array(), dtype=float)
     exact = (amplifier.bandwidth_hz is None and dist_pack[4] == 0.0 and dist_pack[5] == 0.0
-             and dist_pack[1] == 0.0)
+             and dist_pack[1] == 0.0 and getattr(params, "zoh_exact", True))
     n_sub = int(substeps) if substeps is not None else (1 if exact else SUBSTEPS)
     if n_sub < 1:
         raise PiezoloopError(f"substeps must be >= 1, got {substeps!r}")
@@ -1029,28 +1032,21 @@ def plant_pack(params, Ts, delay, amplifier, sensor, modes, creep, dist, initial
     C = np.asarray(sys.C)
     fixed = np.zeros(DK.N_PP_FIXED)
     fixed[DK.PP_KIND] = kind
-    plays = np.zeros(0)
-    if kind == DK.PLANT_BOUC_WEN:
-        fixed[DK.PP_D_P:DK.PP_G_BW + 1] = params[:4]
-        extra = ()
-    else:
-        r = np.asarray(params.thresholds, dtype=float)
-        fixed[DK.PP_D_P] = (model or plant_from_set(1)).d_p
-        fixed[DK.PP_N_OP] = r.size
-        extra = (r, np.asarray(params.weights, dtype=float))
-        plays = np.clip(0.0, initial.u - r, initial.u + r)
+    # the model's own part: its slots, its pack after the matrices, h(0), its states
+    slots, pp_extra, h0, ps_extra = params.sampled_pack(initial, model or plant_from_set(1), n)
+    for slot, value in slots.items():
+        fixed[slot] = value
     ap = amplifier.pack()
     fixed[DK.PP_U_MIN], fixed[DK.PP_U_MAX], fixed[DK.PP_SLEW] = ap[0], ap[1], ap[2]
     fixed[DK.PP_DAC_Q], fixed[DK.PP_WC] = ap[3], ap[4]
     fixed[DK.PP_LO:DK.PP_ADC_Q + 1] = sensor.pack()
     fixed[DK.PP_TS], fixed[DK.PP_N_SUB], fixed[DK.PP_N], fixed[DK.PP_DELAY] = Ts, n_sub, n, delay
     fixed[DK.PP_DIST:DK.PP_DIST + 8] = dist_pack
-    pp = np.concatenate([fixed, Phi.ravel(), Gam.ravel(), C[0], C[1], *extra])
-    ps = np.zeros(DK.N_PS_FIXED + 2 * n + delay + plays.size)
-    ps[DK.PS_H], ps[DK.PS_U_A], ps[DK.PS_LEVEL] = initial.h, initial.u, initial.u
-    if kind != DK.PLANT_BOUC_WEN:
-        ps[DK.PS_S + 2 * n + delay:] = plays
-        ps[DK.PS_H] = fixed[DK.PP_D_P] * initial.u - float(plays @ extra[1])
+    pp = np.concatenate([fixed, Phi.ravel(), Gam.ravel(), C[0], C[1],
+                         np.asarray(pp_extra, dtype=float)])
+    ps = np.zeros(DK.N_PS_FIXED + 2 * n + delay + len(ps_extra))
+    ps[DK.PS_H], ps[DK.PS_U_A], ps[DK.PS_LEVEL] = h0, initial.u, initial.u
+    ps[DK.PS_S + 2 * n + delay:] = ps_extra
     s = ps[DK.PS_S:DK.PS_S + n]
     s[0] = initial.x
     base = 1 + len(creep)
@@ -1197,18 +1193,20 @@ class SampledScenario:
     notch: tuple | None = None
 
 
-SAMPLED_PLANT_KINDS = {PlantParams: DK.PLANT_BOUC_WEN,
-                       M.PrandtlIshlinskii: DK.PLANT_PRANDTL_ISHLINSKII}
-"""True plant models the sampled-data loop steps exactly (``PP_KIND`` codes)."""
+SAMPLED_PLANT_KINDS = {cls: M.KERNEL_KIND[cls.kind] for cls in M.KINDS.values()
+                       if K.PLANT_BLOCKS[cls].advance is not None}
+"""True plant models the sampled-data loop steps (``PP_KIND`` codes): those whose module
+registered a sampled ``advance`` (``_kernels.register_plant``)."""
 
 
 def true_plant(params):
     """A validated true plant of the sampled-data loop: a BoucWen set (PlantParams, or a
-    mapping of its fields) or a :class:`~piezoloop.models.PrandtlIshlinskii` model."""
+    mapping of its fields) or a model of :data:`SAMPLED_PLANT_KINDS`."""
     if M.is_model(params) and type(params) is not PlantParams:
         if type(params) not in SAMPLED_PLANT_KINDS:
             raise PiezoloopError(f"the sampled-data loop steps a {type(params).__name__} plant "
-                                 f"not yet; use one of BoucWen, PrandtlIshlinskii")
+                                 f"not yet; use one of "
+                                 f"{', '.join('BoucWen' if c is PlantParams else c.__name__ for c in SAMPLED_PLANT_KINDS)}")
         return M.validate(params)
     return validate_plant(params)
 

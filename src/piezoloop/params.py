@@ -93,6 +93,14 @@ class PlantParams(NamedTuple):
         """The model's state with ``h = h0`` (µm)."""
         return np.array([float(h0)])
 
+    def sampled_pack(self, initial, model, n_linear):
+        """The sampled plant's part of this model (``digital.plant_pack``): ``(slots,
+        pp_extra, h, ps_extra)``: (1a)'s parameters and d_p in their pack slots, h(0)."""
+        from . import _digital_kernels as DK
+
+        return ({DK.PP_D_P: self.d_p, DK.PP_A_BW: self.A_bw, DK.PP_B_BW: self.B_bw,
+                 DK.PP_G_BW: self.G_bw}, np.zeros(0), float(initial.h), np.zeros(0))
+
 
 TABLE_I = {
     1: PlantParams(d_p=1.0773, A_bw=0.40648, B_bw=0.00833, G_bw=0.00833),

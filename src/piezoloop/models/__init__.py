@@ -11,11 +11,18 @@ inherit):
 ``branch_slopes``  dv/du of the lumped input v on the rising and falling branch
 ``boundedness()``  whether the model's state stays bounded for bounded input
 ``initial_state``  the model's state vector at rest
+``check()``        the model's own conditions beyond finiteness: a message or None
+
+and, compiled in its own module and registered there with
+``_kernels.register_plant(cls, rate, advance)``, its plant block ``rate`` (the
+continuous loop) and, where the sampled-data loop runs it, ``advance`` over a held
+voltage, with ``sampled_pack`` (the model's part of ``digital.plant_pack``). A model
+whose recorded states hold no ``h`` gives ``recorded_h(states, u, model)`` for
+``Result.h``. Adding a model is its module and one line of :data:`KINDS`.
 
 Field names are the TOML keys. Units: µm, V, s. Equations: ``docs/models.md``.
 """
 
-from .. import _kernels as K
 from .bouc_wen import BoucWen
 from .generalized_bouc_wen import GeneralizedBoucWen
 from .prandtl_ishlinskii import PrandtlIshlinskii, play_exact
@@ -24,9 +31,9 @@ KINDS = {"bouc-wen": BoucWen, "generalized-bouc-wen": GeneralizedBoucWen,
          "prandtl-ishlinskii": PrandtlIshlinskii}
 """Model name (TOML ``model = ...``) -> class."""
 
-KERNEL_KIND = {"bouc-wen": K.KIND_BOUC_WEN, "generalized-bouc-wen": K.KIND_GENERALIZED_BOUC_WEN,
-               "prandtl-ishlinskii": K.KIND_PRANDTL_ISHLINSKII}
-"""Model name -> the kernels' ``KIND_*`` code."""
+KERNEL_KIND = {name: code for code, name in enumerate(KINDS)}
+"""Model name -> the kernels' kind code: its position in :data:`KINDS` (the dispatch of
+``_kernels.plant_rate`` is generated in that order; ``_kernels.KIND_*`` name the first three)."""
 
 
 def is_model(obj):
@@ -51,7 +58,7 @@ __all__ = ["BoucWen", "GeneralizedBoucWen", "PrandtlIshlinskii", "KINDS", "KERNE
 
 
 def validate(model):
-    """Check a model's parameters (finite, tau > 0, PI thresholds >= 0); returns it.
+    """Check a model's parameters (finite, then the model's own ``check()``); returns it.
 
     Raises :class:`piezoloop.PiezoloopError` naming the field.
     """
@@ -75,15 +82,9 @@ def validate(model):
             raise PiezoloopError(f"{name} must be finite, got {value!r}")
         fields[name] = values if isinstance(value, (tuple, list)) else values[0]
     model = type(model)(**fields)
-    if not model.tau > 0.0:
-        raise PiezoloopError(f"tau must be > 0 (got {model.tau})")
-    if type(model) is PrandtlIshlinskii:
-        if len(model.thresholds) != len(model.weights) or not model.thresholds:
-            raise PiezoloopError("thresholds and weights need the same, nonzero, length")
-        if min(model.thresholds) < 0.0:
-            raise PiezoloopError("thresholds must be >= 0 (V)")
-    if type(model) is GeneralizedBoucWen and not model.n_bw > 0.0:
-        raise PiezoloopError(f"n_bw must be > 0 (got {model.n_bw})")
+    problem = model.check()
+    if problem:
+        raise PiezoloopError(problem)
     return model
 
 

@@ -36,6 +36,10 @@ import itertools
 from typing import NamedTuple
 
 import numpy as np
+from numba import njit
+
+from .. import _kernels as K
+from .._kernels import ASSEMBLER, L_M0, L_X, PK_D_P
 
 
 PUBLISHED_BETAS = {"B_bw": 0.0032, "beta_2": 0.0035, "beta_3": -0.0010, "beta_4": -0.0003,
@@ -164,3 +168,32 @@ class GeneralizedBoucWen(NamedTuple):
 
     def initial_state(self, h0=0.0):
         return np.array([float(h0)])
+
+    def check(self):
+        """The model's own conditions (after ``models.validate``'s finiteness): a message or None."""
+        if not self.tau > 0.0:
+            return f"tau must be > 0 (got {self.tau})"
+        if not self.n_bw > 0.0:
+            return f"n_bw must be > 0 (got {self.n_bw})"
+        return None
+
+
+@njit(**ASSEMBLER)
+def generalized_bouc_wen_plant(z, u, u_dot, delta_x, delta_h, pk, lay, dz):
+    """(G1) and (1b) of the state ``z`` into ``dz``; returns ``v = d_p u - h`` (µm)."""
+    m0 = lay[L_M0]
+    h = z[m0]
+    # (1) eq. (G1), with delta_h
+    dz[m0] = K.generalized_bouc_wen_rate(h, u, u_dot, pk) + delta_h
+    # (2) eq. (1b) on the lumped input v
+    v = pk[PK_D_P] * u - h
+    dz[lay[L_X]] = K.stage_1b(z[lay[L_X]], v, delta_x, pk)
+    return v
+
+
+# no sampled plant yet: the sampled-data loop refuses this model (digital.true_plant)
+K.register_plant(GeneralizedBoucWen, generalized_bouc_wen_plant)
+
+# Last step of the import: drop this module's cached kernels if its sources changed.
+from .. import _numba_cache  # noqa: E402
+_numba_cache.drop_if_sources_changed(__file__)

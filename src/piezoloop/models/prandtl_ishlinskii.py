@@ -19,6 +19,11 @@ M. Al Janaideh, M. Rakotondrabe et al., on PI models of piezoelectric actuators.
 from typing import NamedTuple
 
 import numpy as np
+from numba import njit
+
+from .. import _digital_kernels as DK
+from .. import _kernels as K
+from .._kernels import ASSEMBLER, L_M0, L_X, PK_N_OP
 
 
 def play_exact(u, r, p0=0.0):
@@ -102,6 +107,32 @@ class PrandtlIshlinskii(NamedTuple):
     def initial_state(self, h0=0.0):
         """All plays at rest at 0 (the demagnetised state); ``h0`` is not representable."""
         return np.zeros(self.n_states)
+
+    def check(self):
+        """The model's own conditions (after ``models.validate``'s finiteness): a message or None."""
+        if not self.tau > 0.0:
+            return f"tau must be > 0 (got {self.tau})"
+        if len(self.thresholds) != len(self.weights) or not self.thresholds:
+            return "thresholds and weights need the same, nonzero, length"
+        if min(self.thresholds) < 0.0:
+            return "thresholds must be >= 0 (V)"
+        return None
+
+    def recorded_h(self, states, u, model):
+        """``Result.h``: ``d_p u - v`` with the controller model's ``d_p``, what ``h_hat``
+        estimates (``states``: the plays, one row per record)."""
+        return model.d_p * u - self.output(states)
+
+    def sampled_pack(self, initial, model, n_linear):
+        """The sampled plant's part of this model (``digital.plant_pack``): ``(slots, pp_extra,
+        h, ps_extra)``: pack slots to set, the thresholds and weights appended to the pack,
+        the reported ``h`` (``d_p u - v``) and the plays' initial outputs, moved from 0 onto
+        the initial voltage (``|u - p_i| <= r_i``)."""
+        r = np.asarray(self.thresholds, dtype=float)
+        w = np.asarray(self.weights, dtype=float)
+        plays = np.clip(0.0, initial.u - r, initial.u + r)
+        return ({DK.PP_D_P: model.d_p, DK.PP_N_OP: r.size}, np.concatenate([r, w]),
+                model.d_p * initial.u - float(plays @ w), plays)
 
     @classmethod
     def approximating(cls, params, n_operators=10, u_max=120.0, amplitudes=None,
@@ -190,6 +221,28 @@ FIT_AMPLITUDES = np.array([1 / 8, 1 / 4, 3 / 8, 1 / 2, 2 / 3, 5 / 6, 1.0])
 """Default loop amplitudes of :meth:`PrandtlIshlinskii.approximating`, as fractions of ``u_max``."""
 
 
+@njit(**ASSEMBLER)
+def prandtl_ishlinskii_plant(z, u, u_dot, delta_x, delta_h, pk, lay, dz):
+    """(P1), (P2) and (1b) of the state ``z`` into ``dz``; returns ``v = sum w_i p_i`` (µm).
+
+    ``pk = [A, B, n, r_1..r_n, w_1..w_n]``; ``delta_h`` has no state here (refused by
+    the wrappers)."""
+    m0 = lay[L_M0]
+    n = int(pk[PK_N_OP])
+    # (1) every play (P1), the weighted sum (P2)
+    v = 0.0
+    for i in range(n):
+        p = z[m0 + i]
+        dz[m0 + i] = K.play_rate(p, u, u_dot, pk[3 + i])
+        v += pk[3 + n + i] * p
+    # (2) eq. (1b)
+    dz[lay[L_X]] = K.stage_1b(z[lay[L_X]], v, delta_x, pk)
+    return v
+
+
+K.register_plant(PrandtlIshlinskii, prandtl_ishlinskii_plant, DK._plant_advance_pi)
+
+
 def bouc_wen_loop(params, amplitude, frequency=0.1, samples_per_period=2000, periods=2):
     """(u, v = d_p u - h) of a Bouc-Wen set driven by ``amplitude sin(2 pi f t)`` from rest."""
     from .. import _kernels as K
@@ -260,3 +313,8 @@ def loop_error(model, params, amplitude, frequency=0.1, samples_per_period=2000,
     steady = slice(u.size // 2, None)
     part = steady if period == 2 else slice(0, u.size // 2 + 1)
     return float(np.max(np.abs(v - v_ref)[part]) / np.ptp(v_ref[steady]))
+
+
+# Last step of the import: drop this module's cached kernels if its sources changed.
+from .. import _numba_cache  # noqa: E402
+_numba_cache.drop_if_sources_changed(__file__)
