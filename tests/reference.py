@@ -271,3 +271,92 @@ def sines(t, offset, terms):
         d1 = d1 + a * w * np.cos(w * t + phi)
         d2 = d2 - a * w * w * np.sin(w * t + phi)
     return v, d1, d2
+
+
+# --- the Dahl stage (Flores & Rakotondrabe 2023, docs/models.md "Dahl") --------------------
+# From the authors' Simulink charts (gfloresc/Dahl_control, Simulations/params.m and
+# DhalObserverController.slx, chart_53 "System" and chart_191 "pert"), F = 0:
+#   x1' = x2
+#   x2' = -(k_p/m_p) x1 - (c_p/m_p) x2 + (d_p/m_p) u + Delta,  Delta = -(gamma/m_p) sgn(x2) z
+#   z'  = -alpha x2 - beta |x2| z
+# sgn(x2) makes x2' jump where x2 = 0; with gamma z > 0 there the two one-sided
+# accelerations point at each other and the stage sticks (x2 = 0, a Filippov sliding
+# mode) until the drive overcomes gamma z: solved here with events, mode by mode.
+
+def dahl_one_sided(x1, z, u, p):
+    """(A+, A-): x2' at x2 = 0+ and at x2 = 0- (µm/s^2)."""
+    a = (-p.k_p * x1 + p.d_p * u) / p.m_p
+    return a - p.gamma / p.m_p * z, a + p.gamma / p.m_p * z
+
+
+def dahl_f(x1, x2, z, u, s, p):
+    """(x1', x2', z') with sgn(x2) = s fixed (s = 0: stuck, nothing moves)."""
+    if s == 0:
+        return 0.0, 0.0, 0.0
+    x2_dot = (-p.k_p * x1 - p.c_p * x2 + p.d_p * u - p.gamma * s * z) / p.m_p
+    return x2, x2_dot, -p.alpha * x2 - p.beta * abs(x2) * z
+
+
+def dahl_filippov(t_eval, w0, p, loop, rtol=1e-11, atol=1e-12):
+    """The Dahl stage's trajectory with its stick phases, by scipy's DOP853 between events.
+
+    ``w = [x1, x2, z, *rest]``; ``loop(t, w) -> (u, d_rest)`` gives the voltage (V) and the
+    rates of any further states (a controller: empty for an open loop). Returns the states
+    at ``t_eval`` (rows). Modes: s = +1 / -1 (x2 > 0 / < 0, event x2 = 0) and s = 0 (stuck:
+    events A+ = 0 upward, A- = 0 downward).
+    """
+    t_eval = np.asarray(t_eval, dtype=float)
+    w = np.asarray(w0, dtype=float).copy()
+    t = float(t_eval[0])
+
+    def new_mode(t, w, came_from):
+        u = loop(t, w)[0]
+        a_up, a_down = dahl_one_sided(w[0], w[2], u, p)
+        if a_up > 0.0 and came_from != 1:
+            return 1
+        if a_down < 0.0 and came_from != -1:
+            return -1
+        if a_up > 0.0:
+            return 1
+        if a_down < 0.0:
+            return -1
+        return 0
+
+    s = int(np.sign(w[1])) if w[1] != 0.0 else new_mode(t, w, 0)
+    out = np.empty((t_eval.size, w.size))
+    filled = 0
+    while filled < t_eval.size:
+        def rhs(tt, ww, s=s):
+            u, d_rest = loop(tt, ww)
+            return np.concatenate([dahl_f(ww[0], ww[1], ww[2], u, s, p), d_rest])
+
+        if s != 0:
+            def crossing(tt, ww):
+                return ww[1]
+            crossing.terminal, crossing.direction = True, -s
+            events = [crossing]
+        else:
+            def up(tt, ww):
+                return dahl_one_sided(ww[0], ww[2], loop(tt, ww)[0], p)[0]
+
+            def down(tt, ww):
+                return dahl_one_sided(ww[0], ww[2], loop(tt, ww)[0], p)[1]
+            up.terminal, up.direction = True, 1
+            down.terminal, down.direction = True, -1
+            events = [up, down]
+        todo = t_eval[filled:]
+        sol = solve_ivp(rhs, (t, float(t_eval[-1])), w, method="DOP853", rtol=rtol, atol=atol,
+                        events=events, dense_output=True)
+        t_stop = float(sol.t[-1])
+        take = todo[todo <= t_stop] if sol.status == 1 else todo
+        out[filled:filled + take.size] = sol.sol(take).T if take.size else out[:0]
+        filled += take.size
+        if sol.status != 1:
+            break
+        t, w = t_stop, sol.y[:, -1].copy()
+        w[1] = 0.0
+        if s != 0:
+            s = new_mode(t, w, s)   # crossed from side s: on to the other side, or stuck
+        else:
+            s = 1 if sol.t_events[0].size else -1
+    return out

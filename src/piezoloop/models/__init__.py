@@ -24,11 +24,12 @@ Field names are the TOML keys. Units: µm, V, s. Equations: ``docs/models.md``.
 """
 
 from .bouc_wen import BoucWen
+from .dahl import Dahl
 from .generalized_bouc_wen import GeneralizedBoucWen
 from .prandtl_ishlinskii import PrandtlIshlinskii, play_exact
 
 KINDS = {"bouc-wen": BoucWen, "generalized-bouc-wen": GeneralizedBoucWen,
-         "prandtl-ishlinskii": PrandtlIshlinskii}
+         "prandtl-ishlinskii": PrandtlIshlinskii, "dahl": Dahl}
 """Model name (TOML ``model = ...``) -> class."""
 
 KERNEL_KIND = {name: code for code, name in enumerate(KINDS)}
@@ -53,7 +54,7 @@ def from_dict(kind, data):
     return cls(**data)
 
 
-__all__ = ["BoucWen", "GeneralizedBoucWen", "PrandtlIshlinskii", "KINDS", "KERNEL_KIND",
+__all__ = ["BoucWen", "GeneralizedBoucWen", "PrandtlIshlinskii", "Dahl", "KINDS", "KERNEL_KIND",
            "is_model", "from_dict", "play_exact"]
 
 
