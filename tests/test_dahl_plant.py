@@ -4,6 +4,7 @@
 "Dahl") against ``tests/reference.py``'s independent equations:
 
 * its compiled rate (and ``.py_func``) is the reference's rate on random states;
+* the corrected law's closed loop on ode5 against the reference's law, observer and stage;
 * the continuous loop on every solver (ode5, adaptive, stiff) against a fine scipy run that
   resolves the switch of ``sgn(x2)`` with events: the error-controlled solvers to their
   tolerance, ode5 at first order (a fixed step across the jump of x2' errs by O(dt));
@@ -102,6 +103,33 @@ def test_ode5_converges_through_the_stick_phases_where_adaptive_gives_up():
         r = _open_loop(5.0, 0.4, "adaptive", max_steps=20_000)
     assert r.diverged and r.divergence.kind == "solver"
     assert 0.14 < r.divergence.time_s < 0.2             # at the first stick (u's minimum)
+
+
+def test_the_closed_loop_matches_the_reference_loop():
+    """The corrected law (with the Bouc-Wen set 1 as its model) on the Dahl plant: ode5
+    against the reference's law, observer (4) and the event-resolved stage, 0.2 s."""
+    model = pl.TABLE_I[1]
+    sc = pl.make_scenario(params=STAGE, model=model, warn=False)
+    g, ref, ic = sc.gains, sc.reference, sc.initial
+
+    def loop(t, w):
+        x1, _, _, x_hat, h_hat, u, xi = w
+        h_seen = h_hat if g.h_sat <= 0 else float(np.clip(h_hat, -g.h_sat, g.h_sat))
+        u_dot, _ = R.corrected_law(t, x1, x_hat, h_seen, u, xi, g, ref, model)
+        d_obs = R.observer_rates(np.array([x_hat, h_hat]), x1, u, u_dot, g.theta, model)
+        return u, np.array([d_obs[0], d_obs[1], u_dot, x1 - R.reference_signal(t, ref)[0]])
+
+    t = np.arange(0.0, 0.2 + 5e-4, 1e-3)
+    w = R.dahl_filippov(t, [ic.x, 0.0, ic.h, ic.x_hat, ic.h_hat, ic.u, 0.0], STAGE, loop,
+                        rtol=1e-10, atol=1e-10)
+    assert np.any(np.diff(np.sign(w[:, 1])) != 0)      # the stage reverses in the run
+    errs = []
+    for dt in (4e-6, 2e-6, 1e-6):
+        r = pl.simulate(params=STAGE, model=model, t_end=0.2, dt=dt, record_dt=1e-3,
+                        warn=False)
+        errs.append(np.max(np.abs(r.y - w[:, 0])))
+        assert np.max(np.abs(r.u - w[:, 5])) < 2.0 * errs[-1] + 1e-9
+    assert errs[2] < 1e-3 and errs[2] < 0.25 * errs[0]
 
 
 def test_the_sampled_plant_converges_at_fourth_order_in_its_substeps():
