@@ -48,7 +48,7 @@ from numba import njit
 from .. import _digital_kernels as DK
 from .. import _kernels as K
 from .._digital_kernels import amp_lag
-from .._kernels import ASSEMBLER, INLINE, JIT, L_M0, L_X, sgn
+from .._kernels import INLINE, JIT, L_M0, L_X, sgn
 
 
 class DahlStage(NamedTuple):
@@ -275,7 +275,7 @@ def _block_rates(k, c, d, g, alpha, beta, x1, x2, z, u, delta_x, delta_h):
     return x2 + delta_x, x2_dot, dahl_rate(x2, z, alpha, beta) + delta_h
 
 
-@njit(**ASSEMBLER)
+@njit(**JIT)   # a call, not inlined: see the note above register_plant below
 def dahl_plant(z, u, u_dot, delta_x, delta_h, pk, lay, dz):
     """The plant block's rates into ``dz`` (``x`` = x1, then x2, z); returns
     ``v = (d_p u - gamma sgn(x2) z) / k_p`` (µm). ``u_dot`` is unused: the Dahl state is
@@ -298,7 +298,7 @@ def _delta_x(pp, t):
                                                         + pp[DK.PP_DIST + 3])
 
 
-@njit(**INLINE)
+@njit(**JIT)
 def dahl_advance(ps, pp, level, t0):
     """The sampled Dahl plant over one sample [t0, t0 + Ts) under the held ``level`` (V).
 
@@ -362,6 +362,11 @@ def dahl_advance(ps, pp, level, t0):
     ps[DK.PS_U_A] = u_a
 
 
+# Both functions are ordinary compiled functions (JIT), called from the generated chains,
+# not inlined into them as the Bouc-Wen and PI blocks are: every registered block sits in
+# every general-path driver and in the sampled plant's step, run or not, and inlined the
+# Dahl block added about 10 s of CPU to a cold compile of runs that never use it
+# (docs/models.md, "Dahl"); as a call it costs one call per stage of a Dahl run.
 K.register_plant(Dahl, dahl_plant, dahl_advance)
 
 
