@@ -102,7 +102,7 @@ def test_ode5_converges_through_the_stick_phases_where_adaptive_gives_up():
     with pytest.warns(Warning):
         r = _open_loop(5.0, 0.4, "adaptive", max_steps=20_000)
     assert r.diverged and r.divergence.kind == "solver"
-    assert 0.14 < r.divergence.time_s < 0.2             # at the first stick (u's minimum)
+    assert 0.14 < r.divergence.time_s < 0.2     # at the first stick (u's minimum)
 
 
 def test_the_closed_loop_matches_the_reference_loop():

@@ -102,7 +102,8 @@ def test_a_closure_mark_adds_the_registered_modules_it_names(tmp_path):
     """``# numba-cache-closure: models/__init__.py`` follows that module as an import: the
     drivers' compiled code holds the plant blocks the models register, so an edit of a
     model must drop them (and only the modules the mark names are added)."""
-    (tmp_path / "_k.py").write_text("from numba import njit\n# numba-cache-closure: models/__init__.py\n")
+    (tmp_path / "_k.py").write_text(
+        "from numba import njit\n# numba-cache-closure: models/__init__.py\n")
     sub = tmp_path / "models"
     sub.mkdir()
     (sub / "__init__.py").write_text("from .m import M\n")

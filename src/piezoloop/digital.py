@@ -1204,9 +1204,9 @@ def true_plant(params):
     mapping of its fields) or a model of :data:`SAMPLED_PLANT_KINDS`."""
     if M.is_model(params) and type(params) is not PlantParams:
         if type(params) not in SAMPLED_PLANT_KINDS:
+            names = ("BoucWen" if c is PlantParams else c.__name__ for c in SAMPLED_PLANT_KINDS)
             raise PiezoloopError(f"the sampled-data loop steps a {type(params).__name__} plant "
-                                 f"not yet; use one of "
-                                 f"{', '.join('BoucWen' if c is PlantParams else c.__name__ for c in SAMPLED_PLANT_KINDS)}")
+                                 f"not yet; use one of {', '.join(names)}")
         return M.validate(params)
     return validate_plant(params)
 

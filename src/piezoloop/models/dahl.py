@@ -235,7 +235,8 @@ class Dahl(NamedTuple):
         return np.array([0.0, float(h0)])
 
     def check(self):
-        """The model's own conditions (after ``models.validate``'s finiteness): a message or None."""
+        """The model's own conditions (after ``models.validate``'s finiteness): a message
+        or None."""
         for name, ok in (("m_p", self.m_p > 0.0), ("k_p", self.k_p > 0.0)):
             if not ok:
                 return f"{name} must be > 0 (got {getattr(self, name)})"

@@ -170,7 +170,8 @@ class GeneralizedBoucWen(NamedTuple):
         return np.array([float(h0)])
 
     def check(self):
-        """The model's own conditions (after ``models.validate``'s finiteness): a message or None."""
+        """The model's own conditions (after ``models.validate``'s finiteness): a message
+        or None."""
         if not self.tau > 0.0:
             return f"tau must be > 0 (got {self.tau})"
         if not self.n_bw > 0.0:

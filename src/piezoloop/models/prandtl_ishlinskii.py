@@ -109,7 +109,8 @@ class PrandtlIshlinskii(NamedTuple):
         return np.zeros(self.n_states)
 
     def check(self):
-        """The model's own conditions (after ``models.validate``'s finiteness): a message or None."""
+        """The model's own conditions (after ``models.validate``'s finiteness): a message
+        or None."""
         if not self.tau > 0.0:
             return f"tau must be > 0 (got {self.tau})"
         if len(self.thresholds) != len(self.weights) or not self.thresholds:
