@@ -140,7 +140,7 @@ class Result:
 def compute_metrics(scenario, t, y, y_d, u, u_dot, divergence, metrics_from=METRICS_FROM_S):
     """The metrics of the core contract, the same names in both loops.
 
-    ``max_abs_error_um`` and ``rms_error_um`` are |y - y_d| over
+    ``max_abs_error_um`` and ``rms_error_um`` are ``|y - y_d|`` over
     ``t >= metrics_from``, None when the run diverged or never got there.
     ``divergence_kind`` is None, ``"loop"`` or ``"solver"`` (:class:`Divergence`).
     """
