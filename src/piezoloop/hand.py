@@ -22,13 +22,12 @@ import math
 import os
 from concurrent.futures import ThreadPoolExecutor
 from dataclasses import dataclass, field
-from pathlib import Path
 
 import numpy as np
 
 from . import _hand_kernels as HK
 from .integrate import DORMAND_PRINCE
-from .params import TABLE_I, Gains, PiezoloopError, PlantParams, Reference, load_params
+from .params import TABLE_I, Gains, PiezoloopError, PlantParams, load_params
 from .params import InitialConditions, _finite, integer, validate_plant
 from . import digital as DG
 from .digital import Sensor
