@@ -3,6 +3,8 @@
 ``tests/data/section_v.npz`` was made by ``tests/data/make_section_v.py`` on the
 commit before the block refactor; a refactor that changes one bit of any
 recorded sample of the 16 closed loops or the open loops fails here.
+Whether such a change is still right is what ``tests/test_section_v_reference.py``
+says: the same 16 loops against ``tests/reference.py``'s, within rounding.
 """
 
 import sys
