@@ -842,23 +842,29 @@ def plant_entries(what):
 
 
 # numba needs the chain as code; a loop over a tuple of functions cannot be typed with a
-# runtime index. So it is built by recursion, each link a closure over (code, fn, next).
+# runtime index. The rate chain is generated as one flat function; the advance chain is
+# built by recursion, each link a closure over (code, fn, next).
 _CHAIN = dict(ASSEMBLER, cache=False)   # compiled into (and cached with) the caller
 
 
 def _rate_chain(entries):
-    code, fn = entries[0]
-    if len(entries) == 1:   # the last one: kinds are checked in Python (models.validate)
-        def last(kind, z, u, u_dot, delta_x, delta_h, pk, lay, dz):
-            return fn(z, u, u_dot, delta_x, delta_h, pk, lay, dz)
-        return last
-    rest = njit(**_CHAIN)(_rate_chain(entries[1:]))
+    """One flat ``if kind == c0: ... elif ...`` over the registered rates.
 
-    def link(kind, z, u, u_dot, delta_x, delta_h, pk, lay, dz):
-        if kind == code:
-            return fn(z, u, u_dot, delta_x, delta_h, pk, lay, dz)
-        return rest(kind, z, u, u_dot, delta_x, delta_h, pk, lay, dz)
-    return link
+    Its source is generated (numba cannot index a tuple of functions at run time). A
+    recursion of one closure per link, as ``_advance_chain`` is, gives the same bits, but
+    with four models the Prandtl-Ishlinskii plant ran 1.16x slower on it than on this
+    flat chain (docs/models.md, "Run-time cost to the other models").
+    """
+    args = "z, u, u_dot, delta_x, delta_h, pk, lay, dz"
+    ns = {f"fn{i}": fn for i, (_, fn) in enumerate(entries)}
+    lines = [f"def chain(kind, {args}):"]
+    for i, (code, _) in enumerate(entries[:-1]):
+        lines.append(f"    {'if' if i == 0 else 'elif'} kind == {code}:")
+        lines.append(f"        return fn{i}({args})")
+    # the last one unchecked: kinds are checked in Python (models.validate)
+    lines.append(f"    return fn{len(entries) - 1}({args})")
+    exec("\n".join(lines), ns)
+    return ns["chain"]
 
 
 def plant_rate(kind, z, u, u_dot, delta_x, delta_h, pk, lay, dz):
