@@ -18,7 +18,6 @@ Units: µm, V, s.
 """
 
 import math
-import os
 import signal
 import threading
 from concurrent.futures import ThreadPoolExecutor
@@ -82,13 +81,6 @@ def _run_rows(plants, job):
     status, t_stop = np.zeros(n, dtype=np.int64), np.zeros(n)
     K.integrate_stiff_rows(np.ascontiguousarray(plants), *job, scores, status, t_stop, counters)
     return scores, status, t_stop, counters
-
-
-def _default_workers():
-    try:
-        return len(os.sched_getaffinity(0))
-    except AttributeError:  # not on Linux
-        return os.cpu_count() or 1
 
 
 def monte_carlo(n_runs=1000, set=1, controller="corrected", spread=0.2, seed=0, t_end=10.0,
@@ -204,7 +196,7 @@ def monte_carlo(n_runs=1000, set=1, controller="corrected", spread=0.2, seed=0, 
     job = (ctrl, dist, ref, scenario.law, scenario.initial.to_state(), float(t_end),
            float(record_dt), n_grid, float(rtol), float(atol), 1e-6, float(dt_max or t_end),
            int(max_steps), float(bound), float(metrics_from))
-    workers = _default_workers() if workers is None else workers
+    workers = guard.usable_cores() if workers is None else workers
     if chunk_size is None:
         chunk_size = max(1, min(math.ceil(n_runs / (4 * workers)),
                                 int(CHUNK_SIMULATED_S / t_end)))
@@ -271,7 +263,7 @@ def _monte_carlo_sampled(n_runs, set_no, controller, spread, seed, t_end, distur
                    metrics_from=metrics_from, bound=bound)
     plants = _plants(nominal, n_runs, spread, seed, draw)
     n = plants.shape[0]
-    workers = _default_workers() if workers is None else workers
+    workers = guard.usable_cores() if workers is None else workers
     if chunk_size is None:
         chunk_size = max(1, math.ceil(n / (4 * workers)))
     chunks = [plants[lo:lo + chunk_size] for lo in range(0, n, chunk_size)]

@@ -41,6 +41,7 @@ import numpy as np
 
 from . import digital
 from .params import InitialConditions, PiezoloopError, TABLE_I
+from .guard import usable_cores
 from .report import markdown_cell
 from .signals import MultiSine, Sine, Steps, Triangle
 
@@ -380,10 +381,7 @@ def _chunk(tasks, quick):
 
 def _pool_size(workers):
     if workers is None:
-        try:
-            workers = len(os.sched_getaffinity(0))
-        except AttributeError:
-            workers = os.cpu_count() or 1
+        workers = usable_cores()
     return max(1, int(workers))
 
 

@@ -157,6 +157,15 @@ def parse_bytes(value, name=MEMORY_LIMIT_ENV):
     return positive_real(name, float(m.group(1)) * _UNITS[m.group(2).lower()])
 
 
+def usable_cores():
+    """The cores this process may run on (its CPU affinity; ``os.cpu_count()`` off Linux):
+    the default size of every thread pool of the package."""
+    try:
+        return len(os.sched_getaffinity(0))
+    except AttributeError:  # not on Linux
+        return os.cpu_count() or 1
+
+
 def memory_limit(limit=None):
     """Bytes one call may allocate for its record or table, and where that figure comes from.
 

@@ -32,7 +32,7 @@ from .params import InitialConditions, _finite, integer, validate_plant
 from . import digital as DG
 from .digital import Sensor
 from .sampled import make_sampled_scenario
-from .guard import call_interruptibly, check_memory
+from .guard import call_interruptibly, check_memory, usable_cores
 
 K_OB_DEFAULT = 1.0 / 3.738
 """Object stiffness, mN/µm (the force-control work's 3.738 µm/mN compliance)."""
@@ -1450,10 +1450,7 @@ def monte_carlo(n_runs=32, seed=0, *, stiffness_factor=(1.0 / 3.0, 3.0), finger_
     # validate the options once, on a ten-step run, before any thread starts
     grasp(**{**options, "t_end": 10 * options.get("dt", 1e-4)})
     if workers is None:
-        try:
-            workers = len(os.sched_getaffinity(0))
-        except AttributeError:
-            workers = os.cpu_count() or 1
+        workers = usable_cores()
     jobs = [(k[j], fingers[j], seeds[j], s_a[j], calibrated, options,
              compliance_spread if interval else None) for j in range(n_runs)]
     if int(workers) <= 1:

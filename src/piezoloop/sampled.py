@@ -22,7 +22,6 @@ only when ``sample_time`` is given. Units: µm, V, s.
 """
 
 import math
-import os
 import warnings
 from concurrent.futures import ThreadPoolExecutor
 from dataclasses import dataclass
@@ -44,6 +43,7 @@ from .params import (
     plant_from_set, validate_finite_pack, validate_plant,
 )
 from .result import Divergence, Result, compute_metrics
+from .guard import usable_cores
 from .signals import fundamental_hz
 
 KINDS = LAW_KINDS + BASELINE_KINDS
@@ -455,10 +455,7 @@ def corners(set=1, spread=0.2, t_end=10.0, *, workers=None, fields=CORNER_FIELDS
         return dict(sc.plant._asdict(), **r.metrics)
 
     if workers is None:
-        try:
-            workers = len(os.sched_getaffinity(0))
-        except AttributeError:
-            workers = os.cpu_count() or 1
+        workers = usable_cores()
     if workers <= 1:
         return [one(sc) for sc in scs]
     with ThreadPoolExecutor(max_workers=workers) as pool:
