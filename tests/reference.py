@@ -360,3 +360,364 @@ def dahl_filippov(t_eval, w0, p, loop, rtol=1e-11, atol=1e-12):
         else:
             s = 1 if sol.t_events[0].size else -1
     return out
+
+
+# --- the sampled-data loop (docs/digital.md section 1-2, docs/baselines.md section 1) ----
+# Written from the docs' equations, in plain Python + numpy/scipy; nothing of piezoloop's
+# kernels or of its equation code. Per sample t_k = k Ts (docs/digital.md section 1):
+#   (1) y_m = ADC(y(t_k) + n_k); (2) u_k = controller step(y_m, level over [t_{k-1}, t_k));
+#   (3) u_k enters the delay line; the command issued `delay` samples ago goes through the
+#       DAC (quantise to u_min + n q, codes 0 ... 2^bits - 1, clip) and the slew limit
+#       (the staircase steps by at most slew Ts); (4) the plant advances over the sample:
+#       h jumps along (1a) at t_k (the staircase step), then the linear part at constant v.
+
+def converter(value, lo, hi, q):
+    """A converter's output (docs/digital.md section 1, ``Sensor``/``Amplifier`` Notes).
+
+    Codes n = 0 ... (hi - lo)/q - 1 of ``lo + n q`` (round to nearest, clipped), or a plain
+    clip to [lo, hi] without quantisation (q = 0).
+    """
+    if q > 0.0:
+        n = math.floor((value - lo) / q + 0.5)
+        n = min(max(n, 0), round((hi - lo) / q) - 1)
+        return lo + n * q
+    return min(max(value, lo), hi)
+
+
+def amplifier_level(u_cmd, level_prev, u_min, u_max, q, slew_step):
+    """The staircase level over the next sample: DAC, clip, then at most ``slew_step``
+    (= slew rate x Ts) from the last level (docs/digital.md section 1, step 3)."""
+    level = converter(u_cmd, u_min, u_max, q)
+    return min(max(level, level_prev - slew_step), level_prev + slew_step)
+
+
+def bw_jump_closed_form(h0, du, p):
+    """h after a monotone voltage move ``du`` from h0: docs/digital.md "Exact plant stepping".
+
+    ``h(rho) = h_0 + (a - k h_0)(1 - exp(-k rho)) / k``, ``a = s A_bw``,
+    ``k = B_bw + s sigma G_bw``; a zero crossing at ``rho_0 = -ln(-(a/k) / (h_0 - a/k)) / k``,
+    after which the move continues from 0 in the region ``sgn(a)``.
+    """
+    if du == 0.0:
+        return h0
+    s = 1.0 if du > 0 else -1.0
+    rho = abs(du)
+    a = s * p.A_bw
+
+    def region(h, rho, sigma):
+        k = p.B_bw + s * sigma * p.G_bw
+        if k == 0.0:
+            return h + a * rho
+        return h + (a - k * h) * (-math.expm1(-k * rho)) / k
+
+    sigma = np.sign(h0) if h0 != 0.0 else np.sign(a)
+    h1 = region(h0, rho, sigma)
+    if h0 != 0.0 and np.sign(h1) != sigma:       # crossed zero inside the move
+        k = p.B_bw + s * sigma * p.G_bw
+        rho_0 = -h0 / a if k == 0.0 else -math.log(-(a / k) / (h0 - a / k)) / k
+        h1 = region(0.0, rho - rho_0, np.sign(a))
+    return h1
+
+
+def bw_jump_ode(h0, du, p, rtol=1e-13, atol=1e-15):
+    """The same move by integrating (1a) in u with ``solve_ivp`` (DOP853): along a monotone
+    path ``dh/du = A_bw - B_bw sgn(du) h - G_bw |h|`` (eq. (1a) divided by u_dot); the kink
+    of |h| at h = 0 is an event, so each piece is smooth."""
+    if du == 0.0:
+        return h0
+    s = 1.0 if du > 0 else -1.0
+
+    def rhs(rho, h):
+        return [s * (p.A_bw - p.B_bw * s * h[0] - p.G_bw * abs(h[0]))]
+
+    def zero(rho, h):
+        return h[0]
+    zero.terminal = True
+    rho, h = 0.0, float(h0)
+    while True:
+        sol = solve_ivp(rhs, (rho, abs(du)), [h], method="DOP853", rtol=rtol, atol=atol,
+                        events=zero if h != 0.0 else None)
+        if sol.status == 1:                 # reached h = 0: continue from exactly 0
+            rho, h = float(sol.t_events[0][0]), 0.0
+            continue
+        return float(sol.y[0, -1])
+
+
+def stage_matrices(p, modes, creep):
+    """(F, G, c): the linear stage of docs/digital.md section 1 as ``s' = F s + G v``,
+    ``y = c s``, states [x, c_1 .. c_m, p_1, p_1', p_2, p_2', ...]:
+
+        x' = A x + B v                                   (1b), delta_x = 0
+        c_i' = (g_i v - c_i) / T_i                       creep branches
+        p_j'' = w_j^2 (in_j - p_j) - 2 zeta_j w_j p_j'   in_1 = x + sum c_i, in_{j+1} = p_j
+        y = p_last (x + sum c_i without modes)
+    """
+    n = 1 + len(creep) + 2 * len(modes)
+    F, G = np.zeros((n, n)), np.zeros(n)
+    F[0, 0], G[0] = -1.0 / p.tau, 1.0 / p.tau
+    inp = np.zeros(n)
+    inp[0] = 1.0
+    for i, (g, T) in enumerate(creep):
+        F[1 + i, 1 + i], G[1 + i] = -1.0 / T, g / T
+        inp[1 + i] = 1.0
+    for j, (f, zeta) in enumerate(modes):
+        w = 2.0 * math.pi * f
+        q = 1 + len(creep) + 2 * j
+        F[q, q + 1] = 1.0
+        F[q + 1] = w * w * inp
+        F[q + 1, q] -= w * w
+        F[q + 1, q + 1] -= 2.0 * zeta * w
+        inp = np.zeros(n)
+        inp[q] = 1.0
+    return F, G, inp
+
+
+def zoh_matrices(F, G, dt):
+    """Exact ZOH of ``s' = F s + G u`` over ``dt``: ``expm([[F, G], [0, 0]] dt)`` (the
+    input held; scipy.linalg.expm)."""
+    from scipy.linalg import expm
+    F = np.atleast_2d(F)
+    G = np.asarray(G, dtype=float).reshape(F.shape[0], -1)
+    n, m = G.shape
+    M = np.zeros((n + m, n + m))
+    M[:n, :n], M[:n, n:] = F, G
+    E = expm(M * dt)
+    return E[:n, :n], E[:n, n:]
+
+
+class StageReference:
+    """The sampled stage of docs/digital.md section 1 (Bouc-Wen set ``p``, no amplifier
+    bandwidth, no disturbance: the realistic condition's blocks), stepped sample by sample.
+
+    ``method="zoh"``: the closed-form jump of (1a) and the exact ZOH of the linear part;
+    ``method="ivp"``: (1a) integrated in u and the linear part integrated in time, both by
+    ``solve_ivp`` (DOP853, rtol 1e-13 in u, 1e-12 in t): the fine reference the ZOH form is
+    checked against.
+    The modes start at rest at the initial position, the creep branches at 0, the amplifier
+    and the delay line at the initial voltage (``digital.plant_pack``'s documented start).
+    """
+
+    def __init__(self, p, Ts, delay, amplifier, sensor, modes, creep, x0, h0, u0,
+                 method="zoh"):
+        self.p, self.Ts, self.delay, self.method = p, Ts, delay, method
+        self.F, self.G, self.c = stage_matrices(p, modes, creep)
+        self.Phi, self.Gam = zoh_matrices(self.F, self.G, Ts)
+        self.s = np.zeros(self.F.shape[0])
+        self.s[0] = x0
+        for j in range(len(modes)):
+            self.s[1 + len(creep) + 2 * j] = x0
+        self.h, self.level = float(h0), float(u0)
+        self.line = [float(u0)] * delay
+        a = amplifier
+        self.amp = (a.u_min, a.u_max, 0.0 if a.bits is None else (a.u_max - a.u_min) / 2 ** a.bits,
+                    math.inf if a.slew_V_per_ms is None else 1e3 * a.slew_V_per_ms * Ts)
+        lo, hi = sensor.range_um if sensor.range_um is not None else (-math.inf, math.inf)
+        self.adc = (lo, hi, 0.0 if sensor.bits is None else (hi - lo) / 2 ** sensor.bits)
+
+    def position(self):
+        return float(self.c @ self.s)
+
+    def measure(self, noise):
+        return converter(self.position() + noise, *self.adc)
+
+    def apply(self, u_cmd):
+        """Delay line, amplifier, then the plant over one sample; returns the level (V)."""
+        if self.delay:
+            self.line.append(float(u_cmd))
+            out = self.line.pop(0)
+        else:
+            out = u_cmd
+        u_min, u_max, q, slew_step = self.amp
+        level = amplifier_level(out, self.level, u_min, u_max, q, slew_step)
+        if self.method == "zoh":
+            self.h = bw_jump_closed_form(self.h, level - self.level, self.p)
+        else:
+            self.h = bw_jump_ode(self.h, level - self.level, self.p)
+        self.level = level
+        v = self.p.d_p * level - self.h
+        if self.method == "zoh":
+            self.s = self.Phi @ self.s + self.Gam[:, 0] * v
+        else:
+            sol = solve_ivp(lambda t, s: self.F @ s + self.G * v, (0.0, self.Ts), self.s,
+                            method="DOP853", rtol=1e-12, atol=1e-13)
+            self.s = sol.y[:, -1]
+        return level
+
+
+class CorrectedLawReference:
+    """The digital corrected law of docs/digital.md section 2, one sample per ``step``.
+
+    (1) observer (4) driven by the applied level: ``h_hat`` jumps along (1a) across the
+    staircase step at t_{k-1}, then the linear part of (4) (``gamma_matrix``, the linear
+    part of ``g`` and ``-S^-1 C^T (x_hat - y)``) by its exact ZOH with the level and
+    y_{k-1} held; (2) ``h_pred`` = (1a) jump across the commands still pending
+    (``u - u_applied``) when there is a delay; (3) the corrected law (C3)-(C5)
+    (:func:`corrected_law`) at t_k with ``lambda_d = (1 - exp(-lambda Ts)) / Ts``;
+    (4) ``|u_dot| <= slew``, ``u += Ts u_dot`` clipped to the rails, ``xi += Ts x_tilde``
+    unless u sits at a rail. The dither (C7) is left out (the caller checks that the
+    library's run reports none: ``metrics["dither_s"] == 0``).
+    """
+
+    def __init__(self, model, gains, Ts, delay, amplifier, ref, x_hat0, h_hat0, u0):
+        import types
+        self.m, self.Ts, self.delay, self.ref = model, Ts, delay, ref
+        lam_d = -math.expm1(-gains.lambda_ * Ts) / Ts
+        self.g = types.SimpleNamespace(kappa_1=gains.kappa_1, kappa_I=gains.kappa_I,
+                                       theta=gains.theta, lambda_=lam_d, b_min=gains.b_min,
+                                       dither_V=0.0, b_warn=0.0, dither_hz=0.0)
+        self.h_sat = gains.h_sat
+        B = 1.0 / model.tau
+        L = observer_gain(gains.theta, B)
+        F = gamma_matrix(model) + np.array([[-1.0 / model.tau, 0.0], [0.0, 0.0]]) \
+            - np.outer(L, C.ravel())
+        G = np.column_stack([[B * model.d_p, 0.0], L])     # inputs (u, y)
+        self.Phi, self.Gam = zoh_matrices(F, G, Ts)
+        self.z = np.array([x_hat0, h_hat0], dtype=float)
+        self.u = self.u_applied = float(u0)
+        self.xi, self.k, self.y_prev = 0.0, 0, 0.0
+        self.u_min, self.u_max = amplifier.u_min, amplifier.u_max
+        self.slew = math.inf if amplifier.slew_V_per_ms is None else 1e3 * amplifier.slew_V_per_ms
+        self.u_dot = 0.0
+
+    def step(self, y, u_applied):
+        m, Ts = self.m, self.Ts
+        t = self.k * Ts
+        if self.k > 0:                                         # (1)
+            self.z[1] = bw_jump_closed_form(self.z[1], u_applied - self.u_applied, m)
+            self.u_applied = u_applied
+            self.z = self.Phi @ self.z + self.Gam @ np.array([u_applied, self.y_prev])
+        self.y_prev = y
+        h_pred = self.z[1]
+        if self.delay:                                         # (2)
+            h_pred = bw_jump_closed_form(h_pred, self.u - self.u_applied, m)
+        if self.h_sat > 0:
+            h_pred = min(max(h_pred, -self.h_sat), self.h_sat)
+        u_dot, _ = corrected_law(t, y, self.z[0], h_pred, self.u, self.xi, self.g,
+                                 self.ref, m)                  # (3)
+        u_dot = min(max(u_dot, -self.slew), self.slew)         # (4)
+        u_new = min(max(self.u + Ts * u_dot, self.u_min), self.u_max)
+        if self.u_min < u_new < self.u_max:
+            self.xi += Ts * (y - reference_signal(t, self.ref)[0])
+        self.u, self.u_dot, self.k = u_new, u_dot, self.k + 1
+        return u_new
+
+
+def notch_tustin(f_hz, zeta_zero, zeta_pole, Ts):
+    """(b, a) of docs/baselines.md's notch ``(s^2 + 2 zeta_m w s + w^2) / (s^2 + 2 zeta_p w s
+    + w^2)`` by Tustin prewarped at w: ``scipy.signal.bilinear`` at the rate ``fs`` for which
+    ``2 fs tan(w Ts / 2) = w``."""
+    from scipy.signal import bilinear
+    w = 2.0 * math.pi * f_hz
+    fs = w / (2.0 * math.tan(w * Ts / 2.0))
+    return bilinear([1.0, 2.0 * zeta_zero * w, w * w], [1.0, 2.0 * zeta_pole * w, w * w], fs=fs)
+
+
+class BaselineReference:
+    """A baseline of docs/baselines.md section 1 (``pi``, ``pi-notch``, ``feedforward``,
+    ``feedforward-pi``), one sample per ``step``.
+
+    ``e = y_d(t_k) - y_m``; PI ``c = K_p e + K_i (xi + Ts e)``, its output through the notch
+    (``scipy.signal.lfilter``) where the kind has one; ``pi``: ``u = c``; with the
+    compensator (Rakotondrabe 2011) ``u`` solves ``d_p u - h_hat(u) = w``,
+    ``w = y_d + tau y_d_dot`` at ``t_k + d Ts`` plus ``c``, with ``h_hat(u)`` the (1a) jump
+    from the model's state across ``u - level`` (``scipy.optimize.brentq`` on the side of
+    the move); u clipped to the rails; conditional integration (xi advances unless u sits
+    at a rail and e pushes it further); the model's state follows the level the amplifier
+    model (DAC, clip, slew) gives the command.
+    """
+
+    def __init__(self, kind, tuning, model, Ts, delay, amplifier, ref, h_hat0, u0, notch_ba=None):
+        self.kind, self.t_, self.m, self.Ts, self.delay, self.ref = kind, tuning, model, Ts, delay, ref
+        self.use_pi = kind != "feedforward"
+        self.use_ff = kind.startswith("feedforward")
+        self.ba = notch_ba
+        self.zi = np.zeros(2)
+        self.xi, self.k = 0.0, 0
+        self.h_ff, self.level, self.u = float(h_hat0), float(u0), float(u0)
+        a = amplifier
+        self.amp = (a.u_min, a.u_max, 0.0 if a.bits is None else (a.u_max - a.u_min) / 2 ** a.bits,
+                    math.inf if a.slew_V_per_ms is None else 1e3 * a.slew_V_per_ms * Ts)
+        self.u_dot = 0.0
+
+    def compensate(self, w):
+        from scipy.optimize import brentq
+        m = self.m
+        r = w - (m.d_p * self.level - self.h_ff)
+        if r == 0.0:
+            return self.level
+        g = lambda du: m.d_p * (self.level + du) - bw_jump_closed_form(self.h_ff, du, m) - w
+        span = abs(r) / max(m.d_p - m.A_bw, 1e-3) + 1.0
+        while g(math.copysign(span, r)) * r < 0:
+            span *= 2.0
+        du = brentq(g, 0.0, math.copysign(span, r), xtol=1e-15, rtol=4 * np.finfo(float).eps,
+                    maxiter=200)
+        return self.level + du
+
+    def step(self, y, u_applied=None):
+        from scipy.signal import lfilter
+        Ts, m = self.Ts, self.m
+        t = self.k * Ts
+        y_d = reference_signal(t, self.ref)[0]
+        e = y_d - y
+        xi_new = self.xi + Ts * e
+        c = 0.0
+        if self.use_pi:
+            c = self.t_.kp * e + self.t_.ki * xi_new
+            if self.ba is not None:
+                out, self.zi = lfilter(self.ba[0], self.ba[1], [c], zi=self.zi)
+                c = float(out[0])
+        if self.use_ff:
+            r_p, r_p_dot, _ = reference_signal(t + self.delay * Ts, self.ref)
+            w_ff = r_p + (m.tau * r_p_dot if self.t_.lead else 0.0)
+            u = self.compensate(w_ff + c)
+        else:
+            u = c
+        u_min, u_max, q, slew_step = self.amp
+        sat = 1.0 if u >= u_max else (-1.0 if u <= u_min else 0.0)
+        u = min(max(u, u_min), u_max)
+        if self.use_pi and (not self.t_.anti_windup or sat == 0.0 or sat * e < 0.0):
+            self.xi = xi_new
+        level = amplifier_level(u, self.level, u_min, u_max, q, slew_step)
+        if self.use_ff:
+            self.h_ff = bw_jump_closed_form(self.h_ff, level - self.level, m)
+        self.level = level
+        self.u_dot = (u - self.u) / Ts
+        self.u, self.k = u, self.k + 1
+        return u
+
+
+def sampled_loop(stage, controller, noise, n):
+    """The closed sampled-data loop (docs/digital.md section 1) over ``n`` samples:
+    rows (t, y, y_m, u_cmd, level, u_dot) per sample, as the library's record."""
+    rows = np.empty((n, 6))
+    for k in range(n):
+        y = stage.position()
+        y_m = stage.measure(noise[k])
+        u_cmd = controller.step(y_m, stage.level)
+        level = stage.apply(u_cmd)
+        rows[k] = (k * stage.Ts, y, y_m, u_cmd, level, controller.u_dot)
+    return rows
+
+
+def sensor_noise(sensor, n):
+    """The sensor's noise sequence, µm: its documented seeded draw (``Sensor`` docstring,
+    docs/digital.md section 1), ``numpy.random.default_rng(seed).standard_normal(n)`` times
+    ``noise_um``."""
+    if sensor.noise_um == 0.0:
+        return np.zeros(n)
+    return np.random.default_rng(sensor.seed).standard_normal(n) * sensor.noise_um
+
+
+def limit_cycle_line(t, err, metrics_from=2.0, f_min=200.0):
+    """(amplitude µm, frequency Hz) of the largest line of ``err`` above ``f_min``, as
+    docs/digital.md section 6 defines it: Hann-windowed FFT (``numpy.hanning``) over the last
+    2^n samples of ``t >= metrics_from``, the mean removed, scaled ``2 |X| / sum(w)`` so that
+    a sine's amplitude is read back (no dither and no reference harmonics masked: the
+    callers' runs have neither above 200 Hz)."""
+    e = np.asarray(err)[np.asarray(t) >= metrics_from - 1e-12]
+    e = e[e.size - 2 ** int(math.log2(e.size)):]
+    w = np.hanning(e.size)
+    spec = 2.0 * np.abs(np.fft.rfft((e - e.mean()) * w)) / w.sum()
+    f = np.fft.rfftfreq(e.size, t[1] - t[0])
+    i = int(np.argmax(np.where(f >= f_min, spec, -1.0)))
+    return float(spec[i]), float(f[i])
