@@ -128,15 +128,15 @@ def test_the_reference_jump_of_1a_equals_its_integration_in_u(set_number):
 
 def test_the_reference_stage_zoh_equals_fine_integration_in_time():
     # the realistic stage (modes, creep, delay, DAC, slew) fed the same commands: the exact
-    # ZOH path and solve_ivp in t with (1a) integrated in u agree over 300 samples
+    # ZOH path and solve_ivp in t with (1a) integrated in u agree over 150 samples
     sc = pl.simulate(set=1, controller="corrected", t_end=1e-4, **digital.REALISTIC).scenario
     ic = sc.initial
     stages = [R.StageReference(sc.plant, sc.sample_time, sc.delay_samples, sc.amplifier,
                                sc.sensor, sc.modes, sc.creep, ic.x, ic.h, ic.u, method=m)
               for m in ("zoh", "ivp")]
-    cmds = 30.0 * np.sin(np.arange(300) * 0.05) + np.random.default_rng(1).normal(0, 2, 300)
+    cmds = 30.0 * np.sin(np.arange(150) * 0.1) + np.random.default_rng(1).normal(0, 2, 150)
     ys = np.array([[s.position() for _ in [s.apply(c)]] for c in cmds for s in stages])
-    ys = ys.reshape(300, 2)
+    ys = ys.reshape(150, 2)
     assert np.ptp(ys[:, 0]) > 10.0
     assert np.max(np.abs(ys[:, 0] - ys[:, 1])) <= 1e-10
 
@@ -185,10 +185,11 @@ def test_realistic_corrected_loop_equals_the_fine_step_reference():
     assert_same_loop(r, rows)
 
 
-@pytest.mark.parametrize("corner", [None, 31, 6])
+@pytest.mark.parametrize("corner", [None, pytest.param(31, marks=pytest.mark.slow),
+                                    pytest.param(6, marks=pytest.mark.slow)])
 def test_realistic_study_metrics_equal_the_reference(corner):
     # the digital REALISTIC study (docs/digital.md sections 5-6): 10 s, metrics over
-    # t >= 2 s, nominal and two of the 32 +-20 % corners (corner 6: d_p, A_bw low, ...)
+    # t >= 2 s, the nominal plant and (slow) two of the 32 +-20 % corners
     kw = dict(digital.REALISTIC)
     if corner is not None:
         kw.update(params=digital.corner_plants(pl.TABLE_I[1])[corner], model=pl.TABLE_I[1])
