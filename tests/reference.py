@@ -721,3 +721,62 @@ def limit_cycle_line(t, err, metrics_from=2.0, f_min=200.0):
     f = np.fft.rfftfreq(e.size, t[1] - t[0])
     i = int(np.argmax(np.where(f >= f_min, spec, -1.0)))
     return float(spec[i]), float(f[i])
+
+
+# --- the hand's approach and first contact (docs/hand.md sections 1 and 3.1) ---------------
+
+def corrected_law_on(y, x_hat, h_hat, u, xi, x_d, x_d_dot, x_d_ddot, gains, model):
+    """u_dot of the corrected law (C3)-(C5) of docs/corrected-law.md for a reference given by
+    its value and two derivatives (the hand's generator), without dither or h_hat saturation
+    (docs/hand.md section 3): the same equations as :func:`corrected_law`."""
+    A, B = -1.0 / model.tau, 1.0 / model.tau
+    x_tilde = y - x_d
+    v_hat = model.d_p * u - h_hat
+    y_dot_hat = A * y + B * v_hat
+    v_d = (x_d_dot - A * y - gains.kappa_1 * x_tilde - gains.kappa_I * xi) / B       # (C3)
+    v_d_dot = (x_d_ddot - A * y_dot_hat - gains.kappa_1 * (y_dot_hat - x_d_dot)
+               - gains.kappa_I * x_tilde) / B
+    r = v_d_dot + gains.theta ** 2 / B * (x_hat - y) - gains.lambda_ * (v_hat - v_d)  # (C4)
+    b = model.d_p - model.A_bw + np.sign(r) * model.B_bw * h_hat + model.G_bw * abs(h_hat)
+    return r / max(b, gains.b_min)                                                    # (C5)
+
+
+HAND_ANGLES_DEG = (90.0, 210.0, 330.0)
+
+
+def hand_approach_rhs(t, z, fingers, models, gains, gaps, k_ob, c_ob, s_a, c_s, v_a,
+                      omega_v, noise):
+    """dz/dt of the three-finger hand while every finger approaches (docs/hand.md 1.1-1.3,
+    3.1), and the outputs (y_i, F_i). ``z`` = per finger [x, h, x_hat, h_hat, u, xi, r, r_dot,
+    delta] (9 x 3), then the object's [p_x, p_y]. ``noise[i]``: the reading's noise, held.
+
+        (1a)-(1b) each finger's stage (its free elongation x); (4) its observer on y
+        q_i = x_i - g_i + p . e_i;  F_i = max(0, (q_i - delta_i) / s_a)        (H3)
+        delta_i' = (F_i - k_ob delta_i) / c_ob                                (H4)
+        y_i = x_i - s_a F_i + n_i                                             (H1)
+        r'' = omega_v (v_a - r')                                              3.1
+        the corrected law (C3)-(C5) on y_i tracking r_i
+        p' = -sum_i F_i e_i / c_s   (the massless object, no friction)        (H6)
+    """
+    dz = np.zeros_like(z)
+    fnet = np.zeros(2)
+    ys, Fs = np.zeros(3), np.zeros(3)
+    for i in range(3):
+        o = 9 * i
+        x, h, x_hat, h_hat, u, xi, r, r_dot, delta = z[o:o + 9]
+        a = math.radians(HAND_ANGLES_DEG[i])
+        e = np.array([math.cos(a), math.sin(a)])
+        q = x - gaps[i] + z[27:29] @ e
+        F = max(0.0, (q - delta) / s_a)
+        y = x - s_a * F + noise[i]
+        r_ddot = omega_v * (v_a - r_dot)
+        u_dot = corrected_law_on(y, x_hat, h_hat, u, xi, r, r_dot, r_ddot, gains, models[i])
+        dz[o:o + 2] = plant_rates(np.array([x, h]), u, u_dot, (0.0, 0.0), fingers[i])
+        dz[o + 2:o + 4] = observer_rates(np.array([x_hat, h_hat]), y, u, u_dot, gains.theta,
+                                         models[i])
+        dz[o + 4], dz[o + 5], dz[o + 6], dz[o + 7] = u_dot, y - r, r_dot, r_ddot
+        dz[o + 8] = (F - k_ob * delta) / c_ob
+        fnet -= F * e
+        ys[i], Fs[i] = y, F
+    dz[27:29] = fnet / c_s
+    return dz, ys, Fs
