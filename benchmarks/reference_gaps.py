@@ -1,0 +1,99 @@
+"""How far the library's loops sit from the independent references of ``tests/reference.py``.
+
+Plain script (issue 16). Prints, for the digital REALISTIC loop of every kind (set 1,
+``pl.simulate(**digital.REALISTIC)``), the largest gap between the library's record and
+the reference loop of ``tests/test_digital_reference.py`` (``y`` and ``y_meas`` µm,
+``u_cmd`` and ``u`` V) over 0.2 s and over the study's 10 s, and the relative gap of the
+study's metrics (t >= 2 s); for the hand, the gap to the same-step reference and to
+solve_ivp over the approach and first contact (``tests/test_hand_reference.py``). Not a
+speed figure: the seconds printed are the reference's cost.
+
+Run: ``PYTHONPATH=src:tests python benchmarks/reference_gaps.py [--long]`` (``--long``: the
+10 s runs too, about a minute).
+"""
+
+import argparse
+import os
+import sys
+import time
+
+import numpy as np
+
+sys.path.insert(0, os.path.join(os.path.dirname(__file__), "..", "tests"))
+
+import piezoloop as pl  # noqa: E402
+from piezoloop import digital  # noqa: E402
+
+import test_baselines_reference as TB  # noqa: E402
+import test_digital_reference as TD  # noqa: E402
+import test_hand_reference as TH  # noqa: E402
+from piezoloop import benchmark_suite as BS  # noqa: E402
+from piezoloop.integrate import DORMAND_PRINCE as DP  # noqa: E402
+
+import reference as R  # noqa: E402
+
+
+def loop_gaps(kind, t_end):
+    r = pl.simulate(set=1, controller=kind, t_end=t_end, **digital.REALISTIC)
+    t0 = time.perf_counter()
+    rows = TD.reference_loop(r.scenario, r.t.size)
+    cost = time.perf_counter() - t0
+    gaps = {name: float(np.max(np.abs(lib - rows[:, j])))
+            for name, lib, j in (("y", r.y, 1), ("y_meas", r.y_meas, 2), ("u_cmd", r.u_cmd, 3),
+                                 ("u", r.u, 4))}
+    rel = None
+    if t_end >= 3.0:
+        mine = TD.reference_metrics(rows, TD.y_d_of(rows), 2.0)
+        rel = max(abs(r.metrics[k] - v) / abs(v) for k, v in mine.items() if v)
+    return gaps, rel, cost
+
+
+def main(argv=None):
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--long", action="store_true", help="the 10 s runs too")
+    args = ap.parse_args(argv)
+    print(f"load average {os.getloadavg()[0]:.2f}")
+    horizons = (0.2, 10.0) if args.long else (0.2,)
+    for t_end in horizons:
+        for kind in TD.KINDS:
+            g, rel, cost = loop_gaps(kind, t_end)
+            print(f"{kind:15s} {t_end:5.1f} s  y {g['y']:.2e} µm  y_meas {g['y_meas']:.2e} µm  "
+                  f"u_cmd {g['u_cmd']:.2e} V  u {g['u']:.2e} V"
+                  + (f"  metrics rel {rel:.2e}" if rel is not None else "")
+                  + f"  (reference {cost:.1f} s)")
+    r = pl.simulate(set=1, controller="corrected", t_end=0.05, **digital.REALISTIC)
+    rows = TD.reference_loop(r.scenario, r.t.size, method="ivp")
+    print(f"corrected, stage by solve_ivp, 50 ms: y {np.max(np.abs(r.y - rows[:, 1])):.2e} µm  "
+          f"u_cmd {np.max(np.abs(r.u_cmd - rows[:, 3])):.2e} V")
+    cases = BS.references(quick=True)
+    i = [c.name for c in cases].index("sine 10 Hz")
+    for kind in ("feedforward-pi", "corrected"):
+        row = BS.run_task((kind, i, "realistic", 1), quick=True)
+        r = BS.run_one(kind, cases[i], "realistic", 1)
+        rows, mine = TB.reference_row(r, cases[i])
+        rel = max(abs(row[k] - v) / abs(v) for k, v in mine.items() if v)
+        print(f"quick row sine 10 Hz {kind:15s} y {np.max(np.abs(r.y - rows[:, 1])):.2e} µm  "
+              f"u_cmd {np.max(np.abs(r.u_cmd - rows[:, 3])):.2e} V  row metrics rel {rel:.2e}")
+    r = pl.hand.grasp(t_end=0.05)
+    a, dt = TH._args(r), r.settings["dt"]
+    k_det = TH._first_detection_step(r)
+    noise = (np.random.default_rng(r.settings["seed"]).standard_normal((r.t.size, 3))
+             * r.settings["noise_um"])
+    z, ys, Fs = np.zeros(29), [], []
+    for k in range(k_det + 1):
+        _, yk, Fk = R.hand_approach_rhs(k * dt, z, *a, noise[k])
+        ys.append(yk)
+        Fs.append(Fk)
+        z = R.explicit_rk_step(lambda t, zz: R.hand_approach_rhs(t, zz, *a, noise[k])[0],
+                               k * dt, z, dt, DP.a, DP.b, DP.c)
+    print(f"hand vs the same-step reference, to {k_det * dt * 1e3:.1f} ms: "
+          f"y {np.max(np.abs(r.y[:k_det + 1] - ys)):.2e} µm, "
+          f"force {np.max(np.abs(r.force[:k_det + 1] - Fs)):.2e} mN")
+    for dt in (1e-4, 5e-5):
+        free, c_um, c_mN = TH._gap_to_fine(dt)
+        print(f"hand vs solve_ivp, dt {dt:g} s: free motion {free:.2e} µm, from the contact "
+              f"{c_um:.2e} µm, {c_mN:.2e} mN")
+
+
+if __name__ == "__main__":
+    main()
