@@ -556,11 +556,17 @@ class CorrectedLawReference:
     (4) ``|u_dot| <= slew``, ``u += Ts u_dot`` clipped to the rails, ``xi += Ts x_tilde``
     unless u sits at a rail. The dither (C7) is left out (the caller checks that the
     library's run reports none: ``metrics["dither_s"] == 0``).
+
+    ``law="published"`` / ``"published-as-coded"``: docs/digital.md section 2's port of the
+    published law, the same (1), (2) and (4) around eq. (8) and (21) as printed
+    (:func:`published_law`) or as coded (:func:`published_as_coded_law`); no integral.
     """
 
-    def __init__(self, model, gains, Ts, delay, amplifier, ref, x_hat0, h_hat0, u0):
+    def __init__(self, model, gains, Ts, delay, amplifier, ref, x_hat0, h_hat0, u0,
+                 law="corrected"):
         import types
         self.m, self.Ts, self.delay, self.ref = model, Ts, delay, ref
+        self.law, self.gains = law, gains
         lam_d = -math.expm1(-gains.lambda_ * Ts) / Ts
         self.g = types.SimpleNamespace(kappa_1=gains.kappa_1, kappa_I=gains.kappa_I,
                                        theta=gains.theta, lambda_=lam_d, b_min=gains.b_min,
@@ -592,11 +598,15 @@ class CorrectedLawReference:
             h_pred = bw_jump_closed_form(h_pred, self.u - self.u_applied, m)
         if self.h_sat > 0:
             h_pred = min(max(h_pred, -self.h_sat), self.h_sat)
-        u_dot, _ = corrected_law(t, y, self.z[0], h_pred, self.u, self.xi, self.g,
-                                 self.ref, m)                  # (3)
+        if self.law == "corrected":                            # (3)
+            u_dot, _ = corrected_law(t, y, self.z[0], h_pred, self.u, self.xi, self.g,
+                                     self.ref, m)
+        else:
+            law = published_law if self.law == "published" else published_as_coded_law
+            u_dot, _ = law(t, y, h_pred, self.u, self.gains, self.ref, m)
         u_dot = min(max(u_dot, -self.slew), self.slew)         # (4)
         u_new = min(max(self.u + Ts * u_dot, self.u_min), self.u_max)
-        if self.u_min < u_new < self.u_max:
+        if self.u_min < u_new < self.u_max and self.law == "corrected":
             self.xi += Ts * (y - reference_signal(t, self.ref)[0])
         self.u, self.u_dot, self.k = u_new, u_dot, self.k + 1
         return u_new

@@ -23,7 +23,9 @@ samples), so the converters stay on and the comparison runs over the whole horiz
 one to flip, the first assertion to fail names the sample where the two loops part.
 
 Tolerance (issue 16, "What must hold"): positions and levels within 1e-9 µm / V, metrics
-within 1e-6 relative.
+within 1e-6 relative. The published law as coded is compared over 0.2 s only: its loop
+amplifies rounding (a 1e-13 change of its own state grows to 1e-4 V in 0.5 s, the library
+against itself), so it parts from any rounding-level twin at about 0.3 s.
 """
 
 import math
@@ -37,7 +39,9 @@ from piezoloop import digital
 
 import reference as R
 
-KINDS = ("corrected", "pi", "pi-notch", "feedforward", "feedforward-pi")
+KINDS = ("corrected", "pi", "pi-notch", "feedforward", "feedforward-pi", "published",
+         "published-as-coded")
+LAWS = ("corrected", "published", "published-as-coded")
 ATOL = 1e-9
 RTOL = 1e-6
 
@@ -56,9 +60,10 @@ def reference_loop(sc, n, reference=None, method="zoh"):
     ic, ref = sc.initial, _signal(reference)
     stage = R.StageReference(sc.plant, sc.sample_time, sc.delay_samples, sc.amplifier,
                              sc.sensor, sc.modes, sc.creep, ic.x, ic.h, ic.u, method=method)
-    if sc.controller == "corrected":
+    if sc.controller in LAWS:
         ctrl = R.CorrectedLawReference(sc.model, sc.gains, sc.sample_time, sc.delay_samples,
-                                       sc.amplifier, ref, ic.x_hat, ic.h_hat, ic.u)
+                                       sc.amplifier, ref, ic.x_hat, ic.h_hat, ic.u,
+                                       law=sc.controller)
     else:
         tu = sc.gains
         ba = (R.notch_tustin(tu.notch_hz, tu.notch_zeta, 0.5, sc.sample_time)
@@ -202,9 +207,24 @@ def test_realistic_study_metrics_equal_the_reference(corner):
     assert mine["max_abs_error_um"] < 0.02      # the study's target (docs/digital.md 6)
 
 
+def test_the_coded_published_loop_amplifies_rounding_the_corrected_does_not():
+    # why published-as-coded is compared over 0.2 s only: its loop amplifies a 1e-13 change
+    # of its own initial h_hat about 1e9-fold within 0.5 s (the library against itself), so
+    # two loops that agree to rounding part at about 0.3 s; the corrected law's loop keeps
+    # the same change at its size (measured: 1.4e-4 V against 1.1e-13 V)
+    gaps = {}
+    for kind in ("published-as-coded", "corrected"):
+        a = pl.simulate(set=1, controller=kind, t_end=0.5, **digital.REALISTIC)
+        ic = a.scenario.initial
+        b = pl.simulate(set=1, controller=kind, t_end=0.5, initial=ic._replace(h_hat=1e-13),
+                        **digital.REALISTIC)
+        gaps[kind] = np.max(np.abs(a.u_cmd - b.u_cmd))
+    assert gaps["published-as-coded"] > 1e-6 and gaps["corrected"] < 1e-11
+
+
 @pytest.mark.slow
-@pytest.mark.parametrize("kind", KINDS[1:])
-def test_realistic_baseline_10_s_equals_the_reference(kind):
+@pytest.mark.parametrize("kind", [k for k in KINDS[1:] if k != "published-as-coded"])
+def test_realistic_loop_10_s_equals_the_reference(kind):
     r = pl.simulate(set=1, controller=kind, t_end=10.0, **digital.REALISTIC)
     rows = reference_loop(r.scenario, r.t.size)
     assert_same_loop(r, rows)
