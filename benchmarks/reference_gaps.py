@@ -67,7 +67,7 @@ def main(argv=None):
           f"u_cmd {np.max(np.abs(r.u_cmd - rows[:, 3])):.2e} V")
     cases = BS.references(quick=True)
     i = [c.name for c in cases].index("sine 10 Hz")
-    for kind in ("feedforward-pi", "corrected"):
+    for kind in ("feedforward-pi", "corrected", "corrected-notch"):
         row = BS.run_task((kind, i, "realistic", 1), quick=True)
         r = BS.run_one(kind, cases[i], "realistic", 1)
         rows, mine = TB.reference_row(r, cases[i])

@@ -560,13 +560,30 @@ class CorrectedLawReference:
     ``law="published"`` / ``"published-as-coded"``: docs/digital.md section 2's port of the
     published law, the same (1), (2) and (4) around eq. (8) and (21) as printed
     (:func:`published_law`) or as coded (:func:`published_as_coded_law`); no integral.
+
+    ``law="corrected-preview"`` / ``"corrected-notch"`` (docs/digital.md section 8): (2p) the
+    law runs at ``t_k + d Ts`` on the model's prediction over the ``d`` commands still in
+    the delay line (each through the amplifier model, the (1a) jump and the ZOH of (1b)):
+    ``y_law = y + (x_pred - x_hat)``, ``x_hat_law = x_pred``, ``h_hat_law = h_pred``,
+    ``xi += Ts (y_law - x_d(t_k + d Ts))``; (4m) the DAC gets ``u_k + Ts u_dot / 2``
+    (clipped); ``corrected-notch`` also (1n) ``y_f = x_hat + N(y - x_hat)`` for the law and
+    the observer, ``N`` the notch ``notch_ba`` (:func:`notch_tustin`).
     """
 
     def __init__(self, model, gains, Ts, delay, amplifier, ref, x_hat0, h_hat0, u0,
-                 law="corrected"):
+                 law="corrected", notch_ba=None):
         import types
         self.m, self.Ts, self.delay, self.ref = model, Ts, delay, ref
         self.law, self.gains = law, gains
+        self.preview = law in ("corrected-preview", "corrected-notch") and delay > 0
+        self.midpoint = law in ("corrected-preview", "corrected-notch")
+        self.notch_ba = notch_ba if law == "corrected-notch" else None
+        self.zi = np.zeros(2)
+        self.line = [float(u0)] * delay           # commands issued, not yet applied
+        a = amplifier
+        self.amp = (a.u_min, a.u_max, 0.0 if a.bits is None else (a.u_max - a.u_min) / 2 ** a.bits,
+                    math.inf if a.slew_V_per_ms is None else 1e3 * a.slew_V_per_ms * Ts)
+        self.pred = zoh_matrices(np.array([[-1.0 / model.tau]]), [1.0 / model.tau], Ts)
         lam_d = -math.expm1(-gains.lambda_ * Ts) / Ts
         self.g = types.SimpleNamespace(kappa_1=gains.kappa_1, kappa_I=gains.kappa_I,
                                        theta=gains.theta, lambda_=lam_d, b_min=gains.b_min,
@@ -592,24 +609,43 @@ class CorrectedLawReference:
             self.z[1] = bw_jump_closed_form(self.z[1], u_applied - self.u_applied, m)
             self.u_applied = u_applied
             self.z = self.Phi @ self.z + self.Gam @ np.array([u_applied, self.y_prev])
+        if self.notch_ba is not None:                          # (1n)
+            from scipy.signal import lfilter
+            out, self.zi = lfilter(self.notch_ba[0], self.notch_ba[1], [y - self.z[0]],
+                                   zi=self.zi)
+            y = self.z[0] + float(out[0])
         self.y_prev = y
-        h_pred = self.z[1]
-        if self.delay:                                         # (2)
+        h_pred, x_law, y_law, t_law = self.z[1], self.z[0], y, t
+        if self.preview:                                       # (2p)
+            x_p, h_p, lvl_prev = self.z[0], self.z[1], self.u_applied
+            for c in self.line:
+                lvl = amplifier_level(c, lvl_prev, *self.amp)
+                h_p = bw_jump_closed_form(h_p, lvl - lvl_prev, m)
+                x_p = self.pred[0][0, 0] * x_p + self.pred[1][0, 0] * (m.d_p * lvl - h_p)
+                lvl_prev = lvl
+            h_pred, x_law, y_law = h_p, x_p, y + (x_p - self.z[0])
+            t_law = t + self.delay * Ts
+        elif self.delay:                                       # (2)
             h_pred = bw_jump_closed_form(h_pred, self.u - self.u_applied, m)
         if self.h_sat > 0:
             h_pred = min(max(h_pred, -self.h_sat), self.h_sat)
-        if self.law == "corrected":                            # (3)
-            u_dot, _ = corrected_law(t, y, self.z[0], h_pred, self.u, self.xi, self.g,
+        if self.law.startswith("corrected"):                   # (3)
+            u_dot, _ = corrected_law(t_law, y_law, x_law, h_pred, self.u, self.xi, self.g,
                                      self.ref, m)
         else:
             law = published_law if self.law == "published" else published_as_coded_law
             u_dot, _ = law(t, y, h_pred, self.u, self.gains, self.ref, m)
         u_dot = min(max(u_dot, -self.slew), self.slew)         # (4)
         u_new = min(max(self.u + Ts * u_dot, self.u_min), self.u_max)
-        if self.u_min < u_new < self.u_max and self.law == "corrected":
-            self.xi += Ts * (y - reference_signal(t, self.ref)[0])
+        if self.u_min < u_new < self.u_max and self.law.startswith("corrected"):
+            self.xi += Ts * (y_law - reference_signal(t_law, self.ref)[0])
+        u_cmd = u_new
+        if self.midpoint:                                      # (4m)
+            u_cmd = min(max(self.u + 0.5 * (u_new - self.u), self.u_min), self.u_max)
+        if self.delay:
+            self.line = self.line[1:] + [u_cmd]
         self.u, self.u_dot, self.k = u_new, u_dot, self.k + 1
-        return u_new
+        return u_cmd
 
 
 def notch_tustin(f_hz, zeta_zero, zeta_pole, Ts):

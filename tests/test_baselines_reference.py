@@ -1,7 +1,7 @@
 """Rows of the baselines' table recomputed from the independent reference loop (issue 16).
 
 ``tests/test_benchmark_suite.py`` checks the suite's structure and its rows against the
-runs they came from; here two rows of ``benchmark_suite`` (the quick suite's rows are the
+runs they came from; here three rows of ``benchmark_suite`` (the quick suite's rows are the
 same loop and horizon as the full suite's realistic rows of set 1: ``_quick_horizon`` keeps
 the sine 10 Hz's 2.5 s) are recomputed from ``tests/reference.py``'s sampled loop (stage,
 converters, delay, amplifier and the controller's step, written again from
@@ -11,7 +11,6 @@ relative. The hysteresis ratio, a post-processing of ``(y_d, y)``, is the suite'
 function applied to the reference's trajectory.
 """
 
-import math
 import types
 
 import numpy as np
@@ -20,7 +19,7 @@ import pytest
 from piezoloop import benchmark_suite as BS
 
 import reference as R
-from test_digital_reference import assert_same_loop
+from test_digital_reference import assert_same_loop, reference_loop
 
 RTOL = 1e-6
 
@@ -31,21 +30,8 @@ def reference_row(r, case):
     sc = r.scenario
     sig = types.SimpleNamespace(offset=case.signal.offset, amplitude=case.signal.amplitude,
                                 frequency=case.signal.frequency, phase=case.signal.phase)
-    ic = sc.initial
-    stage = R.StageReference(sc.plant, sc.sample_time, sc.delay_samples, sc.amplifier,
-                             sc.sensor, sc.modes, sc.creep, ic.x, ic.h, ic.u)
-    if sc.controller == "corrected":
-        ctrl = R.CorrectedLawReference(sc.model, sc.gains, sc.sample_time, sc.delay_samples,
-                                       sc.amplifier, sig, ic.x_hat, ic.h_hat, ic.u)
-    else:
-        tu = sc.gains
-        ba = (R.notch_tustin(tu.notch_hz, tu.notch_zeta, 0.5, sc.sample_time)
-              if tu.notch_hz else None)
-        ctrl = R.BaselineReference(sc.controller, tu, sc.model, sc.sample_time,
-                                   sc.delay_samples, sc.amplifier, sig, ic.h_hat, ic.u,
-                                   notch_ba=ba)
     n = int(round(case.t_end / sc.sample_time)) + 1
-    rows = R.sampled_loop(stage, ctrl, R.sensor_noise(sc.sensor, n), n)
+    rows = reference_loop(sc, n, reference=sig)
     t, y, u = rows[:, 0], rows[:, 1], rows[:, 4]
     y_d = np.array([R.reference_signal(tt, sig)[0] for tt in t])
     y_d_dot = np.array([R.reference_signal(tt, sig)[1] for tt in t])
@@ -73,7 +59,7 @@ def reference_row(r, case):
     return rows, row
 
 
-@pytest.mark.parametrize("controller", ["feedforward-pi", "corrected"])
+@pytest.mark.parametrize("controller", ["feedforward-pi", "corrected", "corrected-notch"])
 def test_quick_suite_row_equals_the_reference(controller):
     i = [c.name for c in BS.references(quick=True)].index("sine 10 Hz")
     case = BS.references(quick=True)[i]

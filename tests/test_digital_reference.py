@@ -40,8 +40,8 @@ from piezoloop import digital
 import reference as R
 
 KINDS = ("corrected", "pi", "pi-notch", "feedforward", "feedforward-pi", "published",
-         "published-as-coded")
-LAWS = ("corrected", "published", "published-as-coded")
+         "published-as-coded", "corrected-preview", "corrected-notch")
+LAWS = ("corrected", "published", "published-as-coded", "corrected-preview", "corrected-notch")
 ATOL = 1e-9
 RTOL = 1e-6
 
@@ -61,9 +61,10 @@ def reference_loop(sc, n, reference=None, method="zoh"):
     stage = R.StageReference(sc.plant, sc.sample_time, sc.delay_samples, sc.amplifier,
                              sc.sensor, sc.modes, sc.creep, ic.x, ic.h, ic.u, method=method)
     if sc.controller in LAWS:
+        ba = R.notch_tustin(sc.notch[0], sc.notch[1], 0.5, sc.sample_time) if sc.notch else None
         ctrl = R.CorrectedLawReference(sc.model, sc.gains, sc.sample_time, sc.delay_samples,
                                        sc.amplifier, ref, ic.x_hat, ic.h_hat, ic.u,
-                                       law=sc.controller)
+                                       law=sc.controller, notch_ba=ba)
     else:
         tu = sc.gains
         ba = (R.notch_tustin(tu.notch_hz, tu.notch_zeta, 0.5, sc.sample_time)
