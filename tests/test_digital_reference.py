@@ -7,8 +7,9 @@ controller=kind, **digital.REALISTIC)`` (10 kHz, one sample of delay, 10 nm nois
 ADC and DAC, ±150 V, 10 V/ms, modes at 1 and 3 kHz, creep) runs against
 ``tests/reference.py``'s sampled loop: the stage (the closed-form jump of (1a) and the exact
 ZOH of the linear part, itself checked here against ``solve_ivp`` in u and in t), the
-converters, the delay line and the amplifier, and the controller steps of the corrected law,
-the PI, the notched PI, the feedforward and the feedforward-PI, all written again from
+converters, the delay line and the amplifier, and the controller steps of every kind (the
+corrected law, its preview and notch variants, the published law as printed and as coded,
+the PI, the notched PI, the feedforward and the feedforward-PI), all written again from
 docs/digital.md and docs/baselines.md in plain numpy/scipy.
 
 Noise: the reference draws it itself from the documented seeded draw
