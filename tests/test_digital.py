@@ -70,6 +70,53 @@ def test_bw_jump_crosses_zero_once_and_composes(h0, du):
     assert DK.bw_jump(h0, 0.0, p.A_bw, p.B_bw, p.G_bw) == h0
 
 
+def _segment_exact(h, du, p):
+    """(1a) inside one region, h + (a - k h)(1 - e^(-k rho))/k, in 120-digit decimals
+    (enough for k = B_bw - G_bw and the products of doubles to be exact)."""
+    from decimal import Decimal, localcontext
+
+    with localcontext() as ctx:
+        ctx.prec = 120
+        s = 1 if du > 0 else -1
+        sigma = 1 if h > 0 else -1
+        a = s * Decimal(p.A_bw)
+        k = Decimal(p.B_bw) + s * sigma * Decimal(p.G_bw)
+        rho, hd = abs(Decimal(du)), Decimal(h)
+        inc = a * rho if k == 0 else (a - k * hd) * (1 - (-k * rho).exp()) / k
+        return hd + inc, inc
+
+
+@pytest.mark.parametrize("jump", [DK.model_jump, DK.model_jump.py_func],
+                         ids=["compiled", "py_func"])
+@pytest.mark.parametrize("set_number", [1, 2, 3, 4])
+def test_model_jump_is_bw_jump_within_rounding(jump, set_number):
+    """The controllers' jump: its series for short moves is within 3 ulps of the move's
+    increment (and half an ulp of the result) of the exact (1a), as bw_jump's expm1 is;
+    crossings, h = 0, long moves and du = 0 are bw_jump's own bits."""
+    from decimal import Decimal
+
+    p = TABLE_I[set_number]
+    rng = np.random.default_rng(22)
+    eps = np.finfo(float).eps
+    n_series = 0
+    for h, du in zip(rng.uniform(-40.0, 40.0, 3000), rng.uniform(-2.5, 2.5, 3000) ** 3):
+        got = jump(h, du, p.A_bw, p.B_bw, p.G_bw)
+        ref = DK.bw_jump(h, du, p.A_bw, p.B_bw, p.G_bw)
+        k = p.B_bw + np.sign(du) * np.sign(h) * p.G_bw
+        if abs(k * du) > DK.MODEL_SERIES_MAX or ref * h <= 0.0:
+            assert got == ref            # a long move or a crossing: bw_jump itself
+            continue
+        n_series += 1
+        exact, inc = _segment_exact(h, du, p)
+        bound = 3 * eps * abs(float(inc)) + 0.5 * np.spacing(abs(float(exact)))
+        assert float(abs(Decimal(got) - exact)) <= bound, (h, du)
+        assert float(abs(Decimal(ref) - exact)) <= bound, (h, du)
+    assert 1000 < n_series < 3000       # both paths taken
+    for h, du in ((0.0, 0.7), (0.0, -0.7), (3.0, 0.0), (-2.0, 0.0)):
+        assert jump(h, du, p.A_bw, p.B_bw, p.G_bw) == DK.bw_jump(h, du, p.A_bw, p.B_bw, p.G_bw)
+    assert math.isnan(jump(math.nan, 0.5, p.A_bw, p.B_bw, p.G_bw))
+
+
 def test_stage_zoh_equals_scipy_cont2discrete():
     sys = digital.linear_plant(1e-3, MODES, ((0.03, 10.0),), sensor_bandwidth_hz=5e3)
     Phi, Gam = digital.zoh(sys, 1e-4)

@@ -192,6 +192,54 @@ def _bw_segment(h, a, k, rho):
     return h + (a - k * h) * (-math.expm1(-x)) / k
 
 
+MODEL_SERIES_MAX = 2.0 ** -5
+"""|k rho| up to which :func:`model_jump` sums the series of (1 - e^(-x))/x (see there)."""
+_F2, _F3, _F4, _F5 = 1.0 / 2.0, 1.0 / 6.0, 1.0 / 24.0, 1.0 / 120.0
+_F6, _F7, _F8 = 1.0 / 720.0, 1.0 / 5040.0, 1.0 / 40320.0
+
+
+@njit(**INLINE)
+def model_jump(h, du, A_bw, B_bw, G_bw):
+    """:func:`bw_jump` for the controllers' own model: the same move (1a), cheaper.
+
+    Parameters and result as :func:`bw_jump`. The controllers' steps (the observer (1),
+    the prediction (2), the preview (2p); the feedforward's compensator) take it; the
+    plant keeps :func:`bw_jump`.
+
+    Notes
+    -----
+    A move inside one region (no crossing of h = 0) is
+    ``h + (a - k h) rho g(x)`` with ``x = k rho`` and
+    ``g(x) = (1 - e^(-x))/x = sum_j (-x)^j / (j + 1)!``, here summed to j = 7 (Horner)
+    for ``|x| <= 2^-5`` (every sample's move: ``k <= B_bw + |G_bw|`` is 0.017/V for the
+    paper's sets and the slew limit keeps ``rho`` near 1 V or below). Written by hand
+    because libm has no (1 - e^(-x))/x: ``expm1`` and the division by ``k`` cost about
+    40 instructions and a call (around which every live value is spilled), this 15.
+    Its error: the tail is at most ``|x|^8 / 9! / (1 - |x|/10) <= 2.5e-18`` (0.03 ulp of
+    g, which is >= 0.98), the rounding of Horner's scheme at most 0.6 ulp of g (the last
+    subtraction 0.5 ulp, the rest scaled by |x|); libm's ``expm1`` is within 1 ulp and
+    the division adds 0.5: the move's increment is within about 3 ulps either way
+    (``tests/test_digital.py::test_model_jump_is_bw_jump_within_rounding``). ``x = 0``
+    (``k = 0``) gives ``g = 1`` and ``h + a rho``, bw_jump's bits. A crossing of h = 0,
+    h = 0 itself, a longer move and a NaN go to :func:`bw_jump` (its bits).
+    """
+    if du == 0.0:
+        return h
+    sigma = sgn(h)
+    if sigma != 0.0:
+        s = 1.0 if du > 0.0 else -1.0
+        rho = abs(du)
+        k = B_bw + s * sigma * G_bw
+        x = k * rho
+        if abs(x) <= MODEL_SERIES_MAX:
+            g = _F5 - x * (_F6 - x * (_F7 - x * _F8))
+            g = 1.0 - x * (_F2 - x * (_F3 - x * (_F4 - x * g)))
+            h_end = h + (s * A_bw - k * h) * (rho * g)
+            if h_end * sigma > 0.0:
+                return h_end
+    return bw_jump(h, du, A_bw, B_bw, G_bw)
+
+
 @njit(**INLINE)
 def quantise(value, lo, hi, q):
     """Clip ``value`` to [lo, hi]; with ``q > 0`` round to the grid lo + n q (n < 2^bits).
@@ -600,11 +648,11 @@ def _controller_step(cs, cp, y, u_applied):
     Notes
     -----
     (1) Observer (4), driven by the applied voltage: across the staircase jump
-    at t_{k-1}, ``h_hat`` follows eq. (1a) exactly (:func:`bw_jump`); over
+    at t_{k-1}, ``h_hat`` follows eq. (1a) exactly (:func:`model_jump`); over
     [t_{k-1}, t_k) the linear part of (4) is the exact ZOH discretisation
     with ``u`` and ``y_{k-1}`` held (``Phi``, ``Gam`` of the pack).
     (2) Pending voltage: commands issued but not yet applied move ``h``
-    before the next command acts; ``h_pred = bw_jump(h_hat, u - u_applied)``
+    before the next command acts; ``h_pred = model_jump(h_hat, u - u_applied)``
     (skipped without delay, and with the preview (2p), which replaces it). The
     preview's first jump (from ``h_hat`` across the modelled next level) is kept in
     ``CS_J_*``: when the next sample's observer (1) makes that same jump (the level
@@ -660,7 +708,7 @@ def _controller_step(cs, cp, y, u_applied):
             # the jump the last sample's preview (2p) made from this state: its result
             h_hat = cs[CS_J_H1]
         else:
-            h_hat = bw_jump(h_hat, du_lvl, A_bw, B_bw, G_bw)
+            h_hat = model_jump(h_hat, du_lvl, A_bw, B_bw, G_bw)
         cs[CS_U_APPLIED] = u_lvl
         y_prev = cs[CS_Y_PREV]
         x_new = cp[CP_PHI] * x_hat + cp[CP_PHI + 1] * h_hat + cp[CP_GAM] * u_lvl + cp[CP_GAM + 1] * y_prev
@@ -688,7 +736,7 @@ def _controller_step(cs, cp, y, u_applied):
     h_pred = h_hat
     preview = cp[CP_PREVIEW] != 0.0 and delay > 0
     if delay > 0 and not preview:
-        h_pred = bw_jump(h_hat, u - cs[CS_U_APPLIED], A_bw, B_bw, G_bw)
+        h_pred = model_jump(h_hat, u - cs[CS_U_APPLIED], A_bw, B_bw, G_bw)
     # (2p) preview (``corrected-preview``, docs/digital.md section 8): the command issued
     #      now acts at t_{k+d}; the law runs at that time on the state the model (1b)
     #      predicts under the pending levels (a Smith predictor: the measured y plus the
@@ -704,7 +752,7 @@ def _controller_step(cs, cp, y, u_applied):
             lvl = amp_level(cs[CS_BUF + i], lvl_prev, cp[CP_U_MIN], cp[CP_U_MAX], cp[CP_DAC_Q],
                             cp[CP_STEP_CLAMP])
             h_0 = h_p
-            h_p = bw_jump(h_0, lvl - lvl_prev, A_bw, B_bw, G_bw)
+            h_p = model_jump(h_0, lvl - lvl_prev, A_bw, B_bw, G_bw)
             if i == 0:
                 # the jump the next sample's observer (1) makes if the level is as modelled
                 cs[CS_J_H0] = h_0
