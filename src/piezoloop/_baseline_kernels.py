@@ -40,7 +40,8 @@ import math
 
 from numba import njit
 
-from ._digital_kernels import SIG_SINES, amp_level, bw_jump, signal_eval, sine_phase  # noqa: F401
+from ._digital_kernels import (SIG_SINES, amp_level, bw_jump, model_jump,  # noqa: F401
+                               signal_eval, sine_phase)
 from ._kernels import INLINE, JIT
 
 # --- baseline controller pack ----------------------------------------------------------
@@ -100,7 +101,7 @@ def compensate(w, h_ff, u_prev, d_p, A_bw, B_bw, G_bw):
     s = 1.0 if r > 0.0 else -1.0
     du = 0.0
     for _ in range(NEWTON_ITERATIONS):
-        h = bw_jump(h_ff, du, A_bw, B_bw, G_bw)
+        h = model_jump(h_ff, du, A_bw, B_bw, G_bw)
         g = d_p * (u_prev + du) - h - w
         if abs(g) <= NEWTON_TOL_UM * max(1.0, abs(w)):
             break
@@ -255,8 +256,8 @@ def _baseline_step(cs, cp, y, u_applied):
     # the compensator's model follows the level its command will produce
     level = amp_level(u, cs[BS_LEVEL], u_min, u_max, cp[BP_DAC_Q], cp[BP_STEP_CLAMP])
     if use_ff:
-        cs[BS_H_FF] = bw_jump(cs[BS_H_FF], level - cs[BS_LEVEL], cp[BP_A_BW], cp[BP_B_BW],
-                              cp[BP_G_BW])
+        cs[BS_H_FF] = model_jump(cs[BS_H_FF], level - cs[BS_LEVEL], cp[BP_A_BW], cp[BP_B_BW],
+                                 cp[BP_G_BW])
     cs[BS_LEVEL] = level
     cs[BS_U_DOT] = (u - cs[BS_U]) / Ts
     cs[BS_U] = u
