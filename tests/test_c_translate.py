@@ -63,6 +63,7 @@ typedef double real;
 #define PL_SIN sin
 #define PL_COS cos
 #define PL_EXP exp
+#define PL_INLINE static inline
 static real pl_min(real a, real b) { return (b < a) ? b : a; }
 static real pl_max(real a, real b) { return (b > a) ? b : a; }
 static real pl_floor(real x) { int64_t i = (int64_t)x; if ((real)i > x) i -= 1; return (real)i; }
@@ -110,7 +111,7 @@ def test_the_kernels_translate_with_their_comments():
 
     text = translate([sgn, DK._bw_segment, DK.bw_jump])
     assert "/* (2) inside one region the solution is monotone" in text
-    assert "static real pl_bw_jump(real h, real du, real A_bw, real B_bw, real G_bw)" in text
+    assert "PL_INLINE real pl_bw_jump(real h, real du, real A_bw, real B_bw, real G_bw)" in text
 
 
 def _power(x):

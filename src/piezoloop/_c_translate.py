@@ -136,6 +136,12 @@ class Function:
         self.bindings = dict(bindings or {})
         self.public = public            # (C name, leading C parameters) of an interface
         self.py = getattr(func, "py_func", func)
+        # inlined where numba inlines it (``INLINE``'s IR inlining, ``ASSEMBLER``'s
+        # forceinline): ``PL_INLINE`` of the template, always_inline under GNU C; without
+        # it gcc keeps the jumps as calls, around which every live value is spilled
+        # (the x86-64 ABI saves no floating-point register across a call)
+        opts = getattr(func, "targetoptions", {})
+        self.inline = opts.get("inline") == "always" or bool(opts.get("forceinline"))
         self.name = self.py.__name__
         self.cname = c_name(self.name)
         self.globals = self.py.__globals__
@@ -588,7 +594,7 @@ class Translator:
         doc = ast.get_docstring(fn.tree) or ""
         first = doc.strip().splitlines()[0] if doc.strip() else ""
         lines.append(f"/* {fn.name} ({fn.py.__module__}): {_comment(first)} */")
-        storage = "" if fn.public else "static "
+        storage = "" if fn.public else "PL_INLINE " if fn.inline else "static "
         if fn.public:
             ret = fn.public[3]
         lines.append(f"{storage}{ret} {fn.cname}({', '.join(params) or 'void'})")
