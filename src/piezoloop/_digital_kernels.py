@@ -192,8 +192,10 @@ def _bw_segment(h, a, k, rho):
     return h + (a - k * h) * (-math.expm1(-x)) / k
 
 
+MODEL_SERIES_SHORT = 2.0 ** -10
+"""|k rho| up to which :func:`model_jump` sums (1 - e^(-x))/x to x^4 (see there)."""
 MODEL_SERIES_MAX = 2.0 ** -5
-"""|k rho| up to which :func:`model_jump` sums the series of (1 - e^(-x))/x (see there)."""
+"""|k rho| up to which :func:`model_jump` sums (1 - e^(-x))/x to x^7 (see there)."""
 _F2, _F3, _F4, _F5 = 1.0 / 2.0, 1.0 / 6.0, 1.0 / 24.0, 1.0 / 120.0
 _F6, _F7, _F8 = 1.0 / 720.0, 1.0 / 5040.0, 1.0 / 40320.0
 
@@ -208,17 +210,20 @@ def model_jump(h, du, A_bw, B_bw, G_bw):
 
     Notes
     -----
-    A move inside one region (no crossing of h = 0) is
-    ``h + (a - k h) rho g(x)`` with ``x = k rho`` and
-    ``g(x) = (1 - e^(-x))/x = sum_j (-x)^j / (j + 1)!``, here summed to j = 7 (Horner)
-    for ``|x| <= 2^-5`` (every sample's move: ``k <= B_bw + |G_bw|`` is 0.017/V for the
-    paper's sets and the slew limit keeps ``rho`` near 1 V or below). Written by hand
-    because libm has no (1 - e^(-x))/x: ``expm1`` and the division by ``k`` cost about
-    40 instructions and a call (around which every live value is spilled), this 15.
-    Its error: the tail is at most ``|x|^8 / 9! / (1 - |x|/10) <= 2.5e-18`` (0.03 ulp of
-    g, which is >= 0.98), the rounding of Horner's scheme at most 0.6 ulp of g (the last
-    subtraction 0.5 ulp, the rest scaled by |x|); libm's ``expm1`` is within 1 ulp and
-    the division adds 0.5: the move's increment is within about 3 ulps either way
+    A move inside one region (no crossing of h = 0) is ``h + (a - k h) rho g(x)`` with
+    ``x = k rho`` and ``g(x) = (1 - e^(-x))/x = sum_j (-x)^j / (j + 1)!``, summed here to
+    j = 4 for ``|x| <= 2^-10`` (Estrin's grouping), to j = 7 for ``|x| <= 2^-5``
+    (Horner's). A sample's move is on the short path: ``k <= B_bw + |G_bw|`` is 0.017/V
+    for set 1 (0.038/V at most in Table I) and ``rho`` is 0.009 V at the 99th percentile
+    of the realistic run. Written by hand because libm has no (1 - e^(-x))/x: ``expm1``
+    and the division by ``k`` cost about 40 instructions and a call (around which every
+    live value is spilled), the short path 9, with 5 dependent operations (u, so x, comes
+    from the last sample's command: the jump is on the step's loop-carried chain).
+    Its error: the tail is at most ``|x|^(n+1) / (n+2)! / (1 - |x|/(n+3))``, 1.3e-18 for
+    n = 4 and 2.5e-18 for n = 7 (0.03 ulp of g, which is >= 0.98); the rounding at most
+    1.1 ulp of g by Estrin's grouping (1 - x/2 and the last sum 0.5 ulp each, the rest
+    scaled by x^2), 0.6 ulp by Horner's; libm's ``expm1`` is within 1 ulp and the
+    division adds 0.5: the move's increment is within about 3 ulps either way
     (``tests/test_digital.py::test_model_jump_is_bw_jump_within_rounding``). ``x = 0``
     (``k = 0``) gives ``g = 1`` and ``h + a rho``, bw_jump's bits. A crossing of h = 0,
     h = 0 itself, a longer move and a NaN go to :func:`bw_jump` (its bits).
@@ -231,9 +236,15 @@ def model_jump(h, du, A_bw, B_bw, G_bw):
         rho = abs(du)
         k = B_bw + s * sigma * G_bw
         x = k * rho
-        if abs(x) <= MODEL_SERIES_MAX:
-            g = _F5 - x * (_F6 - x * (_F7 - x * _F8))
-            g = 1.0 - x * (_F2 - x * (_F3 - x * (_F4 - x * g)))
+        ax = abs(x)
+        if ax <= MODEL_SERIES_MAX:
+            if ax <= MODEL_SERIES_SHORT:
+                # Estrin's grouping: 5 dependent operations where Horner's has 8
+                x2 = x * x
+                g = (1.0 - x * _F2) + x2 * ((_F3 - x * _F4) + x2 * _F5)
+            else:
+                g = _F5 - x * (_F6 - x * (_F7 - x * _F8))
+                g = 1.0 - x * (_F2 - x * (_F3 - x * (_F4 - x * g)))
             h_end = h + (s * A_bw - k * h) * (rho * g)
             if h_end * sigma > 0.0:
                 return h_end
