@@ -136,18 +136,23 @@ class Function:
         self.bindings = dict(bindings or {})
         self.public = public            # (C name, leading C parameters) of an interface
         self.py = getattr(func, "py_func", func)
-        # inlined where numba inlines it (``INLINE``'s IR inlining, ``ASSEMBLER``'s
-        # forceinline): ``PL_INLINE`` of the template, always_inline under GNU C; without
-        # it gcc keeps the jumps as calls, around which every live value is spilled
-        # (the x86-64 ABI saves no floating-point register across a call)
-        opts = getattr(func, "targetoptions", {})
-        self.inline = opts.get("inline") == "always" or bool(opts.get("forceinline"))
         self.name = self.py.__name__
         self.cname = c_name(self.name)
         self.globals = self.py.__globals__
         src = textwrap.dedent(inspect.getsource(self.py))
         self.first_line = inspect.getsourcelines(self.py)[1]
         self.tree = ast.parse(src).body[0]
+        # inlined where numba inlines it (``INLINE``'s IR inlining, ``ASSEMBLER``'s
+        # forceinline): ``PL_INLINE`` of the template, always_inline under GNU C; without
+        # it gcc keeps the jumps as calls, around which every live value is spilled
+        # (the x86-64 ABI saves no floating-point register across a call). A kernel with
+        # a loop (the feedforward's Newton, the general reference) is left to the
+        # compiler: forced into a step that skips it at run time (the PI baselines), it
+        # cost 6 ns of the 36 (docs/deploy.md)
+        opts = getattr(func, "targetoptions", {})
+        self.inline = ((opts.get("inline") == "always" or bool(opts.get("forceinline")))
+                       and not any(isinstance(n, (ast.For, ast.While))
+                                   for n in ast.walk(self.tree)))
         self.comments = {}
         for tok in tokenize.generate_tokens(io.StringIO(src).readline):
             if tok.type == tokenize.COMMENT:
