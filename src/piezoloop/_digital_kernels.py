@@ -755,6 +755,7 @@ def _controller_step(cs, cp, y, u_applied):
     t_law = t
     y_law = y
     x_law = x_hat
+    lvl_0 = 0.0
     if preview:
         x_p = x_hat
         h_p = h_hat
@@ -769,6 +770,7 @@ def _controller_step(cs, cp, y, u_applied):
                 cs[CS_J_H0] = h_0
                 cs[CS_J_DU] = lvl - lvl_prev
                 cs[CS_J_H1] = h_p
+                lvl_0 = lvl
             x_p = cp[CP_PRED_A] * x_p + cp[CP_PRED_B] * (d_p * lvl - h_p)
             lvl_prev = lvl
         h_pred = h_p
@@ -857,6 +859,10 @@ def _controller_step(cs, cp, y, u_applied):
         out = u_new
     if cp[CP_OBS_COMMAND] != 0.0:
         cs[CS_U_NEXT] = out
+    elif preview:
+        # the preview's first level (2p): the same amp_level of the same command (the
+        # oldest in the line) from the same level, already computed
+        cs[CS_U_NEXT] = lvl_0
     else:
         cs[CS_U_NEXT] = amp_level(out, cs[CS_U_APPLIED], cp[CP_U_MIN], cp[CP_U_MAX],
                                   cp[CP_DAC_Q], cp[CP_STEP_CLAMP])
