@@ -11,8 +11,13 @@ baseline, in the same process and on the same sequence: the numba kernel that
 ``Controller.step`` runs, called from a compiled loop
 (``_digital_kernels.controller_steps``; for the baselines the same loop around
 ``_baseline_kernels._baseline_step``, compiled here). The builds and the baseline are timed in turn within each
-repeat (a loaded machine slows them alike), the best of ``--repeat`` after a warm-up
-counts; the C loop writes each command to an array, as a target writes its DAC register.
+repeat (a loaded machine slows them alike); the replay is timed in blocks of ``--block``
+samples (2000, 0.1 ms) and each block's best of ``--repeat`` after a warm-up counts, their
+sum over the 100 001 samples is the figure (every sample timed, in order: a time slice
+another process takes spoils one block of one repeat, where with ``--block 0`` one slice
+spoils the whole repeat; at a load average of 9 the whole-run best moved by up to 2x, the
+blocks' sum by a few %); the C loop writes each command to an array, as a target writes
+its DAC register.
 The load average is printed before and after: on the shared 2-core machine the figures
 move by 10-50 % with it.
 
@@ -64,9 +69,12 @@ def controller(kind):
                          amplifier=R["amplifier"], delay_samples=R["delay_samples"], **options)
 
 
-def c_ns(lib, y, ua):
+def c_ns(lib, y, ua, block):
+    """ns of each block of the replay (the whole run as one block with ``block`` 0)."""
     lib.reset()
-    return lib.time_steps(y, ua)[1] / y.size
+    if not block:
+        return np.array([lib.time_steps(y, ua)[1]])
+    return lib.time_blocks(y, ua, block)[1]
 
 
 @njit(nogil=True)
@@ -75,12 +83,17 @@ def _baseline_steps(cs, cp, y, u_applied, out):
         out[i] = BK._baseline_step(cs, cp, y[i], u_applied[i])
 
 
-def numba_ns(ctrl, y, ua, out):
+def numba_ns(ctrl, y, ua, out, block):
+    """The same for the numba kernel (a Python call a block: about 1 µs of its 100)."""
     loop = DK.controller_steps if ctrl.kind in digital.LAW_KINDS else _baseline_steps
     ctrl.reset()
-    t0 = time.perf_counter_ns()
-    loop(ctrl.state, ctrl.pack, y, ua, out)
-    return (time.perf_counter_ns() - t0) / y.size
+    block = block or y.size
+    ns = []
+    for i in range(0, y.size, block):
+        t0 = time.perf_counter_ns()
+        loop(ctrl.state, ctrl.pack, y[i:i + block], ua[i:i + block], out[i:i + block])
+        ns.append(time.perf_counter_ns() - t0)
+    return np.array(ns, dtype=float)
 
 
 REPLAY_MAIN = os.path.join(os.path.dirname(os.path.abspath(__file__)), "c", "replay_main.c")
@@ -136,6 +149,9 @@ def main(argv=None):
     ap.add_argument("--kinds", default=",".join(digital.LAW_KINDS + digital.BASELINE_KINDS))
     ap.add_argument("--export-only", metavar="DIR", help="write each kind's export to DIR/<kind>")
     ap.add_argument("--against", metavar="DIR", help="also time the exports in DIR/<kind>")
+    ap.add_argument("--block", type=int, default=2000,
+                    help="time the replay in blocks of this many samples and sum each "
+                         "block's best over the repeats (0: the whole replay's best)")
     ap.add_argument("--icount", action="store_true",
                     help="count the step's instructions (valgrind) instead of timing")
     args = ap.parse_args(argv)
@@ -156,7 +172,7 @@ def main(argv=None):
         ctrl = controller(kind)
         has_numba_loop = True
         out = np.empty_like(y)
-        numba_ns(ctrl, y[:10], ua[:10], out[:10])                   # compile or load
+        numba_ns(ctrl, y[:10], ua[:10], out[:10], 0)                # compile or load
         with tempfile.TemporaryDirectory() as tmp:
             codegen.export_c(ctrl, tmp)
             builds = {name: codegen.compile_c(tmp, flags, build_dir=tmp)
@@ -173,11 +189,14 @@ def main(argv=None):
                 lib.steps(y[:1000], ua[:1000])        # warm-up: pages, caches
             best = dict.fromkeys(builds, math.inf)
             base = math.inf if has_numba_loop else None
-            for _ in range(args.repeat):
+            for _ in range(args.repeat):          # each block's best over the repeats
                 for name, lib in builds.items():
-                    best[name] = min(best[name], c_ns(lib, y, ua))
+                    best[name] = np.minimum(best[name], c_ns(lib, y, ua, args.block))
                 if has_numba_loop:
-                    base = min(base, numba_ns(ctrl, y, ua, out))
+                    base = np.minimum(base, numba_ns(ctrl, y, ua, out, args.block))
+            best = {name: b.sum() / y.size for name, b in best.items()}
+            if has_numba_loop:
+                base = base.sum() / y.size
             for name, ns in best.items():
                 ok = "PASS" if ns <= TARGET_NS else "FAIL"
                 b = f"{base:14.1f} {ns / base:6.2f}" if base is not None else f"{'-':>14} {'-':>6}"

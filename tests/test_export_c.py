@@ -175,6 +175,20 @@ def test_c_step_has_the_bits_of_every_variant_of_the_corrected_law(tmp_path, run
     np.testing.assert_array_equal(_bits(lib.steps(y_f, ua_f)), _bits(reference))
 
 
+def test_the_timed_blocks_replay_what_the_plain_loop_does(tmp_path, runs):
+    """benchmarks/export_c.py times the replay in blocks: the same commands, bit for bit,
+    as one loop over the sequence (and as Controller.step), a time for each block."""
+    y, u_applied, commands, _ = runs("corrected")
+    export_c(_controller("corrected"), tmp_path)
+    lib = compile_c(tmp_path)
+    lib.reset()
+    out, ns = lib.time_blocks(y, u_applied, block=777)
+    assert ns.shape == (-(-y.size // 777),) and np.all(ns > 0.0)
+    lib.reset()
+    np.testing.assert_array_equal(_bits(out), _bits(lib.steps(y, u_applied)))
+    np.testing.assert_array_equal(_bits(out), _bits(commands))
+
+
 def test_contraction_changes_the_commands_by_far_less_than_a_dac_step(tmp_path, runs):
     """With a*b + c contracted into FMA (-ffp-contract=fast, where the CPU has FMA) the
     bits may differ; over the 10 s run the commands stay within 1e-9 V of

@@ -366,6 +366,8 @@ class CompiledController:
         lib.piezoloop_harness_steps.argtypes = [ptr, ctypes.c_long, arr, arr, arr]
         lib.piezoloop_harness_time_ns.argtypes = [ptr, ctypes.c_long, arr, arr, arr]
         lib.piezoloop_harness_time_ns.restype = ctypes.c_double
+        lib.piezoloop_harness_time_blocks.argtypes = [ptr, ctypes.c_long, arr, arr, arr,
+                                                      ctypes.c_long, arr]
         lib.piezoloop_controller_init(self._mem)
 
     def reset(self):
@@ -394,6 +396,15 @@ class CompiledController:
         ns = self.library.piezoloop_harness_time_ns(self._mem, y.size, y.ctypes.data,
                                                     ua.ctypes.data, out.ctypes.data)
         return out.astype(float), float(ns)
+
+    def time_blocks(self, y, u_applied=math.nan, block=2000):
+        """(commands, wall time in ns of each block of ``block`` samples) of the same loop."""
+        y, ua, out = self._arrays(y, u_applied)
+        ns = np.empty(-(-y.size // block))
+        self.library.piezoloop_harness_time_blocks(self._mem, y.size, y.ctypes.data,
+                                                   ua.ctypes.data, out.ctypes.data, block,
+                                                   ns.ctypes.data)
+        return out.astype(float), ns
 
 
 def compile_c(directory, flags=STRICT_FLAGS, *, single=False, cc=None, build_dir=None):

@@ -27,3 +27,19 @@ double piezoloop_harness_time_ns(piezoloop_controller *c, long n, const piezoloo
     clock_gettime(CLOCK_MONOTONIC, &b);
     return (double)(b.tv_sec - a.tv_sec) * 1e9 + (double)(b.tv_nsec - a.tv_nsec);
 }
+
+/* The same loop in blocks of `block` samples (the last one shorter), the wall time of
+ * each into ns[] (ns; n / block rounded up of them). benchmarks/export_c.py keeps each
+ * block's best over the repeats: a time slice another process takes on a loaded machine
+ * then spoils one block of one repeat, not the whole run's figure; the work is the same
+ * (every sample, in order). */
+void piezoloop_harness_time_blocks(piezoloop_controller *c, long n, const piezoloop_real *y,
+                                   const piezoloop_real *u_applied, piezoloop_real *out,
+                                   long block, double *ns)
+{
+    for (long b = 0; b * block < n; b++) {
+        long m = (n - b * block < block) ? n - b * block : block;
+        ns[b] = piezoloop_harness_time_ns(c, m, y + b * block, u_applied + b * block,
+                                          out + b * block);
+    }
+}
