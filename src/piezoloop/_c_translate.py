@@ -142,6 +142,17 @@ class Function:
         src = textwrap.dedent(inspect.getsource(self.py))
         self.first_line = inspect.getsourcelines(self.py)[1]
         self.tree = ast.parse(src).body[0]
+        # inlined where numba inlines it (``INLINE``'s IR inlining, ``ASSEMBLER``'s
+        # forceinline): ``PL_INLINE`` of the template, always_inline under GNU C; without
+        # it gcc keeps the jumps as calls, around which every live value is spilled
+        # (the x86-64 ABI saves no floating-point register across a call). A kernel with
+        # a loop (the feedforward's Newton, the general reference) is left to the
+        # compiler: forced into a step that skips it at run time (the PI baselines), it
+        # cost 6 ns of the 36 (docs/deploy.md)
+        opts = getattr(func, "targetoptions", {})
+        self.inline = ((opts.get("inline") == "always" or bool(opts.get("forceinline")))
+                       and not any(isinstance(n, (ast.For, ast.While))
+                                   for n in ast.walk(self.tree)))
         self.comments = {}
         for tok in tokenize.generate_tokens(io.StringIO(src).readline):
             if tok.type == tokenize.COMMENT:
@@ -588,7 +599,7 @@ class Translator:
         doc = ast.get_docstring(fn.tree) or ""
         first = doc.strip().splitlines()[0] if doc.strip() else ""
         lines.append(f"/* {fn.name} ({fn.py.__module__}): {_comment(first)} */")
-        storage = "" if fn.public else "static "
+        storage = "" if fn.public else "PL_INLINE " if fn.inline else "static "
         if fn.public:
             ret = fn.public[3]
         lines.append(f"{storage}{ret} {fn.cname}({', '.join(params) or 'void'})")
