@@ -5,6 +5,7 @@
     PYTHONPATH=src python benchmarks/hand_cases.py --models-only --mc-only   # 8.2 and 10 only
     PYTHONPATH=src python benchmarks/hand_cases.py --models-only --no-mc     # 7 and 9 only
     PYTHONPATH=src python benchmarks/hand_cases.py --bound [--mc-runs 64]    # 8.3 only
+    PYTHONPATH=src python benchmarks/hand_cases.py --bound --realistic-only  # 8.3, realistic rows
     PYTHONPATH=src python benchmarks/hand_cases.py --push-sweep              # 9, push edges
 
 Every number in docs/hand.md sections 4-6 is printed by this script
@@ -60,7 +61,7 @@ def main(argv=None):
         push_sweep()
         return
     if args.bound:
-        bound_mc(args.mc_runs)
+        bound_mc(args.mc_runs, realistic_only=args.realistic_only)
         return
     if args.models_only and args.mc_only:
         models_mc(args.mc_runs, args.cal_runs)
@@ -291,9 +292,10 @@ def push_sweep():
                   flush=True)
 
 
-def bound_mc(mc_runs):
+def bound_mc(mc_runs, realistic_only=False):
     """docs/hand.md 8.3: what the readings alone prove about the force, and the detector,
-    on the issue's Monte Carlo (+-20 % models, +-10 % compliance)."""
+    on the issue's Monte Carlo (+-20 % models, +-10 % compliance); ``realistic_only``:
+    the realistic condition's rows alone (its stage family: held levels, creep, modes)."""
     import time
     print(f"\n## The force interval from the readings alone (8.3): {mc_runs} grasps, seed 0, "
           "every finger +-20 % off its model, compliance +-10 %\n")
@@ -307,21 +309,20 @@ def bound_mc(mc_runs):
                                                                  calibrate="fit")),
                        ("continuous, exact models", dict()),
                        ("realistic, nominal, gain calibration",
-                        dict(models="nominal", condition="realistic"))):
-        interval = "condition" not in opts
+                        dict(models="nominal", condition="realistic")),
+                       ("realistic, exact models", dict(condition="realistic"))):
+        if realistic_only and "condition" not in opts:
+            continue
         t0 = time.perf_counter()
         t = H.monte_carlo(mc_runs, seed=0, finger_spread=0.2, compliance_spread=0.1,
-                          interval=interval, **opts)
+                          interval=True, **opts)
         wall = time.perf_counter() - t0
-        if interval:
-            cols = (f"{int(t['force_inside_interval'].sum())} / {t.size} | "
-                    f"{np.max(t['force_bound_pct']):.3g} | "
-                    f"{np.median(t['force_half_width_pct']):.3g} / "
-                    f"{np.max(t['force_half_width_pct']):.3g} | "
-                    f"{np.median(t['force_model_half_width_pct']):.3g} / "
-                    f"{np.max(t['force_model_half_width_pct']):.3g}")
-        else:
-            cols = "- | - | - | -"
+        cols = (f"{int(t['force_inside_interval'].sum())} / {t.size} | "
+                f"{np.max(t['force_bound_pct']):.3g} | "
+                f"{np.median(t['force_half_width_pct']):.3g} / "
+                f"{np.max(t['force_half_width_pct']):.3g} | "
+                f"{np.median(t['force_model_half_width_pct']):.3g} / "
+                f"{np.max(t['force_model_half_width_pct']):.3g}")
         print(f"| {name} | {int(t['false_contact'].sum())} / {t.size} | "
               f"{1e3 * np.nanmax(t['max_detection_delay_s']):.2g} | "
               f"{np.max(t['max_free_statistic']):.3g} | {np.max(t['max_free_excess']):.3g} | "

@@ -748,22 +748,38 @@ def force_interval(result, *, model_spread=None, compliance_spread=0.1, sigmas=3
     ``model * [1 - model_spread, 1 + model_spread]`` and the true compliance within
     ``s_a_hat * [1 - compliance_spread, 1 + compliance_spread]``. The free approach (the
     readings up to ``guard_s`` before the detection) is fitted by those stages driven by
-    the recorded voltages (``_stage_kernels.bouc_wen_lag_response``, the identification's
-    exact stage). On a rising branch from rest ``B_bw`` and ``G_bw`` enter only as
-    ``beta = B_bw + G_bw``, so the fit is of ``(d_p, A_bw, beta, tau)``, and the split
+    the recorded voltages. On a rising branch from rest ``B_bw`` and ``G_bw`` enter only
+    as ``beta = B_bw + G_bw``, so the fit is of ``(d_p, A_bw, beta, tau)``, and the split
     ``B_bw / beta``, which the approach cannot see and a reversal of ``u`` during the
     hold can, is scanned over all that the box allows (``n_split`` values). The
     accepted stages are those whose chi-square exceeds the best one's by at most
     ``sigmas**2`` (the profile-likelihood interval of a scalar), linearised about the
     best fit; over them and the split, the free elongation at each hold time ranges
     over ``[x_lo, x_hi]``, and by (H1) the true force over
-    ``[(x_lo - y - sigmas sigma) / s_a_max, (x_hi - y + sigmas sigma) / s_a_min]``
-    (docs/hand.md 8.3, (B3)-(B4)).
+    ``[(x_lo - y - e) / s_a_max, (x_hi - y + e) / s_a_min]`` (docs/hand.md 8.3,
+    (B3)-(B4)), ``e`` the reading's error bound.
+
+    The stage family follows the loop the grasp ran:
+
+    * continuous loop: the identification's exact stage
+      (``_stage_kernels.bouc_wen_lag_response``, voltages linear between records),
+      ``e = sigmas sigma``;
+    * digital loop (``condition="realistic"`` or ``sample_time=...``): the recorded
+      applied levels (after delay, DAC, slew and limits), each held over its sample,
+      move (1a) exactly (``_stage_kernels.bouc_wen_samples``) and drive the exact ZOH
+      of (1b) **with the condition's creep and structural modes**
+      (``digital.linear_plant``, ``_stage_kernels.dlti_response``): the plant's own
+      arithmetic, so creep and modes are in the family exactly, known as the grasp's
+      free-motion model knows the creep. The fit weights by
+      ``sqrt(noise^2 + q^2 / 12)`` (the ADC's step ``q``, (B3')) and the force by
+      ``e = sigmas noise + q / 2`` ((B4')); a reading at an end of the ADC's range
+      bounds the force from above only (its lower end is then 0: compression only).
 
     Parameters
     ----------
     result : HandResult
-        A continuous-loop grasp recorded at every step (``record_every=1``).
+        A continuous-loop grasp recorded at every step (``record_every=1``), or a
+        digital-loop grasp without amplifier bandwidth.
     model_spread : float, optional
         Default: the grasp's own ``model_spread``.
     compliance_spread : float
@@ -783,12 +799,13 @@ def force_interval(result, *, model_spread=None, compliance_spread=0.1, sigmas=3
     ForceInterval
     """
     from scipy.optimize import least_squares
-    from ._stage_kernels import bouc_wen_lag_response
     s, m = result.settings, result.metrics
-    if s.get("sample_time") is not None or s["sampled"]:
-        raise PiezoloopError("force_interval needs the continuous loop (the realistic "
-                             "condition's creep and modes are not in its stage family)")
-    if result.t.size < 2 or not np.allclose(np.diff(result.t[:3]), s["dt"]):
+    digital = s.get("sample_time") is not None
+    if s["sampled"]:
+        raise PiezoloopError("force_interval needs the continuous loop or the digital one "
+                             "(the hand's own sampled=True loop is not in its stage family)")
+    dt = s["sample_time"] if digital else s["dt"]
+    if result.t.size < 2 or not np.allclose(np.diff(result.t[:3]), dt):
         raise PiezoloopError("force_interval needs a grasp recorded at every step")
     spread = s["model_spread"] if model_spread is None else _finite("model_spread",
                                                                      model_spread)
@@ -804,8 +821,12 @@ def force_interval(result, *, model_spread=None, compliance_spread=0.1, sigmas=3
     t1 = min(s["release_s"], float(result.t[-1]))
     if t0 is None or t0 >= t1:
         raise PiezoloopError("force_interval: the grasp never held (no force window)")
-    dt = s["dt"]
-    sigma = max(s["noise_um"], SIGMA_FLOOR_UM)
+    if digital:
+        family = _DigitalStageFamily(s)
+        sigma, e_read = family.sigma_fit, sigmas * family.noise_um + 0.5 * family.q
+    else:
+        sigma = max(s["noise_um"], SIGMA_FLOOR_UM)
+        e_read = sigmas * sigma
     s_a_hat = s["assumed_compliance_um_per_mN"]
     ks = np.searchsorted(result.t, np.linspace(t0, t1, int(n_times)) - 1e-12)
     lo_box, hi_box = 1.0 - spread, 1.0 + spread
@@ -818,22 +839,20 @@ def force_interval(result, *, model_spread=None, compliance_spread=0.1, sigmas=3
         share0 = md["B_bw"] / beta0
         u = np.ascontiguousarray(result.u[:ks[-1] + 1, i])
         y = result.y[:, i]
+        clipped = family.clipped(y) if digital else np.zeros(y.size, dtype=bool)
         t_det = m["contact_detected_s"][i]
         n_a = 0 if t_det is None else int(np.searchsorted(result.t, t_det - guard_s))
         n_app.append(n_a)
-        out = np.empty(u.size)
-
-        def elong(g, share, n):
-            # g: factors on (d_p, A_bw, beta, tau); share = B_bw / beta
-            beta = beta0 * g[2]
-            bouc_wen_lag_response(u[:n], md["d_p"] * g[0], md["A_bw"] * g[1], share * beta,
-                                  (1.0 - share) * beta, md["tau"] * g[3] / dt, 0.0, 0.0, out)
-            return out[:n]
-
+        if digital:
+            elong = family.elongation(u, md)
+        else:
+            elong = _lag_elongation(u, md, dt)
         g_best = np.ones(4)
         M = np.zeros((4, 4))
         if n_a >= 10 and spread > 0.0:
-            fit = least_squares(lambda g: (elong(g, share0, n_a) - y[:n_a]) / sigma,
+            # a clipped reading says only that the tip is beyond the range: left out
+            w = (~clipped[:n_a]) / sigma
+            fit = least_squares(lambda g: (elong(g, share0, n_a) - y[:n_a]) * w,
                                 np.ones(4), bounds=(lo_box, hi_box), x_scale=spread)
             g_best = fit.x
             # the approach's information on the factors: J^T J of the whitened residuals
@@ -853,14 +872,102 @@ def force_interval(result, *, model_spread=None, compliance_spread=0.1, sigmas=3
                     lo, hi = _profile_range(lambda g: elong(g, share, k + 1)[-1], g_best, M,
                                             x_best, spread, sigmas)
                 x_lo, x_hi = min(x_lo, lo), max(x_hi, hi)
-            F_lo[q, i] = (x_lo - y[k] - sigmas * sigma) / (s_a_hat * (1.0 + compliance_spread))
-            F_hi[q, i] = (x_hi - y[k] + sigmas * sigma) / (s_a_hat * (1.0 - compliance_spread))
+            F_lo[q, i] = (0.0 if clipped[k] else
+                          (x_lo - y[k] - e_read) / (s_a_hat * (1.0 + compliance_spread)))
+            F_hi[q, i] = (x_hi - y[k] + e_read) / (s_a_hat * (1.0 - compliance_spread))
     cmd = result.force_cmd[ks]
     bound = 100.0 * np.maximum(F_hi / cmd - 1.0, 1.0 - F_lo / cmd).max(axis=0)
     half = 100.0 * (0.5 * (F_hi - F_lo) / cmd).max(axis=0)
     return ForceInterval(t=result.t[ks], force_lo=F_lo, force_hi=F_hi, force=result.force[ks],
                          force_cmd=cmd, bound_pct=bound, half_width_pct=half,
                          approach_samples=tuple(n_app))
+
+
+def _lag_elongation(u, md, dt):
+    """The continuous family's free elongation: ``elong(g, share, n)`` -> x at the first
+    ``n`` records (µm), factors ``g`` on ``(d_p, A_bw, beta, tau)``, ``share = B_bw /
+    beta``; the identification's exact stage, the voltages linear between records."""
+    from ._stage_kernels import bouc_wen_lag_response
+    beta0 = md["B_bw"] + md["G_bw"]
+    out = np.empty(u.size)
+
+    def elong(g, share, n):
+        beta = beta0 * g[2]
+        bouc_wen_lag_response(u[:n], md["d_p"] * g[0], md["A_bw"] * g[1], share * beta,
+                              (1.0 - share) * beta, md["tau"] * g[3] / dt, 0.0, 0.0, out)
+        return out[:n]
+    return elong
+
+
+class _DigitalStageFamily:
+    """The digital loop's stage family for :func:`force_interval` (docs/hand.md 8.3).
+
+    The plant of ``digital.plant_pack`` without amplifier bandwidth advances one sample
+    by (1) the exact jump of (1a) to the new level (``bw_jump``), (2) the exact ZOH of
+    the linear part (``digital.linear_plant(tau, modes, creep)``) under
+    ``v = d_p level - h`` held over the sample. The hand records at sample ``k`` the
+    level held over the sample before it (``u[k]``, ``u[0] = 0`` at rest) and the
+    reading of the position at ``t_k``, so ``x_k`` is the linear part's output after
+    ``v_0 ... v_{k-1}``, ``v_j = d_p u[j + 1] - h(u[1..j + 1])``. Only ``tau`` enters
+    the ZOH matrices; the creep and the modes are the condition's.
+    """
+
+    def __init__(self, s):
+        from types import SimpleNamespace
+        amp = s.get("amplifier") or {}
+        if amp.get("bandwidth_hz") is not None:
+            raise PiezoloopError("force_interval on the digital loop needs a held level "
+                                 "(no amplifier bandwidth): its stage family is the ZOH")
+        self.Ts = float(s["sample_time"])
+        sens = s["sensor"]
+        self.noise_um = float(sens["noise_um"])
+        self.lo, self.hi = ((-math.inf, math.inf) if sens["range_um"] is None
+                            else map(float, sens["range_um"]))
+        self.q = (0.0 if sens["bits"] is None or not math.isfinite(self.hi - self.lo)
+                  else (self.hi - self.lo) / 2.0 ** sens["bits"])
+        # (B3'): the ADC's rounding is uniform on [-q/2, q/2] and, with Gaussian noise of
+        # sigma >= q/2 before it, independent of the signal and white (Widrow's
+        # quantisation theorem; its residual terms go as exp(-2 pi^2 sigma^2 / q^2))
+        self.sigma_fit = max(math.sqrt(self.noise_um ** 2 + self.q ** 2 / 12.0),
+                             SIGMA_FLOOR_UM)
+        sys = DG.linear_plant(1.0, [tuple(md) for md in s["modes"]],
+                              [tuple(c) for c in s["creep"]])
+        self._A = np.array(sys.A, dtype=float)
+        self._B = np.array(sys.B, dtype=float)[:, :1]
+        self._C = np.ascontiguousarray(np.asarray(sys.C, dtype=float)[0])
+        self._ns = SimpleNamespace
+
+    def clipped(self, y):
+        """Readings at an end of the ADC's range (the top code is ``hi - q``)."""
+        return (y >= self.hi - 1.5 * self.q) | (y <= self.lo + 0.5 * self.q)
+
+    def zoh(self, tau):
+        """(Phi, Gam) of the linear part over one sample for the lag ``tau`` (s)."""
+        A, B = self._A.copy(), self._B.copy()
+        A[0, 0], B[0, 0] = -1.0 / tau, 1.0 / tau
+        Phi, Gam = DG.zoh(self._ns(A=A, B=B), self.Ts)
+        return np.ascontiguousarray(Phi), np.ascontiguousarray(Gam[:, 0])
+
+    def elongation(self, u, md):
+        """``elong(g, share, n)`` -> x at the first ``n`` samples (µm), as
+        :func:`_lag_elongation`, driven by the held levels ``u`` (V)."""
+        from ._stage_kernels import bouc_wen_samples, dlti_response
+        beta0 = md["B_bw"] + md["G_bw"]
+        h = np.empty(u.size)
+        v = np.empty(u.size)
+        out = np.empty(u.size)
+        C = self._C
+
+        def elong(g, share, n):
+            beta = beta0 * g[2]
+            bouc_wen_samples(u[:n], md["A_bw"] * g[1], share * beta, (1.0 - share) * beta,
+                             h[:n])
+            v[:n - 1] = md["d_p"] * g[0] * u[1:n] - h[1:n]
+            v[n - 1] = 0.0          # drives x_n, which is not asked for
+            Phi, Gam = self.zoh(md["tau"] * g[3])
+            dlti_response(Phi, Gam, C, 0.0, v[:n], out[:n])
+            return out[:n]
+        return elong
 
 
 def _profile_range(x_of, g_best, M, x_best, spread, sigmas):
