@@ -1,6 +1,7 @@
 """The hand as it is built (issue 21): wrong models, no false contact, limits reported,
 force profiles, pushes, calibration. No timings here (``benchmarks/hand_cases.py``)."""
 
+import dataclasses
 import json
 import math
 
@@ -133,13 +134,61 @@ def test_force_interval_collapses_to_the_deficit_on_exact_models():
     noise = 3.0 * r.settings["noise_um"] / r.settings["actuator_compliance_um_per_mN"]
     assert np.all((fi.force >= fi.force_lo) & (fi.force <= fi.force_hi))
     np.testing.assert_allclose(fi.force_hi - fi.force_lo, 2.0 * noise, rtol=1e-6)
-    with pytest.raises(pl.PiezoloopError, match="continuous"):
-        H.force_interval(H.grasp(condition="realistic", t_end=0.5, release_s=0.4))
+    with pytest.raises(pl.PiezoloopError, match="sampled=True"):
+        H.force_interval(dataclasses.replace(r, settings={**r.settings, "sampled": True}))
     for bad, match in ((dict(compliance_spread=1.0), "compliance_spread"),
                        (dict(model_spread=-0.1), "model_spread"), (dict(sigmas=0.0), "sigmas"),
                        (dict(n_times=0), "n_times")):
         with pytest.raises(pl.PiezoloopError, match=match):
             H.force_interval(r, **bad)
+
+
+def test_force_interval_holds_the_true_force_on_the_realistic_condition():
+    """The issue's draws on the realistic 10 kHz condition (+-20 % models, +-10 %
+    compliance, 10 nm noise, 16-bit ADC, creep and modes): the interval of the digital
+    family (held levels, creep and modes exactly, the ADC's step in the noise terms,
+    8.3) holds the true force at every hold time of every run, and its bound is at
+    least the true error and the compliance's own share."""
+    t = H.monte_carlo(3, seed=5, finger_spread=0.2, compliance_spread=0.1, models="nominal",
+                      interval=True, condition="realistic", t_end=0.8, release_s=0.7,
+                      workers=1)
+    assert t["force_inside_interval"].all()
+    assert np.all(t["force_bound_pct"] >= t["force_error_at_interval_pct"])
+    rho = t["assumed_compliance_um_per_mN"] / t["compliance_um_per_mN"]
+    assert np.all(t["force_bound_pct"] >= 100.0 * np.abs(rho - 1.0) - 1e-9)
+    assert np.all(t["force_half_width_pct"] > t["force_model_half_width_pct"] + 5.0)
+
+
+def test_digital_stage_family_is_the_realistic_plant():
+    """Without noise and ADC, the digital family at the true factors, driven by the
+    recorded held levels, reproduces every free-approach reading exactly and, with
+    both spreads 0, the interval closes on the simulation's own force through the
+    hold, creep and modes included: an independent path to the force. With the
+    realistic sensor its width is the reading's bound alone, 2 (3 noise + q / 2) / s_a;
+    refused with an amplifier bandwidth (not a held level)."""
+    sens = pl.Sensor(noise_um=0.0, bits=None, range_um=(-100.0, 100.0))
+    r = H.grasp(condition="realistic", t_end=0.8, release_s=0.7, sensor=sens)
+    s = r.settings
+    family = H._DigitalStageFamily(s)
+    for i in range(3):
+        md = s["models"][i]
+        n = int(np.argmax(r.force[:, i] > 0.0))        # the free approach: no force yet
+        x = family.elongation(np.ascontiguousarray(r.u[:, i]), md)(
+            np.ones(4), md["B_bw"] / (md["B_bw"] + md["G_bw"]), n)
+        np.testing.assert_allclose(x, r.y[:n, i], rtol=0.0, atol=1e-9)
+        assert r.y[n - 1, i] > 0.9 * s["gaps_um"][i]      # the approach covers the gap
+    fi = H.force_interval(r, model_spread=0.0, compliance_spread=0.0)
+    np.testing.assert_allclose(fi.force_lo, fi.force, rtol=0.0, atol=1e-9)
+    np.testing.assert_allclose(fi.force_hi, fi.force, rtol=0.0, atol=1e-9)
+    r = H.grasp(condition="realistic", t_end=0.8, release_s=0.7)
+    fi = H.force_interval(r, model_spread=0.0, compliance_spread=0.0)
+    q = 200.0 / 2.0 ** 16
+    e = (3.0 * r.settings["sensor"]["noise_um"] + 0.5 * q) / s["actuator_compliance_um_per_mN"]
+    assert np.all((fi.force >= fi.force_lo) & (fi.force <= fi.force_hi))
+    np.testing.assert_allclose(fi.force_hi - fi.force_lo, 2.0 * e, rtol=1e-6)
+    amp = {**r.settings["amplifier"], "bandwidth_hz": 5000.0}
+    with pytest.raises(pl.PiezoloopError, match="bandwidth"):
+        H.force_interval(dataclasses.replace(r, settings={**r.settings, "amplifier": amp}))
 
 
 def test_contact_statistic_is_standard_normal_in_free_motion():
