@@ -6,6 +6,7 @@
     PYTHONPATH=src python benchmarks/hand_cases.py --models-only --no-mc     # 7 and 9 only
     PYTHONPATH=src python benchmarks/hand_cases.py --bound [--mc-runs 64]    # 8.3 only
     PYTHONPATH=src python benchmarks/hand_cases.py --bound --realistic-only  # 8.3, realistic rows
+    PYTHONPATH=src python benchmarks/hand_cases.py --bound-terms             # 8.3, each term's size
     PYTHONPATH=src python benchmarks/hand_cases.py --push-sweep              # 9, push edges
 
 Every number in docs/hand.md sections 4-6 is printed by this script
@@ -54,11 +55,16 @@ def main(argv=None):
                     help="Only the push against its rise time (docs/hand.md 9).")
     ap.add_argument("--bound", action="store_true",
                     help="Only the force interval's Monte Carlo table (docs/hand.md 8.3).")
+    ap.add_argument("--bound-terms", action="store_true",
+                    help="What each term of the realistic stage family (8.3) contributes.")
     ap.add_argument("--cal-runs", type=int, default=64,
                     help="Monte Carlo runs with calibrate() on each draw (4 s each).")
     args = ap.parse_args(argv)
     if args.push_sweep:
         push_sweep()
+        return
+    if args.bound_terms:
+        bound_terms()
         return
     if args.bound:
         bound_mc(args.mc_runs, realistic_only=args.realistic_only)
@@ -328,6 +334,51 @@ def bound_mc(mc_runs, realistic_only=False):
               f"{np.max(t['max_free_statistic']):.3g} | {np.max(t['max_free_excess']):.3g} | "
               f"{np.max(t['max_free_cusum']):.3g} | {np.nanmax(t['max_force_error_pct']):.3g} | "
               f"{cols} | {wall:.0f} |", flush=True)
+
+
+def bound_terms():
+    """docs/hand.md 8.3: the size of each term the realistic condition adds to the force
+    interval's stage family, on the default realistic grasp with exact models and a
+    noise-free, unquantised sensor (so the family at the true factors is the plant):
+    the free elongation's largest miss over the approach and at the hold when a term
+    is left out, in µm and over ``s_a F_d``."""
+    import math
+    sens = pl.Sensor(noise_um=0.0, bits=None, range_um=(-100.0, 100.0))
+    r = H.grasp(condition="realistic", sensor=sens)
+    s = r.settings
+    fi = H.force_interval(r, model_spread=0.0, compliance_spread=0.0)
+    ks = np.searchsorted(r.t, fi.t - 1e-12)
+    budget = s["actuator_compliance_um_per_mN"] * s["force_mN"]
+    variants = (("the whole family (held levels, creep, modes)", {}),
+                ("creep left out", dict(creep=[])),
+                ("modes left out (quasi-static)", dict(modes=[])),
+                ("creep and modes left out", dict(creep=[], modes=[])))
+    print("\n## The realistic stage family's terms (8.3): default grasp, exact models, "
+          "noise-free unquantised sensor\n")
+    print("| family | max miss over the approach (µm) | max miss at the hold (µm) | "
+          "at the hold / s_a F_d (%) |\n|---|---:|---:|---:|")
+    rows = [(name, H._DigitalStageFamily({**s, **change}).elongation)
+            for name, change in variants]
+    # the continuous certificate's family as it stands: levels linear between records,
+    # no creep, no modes
+    rows.append(("the continuous family (linear between samples, no creep, no modes)",
+                 lambda u, md: H._lag_elongation(u, md, s["sample_time"])))
+    for name, family in rows:
+        app, hold = 0.0, 0.0
+        for i in range(3):
+            md = s["models"][i]
+            share = md["B_bw"] / (md["B_bw"] + md["G_bw"])
+            x = family(np.ascontiguousarray(r.u[:, i]), md)(np.ones(4), share, r.t.size)
+            n = int(np.argmax(r.force[:, i] > 0.0))
+            app = max(app, float(np.max(np.abs(x[:n] - r.y[:n, i]))))
+            x_true = r.y[ks, i] + s["actuator_compliance_um_per_mN"] * r.force[ks, i]
+            hold = max(hold, float(np.max(np.abs(x[ks] - x_true))))
+        print(f"| {name} | {app:.3g} | {hold:.3g} | {100 * hold / budget:.3g} |")
+    q = 200.0 / 2 ** 16
+    noise = REALISTIC["sensor"].noise_um
+    print(f"\nreading bound (B4'): 3 x {noise:g} + q/2 = {3 * noise + q / 2:.4g} µm "
+          f"(q = {q:.4g} µm); fit weight (B3'): sqrt(noise^2 + q^2/12) = "
+          f"{math.sqrt(noise ** 2 + q ** 2 / 12):.5g} µm (noise alone {noise:g})")
 
 
 def _mc_table2(t):
