@@ -740,6 +740,42 @@ class ForceInterval:
     approach_samples: tuple
 
 
+_BLAS = {"lock": None, "users": 0, "limits": None}
+
+
+def _one_blas_thread(func):
+    """Run ``func`` with BLAS on one thread (``threadpoolctl``), reentrant across threads.
+
+    ``force_interval`` takes ``expm`` of the stage's 6 x 6 linear block for every new
+    ``tau`` (``digital.zoh``); at load 8 on the 2-core machine OpenBLAS's threads made
+    each one 15 ms against 0.02 ms on one thread (as ``identification.one_blas_thread``
+    says of the fits). ``monte_carlo``'s workers call it concurrently, and nested
+    ``threadpool_limits`` contexts restore out of order (the last one to leave would
+    restore the first one's one-thread limit for good), so the first caller sets the
+    limit and the last one to leave restores it."""
+    import functools
+    import threading
+    _BLAS["lock"] = _BLAS["lock"] or threading.Lock()
+
+    @functools.wraps(func)
+    def wrapper(*args, **kwargs):
+        from threadpoolctl import threadpool_limits
+        with _BLAS["lock"]:
+            if _BLAS["users"] == 0:
+                _BLAS["limits"] = threadpool_limits(limits=1, user_api="blas")
+            _BLAS["users"] += 1
+        try:
+            return func(*args, **kwargs)
+        finally:
+            with _BLAS["lock"]:
+                _BLAS["users"] -= 1
+                if _BLAS["users"] == 0:
+                    _BLAS["limits"].restore_original_limits()
+                    _BLAS["limits"] = None
+    return wrapper
+
+
+@_one_blas_thread
 def force_interval(result, *, model_spread=None, compliance_spread=0.1, sigmas=3.0,
                    n_times=5, guard_s=1e-3, n_split=FI_SPLITS):
     """Bound each finger's true force during the hold from the readings alone.
