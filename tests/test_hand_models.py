@@ -148,10 +148,17 @@ def test_force_interval_holds_the_true_force_on_the_realistic_condition():
     compliance, 10 nm noise, 16-bit ADC, creep and modes): the interval of the digital
     family (held levels, creep and modes exactly, the ADC's step in the noise terms,
     8.3) holds the true force at every hold time of every run, and its bound is at
-    least the true error and the compliance's own share."""
+    least the true error and the compliance's own share. Two workers run it at once:
+    BLAS's thread count is back as it was after (the one-thread limit is reentrant)."""
+    from threadpoolctl import threadpool_info
+
+    def blas_threads():
+        return [d["num_threads"] for d in threadpool_info() if d["user_api"] == "blas"]
+    before = blas_threads()
     t = H.monte_carlo(3, seed=5, finger_spread=0.2, compliance_spread=0.1, models="nominal",
                       interval=True, condition="realistic", t_end=0.8, release_s=0.7,
-                      workers=1)
+                      workers=2)
+    assert blas_threads() == before
     assert t["force_inside_interval"].all()
     assert np.all(t["force_bound_pct"] >= t["force_error_at_interval_pct"])
     rho = t["assumed_compliance_um_per_mN"] / t["compliance_um_per_mN"]
