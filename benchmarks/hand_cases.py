@@ -310,6 +310,7 @@ def bound_mc(mc_runs, realistic_only=False):
           "true force inside the interval | max bound (%) | median / max half-width (%) | "
           "median / max half-width, compliance known (%) | wall (s) |\n"
           "|---|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|")
+    notes = []
     for name, opts in (("continuous, nominal, gain calibration", dict(models="nominal")),
                        ("continuous, nominal, deficit fit", dict(models="nominal",
                                                                  calibrate="fit")),
@@ -334,6 +335,24 @@ def bound_mc(mc_runs, realistic_only=False):
               f"{np.max(t['max_free_statistic']):.3g} | {np.max(t['max_free_excess']):.3g} | "
               f"{np.max(t['max_free_cusum']):.3g} | {np.nanmax(t['max_force_error_pct']):.3g} | "
               f"{cols} | {wall:.0f} |", flush=True)
+        clipped = ~t["all_estimates_valid"]
+        if clipped.any():
+            # a clipped reading bounds the force from above only (8.3): its run's interval
+            # says so; the others, apart
+            ok = ~clipped
+            notes.append(f"{name}: {int(clipped.sum())} / {t.size} runs with a clipped "
+                         f"reading (largest half-width "
+                         f"{np.max(t['force_half_width_pct'][clipped]):.3g} %); "
+                         f"the other {int(ok.sum())}: true force inside "
+                         f"{int(t['force_inside_interval'][ok].sum())} / {int(ok.sum())}, "
+                         f"max bound {np.max(t['force_bound_pct'][ok]):.3g} %, median / max "
+                         f"half-width {np.median(t['force_half_width_pct'][ok]):.3g} / "
+                         f"{np.max(t['force_half_width_pct'][ok]):.3g} %, compliance known "
+                         f"{np.median(t['force_model_half_width_pct'][ok]):.3g} / "
+                         f"{np.max(t['force_model_half_width_pct'][ok]):.3g} %")
+    print()
+    for line in notes:
+        print(line)
 
 
 def bound_terms():
