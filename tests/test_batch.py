@@ -73,6 +73,35 @@ def test_row_equals_single_simulate(table, k):
     assert row["controller"] == "corrected" and row["set"] == 1 and row["run"] == k
 
 
+@pytest.mark.parametrize("set_number, controller, disturbance, spread", [
+    (1, "corrected", "none", 0.2), (2, "corrected", "paper", 0.3), (3, "published", "none", 0.1),
+    (4, "corrected", "paper", 0.4), (1, "open-loop", "none", 0.2)])
+def test_metrics_only_grid_scores_what_the_recorded_grid_scores(set_number, controller,
+                                                                disturbance, spread):
+    """The metrics-only grid (no record: it evaluates the law only where it can raise
+    max |u_dot|) gives the metrics, bit for bit, of the same kernel recording every point
+    (which evaluates it everywhere), and max |u_dot| is the recorded u_dot's maximum."""
+    from piezoloop import _kernels as K
+    sc = pl.make_scenario(set_number, controller, disturbance, warn=False)
+    _, ctrl, dist, ref = sc.packs()
+    t_end, dt_rec = 3.0, 1e-4
+    n = int(round(t_end / dt_rec)) + 1
+    for plant in draw_plants(sc.plant, 6, spread, seed=set_number):
+        scores = []
+        for rows in (0, n):
+            rec = np.empty(rows), np.empty((rows, K.N_STATE)), np.empty((rows, K.N_OUT))
+            sc_k, counters = np.zeros(5), np.zeros(4)
+            n_pts, status, _ = K.integrate_stiff(
+                sc.initial.to_state(), 0.0, t_end, dt_rec, n, 1e-6, 1e-6, 1e-6, t_end,
+                10_000_000, np.ascontiguousarray(plant), ctrl, dist, ref, sc.law, 1e6, 2.0,
+                *rec, np.empty(K.N_STATE), counters, sc_k)
+            scores.append(sc_k)
+        np.testing.assert_array_equal(scores[0], scores[1])
+        if status == K.STATUS_OK:
+            assert scores[1][4] == np.max(np.abs(rec[2][:n_pts, K.O_U_DOT]))
+            assert scores[1][4] > 0.0 or controller == "open-loop"
+
+
 def test_table_columns(table):
     assert len(table) == SMALL["n_runs"]
     assert not table["diverged"].any() and np.isnan(table["diverged_at_s"]).all()

@@ -138,6 +138,30 @@ def test_step_limit_predicts_the_fixed_kernel_on_a_linear_loop():
     assert final[0] < 10.0 and final[1] > 1e6
 
 
+
+@pytest.mark.parametrize("solver", ["ode5", "ode4", "ode1"])
+def test_kept_step_limit_is_the_computed_one_and_follows_the_loop(solver):
+    """The kept limit equals a fresh computation; another gain, plant, initial state,
+    horizon or bound is another loop and gets its own (a different limit where it moves)."""
+    sc = pl.make_scenario(1, "corrected")
+    guard._STEP_LIMITS.clear()
+    first = guard.fixed_step_limit(sc, solver, 10.0, 1e6)
+    assert len(guard._STEP_LIMITS) == 1
+    assert guard.fixed_step_limit(sc, solver, 10.0, 1e6) == first
+    assert guard._fixed_step_limit(sc, solver, 10.0, 1e6) == first
+    stiffer = pl.make_scenario(1, "corrected", lambda_=2 * sc.gains.lambda_)
+    moved = guard.fixed_step_limit(stiffer, solver, 10.0, 1e6)
+    assert moved == guard._fixed_step_limit(stiffer, solver, 10.0, 1e6)
+    assert moved[0] < first[0]               # a faster inner loop: a smaller limit
+    other = [pl.make_scenario(2, "corrected"),
+             pl.make_scenario(1, "corrected", initial=pl.InitialConditions(x=1.0))]
+    for s in other:
+        assert guard.fixed_step_limit(s, solver, 10.0, 1e6) == guard._fixed_step_limit(
+            s, solver, 10.0, 1e6)
+    guard.fixed_step_limit(sc, solver, 0.02, 1e6)
+    guard.fixed_step_limit(sc, solver, 10.0, 1e3)
+    assert len(guard._STEP_LIMITS) == 6
+
 # --- solver failure against loop divergence ------------------------------------------------
 
 def _suggested_dt(message):

@@ -1608,18 +1608,45 @@ def _hermite_dense(dt, z, z_new, f0, f1, Dk):
         Dk[2, i] = 0.0
 
 
-@njit(**JIT)
+@njit(**INLINE)
+def _dense_value(theta, th1, z_i, z_new_i, d_1, d_2, d_3):
+    """One component of the dense output (``_rosenbrock_dense``); ``th1 = 1 - theta``."""
+    return th1 * z_i + theta * (z_new_i + th1 * (d_1 + theta * (d_2 + theta * d_3)))
+
+
+@njit(**INLINE)
+def _dense_rate(theta, z_i, z_new_i, d_1, d_2, d_3, inv_dt):
+    """d/dt of one component of the dense output, from its polynomial.
+
+    With ``g = D_1 + theta D_2 + theta^2 D_3``, ``z(theta) = (1 - theta) z + theta z_new
+    + theta (1 - theta) g``, so ``dz/dt = (z_new - z + (1 - 2 theta) g + theta (1 - theta)
+    (D_2 + 2 theta D_3)) / dt``: an approximation of the rate (one order below the
+    interpolant's), which ``_sample_step`` uses only to tell where the law need not be
+    evaluated.
+    """
+    g = d_1 + theta * (d_2 + theta * d_3)
+    return (z_new_i - z_i + (1.0 - 2.0 * theta) * g
+            + theta * (1.0 - theta) * (d_2 + 2.0 * theta * d_3)) * inv_dt
+
+
+@njit(**ASSEMBLER)
 def _rosenbrock_dense(theta, z, z_new, Dk, z_k):
     """The method's own dense output at ``t + theta dt`` into ``z_k`` (Rodas5: order 4).
 
     ``z(theta) = (1 - theta) z + theta (z_new + (1 - theta) (D_1 + theta (D_2
     + theta D_3)))`` with ``D_l = sum_j H[l, j] k_j`` in ``Dk`` (see
-    ``integrate.RosenbrockTableau``).
+    ``integrate.RosenbrockTableau``). Inlined into the grid loop by LLVM (``ASSEMBLER``):
+    called there once a point, a call of its own cost ``monte_carlo`` about 1 ms a run.
     """
     th1 = 1.0 - theta
     for i in range(z.shape[0]):
-        z_k[i] = th1 * z[i] + theta * (
-            z_new[i] + th1 * (Dk[0, i] + theta * (Dk[1, i] + theta * Dk[2, i])))
+        z_k[i] = _dense_value(theta, th1, z[i], z_new[i], Dk[0, i], Dk[1, i], Dk[2, i])
+
+
+GRID_RATE_MARGIN = 2.0
+"""Metrics-only grids (``monte_carlo``) evaluate the law at a point only where twice the
+dense output's rate of ``u`` reaches the largest ``|u_dot|`` scored so far
+(``_sample_step``)."""
 
 
 @njit(**JIT)
@@ -1634,11 +1661,21 @@ def _sample_step(n_done, n_grid, t, t_new, dt, z, z_new, Dk, t0, dt_record, rot_
     phase costs one ``sincos`` per step; the points after the first rotate it
     by ``w dt_record``. Returns the updated point count and metric
     accumulators (see ``integrate_stiff``).
+
+    Metrics only (no record, a closed-loop law, the fast path: ``monte_carlo``), the
+    law, which is most of a point's cost, is evaluated only where it can raise
+    ``max |u_dot|``: ``u_dot`` is the rate of the state ``u`` (Remark 2), and where
+    ``GRID_RATE_MARGIN`` times the dense output's rate of ``u`` stays below the largest
+    ``|u_dot|`` so far, the point's ``|u_dot|`` is below it too (the rate of an accepted
+    step's interpolant is within a small fraction of that maximum). ``y``, ``y_d`` and
+    ``u`` come from the same expressions either way, so the metrics keep their bits
+    (``tests/test_batch.py``: the table against ``simulate``'s recorded runs).
     """
     first = True
     s_phi = 0.0
     c_phi = 1.0
     inv_dt = 1.0 / dt
+    skim = rec_t.shape[0] == 0 and law != LAW_OPEN_LOOP and _is_fast(sysargs)
     while n_done < n_grid:
         t_k = t0 + n_done * dt_record
         if t_k > t_new + 1e-12 * dt_record:
@@ -1648,10 +1685,25 @@ def _sample_step(n_done, n_grid, t, t_new, dt, z, z_new, Dk, t0, dt_record, rot_
             first = False
         else:
             s_phi, c_phi = s_phi * rot_c + c_phi * rot_s, c_phi * rot_c - s_phi * rot_s
-        # (1) the state there, from the step's dense output
-        _rosenbrock_dense((t_k - t) * inv_dt, z, z_new, Dk, z_k)
-        # (2) the law's outputs
-        y, y_d, u, u_dot, h_d = _outputs(t_k, z_k, s_phi, c_phi, q, law, row, sysargs)
+        theta = (t_k - t) * inv_dt
+        if skim and GRID_RATE_MARGIN * abs(_dense_rate(
+                theta, z[Z_U], z_new[Z_U], Dk[0, Z_U], Dk[1, Z_U], Dk[2, Z_U],
+                inv_dt)) < u_dot_max:
+            # (1'-2') y = x and u from the dense output, y_d = x_d: no law needed
+            th1 = 1.0 - theta
+            y = _dense_value(theta, th1, z[Z_X], z_new[Z_X], Dk[0, Z_X], Dk[1, Z_X],
+                             Dk[2, Z_X])
+            u = _dense_value(theta, th1, z[Z_U], z_new[Z_U], Dk[0, Z_U], Dk[1, Z_U],
+                             Dk[2, Z_U])
+            y_d = _reference(t_k, s_phi, c_phi, q)[0]
+            u_dot = 0.0
+        else:
+            # (1) the state there, from the step's dense output
+            _rosenbrock_dense(theta, z, z_new, Dk, z_k)
+            # (2) the law's outputs
+            y, y_d, u, u_dot, h_d = _outputs(t_k, z_k, s_phi, c_phi, q, law, row, sysargs)
+            if n_done < rec_t.shape[0]:
+                _store(n_done, t_k, z_k, y_d, u, u_dot, h_d, rec_t, rec_z, rec_o)
         # (3) the metrics of the core contract
         if t_k >= metrics_from - 1e-12:
             err = abs(y - y_d)
@@ -1660,8 +1712,6 @@ def _sample_step(n_done, n_grid, t, t_new, dt, z, z_new, Dk, t0, dt_record, rot_
             err_count += 1
         u_max = max(u_max, abs(u))
         u_dot_max = max(u_dot_max, abs(u_dot))
-        if n_done < rec_t.shape[0]:
-            _store(n_done, t_k, z_k, y_d, u, u_dot, h_d, rec_t, rec_z, rec_o)
         n_done += 1
     return n_done, err_max, err_sq, err_count, u_max, u_dot_max
 

@@ -285,8 +285,36 @@ def _probe_eigenvalues(scenario, t_end, bound, stiff):
     return eig, dt
 
 
+STEP_LIMIT_CACHE_SIZE = 256
+"""Loops whose :func:`fixed_step_limit` is kept (:data:`_STEP_LIMITS`)."""
+_STEP_LIMITS = {}
+_STEP_LIMITS_LOCK = threading.Lock()
+
+
+def _step_limit_key(scenario, solver, t_end, bound):
+    """Everything :func:`fixed_step_limit` reads, as a hashable key.
+
+    The probe integrates ``scenario.packs()`` with ``scenario.law`` from
+    ``scenario.initial`` over ``min(t_end, STABILITY_PROBE_S)`` within ``bound``, and
+    linearises ``closed_loop_rhs`` on the same packs: the limit is a function of these
+    numbers (their bytes) and of the module's probe constants, nothing else.
+    """
+    packs = tuple(np.ascontiguousarray(p, dtype=float).tobytes() for p in scenario.packs())
+    z0 = np.ascontiguousarray(scenario.initial.to_state(), dtype=float).tobytes()
+    return (solver, int(scenario.law), packs, z0, float(min(t_end, STABILITY_PROBE_S)),
+            float(bound), STABILITY_PROBE_S, STABILITY_PROBE_POINTS, STABILITY_PROBE_STEP,
+            JACOBIAN_REL_STEP)
+
+
 def fixed_step_limit(scenario, solver, t_end=math.inf, bound=1e6):
     """Stability limit of a fixed-step ``solver`` on this loop, s, and the eigenvalue setting it.
+
+    The answer is kept per loop (:func:`_step_limit_key`: the packs, the law, the initial
+    state, the probed horizon and the bound, at most ``STEP_LIMIT_CACHE_SIZE`` loops), so
+    the repeated runs of one loop (a study, a benchmark, ``dt`` changed) probe it once:
+    the probe, eleven Jacobians and their eigenvalues cost about 3.6 ms of a 10 s ode5
+    ``pl.simulate`` (docs/performance.md). Same function of the same numbers, so the
+    same answer (``tests/test_reliability_run.py``).
 
     Each probed state gives the largest step under which no decaying mode of
     the linearised loop grows (``ButcherTableau.step_limit``); the limit is
@@ -302,6 +330,19 @@ def fixed_step_limit(scenario, solver, t_end=math.inf, bound=1e6):
     (float, complex)
         ``(inf, nan)`` when no mode decays.
     """
+    key = _step_limit_key(scenario, solver, t_end, bound)
+    hit = _STEP_LIMITS.get(key)
+    if hit is None:
+        hit = _fixed_step_limit(scenario, solver, t_end, bound)
+        with _STEP_LIMITS_LOCK:
+            if len(_STEP_LIMITS) >= STEP_LIMIT_CACHE_SIZE:
+                _STEP_LIMITS.pop(next(iter(_STEP_LIMITS)))   # the oldest loop
+            _STEP_LIMITS[key] = hit
+    return hit
+
+
+def _fixed_step_limit(scenario, solver, t_end, bound):
+    """:func:`fixed_step_limit` computed (no cache)."""
     tab = FIXED_SOLVERS[solver]
     eig, dt = _probe_eigenvalues(scenario, t_end, bound, stiff=False)
     limits = None

@@ -145,13 +145,16 @@ def compute_metrics(scenario, t, y, y_d, u, u_dot, divergence, metrics_from=METR
     ``divergence_kind`` is None, ``"loop"`` or ``"solver"`` (:class:`Divergence`).
     """
     diverged = divergence is not None
-    mask = t >= metrics_from - 1e-12
-    if diverged or not mask.any() or scenario.controller == "open-loop":
+    # t is recorded in increasing order: the window is a slice (the same elements, in the
+    # same order, as the mask t >= metrics_from would pick, so the same sums), which saves
+    # the mask and its two gathers from the strided output columns (about 0.4 ms of 10 s)
+    start = int(np.searchsorted(t, metrics_from - 1e-12, side="left"))
+    if diverged or start >= t.shape[0] or scenario.controller == "open-loop":
         max_err = rms_err = None
     else:
-        err = y[mask] - y_d[mask]
+        err = y[start:] - y_d[start:]
         max_err = float(np.max(np.abs(err)))
-        rms_err = float(np.sqrt(np.mean(err ** 2)))
+        rms_err = float(np.sqrt(np.mean(err * err)))
     return {
         "set": scenario.set_number,
         "controller": scenario.controller,
