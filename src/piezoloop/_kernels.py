@@ -61,7 +61,7 @@ warnings.filterwarnings("ignore", message=r"variable '_\w+_overload__locals",
 # ``forceinline`` is set explicitly everywhere: numba otherwise lets a callee
 # inherit it from whichever caller compiled it first.
 INLINE = dict(JIT, inline="always")
-ASSEMBLER = dict(JIT, forceinline=True)
+ASSEMBLER = dict(JIT, forceinline=True, error_model="numpy")
 
 def sincos(x):
     """(sin x, cos x). Compiled code makes one call of the C library's ``sincos``
@@ -656,7 +656,7 @@ def _closed_loop(t, x, h, x_hat, h_hat, u_state, xi, s_phi, c_phi, q, law):
     return x_dot, h_dot, x_hat_dot, h_hat_dot, u_state_dot, xi_dot, y_d, u, u_dot, h_d
 
 
-@njit(**INLINE)
+@njit(**ASSEMBLER)
 def _rhs_row(t, z, q, law, K, s):
     """f(t, z) into ``K[s]``; returns (y_d, u, u_dot, h_d)."""
     s_phi, c_phi = sincos(q[Q_R_W] * t + q[Q_R_PHASE])
@@ -1089,7 +1089,7 @@ def closed_loop_rhs(t, z, plant, ctrl, dist, ref, law, dz, out):
     out[O_H_D] = h_d
 
 
-@njit(**INLINE)
+@njit(**ASSEMBLER)
 def _check(z, bound):
     """STATUS_OK, or why the state ``z`` is no longer a valid solution.
 
@@ -1132,7 +1132,7 @@ def rk_step(t, z, dt, a, b, c, plant, ctrl, dist, ref, law, K, z_stage, z_new, o
         z_new[i] = z[i] + dt * acc
 
 
-@njit(**INLINE)
+@njit(**ASSEMBLER)
 def _store(k, t, z, y_d, u, u_dot, h_d, rec_t, rec_z, rec_o):
     """Row ``k`` of the record: time, state and the law's outputs."""
     rec_t[k] = t
@@ -1145,7 +1145,7 @@ def _store(k, t, z, y_d, u, u_dot, h_d, rec_t, rec_z, rec_o):
     rec_o[k, O_H_D] = h_d
 
 
-@njit(**INLINE)
+@njit(**ASSEMBLER)
 def _rk_stages(t, z, dt, a, c, q, law, K, z_stage, sysargs):
     """Stages 2..s of an explicit RK step into ``K[1:]`` (``K[0]`` = f(t, z)).
 
