@@ -14,10 +14,11 @@ Targets (issue 3):
 2. ode5 at 1e-4 s >= 250x faster than a pure-Python loop of the same scheme,
    and within 1.25x of a plain C loop of the same equations (``cc -O2``,
    ``benchmarks/c/corrected_ode5.c``, called through ctypes, checked against
-   ``simulate``'s y before it is timed): the kernel called as the C loop is
-   (packs, record arrays, one call); ``pl.simulate`` around it is shown too;
-3. monte_carlo(1000 runs) <= 2 s wall, >= 20x faster than a loop over LSODA,
-   parallel efficiency >= 80 %;
+   ``simulate``'s y before it is timed), through ``pl.simulate`` (issue 16; its stability
+   check is kept per loop, so a loop's first run is shown too, and the kernel called as
+   the C loop is: packs, record arrays, one call);
+3. monte_carlo(1000 runs) <= 1.5 s wall on 2 cores (issue 16; 2 s in issue 3), >= 20x
+   faster than a loop over LSODA, parallel efficiency >= 80 %;
 4. one simulated hour at 1e-4 s with peak RSS <= 500 MB, with a progress bar;
 5. ``piezoloop simulate --set 1 --json`` <= 2 s in a warm cache, and
    ``import piezoloop`` compiles nothing;
@@ -187,20 +188,38 @@ def bench_fixed(quick):
         return rec
 
     same_kernel = np.array_equal(kernel_call()[2][:, K.O_Y], r10.y)
-    # interleaved, so that other jobs on the cores weigh on both alike
-    c_loops, t_c, t_kernel = [], math.inf, math.inf
+    def first_simulate():
+        # the stability check as a loop's first run pays it (guard keeps it per loop)
+        guard._STEP_LIMITS.clear()
+        return pl.simulate(t_end=10.0)
+
+    # interleaved, so that other jobs on the cores weigh on both alike; CPU time
+    # (time.process_time) beside wall time, which counts the waits of a shared machine
+    c_loops, t_c, t_kernel, t_first = [], math.inf, math.inf, math.inf
+    cpu = {"c": math.inf, "simulate": math.inf}
     for _ in range(7 if quick else 21):
+        c0 = time.process_time()
         t_c = min(t_c, best_of(lambda: c_loops.append(CB.run_ode5(c_run, sc)[3]), 1)[0])
+        c1 = time.process_time()
         t_ours = min(t_ours, best_of(lambda: pl.simulate(t_end=10.0), 1)[0])
+        c2 = time.process_time()
+        cpu["c"], cpu["simulate"] = min(cpu["c"], c1 - c0), min(cpu["simulate"], c2 - c1)
         t_kernel = min(t_kernel, best_of(kernel_call, 1)[0])
+        t_first = min(t_first, best_of(first_simulate, 1)[0])
     row(2, "piezoloop ode5 kernel call (600k evals)", t_kernel, "s",
-        "plain C ode5, cc -O2, ctypes call + arrays", t_c, "<= 1.25",
+        "plain C ode5, cc -O2, ctypes call + arrays", t_c, "(info)",
         f"max|y_C - y| {c_dev:.0e} um; y = simulate's bits: {same_kernel}; C loop alone "
         f"{min(c_loops):.4g} s", ratio=t_kernel / t_c)
     row(2, "piezoloop ode5 (simulate, 600k evals)", t_ours, "s",
+        "plain C ode5, cc -O2, ctypes call + arrays", t_c, "<= 1.25",
+        "the kernel call plus the step-stability check (kept per loop), the metrics and "
+        "the Result", ratio=t_ours / t_c)
+    row(2, "the same, CPU time (process_time)", cpu["simulate"], "s",
+        "plain C ode5, CPU time", cpu["c"], "(info)", "less moved by other jobs than wall",
+        ratio=cpu["simulate"] / cpu["c"])
+    row(2, "piezoloop ode5 (simulate, a loop's first run)", t_first, "s",
         "plain C ode5, cc -O2, ctypes call + arrays", t_c, "(info)",
-        "the kernel call plus the step-stability check, the metrics and the Result",
-        ratio=t_ours / t_c)
+        "the stability check computed (probe, 11 Jacobians, eigenvalues)", ratio=t_first / t_c)
     row(2, "piezoloop ode5 (simulate, 600k evals)", t_ours, "s",
         f"same kernels in CPython, NUMBA_DISABLE_JIT ({horizon:g} s x{scale:g})",
         t_interp * scale, ">= 250", f"same y bits: {same}")
@@ -235,8 +254,8 @@ def bench_batch(quick):
     eff = t_one / (cores * t_par) * 100
     row(3, f"parallel efficiency on {cores} cores", eff, "%", "goal", 80.0, ">= 1 (value/goal)",
         f"1 thread {t_one:.3f} s", ratio=eff / 80.0)
-    row(3, f"monte_carlo {n_runs} runs wall", t_par, "s", "budget", 2.0 * n_runs / 1000,
-        ">= 1 (budget/value)")
+    row(3, f"monte_carlo {n_runs} runs wall", t_par, "s", "budget (issue 16: 1.5 s for 1000)",
+        1.5 * n_runs / 1000, ">= 1 (budget/value)")
 
 
 def bench_long(quick):

@@ -1219,7 +1219,15 @@ def integrate_fixed(z0, t0, dt, n_steps, record_every, a, b, c,
         # (2) one step of the tableau
         if not have_f:
             _rhs(t, z, q, law, K, 0, sysargs)
-        _rk_stages(t, z, dt, a, c, q, law, K, z_stage, sysargs)
+        # the stages of _rk_stages, written out here: a call taking K, z and z_stage
+        # counted three references a step (six atomic operations), even inlined
+        for s in range(1, len(a)):
+            for i in range(n):
+                acc = 0.0
+                for j in range(s):
+                    acc += _tableau_entry(a, s, j) * K[j, i]
+                z_stage[i] = z[i] + dt * acc
+            _rhs(t + c[s] * dt, z_stage, q, law, K, s, sysargs)
         for i in range(n):
             acc = 0.0
             for j in range(n_stages):
