@@ -236,7 +236,9 @@ def bench_batch(quick):
     n_runs = 200 if quick else 1000
     monte_carlo(n_runs=4, workers=1)                                   # warm
     cores = len(os.sched_getaffinity(0))
+    c0 = time.process_time()
     t_par, tab = best_of(lambda: monte_carlo(n_runs=n_runs, seed=0), 1 if quick else 2)
+    cpu_par = (time.process_time() - c0) / (1 if quick else 2)   # every thread's CPU time
     t_one, tab1 = best_of(lambda: monte_carlo(n_runs=n_runs, seed=0, workers=1), 1)
     same = all(np.array_equal(tab[f], tab1[f], equal_nan=tab.dtype[f].kind == "f")
                for f in tab.dtype.names)
@@ -256,6 +258,10 @@ def bench_batch(quick):
         f"1 thread {t_one:.3f} s", ratio=eff / 80.0)
     row(3, f"monte_carlo {n_runs} runs wall", t_par, "s", "budget (issue 16: 1.5 s for 1000)",
         1.5 * n_runs / 1000, ">= 1 (budget/value)")
+    row(3, f"monte_carlo {n_runs} runs, CPU time / {cores} cores", cpu_par / cores, "s",
+        "budget (issue 16: 1.5 s for 1000)", 1.5 * n_runs / 1000, "(info)",
+        "the wall time on idle cores, had the threads no waits (process_time, all threads)",
+        ratio=1.5 * n_runs / 1000 / (cpu_par / cores))
 
 
 def bench_long(quick):
