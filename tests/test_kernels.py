@@ -320,3 +320,19 @@ def test_integrate_fixed_refuses_a_record_too_short(compiled):
     with pytest.raises(ValueError, match="record arrays"):
         f(sc.initial.to_state(), 0.0, 1e-4, n_steps, 1, *T.stages, plant, ctrl, dist, ref,
           K.LAW_CORRECTED, 1e6, rec_t, rec_z, rec_o, np.empty(K.N_STATE))
+
+
+def test_a_zero_divisor_in_a_law_gives_a_non_finite_rate_not_an_exception():
+    """The laws compile with numba's error_model="numpy" (``ASSEMBLER``): where the input
+    gain b = max(b_hat, b_min) is 0 (b_min = 0, which ``make_scenario`` refuses, and
+    b_hat = d_p - A_bw = 0), u_dot = r / b is infinite, as in NumPy, and the drivers'
+    ``_check`` reports the state as divergence; the pure-Python law raises."""
+    m = K.LawModel(1.0, 1.0, 0.0, 0.0, -1.0, 1.0)        # d_p = A_bw, B_bw = G_bw = 0
+    g = K.LawGains(kappa_1=10.0, k_1=0.0, k_2=0.0, h_sat=0.0, kappa_I=0.0, lambda_=100.0,
+                   theta2_B=0.0, b_min=0.0, dither_lo=0.0, dither_hi=0.0, dither_amp=0.0,
+                   dither_w=0.0, b_warn=0.0, b_warn_inv=0.0, u_amp=0.0, u_w=0.0, u_aw=0.0)
+    args = (0.0, 1.0, 1.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, m, g)
+    u_dot, h_d, _ = K.corrected_law(*args)
+    assert math.isinf(u_dot) and math.isfinite(h_d)
+    with pytest.raises(ZeroDivisionError):
+        K.corrected_law.py_func(*args)
