@@ -826,3 +826,302 @@ def hand_approach_rhs(t, z, fingers, models, gains, gaps, k_ob, c_ob, s_a, c_s, 
         ys[i], Fs[i] = y, F
     dz[27:29] = fnet / c_s
     return dz, ys, Fs
+
+
+# --- the hand's whole grasp (docs/hand.md 1-3.5, 4) --------------------------------------
+# Written from docs/hand.md's equations in plain Python floats (numpy only for the fit's
+# 5 x 5 covariance); nothing of piezoloop's kernels. The per-step sequence, the contract the
+# library's fixed-step loop keeps (docs/hand.md 3.2 "checked every step"): at t_k = k dt
+#   (a) the outputs with the modes of the previous step (y_k carries the noise n_k, held);
+#   (b) the discrete decisions on those outputs: the detector (D1)-(D2), (E1)-(E3), Holt's
+#       trend, the debounce, the switch (3.2-3.3), the release's mode changes (3.4) and the
+#       grasp's stiffness snapshots (K1);
+#   (c) the outputs again with the new modes (what is recorded), then one Dormand-Prince
+#       step of the continuous part with every decision frozen over the step.
+
+HAND_FIT_PRIOR = (0.1, 25.0, 5.0, 5.0, 1.0)     # µm, docs/hand.md 3.2
+HAND_FIT_GATE = 3.0                              # z above it does not update theta
+HAND_CUSUM_KAPPA, HAND_CUSUM_LIMIT = 2.0, 10.0    # (E3)
+HAND_SIGMA_FLOOR = 2e-3                          # µm, 3.2
+HAND_BAND = 0.02                                 # the settling band, section 4
+
+
+def quintic(s):
+    """The quintic 0 -> 1 ramp 10 s^3 - 15 s^4 + 6 s^5 on [0, 1], clipped (3.3)."""
+    s = min(max(s, 0.0), 1.0)
+    return s ** 3 * (10.0 - 15.0 * s + 6.0 * s * s)
+
+
+def grasp_force_command(t, t_all, F_d, F_touch, ramp, release):
+    """F_cmd of docs/hand.md 3.3-3.4: F_touch until all fingers touch (t_all), a quintic
+    ramp to F_d over ``ramp`` from t_all, the quintic release ramp to 0 from ``release``."""
+    up = quintic((t - t_all) / ramp) if t >= t_all else 0.0
+    return (F_touch + (F_d - F_touch) * up) * (1.0 - quintic((t - release) / ramp))
+
+
+def deficit_phi(x_m, h_m, u, model):
+    """The regressors (D1): (1, u/100, h_m/10, (u/100)(h_m/10), 1e-3 x_m_dot), x_m_dot from
+    the model's (1b)."""
+    x_m_dot = (model.d_p * u - h_m - x_m) / model.tau
+    return np.array([1.0, u / 100.0, h_m / 10.0, u / 100.0 * h_m / 10.0, 1e-3 * x_m_dot])
+
+
+def deficit_envelope_e1(u, h_m, x_m_dot_max, model, s):
+    """E of (E1): s d_p u + max(0, H(u; (1+s) A_bw, (1-s) beta) - h_m) + s tau max|x_m_dot|,
+    H(u; A, beta) = A / beta (1 - exp(-beta u)), beta = B_bw + G_bw (the rising branch)."""
+    A_hi, b_lo = (1.0 + s) * model.A_bw, (1.0 - s) * (model.B_bw + model.G_bw)
+    H = A_hi / b_lo * (1.0 - math.exp(-b_lo * u))
+    return s * model.d_p * u + max(0.0, H - h_m) + s * model.tau * x_m_dot_max
+
+
+class HandGraspReference:
+    """The default continuous grasp (``estimator="observer"``, ``calibrate=True``, finger
+    regulation, no push, massless free object, ``F_c = 0``, constant F_d) of docs/hand.md:
+
+        stages (1a)-(1b), observers (4), contact (H1), (H3)-(H4), object (H6)
+        the free-motion model copy (1a)-(1b) open loop from rest (section 2)
+        approach generator 3.1; detector 3.2: (D1)-(D2) by recursive least squares from the
+          prior, gate FIT_GATE; Holt's level and trend with gains (1 - rho^2, (1 - rho)^2),
+          the double pole rho = exp(-dt / tau_b) of its error recursion; (E1)-(E3); debounce
+        the switch 3.2-3.3: g_hat = y - jump / (s_a_hat k_hat), x_free0 = y + jump (jump = d
+          at an (E3)-only detection), gamma = x_free0 / x_m (1 µm of approach at least,
+          clipped to [0.5, 2]), eta = r - g_hat (bumpless)
+        force estimate section 2: F_hat = (x_free0 + gamma (x_m - x_m0) - y) / s_a_hat
+        force loop 3.3: y_T = g_hat + eta + c . e_i, eta' = K_F (F_cmd - F_hat) / k_use,
+          r'' = omega_f^2 (y_T - r) - 2 omega_f r', k_use = k_hat, then k_est of (K1)
+        centring 3.5: c' = omega_c (2/3) sum_i (F_hat_i m / F - m_i) e_i (m = sum m_i,
+          F = sum F_hat_i, while all hold and F > 3 x 0.2 F_d)
+        release 3.4: F_cmd to 0, then retraction to 0 through the filter
+        the corrected law (C3)-(C5) on y_i tracking (r, r', r'')
+        ``sampled=True`` (3.6): the controller on y_k held over the step (quantised by
+          adc_step_um), the stage on the law's rate u_dot_k held (one sample late with
+          delay_samples = 1).
+    ``settings`` and ``gains``: those of the ``HandResult`` to compare with.
+    """
+
+    def __init__(self, settings, gains):
+        s = settings
+        ns = lambda d: type("P", (), dict(d))    # noqa: E731
+        self.fingers = [ns(f) for f in s["fingers"]]
+        self.models = [ns(f) for f in s["models"]]
+        self.g = gains
+        self.gaps = list(s["gaps_um"])
+        self.k_ob, self.c_ob = s["object_stiffness_mN_per_um"], s["object_damping"]
+        self.s_a, self.s_a_hat = s["actuator_compliance_um_per_mN"], s["assumed_compliance_um_per_mN"]
+        self.k_hat, self.c_s = s["assumed_stiffness_mN_per_um"], s["support_damping"]
+        self.v_a = list(s["approach_speed_um_per_s"])
+        self.F_d, self.F_touch = s["force_mN"], s["touch_force_mN"]
+        self.ramp, self.release = s["ramp_s"], s["release_s"]
+        self.K_F, self.omega_c = s["force_gain"], s["centering_gain"]
+        self.omega_v, self.omega_f = 300.0, 600.0
+        self.dt, self.thresh, self.debounce = s["dt"], s["threshold_um"], s["debounce"]
+        self.sigma = max(s["noise_um"], HAND_SIGMA_FLOOR)
+        self.z_thresh, self.spread = s["detection_sigmas"], s["model_spread"]
+        rho = math.exp(-self.dt / s["baseline_s"])
+        self.holt = (1.0 - rho * rho, (1.0 - rho) ** 2)
+        self.normalise = s["normalise_force_gain"]
+        self.e = [(math.cos(math.radians(a)), math.sin(math.radians(a)))
+                  for a in HAND_ANGLES_DEG]
+        assert (s["estimator"] == "observer" and s["calibrate"] is True
+                and s["force_regulation"] == "finger" and s["object_mass"] == 0.0
+                and s["friction_mN"] == 0.0 and not s["adapt_stiffness"]
+                and not s["force_profile"] and s["push_mN"] == 0.0)
+        # 3.6: the controller on the sample y_k held over the step, the stage on the law's
+        # rate held over the step (one sample late with delay_samples = 1), y_k quantised
+        self.sampled, self.delay = s["sampled"], s["delay_samples"]
+        self.q_y = s["adc_step_um"]
+        self.hold = None
+        self.d = [dict(mode=0, g_hat=0.0, t_det=math.nan, count=0, level=0.0, trend=0.0,
+                       x_free0=0.0, x_m0=0.0, gamma=1.0, theta=np.zeros(5),
+                       P=np.diag(np.square(HAND_FIT_PRIOR)), xd_max=0.0, cusum=0.0,
+                       stat=0.0, e=0.0, by_fit=None) for _ in range(3)]
+        self.t_all = math.inf
+        self.k_est = 0.0
+        self.snap = None
+
+    # z per finger [x, h, x_hat, h_hat, u, xi, r, r_dot, eta, x_m, h_m, delta], then
+    # the object [p_x, p_y] and the grip's translation [c_x, c_y]
+    N = 40
+
+    def outputs(self, t, z, noise):
+        """(y, F, F_hat, F_cmd) of docs/hand.md (H1), (H3) and section 2 at the current modes."""
+        ys, Fs, Fh = [0.0] * 3, [0.0] * 3, [0.0] * 3
+        for i in range(3):
+            o = 12 * i
+            q = z[o] - self.gaps[i] + z[36] * self.e[i][0] + z[37] * self.e[i][1]    # q_i
+            Fs[i] = max(0.0, (q - z[o + 11]) / self.s_a)                           # (H3)
+            ys[i] = z[o] - self.s_a * Fs[i] + noise[i]                             # (H1)
+            if self.q_y > 0.0:
+                ys[i] = self.q_y * math.floor(ys[i] / self.q_y + 0.5)               # ADC, 3.6
+            if self.hold is not None:
+                ys[i] = self.hold[0][i]
+            d = self.d[i]
+            if d["mode"] == 1:
+                x_free = d["x_free0"] + d["gamma"] * (z[o + 9] - d["x_m0"])
+                Fh[i] = (x_free - ys[i]) / self.s_a_hat
+        F_cmd = grasp_force_command(t, self.t_all, self.F_d, self.F_touch, self.ramp,
+                                    self.release)
+        return ys, Fs, Fh, F_cmd
+
+    def rhs(self, t, z, noise):
+        """dz/dt of the grasp with every discrete decision frozen."""
+        ys, Fs, Fh, F_cmd = self.outputs(t, z, noise)
+        dz = np.zeros(self.N)
+        all_in = (self.t_all < math.inf and t < self.release + self.ramp
+                  and all(d["mode"] == 1 for d in self.d))
+        if all_in and self.omega_c > 0.0:                                           # 3.5
+            m = [ys[i] - self.d[i]["g_hat"] for i in range(3)]
+            sum_m, sum_F = sum(m), sum(Fh)
+            if sum_F > 3.0 * 0.2 * self.F_d and sum_m > 0.0:
+                for i in range(3):
+                    w = Fh[i] * sum_m / sum_F - m[i]
+                    dz[38] += 2.0 / 3.0 * self.omega_c * w * self.e[i][0]
+                    dz[39] += 2.0 / 3.0 * self.omega_c * w * self.e[i][1]
+        fnet = [0.0, 0.0]
+        self.u_dot_law = [0.0] * 3
+        for i in range(3):
+            o = 12 * i
+            x, h, x_hat, h_hat, u, xi, r, r_dot, eta, x_m, h_m, delta = z[o:o + 12]
+            d, y = self.d[i], ys[i]
+            if d["mode"] == 0:                                                      # 3.1
+                r_ddot, eta_dot = self.omega_v * (self.v_a[i] - r_dot), 0.0
+            else:
+                if d["mode"] == 1:                                                  # 3.3
+                    y_T = d["g_hat"] + eta + z[38] * self.e[i][0] + z[39] * self.e[i][1]
+                    k_use = self.k_est if self.k_est > 0.0 else self.k_hat
+                    eta_dot = self.K_F * (F_cmd - Fh[i]) / k_use
+                else:                                                               # 3.4
+                    y_T, eta_dot = 0.0, 0.0
+                r_ddot = self.omega_f ** 2 * (y_T - r) - 2.0 * self.omega_f * r_dot
+            mdl, fg = self.models[i], self.fingers[i]
+            u_dot = corrected_law_on(y, x_hat, h_hat, u, xi, r, r_dot, r_ddot, self.g, mdl)
+            self.u_dot_law[i] = u_dot
+            if self.hold is not None:
+                u_dot = self.hold[1][i]
+            dz[o + 1] = bouc_wen_f(h, u_dot, fg)                                    # (1a)
+            dz[o] = (fg.d_p * u - h - x) / fg.tau                                   # (1b)
+            inn = x_hat - y                                                          # (4)
+            B = 1.0 / mdl.tau
+            dz[o + 2] = (mdl.d_p * u - h_hat - x_hat) / mdl.tau - 2.0 * self.g.theta * inn
+            dz[o + 3] = bouc_wen_f(h_hat, u_dot, mdl) + self.g.theta ** 2 / B * inn
+            dz[o + 4], dz[o + 5], dz[o + 6], dz[o + 7], dz[o + 8] = (u_dot, y - r, r_dot,
+                                                                     r_ddot, eta_dot)
+            dz[o + 10] = bouc_wen_f(h_m, u_dot, mdl)                                # model copy
+            dz[o + 9] = (mdl.d_p * u - h_m - x_m) / mdl.tau
+            dz[o + 11] = (Fs[i] - self.k_ob * delta) / self.c_ob                    # (H4)
+            fnet[0] -= Fs[i] * self.e[i][0]
+            fnet[1] -= Fs[i] * self.e[i][1]
+        dz[36], dz[37] = fnet[0] / self.c_s, fnet[1] / self.c_s                     # (H6)
+        return dz
+
+    def decide(self, t, z, noise):
+        """Step (b): the detector and switch (3.2-3.3), the release (3.4), (K1)."""
+        ys, _, _, _ = self.outputs(t, z, noise)
+        for i in range(3):
+            o, d, mdl = 12 * i, self.d[i], self.models[i]
+            x_hat, u, x_m, h_m = z[o + 2], z[o + 4], z[o + 9], z[o + 10]
+            y = ys[i]
+            if d["mode"] == 0:
+                dd = x_m - y                                                        # deficit
+                phi = deficit_phi(x_m, h_m, u, mdl)
+                e = dd - phi @ d["theta"]
+                Pphi = d["P"] @ phi
+                S = self.sigma ** 2 + phi @ Pphi
+                stat = e / math.sqrt(S)                                             # (D2)
+                d["stat"], d["e"] = stat, e
+                if stat < HAND_FIT_GATE:                                            # Kalman / RLS
+                    d["theta"] = d["theta"] + Pphi * e / S
+                    d["P"] = d["P"] - np.outer(Pphi, Pphi) / S
+                d["xd_max"] = max(d["xd_max"], abs((mdl.d_p * u - h_m - x_m) / mdl.tau))
+                c = (dd - deficit_envelope_e1(u, h_m, d["xd_max"], mdl, self.spread)) \
+                    / self.sigma                                                    # (E2)
+                d["cusum"] = max(0.0, d["cusum"] + c - HAND_CUSUM_KAPPA)              # (E3)
+                pred = d["level"] + d["trend"]                                      # Holt
+                jump = (x_hat - y) - pred
+                d["level"] = pred + self.holt[0] * jump
+                d["trend"] += self.holt[1] * jump
+                by_fit = jump > self.thresh and stat > self.z_thresh
+                d["count"] = d["count"] + 1 if by_fit or d["cusum"] > HAND_CUSUM_LIMIT else 0
+                if d["count"] >= self.debounce:
+                    if not by_fit:
+                        jump = dd
+                    d["mode"], d["t_det"], d["by_fit"] = 1, t, bool(by_fit)
+                    d["g_hat"] = y - jump / (self.s_a_hat * self.k_hat)
+                    z[o + 8] = z[o + 6] - d["g_hat"]                                 # bumpless
+                    d["x_free0"], d["x_m0"] = y + jump, x_m
+                    d["gamma"] = (min(max(d["x_free0"] / x_m, 0.5), 2.0) if abs(x_m) > 1.0
+                                  else 1.0)
+            if d["mode"] == 1 and t >= self.release + self.ramp:
+                d["mode"] = 2
+            if d["mode"] == 0 and t >= self.release:
+                d["mode"] = 2
+        if self.normalise and self.t_all < math.inf and self.k_est == 0.0:          # (K1)
+            _, _, Fh, _ = self.outputs(t, z, noise)
+            now = (sum(Fh), sum(ys))
+            if self.snap is None:
+                self.snap = now
+            elif t >= self.t_all + self.ramp:
+                dF, dy = now[0] - self.snap[0], now[1] - self.snap[1]
+                self.k_est = (min(max(dF / dy, 0.2 * self.k_hat), self.k_hat)
+                              if dy > 0.0 and dF > 0.0 else self.k_hat)
+        if self.t_all == math.inf and all(d["mode"] != 0 for d in self.d):
+            self.t_all = t
+
+    def run(self, noise, n_steps, tableau):
+        """The grasp over ``n_steps`` steps (``noise[k]``: the readings' noise over step k,
+        held; ``tableau``: the Runge-Kutta ``a, b, c``): the records per step, as
+        ``HandResult`` names them, and the grip's translation ``grip``."""
+        a, b, c = tableau
+        z = np.zeros(self.N)
+        u_dot_prev = [0.0] * 3
+        rec = dict(t=[], y=[], force=[], force_hat=[], force_cmd=[], object_xy=[], mode=[],
+                   grip=[])
+        for k in range(n_steps + 1):
+            t = k * self.dt
+            self.hold = None
+            self.decide(t, z, noise[k])
+            ys, Fs, Fh, F_cmd = self.outputs(t, z, noise[k])
+            if self.sampled:
+                self.rhs(t, z, noise[k])                  # the law's rate on the sample
+                rate = list(self.u_dot_law)
+                if self.delay:
+                    rate, u_dot_prev = u_dot_prev, rate
+                self.hold = (ys, rate)
+            rec["t"].append(t)
+            rec["y"].append(ys)
+            rec["force"].append(Fs)
+            rec["force_hat"].append(Fh)
+            rec["force_cmd"].append([F_cmd if d["mode"] == 1 else 0.0 for d in self.d])
+            rec["object_xy"].append(z[36:38].copy())
+            rec["grip"].append(z[38:40].copy())
+            rec["mode"].append([d["mode"] for d in self.d])
+            if k < n_steps:
+                z = explicit_rk_step(lambda tt, zz: self.rhs(tt, zz, noise[k]), t, z,
+                                     self.dt, a, b, c)
+        return {key: np.array(v) for key, v in rec.items()}
+
+
+def grasp_metrics_reference(t, force, obj, t_det, t_all, F_d, ramp, release, window):
+    """docs/hand.md section 4's metrics from the records: contact (first F > 0), detection
+    delay, peak, force error (largest |F - F_d| / F_d from t_all + ramp + window to the
+    release), settling (from t_all, the start of the ramp, to the last sample outside the
+    2 % band before the release), object displacement (largest |p| until the release
+    ramp ends)."""
+    out = dict(contact_time_s=[], detection_delay_s=[], peak_force_mN=[],
+               force_error_pct=[], settling_time_s=[])
+    hold = (t >= t_all + ramp + window - 1e-12) & (t <= release + 1e-12)
+    band = (t >= t_all - 1e-12) & (t <= release + 1e-12)
+    for i in range(3):
+        c = t[np.nonzero(force[:, i] > 0.0)[0][0]]
+        out["contact_time_s"].append(c)
+        out["detection_delay_s"].append(t_det[i] - c)
+        out["peak_force_mN"].append(force[:, i].max())
+        err = np.abs(force[:, i] - F_d) / F_d
+        out["force_error_pct"].append(100.0 * err[hold].max())
+        outside = t[band & (err > HAND_BAND)]
+        out["settling_time_s"].append((outside[-1] if outside.size else t_all) - t_all)
+    grasped = t <= release + ramp + 1e-12
+    out["object_displacement_um"] = float(np.hypot(obj[grasped, 0], obj[grasped, 1]).max())
+    out["contact_detected_s"] = list(t_det)
+    out["grasp_start_s"] = t_all
+    return out

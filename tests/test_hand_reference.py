@@ -97,3 +97,104 @@ def test_hand_approach_is_within_its_step_error_of_the_fine_reference():
     assert contact_um <= 2e-4 and contact_mN <= 2e-4       # the stated tolerance
     _, contact_um_half, contact_mN_half = _gap_to_fine(5e-5)
     assert contact_um_half < 0.5 * contact_um and contact_mN_half < 0.5 * contact_mN
+
+
+# --- the whole grasp: detection, switch, force loop, centring, release (docs/hand.md 3.2-3.6) --
+
+def grasp_against_reference(**kw):
+    """(library HandResult, reference records, reference): the grasp ``pl.hand.grasp(**kw)``
+    and ``reference.HandGraspReference`` on the same seeded noise draw and fixed step."""
+    r = pl.hand.grasp(**kw)
+    s = r.settings
+    noise = (np.random.default_rng(s["seed"]).standard_normal((r.t.size, 3)) * s["noise_um"]
+             if s["noise_um"] > 0 else np.zeros((r.t.size, 3)))
+    ref = R.HandGraspReference(s, pl.Gains())
+    rec = ref.run(noise, r.t.size - 1, (DORMAND_PRINCE.a, DORMAND_PRINCE.b, DORMAND_PRINCE.c))
+    return r, rec, ref
+
+
+TRAJECTORIES = ("y", "force", "force_hat", "force_cmd", "object_xy")
+
+
+def assert_same_grasp(r, rec, ref, atol=1e-9):
+    """Trajectories within ``atol`` (µm, mN); every discrete decision on the same sample."""
+    np.testing.assert_array_equal(r.t, rec["t"])
+    # the detection samples, the grasp's start and every mode switch agree exactly
+    np.testing.assert_array_equal(r.mode, rec["mode"])
+    assert r.metrics["contact_detected_s"] == [d["t_det"] for d in ref.d]
+    assert r.metrics["grasp_start_s"] == ref.t_all
+    for key in TRAJECTORIES:
+        np.testing.assert_allclose(getattr(r, key), rec[key], rtol=0, atol=atol, err_msg=key)
+
+
+def assert_same_metrics(r, rec, ref, rtol=1e-6, atol=1e-9):
+    """The library's metrics against section 4's definitions on the reference's records."""
+    s = r.settings
+    mine = R.grasp_metrics_reference(rec["t"], rec["force"], rec["object_xy"],
+                                     [d["t_det"] for d in ref.d], ref.t_all, s["force_mN"],
+                                     s["ramp_s"], s["release_s"], s["settle_window_s"])
+    for key, value in mine.items():
+        np.testing.assert_allclose(r.metrics[key], value, rtol=rtol, atol=atol, err_msg=key)
+    # threshold crossings: the same samples
+    np.testing.assert_array_equal(np.round(np.array(r.metrics["settling_time_s"]) / r.settings["dt"]),
+                                  np.round(np.array(mine["settling_time_s"]) / r.settings["dt"]))
+    np.testing.assert_array_equal(r.metrics["contact_time_s"], mine["contact_time_s"])
+    k = r.metrics["stiffness_estimate_mN_per_um"]
+    assert k == pytest.approx(ref.k_est, rel=1e-9)
+    return mine
+
+
+def test_grasp_equals_the_reference_through_the_force_loop_centring_and_release():
+    # the default grasp with the release brought forward, so that one short run holds every
+    # phase: approach, the three detections, the ramp, the hold, the release, the retraction
+    r, rec, ref = grasp_against_reference(t_end=0.55, release_s=0.4)
+    assert_same_grasp(r, rec, ref)
+    mine = assert_same_metrics(r, rec, ref)
+    # the run exercised what it claims: every finger detected by the fit, in contact, then
+    # retracting; the centring loop moved the grip; the force held near F_d, then released
+    assert all(d["by_fit"] for d in ref.d)
+    assert set(np.unique(rec["mode"])) == {0, 1, 2} and (rec["mode"][-1] == 2).all()
+    assert np.abs(rec["grip"]).max() > 1e-3
+    assert max(mine["force_error_pct"]) < 2.0 and rec["force"][-1].max() == 0.0
+    assert ref.k_est > 0.0
+
+
+def test_softer_object_stiffness_estimate_equals_the_reference():
+    # k_ob / 3: the grasp's stiffness estimate (K1) is not clipped, the force loop runs on it
+    r, rec, ref = grasp_against_reference(object_stiffness_mN_per_um=1 / 3.738 / 3,
+                                          gaps_um=(40, 20, 30), t_end=0.3)
+    assert_same_grasp(r, rec, ref)
+    assert 0.2 * ref.k_hat < ref.k_est < 0.9 * ref.k_hat
+    assert r.metrics["stiffness_estimate_mN_per_um"] == pytest.approx(ref.k_est, rel=1e-9)
+
+
+def test_finger_at_rest_is_confirmed_by_the_envelope_as_in_the_reference():
+    # gap 0: the deficit's excess over the model-error envelope (E1)-(E3) confirms it, not
+    # the fit; the switch then takes the jump as the deficit itself
+    r, rec, ref = grasp_against_reference(gaps_um=(0, 30, 40), t_end=0.1)
+    assert_same_grasp(r, rec, ref)
+    assert ref.d[0]["by_fit"] is False and ref.d[1]["by_fit"] and ref.d[2]["by_fit"]
+    assert ref.d[0]["t_det"] < 5e-3
+
+
+def test_sampled_hand_equals_the_reference():
+    # docs/hand.md 3.6: held samples, the held rate one sample late, a 16-bit converter
+    r, rec, ref = grasp_against_reference(t_end=0.25, sampled=True, delay_samples=1,
+                                          adc_step_um=100 / 2 ** 16)
+    assert_same_grasp(r, rec, ref)
+    assert set(np.unique(rec["mode"])) == {0, 1}
+
+
+@pytest.mark.slow
+def test_default_grasp_and_its_metrics_equal_the_reference_over_the_whole_horizon():
+    r, rec, ref = grasp_against_reference()
+    assert_same_grasp(r, rec, ref)
+    assert_same_metrics(r, rec, ref)
+
+
+@pytest.mark.slow
+def test_default_sampled_grasp_equals_the_reference_over_the_whole_horizon():
+    r, rec, ref = grasp_against_reference(sampled=True, delay_samples=1,
+                                          adc_step_um=100 / 2 ** 16)
+    assert_same_grasp(r, rec, ref)
+    assert_same_metrics(r, rec, ref)
