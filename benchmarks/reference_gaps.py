@@ -5,7 +5,9 @@ Plain script (issue 16). Prints, for the digital REALISTIC loop of every kind (s
 the reference loop of ``tests/test_digital_reference.py`` (``y`` and ``y_meas`` µm,
 ``u_cmd`` and ``u`` V) over 0.2 s and over the study's 10 s, and the relative gap of the
 study's metrics (t >= 2 s); for the hand, the gap to the same-step reference and to
-solve_ivp over the approach and first contact (``tests/test_hand_reference.py``). Not a
+solve_ivp over the approach and first contact, and the whole grasp (detection, force loop,
+centring, release, the sampled variant) against the same-step reference
+(``tests/test_hand_reference.py``). Not a
 speed figure: the seconds printed are the reference's cost.
 
 Run: ``PYTHONPATH=src:tests python benchmarks/reference_gaps.py [--long]`` (``--long``: the
@@ -93,6 +95,56 @@ def main(argv=None):
         free, c_um, c_mN = TH._gap_to_fine(dt)
         print(f"hand vs solve_ivp, dt {dt:g} s: free motion {free:.2e} µm, from the contact "
               f"{c_um:.2e} µm, {c_mN:.2e} mN")
+
+    hand_grasp_gaps(args.long)
+
+
+HAND_CASES = (
+    ("default, release at 0.4 s", dict(t_end=0.55, release_s=0.4)),
+    ("k_ob x1/3, gaps 40/20/30", dict(object_stiffness_mN_per_um=1 / 3.738 / 3,
+                                      gaps_um=(40, 20, 30), t_end=0.3)),
+    ("gaps 0/30/40 (envelope detection)", dict(gaps_um=(0, 30, 40), t_end=0.1)),
+    ("sampled, delay 1, 16-bit ADC", dict(sampled=True, delay_samples=1,
+                                          adc_step_um=100 / 2 ** 16, t_end=0.5)),
+)
+HAND_LONG = (
+    ("default grasp", dict()),
+    ("sampled, delay 1, no ADC", dict(sampled=True, delay_samples=1)),
+    ("sampled, delay 1, 16-bit ADC", dict(sampled=True, delay_samples=1,
+                                          adc_step_um=100 / 2 ** 16)),
+)
+
+
+def hand_grasp_gaps(long):
+    """The whole grasp against ``reference.HandGraspReference`` (tests/test_hand_reference.py):
+    the largest gap of each trajectory, whether every decision fell on the same sample, the
+    metrics' largest relative gap (where the hold window exists)."""
+    for name, kw in HAND_CASES + (HAND_LONG if long else ()):
+        t0 = time.perf_counter()
+        r, rec, ref = TH.grasp_against_reference(**kw)
+        cost = time.perf_counter() - t0
+        gaps = {k: np.abs(getattr(r, k) - rec[k]).max(axis=1) for k in TH.TRAJECTORIES}
+        flip = np.nonzero(np.abs(r.y - rec["y"]).max(axis=1) > 1e-9)[0]
+        upto = r.t.size if not flip.size else flip[0]
+        same = (np.array_equal(r.mode, rec["mode"])
+                and r.metrics["contact_detected_s"] == [d["t_det"] for d in ref.d])
+        line = "  ".join(f"{k} {g[:upto].max():.1e}" for k, g in gaps.items())
+        rel = ""
+        s = r.settings
+        if None not in (r.metrics["force_error_pct"] or [None]) and not flip.size:
+            mine = R.grasp_metrics_reference(rec["t"], rec["force"], rec["object_xy"],
+                                             [d["t_det"] for d in ref.d], ref.t_all,
+                                             s["force_mN"], s["ramp_s"], s["release_s"],
+                                             s["settle_window_s"])
+            worst = 0.0
+            for k, v in mine.items():
+                a, b = np.ravel(r.metrics[k]).astype(float), np.ravel(v).astype(float)
+                worst = max(worst, float(np.max(np.abs(a - b) / np.maximum(np.abs(b), 1e-300))))
+            rel = f"  metrics rel {worst:.1e}"
+        where = (f"to {r.t[-1]:.2f} s" if not flip.size
+                 else f"to the first code flip at {r.t[flip[0]]:.4f} s")
+        print(f"hand grasp {name:36s} {where}: {line}; decisions "
+              f"{'same samples' if same else 'DIFFER'}{rel}  (both {cost:.1f} s)")
 
 
 if __name__ == "__main__":

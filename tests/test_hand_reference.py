@@ -194,7 +194,20 @@ def test_default_grasp_and_its_metrics_equal_the_reference_over_the_whole_horizo
 
 @pytest.mark.slow
 def test_default_sampled_grasp_equals_the_reference_over_the_whole_horizon():
-    r, rec, ref = grasp_against_reference(sampled=True, delay_samples=1,
-                                          adc_step_um=100 / 2 ** 16)
+    # without the converter: with it, the loop amplifies its own rounding (next test) and a
+    # code flips near 1 s, the library against itself as against the reference
+    r, rec, ref = grasp_against_reference(sampled=True, delay_samples=1)
     assert_same_grasp(r, rec, ref)
     assert_same_metrics(r, rec, ref)
+
+
+def test_the_quantised_sampled_hand_amplifies_its_own_rounding():
+    # the library alone: a 1e-15 relative change of each model's d_p (the controller's
+    # arithmetic, not the plant's) grows about 1e3-fold per 0.25 s on the 16-bit sampled loop,
+    # so the comparison with the reference holds 1e-9 only over its first 0.5 s
+    kw = dict(sampled=True, delay_samples=1, adc_step_um=100 / 2 ** 16, t_end=0.9)
+    a = pl.hand.grasp(**kw)
+    b = pl.hand.grasp(models=[p._replace(d_p=p.d_p * (1 + 1e-15))
+                              for p in pl.hand.default_fingers()], model_spread=0.05, **kw)
+    gap = lambda T: np.abs(a.force_hat - b.force_hat)[a.t <= T].max()   # noqa: E731
+    assert gap(0.25) < 1e-11 and gap(0.5) < 1e-9 and gap(0.9) > 1e3 * gap(0.5)
