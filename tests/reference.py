@@ -907,7 +907,8 @@ class HandGraspReference:
         self.g = gains
         self.gaps = list(s["gaps_um"])
         self.k_ob, self.c_ob = s["object_stiffness_mN_per_um"], s["object_damping"]
-        self.s_a, self.s_a_hat = s["actuator_compliance_um_per_mN"], s["assumed_compliance_um_per_mN"]
+        self.s_a = s["actuator_compliance_um_per_mN"]
+        self.s_a_hat = s["assumed_compliance_um_per_mN"]
         self.k_hat, self.c_s = s["assumed_stiffness_mN_per_um"], s["support_damping"]
         self.v_a = list(s["approach_speed_um_per_s"])
         self.F_d, self.F_touch = s["force_mN"], s["touch_force_mN"]

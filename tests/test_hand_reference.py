@@ -1,4 +1,4 @@
-"""The hand's approach and first contact within tolerance of an independent reference (issue 16).
+"""The hand's approach, contact and whole grasp against an independent reference (issue 16).
 
 ``tests/test_hand.py`` pins the hand's metrics and compares it with the single-finger law
 bit for bit; here the continuous hand (``pl.hand.grasp()``'s defaults: three fingers of
@@ -8,10 +8,17 @@ s_a = 1.3 µm/mN, a free massless object, 5 nm noise, dt = 1e-4 s) runs against
 contact (H1), (H3)-(H4), the object (H6), the approach generator of docs/hand.md 3.1 and the
 corrected law (C3)-(C5), written again from docs/hand.md and docs/corrected-law.md.
 
-Covered: the approach from rest and the first contact, up to the first detection (43.5 ms,
-the contact at 43.4 ms). Not covered: what follows a detection (the force estimate of
-section 2, the force regulation and ramp of 3.3, the centring of 3.5): from the first
-detection the reference stops.
+Covered here first: the approach from rest and the first contact, up to the first detection
+(43.5 ms, the contact at 43.4 ms), against both references below. Then the whole grasp
+(``reference.HandGraspReference``, docs/hand.md 2-3.6: the detector (D1)-(D2), (E1)-(E3) and
+Holt's trend, the bumpless switch, the force estimate, the force loop and (K1), the centring,
+the release and retraction, ``sampled=True``) against the same fixed step only, and the
+metrics of section 4 recomputed from the reference's records (``grasp_metrics_reference``):
+trajectories within 1e-9 µm / mN (measured 1e-13), metrics within 1e-6 relative (1e-12),
+and every discrete decision (detection sample, mode switch, the grasp's start, the settling
+sample) exactly the same: same samples, same noise draw. Not covered: the digital loop
+(``condition=``), the other estimators, ``calibrate="fit"``, grasp regulation, profiles,
+pushes, a massive or rubbing object.
 
 Two references: (a) the same fixed Dormand-Prince step as the library (the textbook step of
 ``reference.explicit_rk_step``), the noise the documented seeded draw
@@ -136,8 +143,9 @@ def assert_same_metrics(r, rec, ref, rtol=1e-6, atol=1e-9):
     for key, value in mine.items():
         np.testing.assert_allclose(r.metrics[key], value, rtol=rtol, atol=atol, err_msg=key)
     # threshold crossings: the same samples
-    np.testing.assert_array_equal(np.round(np.array(r.metrics["settling_time_s"]) / r.settings["dt"]),
-                                  np.round(np.array(mine["settling_time_s"]) / r.settings["dt"]))
+    dt = r.settings["dt"]
+    np.testing.assert_array_equal(np.round(np.array(r.metrics["settling_time_s"]) / dt),
+                                  np.round(np.array(mine["settling_time_s"]) / dt))
     np.testing.assert_array_equal(r.metrics["contact_time_s"], mine["contact_time_s"])
     k = r.metrics["stiffness_estimate_mN_per_um"]
     assert k == pytest.approx(ref.k_est, rel=1e-9)
