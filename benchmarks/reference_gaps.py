@@ -97,6 +97,8 @@ def main(argv=None):
               f"{c_um:.2e} µm, {c_mN:.2e} mN")
 
     hand_grasp_gaps(args.long)
+    if args.long:
+        hand_fine_step_gap()
 
 
 HAND_CASES = (
@@ -145,6 +147,28 @@ def hand_grasp_gaps(long):
                  else f"to the first code flip at {r.t[flip[0]]:.4f} s")
         print(f"hand grasp {name:36s} {where}: {line}; decisions "
               f"{'same samples' if same else 'DIFFER'}{rel}  (both {cost:.1f} s)")
+
+
+
+def hand_fine_step_gap():
+    """The library's step error over the grasp: against the reference with 4 Dormand-Prince
+    steps per step (the decisions per step), the default grasp released at 0.4 s."""
+    r = pl.hand.grasp(t_end=0.55, release_s=0.4)
+    s = r.settings
+    noise = np.random.default_rng(s["seed"]).standard_normal((r.t.size, 3)) * s["noise_um"]
+    for n in (2, 4):
+        ref = R.HandGraspReference(s, pl.Gains())
+        rec = ref.run(noise, r.t.size - 1, (DP.a, DP.b, DP.c), substeps=n)
+        same = (np.array_equal(r.mode, rec["mode"])
+                and r.metrics["contact_detected_s"] == [d["t_det"] for d in ref.d])
+        gy = np.abs(r.y - rec["y"]).max(axis=1)
+        free = r.t < min(r.metrics["contact_time_s"])
+        at = {T: gy[r.t <= T + 1e-12].max() for T in (0.0436, 0.1, 0.2, 0.55)}
+        print(f"hand grasp vs the reference at dt/{n}, to 0.55 s: decisions "
+              f"{'same samples' if same else 'DIFFER'}; free motion {gy[free].max():.1e} µm; "
+              + ", ".join(f"to {T:g} s {g:.1e} µm" for T, g in at.items())
+              + f"; force {np.abs(r.force - rec['force']).max():.1e} mN, "
+              f"object {np.abs(r.object_xy - rec['object_xy']).max():.1e} µm")
 
 
 if __name__ == "__main__":

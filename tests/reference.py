@@ -1068,10 +1068,12 @@ class HandGraspReference:
         if self.t_all == math.inf and all(d["mode"] != 0 for d in self.d):
             self.t_all = t
 
-    def run(self, noise, n_steps, tableau):
+    def run(self, noise, n_steps, tableau, substeps=1):
         """The grasp over ``n_steps`` steps (``noise[k]``: the readings' noise over step k,
         held; ``tableau``: the Runge-Kutta ``a, b, c``): the records per step, as
-        ``HandResult`` names them, and the grip's translation ``grip``."""
+        ``HandResult`` names them, and the grip's translation ``grip``. ``substeps > 1``
+        integrates the continuous part over each step in that many Runge-Kutta steps
+        (the fine-step reference: the decisions stay per step, at the same rate)."""
         a, b, c = tableau
         z = np.zeros(self.N)
         u_dot_prev = [0.0] * 3
@@ -1096,9 +1098,10 @@ class HandGraspReference:
             rec["object_xy"].append(z[36:38].copy())
             rec["grip"].append(z[38:40].copy())
             rec["mode"].append([d["mode"] for d in self.d])
-            if k < n_steps:
-                z = explicit_rk_step(lambda tt, zz: self.rhs(tt, zz, noise[k]), t, z,
-                                     self.dt, a, b, c)
+            h = self.dt / substeps
+            for j in range(substeps if k < n_steps else 0):
+                z = explicit_rk_step(lambda tt, zz: self.rhs(tt, zz, noise[k]), t + j * h, z,
+                                     h, a, b, c)
         return {key: np.array(v) for key, v in rec.items()}
 
 

@@ -219,3 +219,21 @@ def test_the_quantised_sampled_hand_amplifies_its_own_rounding():
                               for p in pl.hand.default_fingers()], model_spread=0.05, **kw)
     gap = lambda T: np.abs(a.force_hat - b.force_hat)[a.t <= T].max()   # noqa: E731
     assert gap(0.25) < 1e-11 and gap(0.5) < 1e-9 and gap(0.9) > 1e3 * gap(0.5)
+
+
+@pytest.mark.slow
+def test_grasp_is_within_its_step_error_of_the_fine_step_reference():
+    # the reference's continuous part in 4 Dormand-Prince steps per step, the decisions still
+    # per step: the same samples, and the gap is the library's step error (1e-4 µm from the
+    # first contact's kink inside a step, 3e-4 µm once the ramp has moved the object)
+    r = pl.hand.grasp(t_end=0.3)
+    s = r.settings
+    noise = np.random.default_rng(s["seed"]).standard_normal((r.t.size, 3)) * s["noise_um"]
+    ref = R.HandGraspReference(s, pl.Gains())
+    rec = ref.run(noise, r.t.size - 1, (DORMAND_PRINCE.a, DORMAND_PRINCE.b, DORMAND_PRINCE.c),
+                  substeps=4)
+    np.testing.assert_array_equal(r.mode, rec["mode"])
+    assert r.metrics["contact_detected_s"] == [d["t_det"] for d in ref.d]
+    free = r.t < min(r.metrics["contact_time_s"])      # before the first touch
+    assert np.abs(r.y - rec["y"])[free].max() <= 1e-7
+    assert np.abs(r.y - rec["y"]).max() <= 1e-3 and np.abs(r.force - rec["force"]).max() <= 5e-4
