@@ -956,13 +956,17 @@ class HandGraspReference:
                 ys[i] = self.q_y * math.floor(ys[i] / self.q_y + 0.5)               # ADC, 3.6
             if self.hold is not None:
                 ys[i] = self.hold[0][i]
-            d = self.d[i]
-            if d["mode"] == 1:
-                x_free = d["x_free0"] + d["gamma"] * (z[o + 9] - d["x_m0"])
-                Fh[i] = (x_free - ys[i]) / self.s_a_hat
+            Fh[i] = self.estimate(i, ys[i], z[o + 9])
         F_cmd = grasp_force_command(t, self.t_all, self.F_d, self.F_touch, self.ramp,
                                     self.release)
         return ys, Fs, Fh, F_cmd
+
+    def estimate(self, i, y, x_m):
+        """F_hat of section 2 for finger ``i`` in contact (0 otherwise), mN."""
+        d = self.d[i]
+        if d["mode"] != 1:
+            return 0.0
+        return (d["x_free0"] + d["gamma"] * (x_m - d["x_m0"]) - y) / self.s_a_hat
 
     def rhs(self, t, z, noise):
         """dz/dt of the grasp with every discrete decision frozen."""
@@ -1015,9 +1019,11 @@ class HandGraspReference:
         dz[36], dz[37] = fnet[0] / self.c_s, fnet[1] / self.c_s                     # (H6)
         return dz
 
-    def decide(self, t, z, noise):
-        """Step (b): the detector and switch (3.2-3.3), the release (3.4), (K1)."""
-        ys, _, _, _ = self.outputs(t, z, noise)
+    def decide(self, t, z, noise, ys=None):
+        """Step (b): the detector and switch (3.2-3.3), the release (3.4), (K1), on the
+        readings ``ys`` (default: those of ``z``)."""
+        if ys is None:
+            ys = self.outputs(t, z, noise)[0]
         for i in range(3):
             o, d, mdl = 12 * i, self.d[i], self.models[i]
             x_hat, u, x_m, h_m = z[o + 2], z[o + 4], z[o + 9], z[o + 10]
@@ -1057,8 +1063,7 @@ class HandGraspReference:
             if d["mode"] == 0 and t >= self.release:
                 d["mode"] = 2
         if self.normalise and self.t_all < math.inf and self.k_est == 0.0:          # (K1)
-            _, _, Fh, _ = self.outputs(t, z, noise)
-            now = (sum(Fh), sum(ys))
+            now = (sum(self.estimate(i, ys[i], z[12 * i + 9]) for i in range(3)), sum(ys))
             if self.snap is None:
                 self.snap = now
             elif t >= self.t_all + self.ramp:
@@ -1067,6 +1072,186 @@ class HandGraspReference:
                               if dy > 0.0 and dF > 0.0 else self.k_hat)
         if self.t_all == math.inf and all(d["mode"] != 0 for d in self.d):
             self.t_all = t
+
+
+class HandDigitalLawReference(CorrectedLawReference):
+    """:class:`CorrectedLawReference` (law "corrected") with the hand's reference generator
+    handed in per sample (docs/hand.md 6.1 (3): the piece ``r + r' tau + r'' tau^2 / 2``,
+    read at the sample, tau = 0): the same steps (1), (2), (4), the law (C3)-(C5) by
+    :func:`corrected_law_on`."""
+
+    def step_on(self, y, u_applied, r, r_dot, r_ddot):
+        m, Ts = self.m, self.Ts
+        if self.k > 0:                                         # (1)
+            self.z[1] = bw_jump_closed_form(self.z[1], u_applied - self.u_applied, m)
+            self.u_applied = u_applied
+            self.z = self.Phi @ self.z + self.Gam @ np.array([u_applied, self.y_prev])
+        self.y_prev = y
+        h_pred = self.z[1]
+        if self.delay:                                         # (2)
+            h_pred = bw_jump_closed_form(h_pred, self.u - self.u_applied, m)
+        if self.h_sat > 0:
+            h_pred = min(max(h_pred, -self.h_sat), self.h_sat)
+        # the dither (C7) is not modelled: its condition |2 B_bw h_hat| > 0.5 must not hold
+        self.dither_could_act = self.dither_could_act or abs(2.0 * m.B_bw * h_pred) > 0.5
+        u_dot = corrected_law_on(y, self.z[0], h_pred, self.u, self.xi, r, r_dot, r_ddot,
+                                 self.g, m)                    # (3)
+        u_dot = min(max(u_dot, -self.slew), self.slew)         # (4)
+        u_new = min(max(self.u + Ts * u_dot, self.u_min), self.u_max)
+        if self.u_min < u_new < self.u_max:
+            self.xi += Ts * (y - r)
+        if self.delay:
+            self.line = self.line[1:] + [u_new]
+        self.u, self.u_dot, self.k = u_new, u_dot, self.k + 1
+        return u_new
+
+    dither_could_act = False
+
+
+class HandDigitalReference(HandGraspReference):
+    """The grasp on the realistic digital condition (docs/hand.md 6.1), per sample t_k:
+
+        (1) each finger's free elongation x_k from :class:`StageReference` (ZOH of (1b) with
+            creep and modes, the (1a) jump, delay line, DAC, slew), the contact (H3) on it,
+            the ADC reading y_k = Q(x_k - s_a F + n_k)
+        (2) the force estimate, the centring rate and the generator's (r'', eta') on y_k
+        (3) the digital corrected law on y_k (:class:`HandDigitalLawReference`), the
+            observer driven by the applied level; its residual x_hat - y_k
+        (4) the decisions of 3.2-3.4 and (K1) on that residual (acting from t_{k+1}); at a
+            detection the free-motion gain is refitted, gamma = sum y / sum x_m over the 10
+            samples ending 5 before it (clipped to [0.5, 2]), x_free = gamma x_m
+        (5) the command through the stage over the sample; the free-motion model follows the
+            applied level: the (1a) jump, the ZOH of (1b) and the known creep
+        (6) r, r', eta and the grip advance exactly for the r'' held over the sample
+        (7) the indentations (H4) and the object (H6) by RK4 in ``n_obj`` substeps, each
+            finger's x linear between x_k and x_{k+1}.
+    """
+
+    def __init__(self, settings, n_obj=2):
+        import types
+        s = settings
+        sens, amp = types.SimpleNamespace(**s["sensor"]), types.SimpleNamespace(**s["amplifier"])
+        sens.range_um = tuple(sens.range_um)
+        gains = types.SimpleNamespace(**s["gains"])
+        super().__init__(s, gains)
+        lo, hi = sens.range_um
+        q = (hi - lo) / 2 ** sens.bits
+        self.sigma = max(math.sqrt(sens.noise_um ** 2 + q * q / 12.0), HAND_SIGMA_FLOOR)
+        self.n_obj = n_obj
+        modes = [tuple(m) for m in s["modes"]]
+        creep = [tuple(c) for c in s["creep"]]
+        Ts, delay = s["sample_time"], s["delay_samples"]
+        self.Ts = Ts
+        self.stages = [StageReference(f, Ts, delay, amp, sens, modes, creep, 0.0, 0.0, 0.0)
+                       for f in self.fingers]
+        self.laws = [HandDigitalLawReference(m, gains, Ts, delay, amp, None, 0.0, 0.0, 0.0)
+                     for m in self.models]
+        self.free = []
+        for m in self.models:
+            F, G, c = stage_matrices(m, (), creep if s["model_creep"] else ())
+            Phi, Gam = zoh_matrices(F, G, Ts)
+            self.free.append((Phi, Gam[:, 0], c, np.zeros(F.shape[0])))
+
+    def object_rates(self, xs, w):
+        """(delta_i' of (H4), p' of (H6)) for free elongations ``xs``; ``w`` = [delta_0..2,
+        p_x, p_y]."""
+        dw = np.zeros(5)
+        for i in range(3):
+            q = xs[i] - self.gaps[i] + w[3] * self.e[i][0] + w[4] * self.e[i][1]
+            F = max(0.0, (q - w[i]) / self.s_a)
+            dw[i] = (F - self.k_ob * w[i]) / self.c_ob
+            dw[3] -= F * self.e[i][0] / self.c_s
+            dw[4] -= F * self.e[i][1] / self.c_s
+        return dw
+
+    def run_digital(self, noise, n):
+        Ts = self.Ts
+        z = np.zeros(self.N)          # the continuous layout, as the decisions read it
+        rec = dict(t=[], y=[], force=[], force_hat=[], force_cmd=[], object_xy=[], mode=[])
+        ring_y, ring_xm = [], []
+        for k in range(n):
+            t = k * Ts
+            F_cmd = grasp_force_command(t, self.t_all, self.F_d, self.F_touch, self.ramp,
+                                        self.release)
+            x0, ys, Fs, Fh = [0.0] * 3, [0.0] * 3, [0.0] * 3, [0.0] * 3
+            for i in range(3):                                                   # (1)
+                o = 12 * i
+                x0[i] = self.stages[i].position()
+                q = x0[i] - self.gaps[i] + z[36] * self.e[i][0] + z[37] * self.e[i][1]
+                Fs[i] = max(0.0, (q - z[o + 11]) / self.s_a)
+                ys[i] = converter(x0[i] - self.s_a * Fs[i] + noise[k, i], *self.stages[i].adc)
+                Fh[i] = self.estimate(i, ys[i], z[o + 9])                       # (2)
+            all_in = (self.t_all < math.inf and t < self.release + self.ramp
+                      and all(d["mode"] == 1 for d in self.d))
+            c_dot = [0.0, 0.0]
+            if all_in and self.omega_c > 0.0:                                    # 3.5
+                m = [ys[i] - self.d[i]["g_hat"] for i in range(3)]
+                if sum(Fh) > 3.0 * 0.2 * self.F_d and sum(m) > 0.0:
+                    for i in range(3):
+                        w = Fh[i] * sum(m) / sum(Fh) - m[i]
+                        c_dot[0] += 2.0 / 3.0 * self.omega_c * w * self.e[i][0]
+                        c_dot[1] += 2.0 / 3.0 * self.omega_c * w * self.e[i][1]
+            r_ddot, eta_dot, levels, x1 = [0.0] * 3, [0.0] * 3, [0.0] * 3, [0.0] * 3
+            lvl_prev = [st.level for st in self.stages]
+            u_cmds = [0.0] * 3
+            for i in range(3):
+                o, d = 12 * i, self.d[i]
+                r, r_dot = z[o + 6], z[o + 7]
+                if d["mode"] == 0:
+                    r_ddot[i] = self.omega_v * (self.v_a[i] - r_dot)
+                else:
+                    if d["mode"] == 1:
+                        y_T = d["g_hat"] + z[o + 8] + z[38] * self.e[i][0] + z[39] * self.e[i][1]
+                        k_use = self.k_est if self.k_est > 0.0 else self.k_hat
+                        eta_dot[i] = self.K_F * (F_cmd - Fh[i]) / k_use
+                    else:
+                        y_T = 0.0
+                    r_ddot[i] = self.omega_f ** 2 * (y_T - r) - 2.0 * self.omega_f * r_dot
+                law = self.laws[i]                                               # (3)
+                u_cmds[i] = law.step_on(ys[i], lvl_prev[i], r, r_dot, r_ddot[i])
+                z[o + 2], z[o + 3], z[o + 4] = law.z[0], law.z[1], lvl_prev[i]
+            rec["t"].append(t)
+            rec["y"].append(ys)
+            rec["force"].append(Fs)
+            rec["force_hat"].append(Fh)
+            rec["force_cmd"].append([F_cmd if d["mode"] == 1 else 0.0 for d in self.d])
+            rec["object_xy"].append(z[36:38].copy())
+            rec["mode"].append([d["mode"] for d in self.d])
+            for i in range(3):
+                levels[i] = self.stages[i].apply(u_cmds[i])                     # (5)
+                x1[i] = self.stages[i].position()
+            ring_y.append(ys)
+            ring_xm.append([z[12 * i + 9] for i in range(3)])
+            before = [d["mode"] for d in self.d]
+            self.decide(t, z, None, ys=ys)                                       # (4)
+            for i in range(3):
+                o, d = 12 * i, self.d[i]
+                if before[i] == 0 and d["mode"] == 1 and k >= 14:
+                    sy = sum(ring_y[k - 5 - j][i] for j in range(10))
+                    sx = sum(ring_xm[k - 5 - j][i] for j in range(10))
+                    d["gamma"] = min(max(sy / sx, 0.5), 2.0) if abs(sx) > 10.0 else 1.0
+                    d["x_free0"], d["x_m0"] = 0.0, 0.0
+                mdl = self.models[i]                                             # (5) model
+                z[o + 10] = bw_jump_closed_form(z[o + 10], levels[i] - lvl_prev[i], mdl)
+                Phi, gam, c, xm = self.free[i]
+                xm[:] = Phi @ xm + gam * (mdl.d_p * levels[i] - z[o + 10])
+                z[o + 9] = float(c @ xm)
+                z[o + 6] += Ts * z[o + 7] + 0.5 * Ts * Ts * r_ddot[i]            # (6)
+                z[o + 7] += Ts * r_ddot[i]
+                z[o + 8] += Ts * eta_dot[i]
+            z[38] += Ts * c_dot[0]
+            z[39] += Ts * c_dot[1]
+            w = np.array([z[11], z[23], z[35], z[36], z[37]])                    # (7)
+            h = Ts / self.n_obj
+            for j in range(self.n_obj):
+                xs = lambda f: [x0[i] + f * (x1[i] - x0[i]) for i in range(3)]  # noqa: E731
+                k1 = self.object_rates(xs(j / self.n_obj), w)
+                k2 = self.object_rates(xs((j + 0.5) / self.n_obj), w + 0.5 * h * k1)
+                k3 = self.object_rates(xs((j + 0.5) / self.n_obj), w + 0.5 * h * k2)
+                k4 = self.object_rates(xs((j + 1.0) / self.n_obj), w + h * k3)
+                w = w + h / 6.0 * (k1 + 2.0 * k2 + 2.0 * k3 + k4)
+            z[11], z[23], z[35], z[36], z[37] = w
+        return {key: np.array(v) for key, v in rec.items()}
 
     def run(self, noise, n_steps, tableau, substeps=1):
         """The grasp over ``n_steps`` steps (``noise[k]``: the readings' noise over step k,

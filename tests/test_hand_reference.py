@@ -16,8 +16,11 @@ the release and retraction, ``sampled=True``) against the same fixed step only, 
 metrics of section 4 recomputed from the reference's records (``grasp_metrics_reference``):
 trajectories within 1e-9 µm / mN (measured 1e-13), metrics within 1e-6 relative (1e-12),
 and every discrete decision (detection sample, mode switch, the grasp's start, the settling
-sample) exactly the same: same samples, same noise draw. Not covered: the digital loop
-(``condition=``), the other estimators, ``calibrate="fit"``, grasp regulation, profiles,
+sample) exactly the same: same samples, same noise draw. The realistic digital grasp
+(``condition="realistic"``, docs/hand.md 6.1) against ``reference.HandDigitalReference``
+(the digital loop's ``StageReference`` and corrected law with the hand's layer): readings and
+estimates equal, forces within 2e-13 mN, over the whole 2 s. Not covered: the other
+estimators, ``calibrate="fit"``, grasp regulation, profiles,
 pushes, a massive or rubbing object.
 
 Two references: (a) the same fixed Dormand-Prince step as the library (the textbook step of
@@ -191,6 +194,30 @@ def test_sampled_hand_equals_the_reference():
                                           adc_step_um=100 / 2 ** 16)
     assert_same_grasp(r, rec, ref)
     assert set(np.unique(rec["mode"])) == {0, 1}
+
+
+def digital_against_reference(**kw):
+    """(library HandResult, reference records, reference) on the digital loop (docs/hand.md
+    section 6): ``pl.hand.grasp(condition="realistic", **kw)`` and
+    ``reference.HandDigitalReference`` on the sensor's seeded draw."""
+    r = pl.hand.grasp(condition="realistic", **kw)
+    s = r.settings
+    noise = (np.random.default_rng(s["seed"]).standard_normal((r.t.size, 3))
+             * s["sensor"]["noise_um"])
+    ref = R.HandDigitalReference(s)
+    rec = ref.run_digital(noise, r.t.size)
+    return r, rec, ref
+
+
+def test_realistic_digital_grasp_and_its_metrics_equal_the_reference():
+    # the whole 2 s on the realistic condition: stage with creep and modes, converters, slew,
+    # delay, the digital law, the free-motion gain refitted at detection, the object by RK4
+    r, rec, ref = digital_against_reference()
+    assert_same_grasp(r, rec, ref)
+    assert_same_metrics(r, rec, ref)
+    assert not any(law.dither_could_act for law in ref.laws)   # (C7) is left out
+    assert set(np.unique(rec["mode"])) == {0, 1, 2}
+    assert all(d["gamma"] != 1.0 for d in ref.d)                # the refit acted
 
 
 @pytest.mark.slow
