@@ -1073,6 +1073,42 @@ class HandGraspReference:
         if self.t_all == math.inf and all(d["mode"] != 0 for d in self.d):
             self.t_all = t
 
+    def run(self, noise, n_steps, tableau, substeps=1):
+        """The grasp over ``n_steps`` steps (``noise[k]``: the readings' noise over step k,
+        held; ``tableau``: the Runge-Kutta ``a, b, c``): the records per step, as
+        ``HandResult`` names them, and the grip's translation ``grip``. ``substeps > 1``
+        integrates the continuous part over each step in that many Runge-Kutta steps
+        (the fine-step reference: the decisions stay per step, at the same rate)."""
+        a, b, c = tableau
+        z = np.zeros(self.N)
+        u_dot_prev = [0.0] * 3
+        rec = dict(t=[], y=[], force=[], force_hat=[], force_cmd=[], object_xy=[], mode=[],
+                   grip=[])
+        for k in range(n_steps + 1):
+            t = k * self.dt
+            self.hold = None
+            self.decide(t, z, noise[k])
+            ys, Fs, Fh, F_cmd = self.outputs(t, z, noise[k])
+            if self.sampled:
+                self.rhs(t, z, noise[k])                  # the law's rate on the sample
+                rate = list(self.u_dot_law)
+                if self.delay:
+                    rate, u_dot_prev = u_dot_prev, rate
+                self.hold = (ys, rate)
+            rec["t"].append(t)
+            rec["y"].append(ys)
+            rec["force"].append(Fs)
+            rec["force_hat"].append(Fh)
+            rec["force_cmd"].append([F_cmd if d["mode"] == 1 else 0.0 for d in self.d])
+            rec["object_xy"].append(z[36:38].copy())
+            rec["grip"].append(z[38:40].copy())
+            rec["mode"].append([d["mode"] for d in self.d])
+            h = self.dt / substeps
+            for j in range(substeps if k < n_steps else 0):
+                z = explicit_rk_step(lambda tt, zz: self.rhs(tt, zz, noise[k]), t + j * h, z,
+                                     h, a, b, c)
+        return {key: np.array(v) for key, v in rec.items()}
+
 
 class HandDigitalLawReference(CorrectedLawReference):
     """:class:`CorrectedLawReference` (law "corrected") with the hand's reference generator
@@ -1251,42 +1287,6 @@ class HandDigitalReference(HandGraspReference):
                 k4 = self.object_rates(xs((j + 1.0) / self.n_obj), w + h * k3)
                 w = w + h / 6.0 * (k1 + 2.0 * k2 + 2.0 * k3 + k4)
             z[11], z[23], z[35], z[36], z[37] = w
-        return {key: np.array(v) for key, v in rec.items()}
-
-    def run(self, noise, n_steps, tableau, substeps=1):
-        """The grasp over ``n_steps`` steps (``noise[k]``: the readings' noise over step k,
-        held; ``tableau``: the Runge-Kutta ``a, b, c``): the records per step, as
-        ``HandResult`` names them, and the grip's translation ``grip``. ``substeps > 1``
-        integrates the continuous part over each step in that many Runge-Kutta steps
-        (the fine-step reference: the decisions stay per step, at the same rate)."""
-        a, b, c = tableau
-        z = np.zeros(self.N)
-        u_dot_prev = [0.0] * 3
-        rec = dict(t=[], y=[], force=[], force_hat=[], force_cmd=[], object_xy=[], mode=[],
-                   grip=[])
-        for k in range(n_steps + 1):
-            t = k * self.dt
-            self.hold = None
-            self.decide(t, z, noise[k])
-            ys, Fs, Fh, F_cmd = self.outputs(t, z, noise[k])
-            if self.sampled:
-                self.rhs(t, z, noise[k])                  # the law's rate on the sample
-                rate = list(self.u_dot_law)
-                if self.delay:
-                    rate, u_dot_prev = u_dot_prev, rate
-                self.hold = (ys, rate)
-            rec["t"].append(t)
-            rec["y"].append(ys)
-            rec["force"].append(Fs)
-            rec["force_hat"].append(Fh)
-            rec["force_cmd"].append([F_cmd if d["mode"] == 1 else 0.0 for d in self.d])
-            rec["object_xy"].append(z[36:38].copy())
-            rec["grip"].append(z[38:40].copy())
-            rec["mode"].append([d["mode"] for d in self.d])
-            h = self.dt / substeps
-            for j in range(substeps if k < n_steps else 0):
-                z = explicit_rk_step(lambda tt, zz: self.rhs(tt, zz, noise[k]), t + j * h, z,
-                                     h, a, b, c)
         return {key: np.array(v) for key, v in rec.items()}
 
 
