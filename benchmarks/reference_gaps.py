@@ -116,14 +116,24 @@ HAND_LONG = (
                                           adc_step_um=100 / 2 ** 16)),
 )
 
+HAND_DIGITAL = (
+    ("realistic digital (section 6)", dict()),
+    ("realistic digital, k_ob x1/3, gaps 40/20/30", dict(
+        object_stiffness_mN_per_um=1 / 3.738 / 3, gaps_um=(40, 20, 30))),
+    ("realistic digital, gaps 0/30/40", dict(gaps_um=(0, 30, 40))),
+)
+
 
 def hand_grasp_gaps(long):
     """The whole grasp against ``reference.HandGraspReference`` (tests/test_hand_reference.py):
     the largest gap of each trajectory, whether every decision fell on the same sample, the
     metrics' largest relative gap (where the hold window exists)."""
-    for name, kw in HAND_CASES + (HAND_LONG if long else ()):
+    cases = ([(n, kw, TH.grasp_against_reference) for n, kw in HAND_CASES
+              + (HAND_LONG if long else ())]
+             + [(n, kw, TH.digital_against_reference) for n, kw in HAND_DIGITAL])
+    for name, kw, against in cases:
         t0 = time.perf_counter()
-        r, rec, ref = TH.grasp_against_reference(**kw)
+        r, rec, ref = against(**kw)
         cost = time.perf_counter() - t0
         gaps = {k: np.abs(getattr(r, k) - rec[k]).max(axis=1) for k in TH.TRAJECTORIES}
         flip = np.nonzero(np.abs(r.y - rec["y"]).max(axis=1) > 1e-9)[0]
