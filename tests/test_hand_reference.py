@@ -1,4 +1,4 @@
-"""The hand's approach and first contact within tolerance of an independent reference (issue 16).
+"""The hand's approach, contact and whole grasp against an independent reference (issue 16).
 
 ``tests/test_hand.py`` pins the hand's metrics and compares it with the single-finger law
 bit for bit; here the continuous hand (``pl.hand.grasp()``'s defaults: three fingers of
@@ -8,10 +8,20 @@ s_a = 1.3 µm/mN, a free massless object, 5 nm noise, dt = 1e-4 s) runs against
 contact (H1), (H3)-(H4), the object (H6), the approach generator of docs/hand.md 3.1 and the
 corrected law (C3)-(C5), written again from docs/hand.md and docs/corrected-law.md.
 
-Covered: the approach from rest and the first contact, up to the first detection (43.5 ms,
-the contact at 43.4 ms). Not covered: what follows a detection (the force estimate of
-section 2, the force regulation and ramp of 3.3, the centring of 3.5): from the first
-detection the reference stops.
+Covered here first: the approach from rest and the first contact, up to the first detection
+(43.5 ms, the contact at 43.4 ms), against both references below. Then the whole grasp
+(``reference.HandGraspReference``, docs/hand.md 2-3.6: the detector (D1)-(D2), (E1)-(E3) and
+Holt's trend, the bumpless switch, the force estimate, the force loop and (K1), the centring,
+the release and retraction, ``sampled=True``) against the same fixed step only, and the
+metrics of section 4 recomputed from the reference's records (``grasp_metrics_reference``):
+trajectories within 1e-9 µm / mN (measured 1e-13), metrics within 1e-6 relative (1e-12),
+and every discrete decision (detection sample, mode switch, the grasp's start, the settling
+sample) exactly the same: same samples, same noise draw. The realistic digital grasp
+(``condition="realistic"``, docs/hand.md 6.1) against ``reference.HandDigitalReference``
+(the digital loop's ``StageReference`` and corrected law with the hand's layer): readings and
+estimates equal, forces within 2e-13 mN, over the whole 2 s. Not covered: the other
+estimators, ``calibrate="fit"``, grasp regulation, profiles,
+pushes, a massive or rubbing object.
 
 Two references: (a) the same fixed Dormand-Prince step as the library (the textbook step of
 ``reference.explicit_rk_step``), the noise the documented seeded draw
@@ -97,3 +107,160 @@ def test_hand_approach_is_within_its_step_error_of_the_fine_reference():
     assert contact_um <= 2e-4 and contact_mN <= 2e-4       # the stated tolerance
     _, contact_um_half, contact_mN_half = _gap_to_fine(5e-5)
     assert contact_um_half < 0.5 * contact_um and contact_mN_half < 0.5 * contact_mN
+
+
+# --- the whole grasp: detection, switch, force loop, centring, release (docs/hand.md 3.2-3.6) --
+
+def grasp_against_reference(**kw):
+    """(library HandResult, reference records, reference): the grasp ``pl.hand.grasp(**kw)``
+    and ``reference.HandGraspReference`` on the same seeded noise draw and fixed step."""
+    r = pl.hand.grasp(**kw)
+    s = r.settings
+    noise = (np.random.default_rng(s["seed"]).standard_normal((r.t.size, 3)) * s["noise_um"]
+             if s["noise_um"] > 0 else np.zeros((r.t.size, 3)))
+    ref = R.HandGraspReference(s, pl.Gains())
+    rec = ref.run(noise, r.t.size - 1, (DORMAND_PRINCE.a, DORMAND_PRINCE.b, DORMAND_PRINCE.c))
+    return r, rec, ref
+
+
+TRAJECTORIES = ("y", "force", "force_hat", "force_cmd", "object_xy")
+
+
+def assert_same_grasp(r, rec, ref, atol=1e-9):
+    """Trajectories within ``atol`` (µm, mN); every discrete decision on the same sample."""
+    np.testing.assert_array_equal(r.t, rec["t"])
+    # the detection samples, the grasp's start and every mode switch agree exactly
+    np.testing.assert_array_equal(r.mode, rec["mode"])
+    assert r.metrics["contact_detected_s"] == [d["t_det"] for d in ref.d]
+    assert r.metrics["grasp_start_s"] == ref.t_all
+    for key in TRAJECTORIES:
+        np.testing.assert_allclose(getattr(r, key), rec[key], rtol=0, atol=atol, err_msg=key)
+
+
+def assert_same_metrics(r, rec, ref, rtol=1e-6, atol=1e-9):
+    """The library's metrics against section 4's definitions on the reference's records."""
+    s = r.settings
+    mine = R.grasp_metrics_reference(rec["t"], rec["force"], rec["object_xy"],
+                                     [d["t_det"] for d in ref.d], ref.t_all, s["force_mN"],
+                                     s["ramp_s"], s["release_s"], s["settle_window_s"])
+    for key, value in mine.items():
+        np.testing.assert_allclose(r.metrics[key], value, rtol=rtol, atol=atol, err_msg=key)
+    # threshold crossings: the same samples
+    dt = r.settings["dt"]
+    np.testing.assert_array_equal(np.round(np.array(r.metrics["settling_time_s"]) / dt),
+                                  np.round(np.array(mine["settling_time_s"]) / dt))
+    np.testing.assert_array_equal(r.metrics["contact_time_s"], mine["contact_time_s"])
+    k = r.metrics["stiffness_estimate_mN_per_um"]
+    assert k == pytest.approx(ref.k_est, rel=1e-9)
+    return mine
+
+
+def test_grasp_equals_the_reference_through_the_force_loop_centring_and_release():
+    # the default grasp with the release brought forward, so that one short run holds every
+    # phase: approach, the three detections, the ramp, the hold, the release, the retraction
+    r, rec, ref = grasp_against_reference(t_end=0.55, release_s=0.4)
+    assert_same_grasp(r, rec, ref)
+    mine = assert_same_metrics(r, rec, ref)
+    # the run exercised what it claims: every finger detected by the fit, in contact, then
+    # retracting; the centring loop moved the grip; the force held near F_d, then released
+    assert all(d["by_fit"] for d in ref.d)
+    assert set(np.unique(rec["mode"])) == {0, 1, 2} and (rec["mode"][-1] == 2).all()
+    assert np.abs(rec["grip"]).max() > 1e-3
+    assert max(mine["force_error_pct"]) < 2.0 and rec["force"][-1].max() == 0.0
+    assert ref.k_est > 0.0
+
+
+def test_softer_object_stiffness_estimate_equals_the_reference():
+    # k_ob / 3: the grasp's stiffness estimate (K1) is not clipped, the force loop runs on it
+    r, rec, ref = grasp_against_reference(object_stiffness_mN_per_um=1 / 3.738 / 3,
+                                          gaps_um=(40, 20, 30), t_end=0.3)
+    assert_same_grasp(r, rec, ref)
+    assert 0.2 * ref.k_hat < ref.k_est < 0.9 * ref.k_hat
+    assert r.metrics["stiffness_estimate_mN_per_um"] == pytest.approx(ref.k_est, rel=1e-9)
+
+
+def test_finger_at_rest_is_confirmed_by_the_envelope_as_in_the_reference():
+    # gap 0: the deficit's excess over the model-error envelope (E1)-(E3) confirms it, not
+    # the fit; the switch then takes the jump as the deficit itself
+    r, rec, ref = grasp_against_reference(gaps_um=(0, 30, 40), t_end=0.1)
+    assert_same_grasp(r, rec, ref)
+    assert ref.d[0]["by_fit"] is False and ref.d[1]["by_fit"] and ref.d[2]["by_fit"]
+    assert ref.d[0]["t_det"] < 5e-3
+
+
+def test_sampled_hand_equals_the_reference():
+    # docs/hand.md 3.6: held samples, the held rate one sample late, a 16-bit converter
+    r, rec, ref = grasp_against_reference(t_end=0.25, sampled=True, delay_samples=1,
+                                          adc_step_um=100 / 2 ** 16)
+    assert_same_grasp(r, rec, ref)
+    assert set(np.unique(rec["mode"])) == {0, 1}
+
+
+def digital_against_reference(**kw):
+    """(library HandResult, reference records, reference) on the digital loop (docs/hand.md
+    section 6): ``pl.hand.grasp(condition="realistic", **kw)`` and
+    ``reference.HandDigitalReference`` on the sensor's seeded draw."""
+    r = pl.hand.grasp(condition="realistic", **kw)
+    s = r.settings
+    noise = (np.random.default_rng(s["seed"]).standard_normal((r.t.size, 3))
+             * s["sensor"]["noise_um"])
+    ref = R.HandDigitalReference(s)
+    rec = ref.run_digital(noise, r.t.size)
+    return r, rec, ref
+
+
+def test_realistic_digital_grasp_and_its_metrics_equal_the_reference():
+    # the whole 2 s on the realistic condition: stage with creep and modes, converters, slew,
+    # delay, the digital law, the free-motion gain refitted at detection, the object by RK4
+    r, rec, ref = digital_against_reference()
+    assert_same_grasp(r, rec, ref)
+    assert_same_metrics(r, rec, ref)
+    assert not any(law.dither_could_act for law in ref.laws)   # (C7) is left out
+    assert set(np.unique(rec["mode"])) == {0, 1, 2}
+    assert all(d["gamma"] != 1.0 for d in ref.d)                # the refit acted
+
+
+@pytest.mark.slow
+def test_default_grasp_and_its_metrics_equal_the_reference_over_the_whole_horizon():
+    r, rec, ref = grasp_against_reference()
+    assert_same_grasp(r, rec, ref)
+    assert_same_metrics(r, rec, ref)
+
+
+@pytest.mark.slow
+def test_default_sampled_grasp_equals_the_reference_over_the_whole_horizon():
+    # without the converter: with it, the loop amplifies its own rounding (next test) and a
+    # code flips near 1 s, the library against itself as against the reference
+    r, rec, ref = grasp_against_reference(sampled=True, delay_samples=1)
+    assert_same_grasp(r, rec, ref)
+    assert_same_metrics(r, rec, ref)
+
+
+def test_the_quantised_sampled_hand_amplifies_its_own_rounding():
+    # the library alone: a 1e-15 relative change of each model's d_p (the controller's
+    # arithmetic, not the plant's) grows about 1e3-fold per 0.25 s on the 16-bit sampled loop,
+    # so the comparison with the reference holds 1e-9 only over its first 0.5 s
+    kw = dict(sampled=True, delay_samples=1, adc_step_um=100 / 2 ** 16, t_end=0.9)
+    a = pl.hand.grasp(**kw)
+    b = pl.hand.grasp(models=[p._replace(d_p=p.d_p * (1 + 1e-15))
+                              for p in pl.hand.default_fingers()], model_spread=0.05, **kw)
+    gap = lambda T: np.abs(a.force_hat - b.force_hat)[a.t <= T].max()   # noqa: E731
+    assert gap(0.25) < 1e-11 and gap(0.5) < 1e-9 and gap(0.9) > 1e3 * gap(0.5)
+
+
+@pytest.mark.slow
+def test_grasp_is_within_its_step_error_of_the_fine_step_reference():
+    # the reference's continuous part in 4 Dormand-Prince steps per step, the decisions still
+    # per step: the same samples, and the gap is the library's step error (1e-4 µm from the
+    # first contact's kink inside a step, 3e-4 µm once the ramp has moved the object)
+    r = pl.hand.grasp(t_end=0.3)
+    s = r.settings
+    noise = np.random.default_rng(s["seed"]).standard_normal((r.t.size, 3)) * s["noise_um"]
+    ref = R.HandGraspReference(s, pl.Gains())
+    rec = ref.run(noise, r.t.size - 1, (DORMAND_PRINCE.a, DORMAND_PRINCE.b, DORMAND_PRINCE.c),
+                  substeps=4)
+    np.testing.assert_array_equal(r.mode, rec["mode"])
+    assert r.metrics["contact_detected_s"] == [d["t_det"] for d in ref.d]
+    free = r.t < min(r.metrics["contact_time_s"])      # before the first touch
+    assert np.abs(r.y - rec["y"])[free].max() <= 1e-7
+    assert np.abs(r.y - rec["y"]).max() <= 1e-3 and np.abs(r.force - rec["force"]).max() <= 5e-4
