@@ -60,7 +60,11 @@ CP_ROT, CP_ROT_C, CP_ROT_S = 51, 52, 53   # 1: the reference is one sine, its ph
 #                                            by a rotation (cos, sin of w Ts) a sample (3r)
 CP_INV_TS = 54       # 1 / Ts (1/s): the command's rate without a division
 CP_ROT_PC, CP_ROT_PS = 55, 56   # (3r) with CP_PREVIEW: cos, sin of w CP_PREVIEW_T
-CP_REF = 57          # the reference's signal pack follows
+CP_IM_N, CP_IM_G = 57, 58   # (3i) internal model: lines in use (0: off); input gain 2 g Ts
+CP_IM = 59           # IM_MAX x 3 slots: each line's (cos, sin) of w Ts and w (rad/s)
+IM_MAX = 8
+"""Most lines of the internal model (3i): 2 state slots and 3 pack slots each."""
+CP_REF = CP_IM + 3 * IM_MAX   # the reference's signal pack follows
 
 # --- the law of the step (CP_LAW) ------------------------------------------------------
 LAW_CORRECTED, LAW_PUBLISHED = 0, 1
@@ -76,7 +80,8 @@ CS_SIN, CS_COS, CS_ROT_K, CS_ROT_LEFT = 15, 16, 17, 18   # (3r): sin, cos of the
 #                     phase at sample CS_ROT_K, rotations left before the next exact sin, cos
 CS_J_H0, CS_J_DU, CS_J_H1 = 19, 20, 21   # (2p): the preview's first jump, h0 and du -> h1,
 #                     which is the next sample's observer jump (1) when the level is modelled
-CS_BUF = 22          # delay_samples slots: commands not yet applied, oldest first
+CS_IM = 22           # (3i): IM_MAX x 2 slots, each line's phasor (p, q), c = p
+CS_BUF = CS_IM + 2 * IM_MAX   # delay_samples slots: commands not yet applied, oldest first
 N_CS_FIXED = CS_BUF
 
 # --- plant pack: true Bouc-Wen, amplifier, sensor, disturbance, linear part ---------
@@ -623,6 +628,9 @@ def _controller_step(cs, cp, y, u_applied):
     :data:`ROT_EXACT_EVERY` samples; with the preview, one constant rotation more to
     t + delay Ts. No libm call on the other samples (the exported C's step: about 20 ns
     less, docs/deploy.md "Cost of a step").
+    (3i) With ``cp[CP_IM_N] > 0`` (``Gains.internal_model_rate``): the internal model of
+    the reference's lines, one resonator per line on the measured error, its output added
+    to the reference the law tracks (docs/digital.md section 10).
     (4) Slew clamp ``|u_dot| <= slew``; forward-Euler integrator
     ``u += Ts u_dot`` (Remark 2), clipped to [u_min, u_max]; the integral
     ``xi += Ts x_tilde`` is frozen while ``u`` sits at a limit.
@@ -673,6 +681,7 @@ def _controller_step(cs, cp, y, u_applied):
     # (1f) a fault (NaN, inf, out of range: the comparisons are False for NaN) is not
     #      used: over the next sample the observer sees its own estimate, no innovation
     valid = y >= cp[CP_Y_MIN] and y <= cp[CP_Y_MAX]
+    y_meas = y
     # (1n) ``corrected-notch``: the law and the observer see y_f = x_hat + N(y - x_hat);
     #      the innovation carries the unmodelled mode (the model has none), the notch
     #      takes it out; the slow model error passes (docs/digital.md section 8)
@@ -745,6 +754,38 @@ def _controller_step(cs, cp, y, u_applied):
         y_d_now = x_d
         if t_law != t:
             y_d_now, _, _ = signal_eval(cp, CP_REF, t)
+    # (3i) internal model of the reference's lines (``internal_model_rate``, docs/digital.md
+    #      section 10): each line's phasor z = p + i q, z <- e^(i w Ts) (z + 2 g Ts e) with
+    #      e = y_d(t_k) - y_k, the measured tracking error (before the notch (1n): the
+    #      resonators' poles are then poles of the controller from y, zeros of the loop's
+    #      sensitivity); the law tracks x_d + sum p (its rates -w q, -w^2 p), so that e
+    #      loses its component at every line (the LTI form of adaptive feedforward
+    #      cancellation: c = 2 g s / (s^2 + w^2) e). Not advanced on a fault or while the
+    #      last command sat at a limit (anti-windup)
+    n_im = int(cp[CP_IM_N])
+    if n_im > 0:
+        e_im = y_d_now - y_meas
+        gin = cp[CP_IM_G] * e_im
+        if not (valid and cs[CS_SAT] == 0.0 and math.isfinite(gin)):
+            gin = 0.0
+        c_0 = 0.0
+        c_1 = 0.0
+        c_2 = 0.0
+        for j in range(n_im):
+            o = CP_IM + 3 * j
+            s_im = CS_IM + 2 * j
+            w_j = cp[o + 2]
+            p_j = cs[s_im]
+            q_j = cs[s_im + 1]
+            c_0 += p_j
+            c_1 -= w_j * q_j
+            c_2 -= w_j * w_j * p_j
+            p_j += gin
+            cs[s_im] = cp[o] * p_j - cp[o + 1] * q_j
+            cs[s_im + 1] = cp[o + 1] * p_j + cp[o] * q_j
+        x_d += c_0
+        x_d_dot += c_1
+        x_d_ddot += c_2
     xi = cs[CS_XI]
     x_tilde = y_law - x_d
     m = LawModel(d_p, A_bw, B_bw, G_bw, A, B)

@@ -135,7 +135,8 @@ def controller_linearisation(cs, cp, y, u_applied=math.nan):
     own model, as in a loop without a report).
     """
     notch = [DK.CS_N1, DK.CS_N2] if cp[DK.CP_NOTCH] != 0.0 else []
-    slots = list(STATE_SLOTS) + notch + list(range(DK.N_CS_FIXED, cs.shape[0]))
+    im = list(range(DK.CS_IM, DK.CS_IM + 2 * int(cp[DK.CP_IM_N])))   # (3i)'s phasors
+    slots = list(STATE_SLOTS) + notch + im + list(range(DK.N_CS_FIXED, cs.shape[0]))
     n = len(slots)
 
     def f(c, yy):

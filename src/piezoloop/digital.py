@@ -64,14 +64,24 @@ NOTCH_GAINS = Gains(kappa_1=3000.0, kappa_I=2250000.0, lambda_=350.0, theta=300.
 the nominal plant (1.21) and at the highest-slope ±20 % corner of set 1 (1.35), realistic
 condition (the baselines' rule; docs/digital.md section 8, ``benchmarks/preview_design.py``)."""
 NOTCH_GAINS_BY_SET = {
-    1: NOTCH_GAINS,
-    2: Gains(kappa_1=2000.0, kappa_I=1000000.0, lambda_=200.0, theta=300.0),
-    3: Gains(kappa_1=4000.0, kappa_I=4000000.0, lambda_=300.0, theta=300.0),
+    1: Gains(kappa_1=3500.0, kappa_I=3062500.0, lambda_=300.0, theta=200.0,
+             internal_model_rate=5.0),
+    2: Gains(kappa_1=3000.0, kappa_I=2250000.0, lambda_=300.0, theta=200.0,
+             internal_model_rate=2.0),
+    3: Gains(kappa_1=3500.0, kappa_I=3062500.0, lambda_=400.0, theta=200.0,
+             internal_model_rate=10.0),
 }
-"""``corrected-notch`` gains by the same rule for each Table I set of the benchmark (the
-baselines are tuned per set too): ``python benchmarks/preview_design.py --set N``, the
-best of its nine candidates (set 2: 32.8 Hz, Ms 1.18 / 1.30; set 3: 63.2 Hz, 1.23 / 1.30;
-docs/baselines.md section 4a)."""
+"""``corrected-notch`` gains of the benchmark for each Table I set (the baselines are tuned
+per set too), with the internal model of the reference's lines (3i): by the same rule, the
+largest crossover with Ms <= 1.35 at the nominal plant and at the highest-slope ±20 %
+corner, the internal model's lines at 5, 10, 15, 20 Hz (every line set of the suite's
+references lies within them), over a grid of the outer pole p (kappa_1 = 2 p,
+kappa_I = p^2), lambda, theta and the internal model's rate g
+(``python benchmarks/internal_model_design.py --set N``; docs/digital.md section 10):
+set 1 58.5 Hz, Ms 1.21 / 1.35; set 2 49.2 Hz, 1.18 / 1.34; set 3 75.8 Hz, 1.26 / 1.34.
+Before issue 20 step 3: set 1 :data:`NOTCH_GAINS`, set 2 (p 1000, lambda 200, theta 300;
+32.8 Hz), set 3 (p 2000, lambda 300, theta 300; 63.2 Hz), no internal model (the grid had
+theta fixed at 300; docs/baselines.md section 4a)."""
 """Default gains of the digital law (``sample_time > 0``); derivation in docs/digital.md.
 
 The continuous-time mode keeps the paper's gains (:class:`~piezoloop.Gains`)."""
@@ -453,6 +463,50 @@ def _signal_pack(reference):
     raise PiezoloopError(f"reference must be a Reference or a signal, got {reference!r}")
 
 
+INTERNAL_MODEL_MAX_HZ = 20.0
+"""Highest line of the internal model (3i), Hz: half the lowest crossover of the
+``corrected-notch`` tunings (33-63 Hz, :data:`NOTCH_GAINS_BY_SET`), where the law's
+reference-to-position response keeps the phase under 90 degrees that the internal model's
+convergence needs (docs/digital.md section 10; lines above it are left out)."""
+
+
+INTERNAL_MODEL_MIN_HZ = 5.0
+"""Lowest line of the internal model (3i), and the lowest fundamental whose harmonics it
+takes, Hz. Below it the law's loop gain (above 10 at 5 Hz) already holds the model error
+under the sensor noise, and closely spaced lines (a 0.1 Hz sine's harmonics 0.1 Hz apart,
+within the resonances' width g) couple into slow modes of their own: with a 0.1 Hz sine's
+harmonics 5.0-5.7 Hz the realistic max error grew from 7.5 to 8.6 nm at g = 10 1/s, with a
+1 Hz sine's harmonics 1-8 Hz from 6.0 to 7.9 nm (docs/digital.md section 10)."""
+
+
+def internal_model_lines(ref, f0_hz=0.0, f_max_hz=None, f_min_hz=None):
+    """The internal model's lines (rad/s, at most ``_digital_kernels.IM_MAX``) for the
+    signal pack ``ref``: the harmonics ``k f0`` of ``f0_hz`` if given; else a one-sine
+    reference's harmonics, a multi-sine's own lines, a periodic piecewise polynomial's
+    (a triangle's) harmonics of its period; none for the others (steps). Lines outside
+    ``[f_min_hz, f_max_hz]`` are left out, and a fundamental below ``f_min_hz`` gives
+    none (its harmonics would be closer than ``f_min_hz``). Defaults:
+    :data:`INTERNAL_MODEL_MAX_HZ`, :data:`INTERNAL_MODEL_MIN_HZ`."""
+    f_max_hz = INTERNAL_MODEL_MAX_HZ if f_max_hz is None else f_max_hz
+    f_min_hz = INTERNAL_MODEL_MIN_HZ if f_min_hz is None else f_min_hz
+    w_max = 2.0 * math.pi * f_max_hz
+    w_min = 2.0 * math.pi * f_min_hz * (1.0 - 1e-12)
+    if f0_hz <= 0.0:
+        if ref[0] == DK.SIG_SINES and int(ref[2]) > 1:
+            lines = sorted(abs(float(ref[4 + 3 * i])) for i in range(int(ref[2])))
+            return tuple(w for w in lines if w_min <= w <= w_max)[:DK.IM_MAX]
+        if ref[0] == DK.SIG_SINES and int(ref[2]) == 1:
+            f0_hz = abs(float(ref[4])) / (2.0 * math.pi)
+        elif ref[0] == DK.SIG_PPOLY and ref[1] > 0.0:
+            f0_hz = 1.0 / float(ref[1])
+        else:
+            return ()
+    w0 = 2.0 * math.pi * f0_hz
+    if not w0 >= w_min:
+        return ()
+    return tuple(k * w0 for k in range(1, DK.IM_MAX + 1) if k * w0 <= w_max)
+
+
 def _dither_band(model, g):
     """The band lo < |h_hat| < hi where the dither (C7) may act (as _kernels._dither_band)."""
     never = (math.inf, math.inf)
@@ -646,6 +700,14 @@ def controller_pack(model, gains, sample_time, delay_samples, amplifier, referen
         cp[DK.CP_NOTCH] = 1.0
         cp[DK.CP_NB0:DK.CP_NA2 + 1] = _notch(notch[0], notch[1], Ts)
     ref = _signal_pack(reference)
+    if g.internal_model_rate > 0.0:
+        # (3i) the internal model of the reference's lines: z <- e^(i w Ts) (z + 2 g Ts e)
+        lines = internal_model_lines(ref, g.internal_model_hz)
+        cp[DK.CP_IM_N] = len(lines)
+        cp[DK.CP_IM_G] = 2.0 * g.internal_model_rate * Ts
+        for j, w in enumerate(lines):
+            o = DK.CP_IM + 3 * j
+            cp[o], cp[o + 1], cp[o + 2] = math.cos(w * Ts), math.sin(w * Ts), w
     if ref[0] == DK.SIG_SINES and ref[2] == 1.0:
         # (3r) one sine: its phase advanced by a rotation of w Ts a sample
         cp[DK.CP_ROT] = 1.0
@@ -716,8 +778,7 @@ def _digital_gains(gains, gain_options, law="corrected"):
         gains = to_pack("gains", {**base._asdict(), **gains}, Gains)
     else:
         gains = to_pack("gains", gains, Gains)
-    return validate_gains(gains._replace(**gain_options),
-                          "corrected" if law in SAMPLED_ONLY_LAW_KINDS else law)
+    return validate_gains(gains._replace(**gain_options), law)
 
 
 def check_delay_samples(delay_samples):

@@ -153,6 +153,14 @@ class Gains(NamedTuple):
         Frequency of the corrected law's dither, Hz.
     b_warn : float
         Slope of the other branch (µm/V) below which the dither starts.
+    internal_model_rate : float
+        ``corrected-notch`` and ``corrected-preview`` (sampled-data) only: the rate g
+        (1/s) of the internal model of the reference's lines (step (3i), docs/digital.md
+        section 10); 0 disables it.
+    internal_model_hz : float
+        The internal model's fundamental, Hz (its harmonics up to
+        ``digital.INTERNAL_MODEL_MAX_HZ``); 0: the reference's own lines (a periodic
+        reference's harmonics, a multi-sine's lines).
     """
 
     k_1: float = 20.0
@@ -166,6 +174,8 @@ class Gains(NamedTuple):
     dither_V: float = 0.05
     dither_hz: float = 500.0
     b_warn: float = 0.1
+    internal_model_rate: float = 0.0
+    internal_model_hz: float = 0.0
 
 
 class InitialConditions(NamedTuple):
@@ -329,6 +339,10 @@ def validate_plant(p):
     return PlantParams(**vals)
 
 
+INTERNAL_MODEL_LAWS = ("corrected-notch", "corrected-preview")
+"""The laws with the internal model of the reference (``Gains.internal_model_rate``)."""
+
+
 def validate_gains(g, controller):
     """Check gains (or a mapping of them) for a controller; raises PiezoloopError naming the parameter."""
     g = to_pack("gains", g, Gains)
@@ -341,7 +355,13 @@ def validate_gains(g, controller):
             raise PiezoloopError(f"{name} must be >= 0 (got {vals[name]})")
     if vals["h_sat"] < 0.0:
         raise PiezoloopError(f"h_sat must be >= 0 (got {vals['h_sat']}); 0 disables it")
-    if controller == "corrected":
+    for name in ("internal_model_rate", "internal_model_hz"):
+        if vals[name] < 0.0:
+            raise PiezoloopError(f"{name} must be >= 0 (got {vals[name]}); 0 disables it")
+    if vals["internal_model_rate"] != 0.0 and controller not in INTERNAL_MODEL_LAWS:
+        raise PiezoloopError(f"internal_model_rate is an option of the sampled-data laws "
+                             f"{' and '.join(INTERNAL_MODEL_LAWS)}, not of {controller!r}")
+    if controller in ("corrected",) + INTERNAL_MODEL_LAWS:
         if vals["b_min"] <= 0.0:
             raise PiezoloopError(f"b_min must be > 0 (got {vals['b_min']}): it is the divisor "
                                  "floor of the corrected law")
