@@ -71,9 +71,10 @@ def _error_line(r, f_hz, t_from):
 
 def test_the_internal_model_removes_a_model_errors_lines_from_the_error():
     """A 20 % gain error (the stage's d_p and A_bw 20 % above the model's), 10 Hz sine,
-    realistic delay and modes, no noise or converters: the error's components at 10 and
-    20 Hz (over whole periods after 1.5 s) fall to a small fraction of what they are
-    without the internal model; the others stay."""
+    realistic delay and modes, no noise or converters: the error's 10 Hz component (over
+    whole periods after 1.5 s) falls by more than 1000x with the internal model (its lines
+    10 and 20 Hz; the 20 Hz component is below 1e-4 µm either way, hysteresis being odd);
+    the 30 Hz one, not a line, stays."""
     m = pl.TABLE_I[1]
     plant = m._replace(d_p=1.2 * m.d_p, A_bw=1.2 * m.A_bw)
     opts = dict(sample_time=R["sample_time"], delay_samples=R["delay_samples"],
@@ -83,10 +84,10 @@ def test_the_internal_model_removes_a_model_errors_lines_from_the_error():
     g = digital.NOTCH_GAINS
     off = pl.simulate(1, "corrected-notch", gains=g, **opts)
     on = pl.simulate(1, "corrected-notch", gains=g._replace(internal_model_rate=5.0), **opts)
-    for f, floor in ((10.0, 1e-3), (20.0, 1e-4)):
-        assert _error_line(off, f, 1.5) > floor
-        assert _error_line(on, f, 1.5) < 0.02 * _error_line(off, f, 1.5)
-    assert _error_line(on, 30.0, 1.5) == pytest.approx(_error_line(off, 30.0, 1.5), rel=0.5)
+    assert _error_line(off, 10.0, 1.5) > 0.5                       # 0.88 µm
+    assert _error_line(on, 10.0, 1.5) < 1e-3 * _error_line(off, 10.0, 1.5)
+    # the third harmonic (30 Hz) is above the model's highest line: left as it was
+    assert _error_line(on, 30.0, 1.5) == pytest.approx(_error_line(off, 30.0, 1.5), rel=0.05)
 
 
 def test_the_internal_model_is_refused_where_it_does_not_act():
@@ -138,3 +139,11 @@ def test_the_exported_c_step_has_the_bits_of_the_internal_model(tmp_path):
     lib = compile_c(tmp_path)
     out = lib.steps(y, u_applied)
     np.testing.assert_array_equal(np.asarray(out).view(np.int64), reference.view(np.int64))
+
+
+def test_the_c_state_struct_holds_the_internal_models_slots():
+    """The templates' fixed-size ``im[16]`` is the kernel's 2 IM_MAX phasor slots."""
+    from importlib import resources
+    text = resources.files("piezoloop").joinpath("c", "piezoloop_controller.h.in").read_text()
+    assert f"im[{2 * DK.IM_MAX}]" in text
+    assert DK.CS_BUF - DK.CS_IM == 2 * DK.IM_MAX

@@ -772,17 +772,15 @@ def _controller_step(cs, cp, y, u_applied):
         c_1 = 0.0
         c_2 = 0.0
         for j in range(n_im):
-            o = CP_IM + 3 * j
-            s_im = CS_IM + 2 * j
-            w_j = cp[o + 2]
-            p_j = cs[s_im]
-            q_j = cs[s_im + 1]
+            w_j = cp[CP_IM + 3 * j + 2]
+            p_j = cs[CS_IM + 2 * j]
+            q_j = cs[CS_IM + 2 * j + 1]
             c_0 += p_j
             c_1 -= w_j * q_j
             c_2 -= w_j * w_j * p_j
             p_j += gin
-            cs[s_im] = cp[o] * p_j - cp[o + 1] * q_j
-            cs[s_im + 1] = cp[o + 1] * p_j + cp[o] * q_j
+            cs[CS_IM + 2 * j] = cp[CP_IM + 3 * j] * p_j - cp[CP_IM + 3 * j + 1] * q_j
+            cs[CS_IM + 2 * j + 1] = cp[CP_IM + 3 * j + 1] * p_j + cp[CP_IM + 3 * j] * q_j
         x_d += c_0
         x_d_dot += c_1
         x_d_ddot += c_2

@@ -65,7 +65,7 @@ the nominal plant (1.21) and at the highest-slope ±20 % corner of set 1 (1.35),
 condition (the baselines' rule; docs/digital.md section 8, ``benchmarks/preview_design.py``)."""
 NOTCH_GAINS_BY_SET = {
     1: Gains(kappa_1=3500.0, kappa_I=3062500.0, lambda_=300.0, theta=200.0,
-             internal_model_rate=5.0),
+             internal_model_rate=4.0),
     2: Gains(kappa_1=3000.0, kappa_I=2250000.0, lambda_=300.0, theta=200.0,
              internal_model_rate=2.0),
     3: Gains(kappa_1=3500.0, kappa_I=3062500.0, lambda_=400.0, theta=200.0,
@@ -78,7 +78,7 @@ corner, the internal model's lines at 5, 10, 15, 20 Hz (every line set of the su
 references lies within them), over a grid of the outer pole p (kappa_1 = 2 p,
 kappa_I = p^2), lambda, theta and the internal model's rate g
 (``python benchmarks/internal_model_design.py --set N``; docs/digital.md section 10):
-set 1 58.5 Hz, Ms 1.21 / 1.35; set 2 49.2 Hz, 1.18 / 1.34; set 3 75.8 Hz, 1.26 / 1.34.
+set 1 57.7 Hz, Ms 1.21 / 1.35; set 2 49.3 Hz, 1.19 / 1.35; set 3 77.0 Hz, 1.27 / 1.34.
 Before issue 20 step 3: set 1 :data:`NOTCH_GAINS`, set 2 (p 1000, lambda 200, theta 300;
 32.8 Hz), set 3 (p 2000, lambda 300, theta 300; 63.2 Hz), no internal model (the grid had
 theta fixed at 300; docs/baselines.md section 4a)."""
