@@ -310,7 +310,11 @@ def test_cli_choices_and_gain_flags_come_from_the_blocks():
               "h_sat": "--h-sat", "dither_V": "--dither-v", "dither_hz": "--dither-hz",
               "b_warn": "--b-warn"}
     assert {k: GAIN_FLAGS[k] for k in legacy} == legacy
+    from piezoloop.params import INTERNAL_MODEL_FIELDS
     for name, value in Gains()._asdict().items():
+        if name in INTERNAL_MODEL_FIELDS:       # the sampled laws' only: no continuous law's
+            assert name not in params
+            continue
         assert params[name].opts == [GAIN_FLAGS[name]] and params[name].default == value
         assert params[name].help
 

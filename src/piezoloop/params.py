@@ -341,6 +341,10 @@ def validate_plant(p):
 
 INTERNAL_MODEL_LAWS = ("corrected-notch", "corrected-preview")
 """The laws with the internal model of the reference (``Gains.internal_model_rate``)."""
+INTERNAL_MODEL_FIELDS = ("internal_model_rate", "internal_model_hz")
+"""The :class:`Gains` fields of the sampled laws' internal model only: no continuous law
+(``piezoloop.laws``) has them, so the command line has no flag for them (set them through
+``pl.simulate``, ``pl.Controller`` or ``gains=``)."""
 
 
 def validate_gains(g, controller):
