@@ -95,7 +95,7 @@ def test_parameter_struct_names_every_pack_slot_once(fields, n_fixed):
     (codegen.DIGITAL_STATE, DK.N_CS_FIXED + 1, "digital"),
     (codegen.BASELINE_STATE, BK.N_BS, "baseline")])
 def test_the_state_struct_names_every_state_slot_once(state, n_fixed, family):
-    slots = [slot for _, slot, _, _ in state]
+    slots = [slot + i for _, slot, n, _ in state for i in range(n or 1)]   # im: 2 IM_MAX
     assert sorted(slots) == list(range(n_fixed))
     header = codegen._keep(codegen._template(codegen.HEADER + ".in"), family)
     for name, _, _, ctype in state:
