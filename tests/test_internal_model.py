@@ -147,3 +147,16 @@ def test_the_c_state_struct_holds_the_internal_models_slots():
     text = resources.files("piezoloop").joinpath("c", "piezoloop_controller.h.in").read_text()
     assert f"im[{2 * DK.IM_MAX}]" in text
     assert DK.CS_BUF - DK.CS_IM == 2 * DK.IM_MAX
+
+
+def test_the_suites_corrected_notch_runs_with_its_internal_model():
+    """The benchmark's (and the quick suite's) corrected-notch rows run the set's tuning,
+    internal model included, and on a 10 Hz sine the model has its two lines."""
+    from piezoloop import benchmark_suite as S
+    case = S.Case("sine 10 Hz", Sine(40.0, 10.0), 0.05, "sine", 10.0)
+    r = S.run_one("corrected-notch", case, "realistic", 1, metrics_from=0.0)
+    assert r.scenario.gains == digital.NOTCH_GAINS_BY_SET[1]
+    assert r.scenario.gains.internal_model_rate > 0.0
+    ctrl = pl.Controller("corrected-notch", reference=case.signal, notch_hz=1000.0,
+                         sample_time=R["sample_time"], gains=r.scenario.gains)
+    assert ctrl.pack[DK.CP_IM_N] == 2
