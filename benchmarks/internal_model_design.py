@@ -1,7 +1,7 @@
 """Gains of ``corrected-notch`` with the internal model of the reference (3i), by the
 baselines' rule: ``digital.NOTCH_GAINS_BY_SET``.
 
-    python benchmarks/internal_model_design.py [--set 1] [--without]
+    python benchmarks/internal_model_design.py [--set 1] [--without] [--lines-hz 5]
 
 For each candidate (outer double pole p: kappa_1 = 2 p, kappa_I = p^2; inner rate lambda;
 observer theta; the internal model's rate g, its lines at 5, 10, 15 and 20 Hz, which hold
@@ -12,7 +12,8 @@ B_bw +20 %, G_bw +20 %): crossover and peak sensitivity. The rule (docs/baseline
 section 2): the largest crossover with Ms <= 1.35 at both. The candidates are the ones
 this design went through (docs/digital.md section 10): the best (p, lambda, theta) of a
 7 x 5 x 5 scan without the model with Ms headroom, each with a few rates g.
-``--without`` runs the same candidates with g = 0 (what the internal model costs in Ms).
+``--without`` runs the same candidates with g = 0 (what the internal model costs in Ms);
+``--lines-hz 50`` checks the 50 Hz sine's one line instead of 5-20 Hz.
 """
 
 import argparse
@@ -34,6 +35,8 @@ def main(argv=None):
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--set", type=int, default=1, choices=(1, 2, 3), help="Table I set")
     ap.add_argument("--without", action="store_true", help="the candidates with g = 0")
+    ap.add_argument("--lines-hz", type=float, default=5.0,
+                    help="the internal model's fundamental (5: lines 5-20 Hz; 50: one line)")
     args = ap.parse_args(argv)
     warnings.simplefilter("ignore")
     m = TABLE_I[args.set]
@@ -45,7 +48,7 @@ def main(argv=None):
     for p, lam, theta, g in CANDIDATES[args.set]:
         g = 0.0 if args.without else g
         gains = Gains(kappa_1=2.0 * p, kappa_I=p * p, lambda_=lam, theta=theta,
-                      internal_model_rate=g, internal_model_hz=5.0)
+                      internal_model_rate=g, internal_model_hz=args.lines_hz)
         a = analysis.loop(m, gains, 1e-4, 1, modes, controller="corrected-notch")
         b = analysis.loop(m, gains, 1e-4, 1, modes, controller="corrected-notch", plant=high)
         ms_a = a.peak_sensitivity if a.stable else float("inf")

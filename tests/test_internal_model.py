@@ -30,7 +30,8 @@ def test_the_lines_are_the_references_own_above_the_lowest():
     ms = MultiSine((30.0, 8.0, 4.0, 2.0, 1.0), (0.1, 2.0, 5.0, 10.0, 50.0), (0.0,) * 5)
     assert _hz(lines(pack(ms))) == pytest.approx([5.0, 10.0], rel=1e-12)
     assert lines(pack(Sine(60.0, 1.0))) == ()          # fundamental below 5 Hz: none
-    assert lines(pack(Sine(20.0, 50.0))) == ()         # above the highest line
+    assert _hz(lines(pack(Sine(20.0, 50.0)))) == pytest.approx([50.0], rel=1e-12)  # alone
+    assert lines(pack(Triangle(64.0, 100.0))) == ()    # above the highest fundamental
     assert lines(pack(Steps((0.5, 1.0), (10.0, 0.0), 0.02))) == ()
     assert _hz(lines(pack(Sine(60.0, 1.0)), f0_hz=5.0)) == pytest.approx(
         [5.0, 10.0, 15.0, 20.0], rel=1e-12)
@@ -101,17 +102,18 @@ def test_the_internal_model_is_refused_where_it_does_not_act():
 
 
 def test_the_suites_tunings_meet_the_rule_with_their_internal_model():
-    """Each set's corrected-notch tuning with its internal model (lines 5, 10, 15, 20 Hz:
-    every line set of the suite's references within them): Ms <= 1.35 at the nominal and
-    at the highest-slope ±20 % corner (the baselines' rule, docs/baselines.md section 2)."""
+    """Each set's corrected-notch tuning with its internal model (lines 5, 10, 15, 20 Hz,
+    which hold every line set of the suite's references below 20 Hz, and the one 50 Hz
+    line of the 50 Hz sine): Ms <= 1.35 at the nominal and at the highest-slope ±20 %
+    corner (the baselines' rule, docs/baselines.md section 2)."""
     for s, g in digital.NOTCH_GAINS_BY_SET.items():
         m = pl.TABLE_I[s]
         hi = m._replace(d_p=1.2 * m.d_p, A_bw=0.8 * m.A_bw, B_bw=1.2 * m.B_bw, G_bw=1.2 * m.G_bw)
         assert g.internal_model_rate > 0.0
-        for plant in (m, hi):
+        for plant, f0 in ((m, 5.0), (hi, 5.0), (m, 50.0), (hi, 50.0)):
             with warnings.catch_warnings():
                 warnings.simplefilter("ignore")
-                a = analysis.loop(m, g._replace(internal_model_hz=5.0), R["sample_time"],
+                a = analysis.loop(m, g._replace(internal_model_hz=f0), R["sample_time"],
                                   R["delay_samples"], R["modes"], plant=plant,
                                   controller="corrected-notch")
             assert a.stable and a.peak_sensitivity <= 1.35

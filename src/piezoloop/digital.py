@@ -470,6 +470,11 @@ reference-to-position response keeps the phase under 90 degrees that the interna
 convergence needs (docs/digital.md section 10; lines above it are left out)."""
 
 
+INTERNAL_MODEL_FUNDAMENTAL_MAX_HZ = 60.0
+"""A one-sine or periodic reference's fundamental above :data:`INTERNAL_MODEL_MAX_HZ` is still
+a line of the internal model up to this frequency, alone (its harmonics are not): one line
+at 50 Hz keeps the rule's Ms (set 1, g = 4: 1.33 at the highest-slope corner) where the
+harmonics of 10 Hz up to 60 Hz do not (1.36; docs/digital.md section 10)."""
 INTERNAL_MODEL_MIN_HZ = 5.0
 """Lowest line of the internal model (3i), and the lowest fundamental whose harmonics it
 takes, Hz. Below it the law's loop gain (above 10 at 5 Hz) already holds the model error
@@ -485,7 +490,8 @@ def internal_model_lines(ref, f0_hz=0.0, f_max_hz=None, f_min_hz=None):
     reference's harmonics, a multi-sine's own lines, a periodic piecewise polynomial's
     (a triangle's) harmonics of its period; none for the others (steps). Lines outside
     ``[f_min_hz, f_max_hz]`` are left out, and a fundamental below ``f_min_hz`` gives
-    none (its harmonics would be closer than ``f_min_hz``). Defaults:
+    none (its harmonics would be closer than ``f_min_hz``); a fundamental above
+    ``f_max_hz`` and up to :data:`INTERNAL_MODEL_FUNDAMENTAL_MAX_HZ` is the one line. Defaults:
     :data:`INTERNAL_MODEL_MAX_HZ`, :data:`INTERNAL_MODEL_MIN_HZ`."""
     f_max_hz = INTERNAL_MODEL_MAX_HZ if f_max_hz is None else f_max_hz
     f_min_hz = INTERNAL_MODEL_MIN_HZ if f_min_hz is None else f_min_hz
@@ -504,6 +510,8 @@ def internal_model_lines(ref, f0_hz=0.0, f_max_hz=None, f_min_hz=None):
     w0 = 2.0 * math.pi * f0_hz
     if not w0 >= w_min:
         return ()
+    if w_max < w0 <= 2.0 * math.pi * INTERNAL_MODEL_FUNDAMENTAL_MAX_HZ:
+        return (w0,)
     return tuple(k * w0 for k in range(1, DK.IM_MAX + 1) if k * w0 <= w_max)
 
 
