@@ -118,7 +118,7 @@ def published_as_coded_law(t, y, h_hat, u, gains, ref, model):
     return u_dot, h_d
 
 
-def corrected_law(t, y, x_hat, h_hat, u, xi, gains, ref, model):
+def corrected_law(t, y, x_hat, h_hat, u, xi, gains, ref, model, shift=(0.0, 0.0, 0.0)):
     """The corrected law of docs/corrected-law.md: (u_dot, h_d).
 
     Outer loop on the lumped input v = d_p u - h: ask for
@@ -130,7 +130,7 @@ def corrected_law(t, y, x_hat, h_hat, u, xi, gains, ref, model):
     v_d' uses y' estimated as A y + B v_hat.
     """
     A, B = -1.0 / model.tau, 1.0 / model.tau
-    x_d, x_d_dot, x_d_ddot = reference_signal(t, ref)
+    x_d, x_d_dot, x_d_ddot = (a + b for a, b in zip(reference_signal(t, ref), shift))
     x_tilde = y - x_d
     v_hat = model.d_p * u - h_hat
     y_dot_hat = A * y + B * v_hat
@@ -571,7 +571,7 @@ class CorrectedLawReference:
     """
 
     def __init__(self, model, gains, Ts, delay, amplifier, ref, x_hat0, h_hat0, u0,
-                 law="corrected", notch_ba=None):
+                 law="corrected", notch_ba=None, im_lines=(), im_rate=0.0):
         import types
         self.m, self.Ts, self.delay, self.ref = model, Ts, delay, ref
         self.law, self.gains = law, gains
@@ -601,10 +601,16 @@ class CorrectedLawReference:
         self.u_min, self.u_max = amplifier.u_min, amplifier.u_max
         self.slew = math.inf if amplifier.slew_V_per_ms is None else 1e3 * amplifier.slew_V_per_ms
         self.u_dot = 0.0
+        # (3i) the internal model (docs/digital.md section 10): one phasor z_j a line
+        self.im_w = [float(w) for w in im_lines]
+        self.im_z = [0j] * len(self.im_w)
+        self.im_rate = float(im_rate)
+        self.sat = False
 
     def step(self, y, u_applied):
         m, Ts = self.m, self.Ts
         t = self.k * Ts
+        y_raw = y
         if self.k > 0:                                         # (1)
             self.z[1] = bw_jump_closed_form(self.z[1], u_applied - self.u_applied, m)
             self.u_applied = u_applied
@@ -629,16 +635,29 @@ class CorrectedLawReference:
             h_pred = bw_jump_closed_form(h_pred, self.u - self.u_applied, m)
         if self.h_sat > 0:
             h_pred = min(max(h_pred, -self.h_sat), self.h_sat)
+        shift = (0.0, 0.0, 0.0)
+        if self.im_w and self.im_rate > 0:                     # (3i)
+            # c = sum p_j, c' = -sum w_j q_j, c'' = -sum w_j^2 p_j (before the update);
+            # z_j <- exp(i w_j Ts) (z_j + 2 g Ts e), e = y_d(t_k) - y_k (the raw reading),
+            # not advanced while the last command sat at a limit
+            e = reference_signal(t, self.ref)[0] - y_raw
+            gin = 0.0 if self.sat else 2.0 * self.im_rate * Ts * e
+            shift = (sum(z.real for z in self.im_z),
+                     -sum(w * z.imag for w, z in zip(self.im_w, self.im_z)),
+                     -sum(w * w * z.real for w, z in zip(self.im_w, self.im_z)))
+            self.im_z = [complex(math.cos(w * Ts), math.sin(w * Ts)) * (z + gin)
+                         for w, z in zip(self.im_w, self.im_z)]
         if self.law.startswith("corrected"):                   # (3)
             u_dot, _ = corrected_law(t_law, y_law, x_law, h_pred, self.u, self.xi, self.g,
-                                     self.ref, m)
+                                     self.ref, m, shift=shift)
         else:
             law = published_law if self.law == "published" else published_as_coded_law
             u_dot, _ = law(t, y, h_pred, self.u, self.gains, self.ref, m)
         u_dot = min(max(u_dot, -self.slew), self.slew)         # (4)
         u_new = min(max(self.u + Ts * u_dot, self.u_min), self.u_max)
         if self.u_min < u_new < self.u_max and self.law.startswith("corrected"):
-            self.xi += Ts * (y_law - reference_signal(t_law, self.ref)[0])
+            self.xi += Ts * (y_law - reference_signal(t_law, self.ref)[0] - shift[0])
+        self.sat = not (self.u_min < u_new < self.u_max)
         u_cmd = u_new
         if self.midpoint:                                      # (4m)
             u_cmd = min(max(self.u + 0.5 * (u_new - self.u), self.u_min), self.u_max)
@@ -646,6 +665,19 @@ class CorrectedLawReference:
             self.line = self.line[1:] + [u_cmd]
         self.u, self.u_dot, self.k = u_new, u_dot, self.k + 1
         return u_cmd
+
+
+def internal_model_lines_of_sine(f_hz, f_min_hz=5.0, f_max_hz=20.0, f_alone_max_hz=60.0,
+                                 most=8):
+    """The internal model's lines (rad/s) for a one-sine reference of ``f_hz``, by the rule
+    of docs/digital.md section 10: its harmonics within [5, 20] Hz, none for a fundamental
+    below 5 Hz, a fundamental in (20, 60] Hz alone; at most 8."""
+    if f_hz < f_min_hz * (1 - 1e-12):
+        return ()
+    if f_max_hz < f_hz <= f_alone_max_hz:
+        return (2 * math.pi * f_hz,)
+    return tuple(2 * math.pi * k * f_hz for k in range(1, most + 1)
+                 if k * f_hz <= f_max_hz * (1 + 1e-12))
 
 
 def notch_tustin(f_hz, zeta_zero, zeta_pole, Ts):

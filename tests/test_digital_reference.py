@@ -63,9 +63,13 @@ def reference_loop(sc, n, reference=None, method="zoh"):
                              sc.sensor, sc.modes, sc.creep, ic.x, ic.h, ic.u, method=method)
     if sc.controller in LAWS:
         ba = R.notch_tustin(sc.notch[0], sc.notch[1], 0.5, sc.sample_time) if sc.notch else None
+        g_im = getattr(sc.gains, "internal_model_rate", 0.0)
+        lines = (R.internal_model_lines_of_sine(ref.frequency) if g_im > 0
+                 and getattr(sc.gains, "internal_model_hz", 0.0) == 0.0 else ())
         ctrl = R.CorrectedLawReference(sc.model, sc.gains, sc.sample_time, sc.delay_samples,
                                        sc.amplifier, ref, ic.x_hat, ic.h_hat, ic.u,
-                                       law=sc.controller, notch_ba=ba)
+                                       law=sc.controller, notch_ba=ba, im_lines=lines,
+                                       im_rate=g_im)
     else:
         tu = sc.gains
         ba = (R.notch_tustin(tu.notch_hz, tu.notch_zeta, 0.5, sc.sample_time)
