@@ -33,13 +33,16 @@ asymmetric hysteresis", *J. Eng. Mech.* 132(6), 610-618, 2006.
 """
 
 import itertools
+import math
 from typing import NamedTuple
 
 import numpy as np
 from numba import njit
 
+from .. import _digital_kernels as DK
 from .. import _kernels as K
-from .._kernels import ASSEMBLER, L_M0, L_X, PK_D_P
+from .._digital_kernels import _bw_segment, _dh_integral, amp_lag
+from .._kernels import ASSEMBLER, JIT, L_M0, L_X, PK_D_P, sgn
 
 
 PUBLISHED_BETAS = {"B_bw": 0.0032, "beta_2": 0.0035, "beta_3": -0.0010, "beta_4": -0.0003,
@@ -169,6 +172,16 @@ class GeneralizedBoucWen(NamedTuple):
     def initial_state(self, h0=0.0):
         return np.array([float(h0)])
 
+    def sampled_pack(self, initial, model, n_linear):
+        """The sampled plant's part (``digital.plant_pack``): ``(slots, pp_extra, h,
+        ps_extra)``: d_p, A_bw, B_bw, G_bw in the Bouc-Wen block's pack slots, then
+        ``beta_2..beta_6, n_bw`` after the matrices (``GP_*``), h(0); no states of its own
+        (h is ``ps[PS_H]``, as the Bouc-Wen block's)."""
+        return ({DK.PP_D_P: self.d_p, DK.PP_A_BW: self.A_bw, DK.PP_B_BW: self.B_bw,
+                 DK.PP_G_BW: self.G_bw},
+                np.array([self.beta_2, self.beta_3, self.beta_4, self.beta_5, self.beta_6,
+                          self.n_bw], dtype=float), float(initial.h), np.zeros(0))
+
     def check(self):
         """The model's own conditions (after ``models.validate``'s finiteness): a message
         or None."""
@@ -192,9 +205,229 @@ def generalized_bouc_wen_plant(z, u, u_dot, delta_x, delta_h, pk, lay, dz):
     return v
 
 
-# no sampled plant yet: the sampled-data loop refuses this model (digital.true_plant)
-K.register_plant(GeneralizedBoucWen, generalized_bouc_wen_plant)
+# --- the sampled plant (docs/models.md, "Generalized Bouc-Wen", "The sampled plant") -------
 
+# slots of GeneralizedBoucWen.sampled_pack's pp_extra, after the ZOH matrices
+GP_BETA_2, GP_BETA_3, GP_BETA_4, GP_BETA_5, GP_BETA_6, GP_N_BW = 0, 1, 2, 3, 4, 5
+
+JUMP_STEP_COUPLING = 0.02
+"""n != 1: the RK4 steps of :func:`gbw_jump` in u are at most ``0.02 / L`` (V) long, L =
+n |psi| |h|^(n-1) the local Lipschitz constant of dh/du in h, so each step's local error is
+about (L drho)^5 / 120 = 2.7e-11 of h (measured: ``tests/test_gbw_sampled.py``)."""
+JUMP_STEP_MAX = 1.0
+"""n != 1: and at most 1 V."""
+JUMP_H_FLOOR = 1e-9
+"""n < 1: |h| (µm) below which L is taken at this floor (L is infinite at h = 0)."""
+JUMP_MAX_STEPS = 100000
+"""n != 1: a bound on the RK4 steps of one jump (a safety net; a sample's jump takes one)."""
+
+
+@njit(**JIT)
+def _psi_rest(s, su, sigma, b2, b3, b4, b5, b6):
+    """psi's beta terms on a piece of constant sgn(u_dot) = s, sgn(u) = su, sgn(h) = sigma."""
+    return b2 * s * su + b3 * su * sigma + b4 * s + b5 * sigma + b6 * su
+
+
+@njit(**JIT)
+def _rk4_in_u(h, a, sp, n_bw, d):
+    """One classical RK4 step of length ``d`` (V) of dh/drho = a - sp |h|^n (sp = s psi)."""
+    k1 = a - sp * abs(h) ** n_bw
+    k2 = a - sp * abs(h + 0.5 * d * k1) ** n_bw
+    k3 = a - sp * abs(h + 0.5 * d * k2) ** n_bw
+    k4 = a - sp * abs(h + d * k3) ** n_bw
+    return h + d / 6.0 * (k1 + 2.0 * k2 + 2.0 * k3 + k4)
+
+
+@njit(**JIT)
+def _piece_rk4(h, a, sp, sigma, n_bw, rho):
+    """h after a length ``rho`` (V) of dh/drho = a - sp |h|^n, in RK4 steps, or, where h
+    reaches 0 on the way, ``(0, the length at which it does)``: ``(h, length covered)``.
+
+    The piece's psi (``sp``, with the sgn(h) = sigma of its start) is continued through
+    h = 0, where the right-hand side is continuous, so a step that crosses 0 is a smooth
+    step; the crossing's length is then found by bisection on that step's length
+    (60 halvings: to the rounding of the length)."""
+    done = 0.0
+    for _ in range(JUMP_MAX_STEPS):
+        if done >= rho:
+            break
+        lip = n_bw * abs(sp) * max(abs(h), JUMP_H_FLOOR) ** (n_bw - 1.0)
+        d = min(rho - done, JUMP_STEP_MAX)
+        if lip * d > JUMP_STEP_COUPLING:
+            d = JUMP_STEP_COUPLING / lip
+        h_new = _rk4_in_u(h, a, sp, n_bw, d)
+        if h != 0.0 and h_new * sigma <= 0.0:
+            lo, hi = 0.0, d
+            for _ in range(60):
+                mid = 0.5 * (lo + hi)
+                if _rk4_in_u(h, a, sp, n_bw, mid) * sigma > 0.0:
+                    lo = mid
+                else:
+                    hi = mid
+            return 0.0, done + hi
+        h = h_new
+        done += d
+    return h, rho
+
+
+@njit(**JIT)
+def gbw_jump(h, u0, u1, A_bw, B_bw, G_bw, b2, b3, b4, b5, b6, n_bw):
+    """Generalized Bouc-Wen state after the voltage moves monotonically from ``u0`` to
+    ``u1`` (V): (G1) integrated in u.
+
+    Parameters
+    ----------
+    h : float
+        Hysteresis state before the move, µm.
+    u0, u1 : float
+        Voltage before and after, V (psi's sgn(u) terms need the levels, not only the step).
+    A_bw, B_bw, G_bw, b2, b3, b4, b5, b6, n_bw : float
+        The (G1) parameters (``GeneralizedBoucWen``'s fields; b_i = beta_i).
+
+    Returns
+    -------
+    float
+        h after the move, µm.
+
+    Notes
+    -----
+    (G1) is rate independent: with ``rho = s (u - u0)``, ``s = sgn(u1 - u0)``,
+    ``dh/drho = s A_bw - s |h|^n psi``. psi is constant on each piece of constant
+    ``sgn(u)`` (su) and ``sgn(h)`` (sigma): the move is cut where u passes 0 (only where
+    beta_2, beta_3 or beta_6 is not 0: otherwise psi does not see sgn(u)) and where h does.
+    On a piece, for n = 1, ``|h| = sigma h`` and the ODE is linear,
+    ``dh/drho = a - k h`` with ``a = s A_bw``, ``k = s sigma psi =
+    B_bw + s sigma G_bw + s sigma (beta terms)``: :func:`bw_jump`'s closed form
+    (``_bw_segment``) and its crossing of h = 0; with the betas at 0 this is bw_jump's
+    arithmetic, operation for operation (the added term is an exact 0: its bits). For
+    n != 1 a piece is integrated by RK4 in rho (:func:`_piece_rk4`, steps of at most
+    :data:`JUMP_STEP_COUPLING` / L). From h = 0 the flow leaves 0 with the sign of a, so
+    h crosses 0 at most once per piece of u: at most four pieces.
+    """
+    du = u1 - u0
+    if du == 0.0:
+        return h
+    s = 1.0 if du > 0.0 else -1.0
+    rem = abs(du)
+    a = s * A_bw
+    split_u = b2 != 0.0 or b3 != 0.0 or b6 != 0.0
+    u = u0
+    for _ in range(8):
+        # (1) the piece: sgn(u) along it (from u = 0 the move's), where it ends in u
+        su = sgn(u)
+        if su == 0.0:
+            su = s
+        rho = rem
+        if split_u and su != s and abs(u) < rem:
+            rho = abs(u)
+        # (2) sgn(h) along it; at h = 0 the flow decides (dh/drho = a there)
+        sigma = sgn(h)
+        if sigma == 0.0:
+            sigma = sgn(a)
+        rest = _psi_rest(s, su, sigma, b2, b3, b4, b5, b6)
+        if n_bw == 1.0:
+            # (3a) n = 1: linear on the piece, bw_jump's closed form
+            k = B_bw + s * sigma * G_bw + s * sigma * rest
+            h_end = _bw_segment(h, a, k, rho)
+            if h == 0.0 or h_end * sigma > 0.0:
+                h_new, covered = h_end, rho
+            else:
+                if k == 0.0:
+                    rho_0 = -h / a
+                else:
+                    h_eq = a / k
+                    rho_0 = -math.log(-h_eq / (h - h_eq)) / k
+                h_new, covered = 0.0, min(rho_0, rho)
+        else:
+            # (3b) n != 1: RK4 in u on the piece, stopping where h reaches 0
+            psi = B_bw * s * sigma + G_bw + rest
+            h_new, covered = _piece_rk4(h, a, s * psi, sigma, n_bw, rho)
+        h = h_new
+        if covered >= rem:
+            return h
+        # (4) the rest of the move from the piece's end (u = 0 exactly where it ends there)
+        #     (a piece that stops short of its length stopped at h = 0; one that ran its
+        #     length short of the move's stopped at u = 0)
+        u = u + s * covered if covered < rho else 0.0
+        rem = rem - covered
+    return h
+
+
+@njit(**JIT)   # a call, not inlined: Dahl's note below register_plant (models/dahl.py)
+def gbw_advance(ps, pp, level, t0):
+    """The sampled generalized Bouc-Wen plant over one sample [t0, t0 + Ts) under ``level``.
+
+    Notes
+    -----
+    :func:`~piezoloop._digital_kernels._plant_advance` line for line, with
+    :func:`gbw_jump` for ``bw_jump``: without amplifier bandwidth the output jumps to
+    ``level`` at t0 and (G1) moves h across the step (exactly for n = 1); then u is held, so
+    h moves only by ``delta_h`` (its integral, exact) and the linear part takes its exact
+    ZOH substeps on ``v = d_p u - h``. With a bandwidth the output follows
+    :func:`~piezoloop._digital_kernels.amp_lag` (monotone within the sample), h jumps along
+    it to each substep's middle and end, and v at the middle drives the linear part.
+    """
+    # (0) unpack
+    d_p = pp[DK.PP_D_P]
+    A_bw = pp[DK.PP_A_BW]
+    B_bw = pp[DK.PP_B_BW]
+    G_bw = pp[DK.PP_G_BW]
+    wc = pp[DK.PP_WC]
+    slew = pp[DK.PP_SLEW]
+    n_sub = int(pp[DK.PP_N_SUB])
+    n = int(pp[DK.PP_N])
+    o = DK.PP_MAT + n * (n + 4)
+    b2 = pp[o + GP_BETA_2]
+    b3 = pp[o + GP_BETA_3]
+    b4 = pp[o + GP_BETA_4]
+    b5 = pp[o + GP_BETA_5]
+    b6 = pp[o + GP_BETA_6]
+    n_bw = pp[o + GP_N_BW]
+    dts = pp[DK.PP_TS] / n_sub
+    o_phi = DK.PP_MAT
+    o_gam = DK.PP_MAT + n * n
+    o_tmp = DK.PS_S + n
+    dx = pp[DK.PP_DIST]
+    x_sine = pp[DK.PP_DIST + 1] != 0.0
+    h_dist = pp[DK.PP_DIST + 4] != 0.0 or pp[DK.PP_DIST + 5] != 0.0
+    h = ps[DK.PS_H]
+    u_a = ps[DK.PS_U_A]
+    # (1) ZOH amplifier: the staircase jump, (G1) in u across it
+    if wc == 0.0:
+        h = gbw_jump(h, u_a, level, A_bw, B_bw, G_bw, b2, b3, b4, b5, b6, n_bw)
+        u_a = level
+    u_m = u_a
+    for j in range(n_sub):
+        ta = t0 + j * dts
+        h_m = h
+        # (2) with a bandwidth: the output along the substep, h along it
+        if wc != 0.0:
+            u_m = amp_lag(u_a, level, 0.5 * dts, wc, slew)
+            u_e = amp_lag(u_a, level, dts, wc, slew)
+            h_m = gbw_jump(h, u_a, u_m, A_bw, B_bw, G_bw, b2, b3, b4, b5, b6, n_bw)
+            h = gbw_jump(h_m, u_m, u_e, A_bw, B_bw, G_bw, b2, b3, b4, b5, b6, n_bw)
+            u_a = u_e
+        # (3) delta_h: its integral is exact, its midpoint value enters v
+        if h_dist:
+            h_m += _dh_integral(pp, DK.PP_DIST, ta, ta + 0.5 * dts)
+            h += _dh_integral(pp, DK.PP_DIST, ta, ta + dts)
+        if x_sine:
+            dx = pp[DK.PP_DIST] + pp[DK.PP_DIST + 1] * math.sin(
+                pp[DK.PP_DIST + 2] * (ta + 0.5 * dts) + pp[DK.PP_DIST + 3])
+        v = d_p * u_m - h_m
+        # (4) (1b) + creep + modes + sensor filter: exact ZOH of the substep
+        for i in range(n):
+            acc = pp[o_gam + 2 * i] * v + pp[o_gam + 2 * i + 1] * dx
+            for m in range(n):
+                acc += pp[o_phi + n * i + m] * ps[DK.PS_S + m]
+            ps[o_tmp + i] = acc
+        for i in range(n):
+            ps[DK.PS_S + i] = ps[o_tmp + i]
+    ps[DK.PS_H] = h
+    ps[DK.PS_U_A] = u_a
+
+
+K.register_plant(GeneralizedBoucWen, generalized_bouc_wen_plant, gbw_advance)
 # Last step of the import: drop this module's cached kernels if its sources changed.
 from .. import _numba_cache  # noqa: E402
 _numba_cache.drop_if_sources_changed(__file__)
