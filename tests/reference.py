@@ -1314,3 +1314,76 @@ def grasp_metrics_reference(t, force, obj, t_det, t_all, F_d, ramp, release, win
     out["contact_detected_s"] = list(t_det)
     out["grasp_start_s"] = t_all
     return out
+
+
+# --- the generalized Bouc-Wen plant sampled (docs/models.md, "Generalized Bouc-Wen") ------
+
+def gbw_jump_ode(h0, u0, u1, g, rtol=1e-13, atol=1e-15):
+    """h after the voltage moves monotonically from ``u0`` to ``u1`` (V): (G1) integrated
+    in u with ``solve_ivp`` (DOP853), ``dh/du = h_dot / u_dot`` of
+    :func:`generalized_bouc_wen_f` at ``u_dot = sgn(u1 - u0)``. psi jumps where u or h
+    passes 0: u = 0 is a break of the span, h = 0 an event, so each piece is smooth."""
+    if u1 == u0:
+        return h0
+    s = 1.0 if u1 > u0 else -1.0
+
+    def rhs(u, h):
+        return [generalized_bouc_wen_f(h[0], u, s, g) / s]
+
+    def zero(u, h):
+        return h[0]
+    zero.terminal = True
+    ends = [0.0, u1] if (u0 < 0.0 < u1 or u1 < 0.0 < u0) else [u1]
+    u, h = float(u0), float(h0)
+    for end in ends:
+        while True:
+            sol = solve_ivp(rhs, (u, end), [h], method="DOP853", rtol=rtol, atol=atol,
+                            events=zero if h != 0.0 else None)
+            if sol.status == 1:             # reached h = 0: continue from exactly 0
+                u, h = float(sol.t_events[0][0]), 0.0
+                continue
+            u, h = end, float(sol.y[0, -1])
+            break
+    return h
+
+
+def gbw_staircase_ode(levels, Ts, u_init, g, x0, h0, ramp=1e-10, rtol=1e-12, atol=1e-13):
+    """x and h of (G1)-(1b) in time at the end of each sample of the staircase ``levels``
+    (V, held for ``Ts`` s, from ``u_init``): each step is a linear ramp of ``ramp`` s
+    (u_dot = du / ramp), integrated in time with ``solve_ivp`` (h = 0 an event), then the
+    level held (h constant, x relaxes). A ramp in place of the jump moves x by about
+    ``ramp / (2 tau)`` of the step of v: 1e-7 of it at the defaults."""
+    def rhs_ramp(t, w, ua, ud):
+        u = ua + ud * t
+        return [generalized_bouc_wen_f(w[0], u, ud, g), (g.d_p * u - w[0] - w[1]) / g.tau]
+
+    def zero(t, w, ua, ud):
+        return w[0]
+    zero.terminal = True
+
+    def rhs_hold(t, w, u):
+        return [0.0, (g.d_p * u - w[0] - w[1]) / g.tau]
+
+    h, x, u_prev = float(h0), float(x0), float(u_init)
+    xs, hs = [], []
+    for level in levels:
+        ud = (level - u_prev) / ramp
+        t = 0.0
+        # psi jumps where u passes 0: a break of the ramp
+        t_u0 = -u_prev / ud if ud != 0.0 and u_prev * level < 0.0 else None
+        for end in ([t_u0, ramp] if t_u0 is not None else [ramp]):
+            while ud != 0.0 and t < end:
+                sol = solve_ivp(rhs_ramp, (t, end), [h, x], method="DOP853", rtol=rtol,
+                                atol=atol, args=(u_prev, ud),
+                                events=zero if h != 0.0 else None)
+                if sol.status == 1:
+                    t, h, x = float(sol.t_events[0][0]), 0.0, float(sol.y_events[0][0][1])
+                    continue
+                t, h, x = end, float(sol.y[0, -1]), float(sol.y[1, -1])
+        sol = solve_ivp(rhs_hold, (ramp if ud != 0.0 else 0.0, Ts), [h, x], method="DOP853",
+                        rtol=rtol, atol=atol, args=(level,))
+        x = float(sol.y[1, -1])
+        xs.append(x)
+        hs.append(h)
+        u_prev = level
+    return np.array(xs), np.array(hs)

@@ -20,7 +20,7 @@ import pytest
 import piezoloop as pl
 from piezoloop import TABLE_I, Gains, PiezoloopError, digital
 from piezoloop import _digital_kernels as DK
-from piezoloop.models import GeneralizedBoucWen, PrandtlIshlinskii, play_exact
+from piezoloop.models import PrandtlIshlinskii, play_exact
 
 SET1 = TABLE_I[1]
 REST = pl.InitialConditions(x=0.0, h=0.0, x_hat=0.0, h_hat=0.0, u=0.0)
@@ -110,9 +110,6 @@ def test_pi_plant_runs_every_baseline_and_refuses_what_it_cannot_have(pi_plant):
                     sample_time=1e-4, warn=False)
     with pytest.raises(PiezoloopError, match="BoucWen"):
         pl.simulate(params=pi_plant, model=pi_plant, t_end=0.1, sample_time=1e-4, warn=False)
-    with pytest.raises(PiezoloopError, match="GeneralizedBoucWen"):
-        pl.simulate(params=GeneralizedBoucWen.from_bouc_wen(SET1), t_end=0.1,
-                    sample_time=1e-4, warn=False)
 
 
 # --- the published law, digital -----------------------------------------------------------

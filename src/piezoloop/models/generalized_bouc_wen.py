@@ -210,12 +210,19 @@ def generalized_bouc_wen_plant(z, u, u_dot, delta_x, delta_h, pk, lay, dz):
 # slots of GeneralizedBoucWen.sampled_pack's pp_extra, after the ZOH matrices
 GP_BETA_2, GP_BETA_3, GP_BETA_4, GP_BETA_5, GP_BETA_6, GP_N_BW = 0, 1, 2, 3, 4, 5
 
-JUMP_STEP_COUPLING = 0.02
-"""n != 1: the RK4 steps of :func:`gbw_jump` in u are at most ``0.02 / L`` (V) long, L =
-n |psi| |h|^(n-1) the local Lipschitz constant of dh/du in h, so each step's local error is
-about (L drho)^5 / 120 = 2.7e-11 of h (measured: ``tests/test_gbw_sampled.py``)."""
+JUMP_STEP_COUPLING = 0.005
+"""n != 1: the RK4 steps of :func:`gbw_jump` in u are at most ``0.005 / L`` (V) long, L =
+n |psi| |h|^(n-1) the local Lipschitz constant of dh/du in h, so where |h|^n is smooth each
+step's local error is about (L drho)^5 / 120 = 3e-14 of h. A sample's move (0.06 V at
+100 V, 1 Hz, Ts = 1e-4 s) is one step; the error of whole moves against solve_ivp:
+``tests/test_gbw_sampled.py`` and docs/models.md."""
 JUMP_STEP_MAX = 1.0
 """n != 1: and at most 1 V."""
+JUMP_NEAR_ZERO = 0.0625
+"""n != 1: and at most |h| / (16 |dh/du|): near h = 0 the steps shrink with |h| (|h|^n is
+not smooth at 0), geometrically towards it and away from it."""
+JUMP_STEP_MIN = 1e-9
+"""n != 1: but at least 1e-9 V (the step that reaches h = 0 from |h| ~ 1e-9 |A_bw| µm)."""
 JUMP_H_FLOOR = 1e-9
 """n < 1: |h| (µm) below which L is taken at this floor (L is infinite at h = 0)."""
 JUMP_MAX_STEPS = 100000
@@ -251,10 +258,15 @@ def _piece_rk4(h, a, sp, sigma, n_bw, rho):
     for _ in range(JUMP_MAX_STEPS):
         if done >= rho:
             break
-        lip = n_bw * abs(sp) * max(abs(h), JUMP_H_FLOOR) ** (n_bw - 1.0)
-        d = min(rho - done, JUMP_STEP_MAX)
-        if lip * d > JUMP_STEP_COUPLING:
-            d = JUMP_STEP_COUPLING / lip
+        ah = abs(h)
+        lip = n_bw * abs(sp) * max(ah, JUMP_H_FLOOR) ** (n_bw - 1.0)
+        d = JUMP_STEP_COUPLING / lip if lip > 0.0 else JUMP_STEP_MAX
+        # near h = 0, |h|^n is not smooth (its derivatives of order > n blow up): steps
+        # of at most JUMP_NEAR_ZERO |h| / |h'|, geometric towards and away from 0
+        slope = abs(a - sp * ah ** n_bw)
+        if slope * d > JUMP_NEAR_ZERO * ah:
+            d = JUMP_NEAR_ZERO * ah / slope
+        d = min(max(d, JUMP_STEP_MIN), JUMP_STEP_MAX, rho - done)
         h_new = _rk4_in_u(h, a, sp, n_bw, d)
         if h != 0.0 and h_new * sigma <= 0.0:
             lo, hi = 0.0, d
