@@ -1248,7 +1248,10 @@ def _sampled_blocks(set, params, model, disturbance, sensor, amplifier):
         raise PiezoloopError(f"disturbance must be one of {', '.join(DISTURBANCES)}, "
                              f"got {disturbance!r}")
     validate_finite_pack(dist, "disturbance")
-    if type(plant) is not PlantParams and (dist.h_offset != 0.0 or dist.h_amplitude != 0.0):
+    # delta_h enters a plant whose state is the hysteresis h of (1a)/(G1) (its advance
+    # adds delta_h's integral to h); the others (PI's plays, Dahl's z) are refused
+    if (tuple(plant.state_names) != ("h",)
+            and (dist.h_offset != 0.0 or dist.h_amplitude != 0.0)):
         raise PiezoloopError(f"a {plant.kind} plant has no h: delta_h (the disturbance's "
                              f"h part) must be 0")
     for label, obj, cls in (("sensor", sensor, Sensor), ("amplifier", amplifier, Amplifier)):
