@@ -1387,3 +1387,41 @@ def gbw_staircase_ode(levels, Ts, u_init, g, x0, h0, ramp=1e-10, rtol=1e-12, ato
         hs.append(h)
         u_prev = level
     return np.array(xs), np.array(hs)
+
+
+def gbw_lagged_staircase_ode(levels, Ts, u_init, g, wc, slew, x0, h0, rtol=1e-11,
+                             atol=1e-12):
+    """x and h of (G1)-(1b) at the end of each sample when the staircase ``levels`` drives a
+    first-order amplifier ``u_a' = clip(wc (level - u_a), -slew, slew)`` (rad/s, V/s):
+    ``[u_a, h, x]`` in time with ``solve_ivp``, h = 0 and u_a = 0 events (psi jumps there)."""
+    def rhs(t, w, level):
+        ud = min(max(wc * (level - w[0]), -slew), slew)
+        return [ud, generalized_bouc_wen_f(w[1], w[0], ud, g), (g.d_p * w[0] - w[1] - w[2]) / g.tau]
+
+    def h_zero(t, w, level):
+        return w[1]
+    h_zero.terminal = True
+
+    def u_zero(t, w, level):
+        return w[0]
+    u_zero.terminal = True
+
+    w = np.array([u_init, h0, x0], dtype=float)
+    xs, hs = [], []
+    for level in levels:
+        t = 0.0
+        while t < Ts:
+            events = [e for e, v in ((h_zero, w[1]), (u_zero, w[0])) if v != 0.0]
+            sol = solve_ivp(rhs, (t, Ts), w, method="DOP853", rtol=rtol, atol=atol,
+                            args=(level,), events=events or None)
+            if sol.status == 1:
+                for e, te, ye in zip(events, sol.t_events, sol.y_events):
+                    if te.size:
+                        t, w = float(te[0]), ye[0].copy()
+                        w[1 if e is h_zero else 0] = 0.0
+                        break
+                continue
+            t, w = Ts, sol.y[:, -1].copy()
+        xs.append(w[2])
+        hs.append(w[1])
+    return np.array(xs), np.array(hs)

@@ -11,7 +11,8 @@ integrations:
   the bits of the Bouc-Wen plant's, with a slewing amplifier, an amplifier bandwidth and
   the paper's disturbance;
 * the sampled plant against (G1)-(1b) integrated in time under the same staircase (each
-  step a 1e-10 s ramp);
+  step a 1e-10 s ramp), and through an amplifier with bandwidth and slew (h exact along
+  its output, x second order in the substeps);
 * the corrected law's sampled loop (a Bouc-Wen model) on a generalized plant tracks, and
   converges to the continuous loop at first order in Ts.
 
@@ -114,6 +115,34 @@ def test_the_sampled_plant_is_g1_in_time_on_its_staircase(g):
     assert np.max(np.abs(np.array(h) - hs)) < 1e-7
     assert np.max(np.abs(np.array(y) - xs)) < 3e-6
     assert np.ptp(xs) > 50.0
+
+
+@pytest.mark.parametrize("g", [PUBLISHED, PUBLISHED._replace(n_bw=1.5)], ids=["n1", "n1.5"])
+def test_along_the_amplifier_lag_h_is_exact_and_x_second_order_in_the_substeps(g):
+    """The same staircase through a 2 kHz amplifier slewing at 20 V/ms (its knee 1.6 V:
+    the larger steps slew): against (G1)-(1b) with the amplifier's state in time
+    (``reference.gbw_lagged_staircase_ode``). h follows the lagged output exactly at any
+    substep count (measured 1.5e-8 / 3.4e-9 µm, the reference's floor); x, driven by v at
+    each substep's middle, converges at second order (7.5e-3 to 1.1e-4 µm, n = 1)."""
+    Ts, n = 2e-4, 200
+    levels = 60.0 * np.sin(2.0 * np.pi * 25.0 * (np.arange(n) + 1) * Ts)
+    amp = digital.Amplifier(bandwidth_hz=2000.0, slew_V_per_ms=20.0)
+    wc, slew = 2.0 * np.pi * 2000.0, 20e3
+    xs, hs = R.gbw_lagged_staircase_ode(levels, Ts, 0.0, g, wc, slew, 0.0, 0.0)
+    subs, errs = (4, 8, 16, 32), []
+    for sub in subs:
+        plant = digital.SampledPlant(g, sample_time=Ts, delay_samples=0, initial=REST,
+                                     model=pl.TABLE_I[1], amplifier=amp, substeps=sub)
+        y, h = [], []
+        for level in levels:
+            plant.apply(level)
+            y.append(plant.measure())
+            h.append(plant.h)
+        assert np.max(np.abs(np.array(h) - hs)) < 5e-8
+        errs.append(np.max(np.abs(np.array(y) - xs)))
+    assert errs[-1] < 4e-4
+    slope = float(np.polyfit(np.log(subs), np.log(errs), 1)[0])
+    assert abs(slope + 2.0) < 0.2
 
 
 @pytest.mark.parametrize("g", [BOUNDED, BOUNDED._replace(n_bw=1.2)], ids=["n1", "n1.2"])

@@ -15,6 +15,9 @@ Section V set. ``G_bw`` (the classical gamma, a constant in psi) is kept so
 that eq. (1a) of the first paper with ``G_bw != 0`` (Table I sets 1, 3, 4) is
 a member: with ``beta_2 = ... = beta_6 = 0`` and ``n_bw = 1`` (G1) is (1a),
 and the kernel gives the bits of the Bouc-Wen kernel (``tests/test_models.py``).
+Its plant block: :func:`generalized_bouc_wen_plant` (the continuous loop's rate) and
+:func:`gbw_advance` (the sampled plant: (G1) in u across each voltage step by
+:func:`gbw_jump`, then (1b)'s exact ZOH; docs/models.md, "The sampled plant").
 Units: d_p, A_bw in µm/V; B_bw, G_bw, beta_i in 1/V for n = 1 (1/(V µm^(n-1))
 otherwise); tau in s.
 
