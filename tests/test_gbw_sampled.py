@@ -62,6 +62,20 @@ def test_the_jump_is_g1_integrated_in_u(n_bw, tol):
     assert max(errs) < tol
 
 
+@pytest.mark.parametrize("n_bw", [1.0, 1.5])
+def test_the_jump_as_py_func_is_the_compiled_jump(n_bw):
+    rng = np.random.default_rng(3)
+    g = PUBLISHED._replace(n_bw=n_bw)
+    args = (g.A_bw, g.B_bw, g.G_bw, g.beta_2, g.beta_3, g.beta_4, g.beta_5, g.beta_6, g.n_bw)
+    for _ in range(20):
+        h0 = rng.normal(scale=8.0)
+        u0, u1 = rng.uniform(-60.0, 60.0, size=2)
+        want = R.gbw_jump_ode(h0, u0, u1, g)
+        got = gbw_jump.py_func(h0, u0, u1, *args)
+        assert got == pytest.approx(gbw_jump(h0, u0, u1, *args), rel=1e-12, abs=1e-12)
+        assert abs(got - want) < 2e-8 * max(1.0, abs(want))
+
+
 def test_the_jump_of_a_held_level_or_from_zero_is_right():
     g = PUBLISHED._replace(n_bw=1.5)
     assert _jump(g, 3.0, 10.0, 10.0) == 3.0
