@@ -1227,6 +1227,15 @@ def plant_pack(params, Ts, delay, amplifier, sensor, modes, creep, dist, initial
 # simulation
 # ======================================================================================
 
+@functools.lru_cache(maxsize=8)
+def _hann(n):
+    """numpy's Hann window of ``n`` points (read-only) and its sum, kept per length: at the
+    65 536 points of a 10 s run at 10 kHz it costs about 1 ms, a twentieth of the run."""
+    w = np.hanning(n)
+    w.flags.writeable = False
+    return w, float(w.sum())
+
+
 def limit_cycle(t, err, metrics_from=2.0, f_min=LIMIT_CYCLE_HZ, exclude_hz=None,
                 reference_hz=None):
     """(amplitude µm, frequency Hz) of the largest spectral line of ``err`` above ``f_min``.
@@ -1249,8 +1258,8 @@ def limit_cycle(t, err, metrics_from=2.0, f_min=LIMIT_CYCLE_HZ, exclude_hz=None,
         return None, None
     e = e[e.size - 2 ** int(math.log2(e.size)):]   # a power of two: a fast FFT
     dt = t[1] - t[0]
-    w = np.hanning(e.size)
-    spec = np.abs(np.fft.rfft((e - e.mean()) * w)) * 2.0 / w.sum()
+    w, w_sum = _hann(e.size)
+    spec = np.abs(np.fft.rfft((e - e.mean()) * w)) * 2.0 / w_sum
     f = np.fft.rfftfreq(e.size, dt)
     band = f >= f_min
     if exclude_hz:
