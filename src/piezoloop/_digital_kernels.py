@@ -328,8 +328,25 @@ def _dh_integral(pack, o, t0, t1):
 
 
 @njit(**INLINE)
+def _bw_level_jump(h, u0, u1, pp):
+    """(1a) exactly across the monotone voltage move ``u0 -> u1`` (:func:`bw_jump` with the
+    pack's Bouc-Wen parameters): the ``jump`` of :func:`advance_along` for the Bouc-Wen plant."""
+    return bw_jump(h, u1 - u0, pp[PP_A_BW], pp[PP_B_BW], pp[PP_G_BW])
+
+
+@njit(**INLINE)
 def _plant_advance(ps, pp, level, t0):
-    """Advance the plant state ``ps`` over one sample [t0, t0 + Ts) under ``level`` (V).
+    """Advance the Bouc-Wen plant state ``ps`` over one sample [t0, t0 + Ts) under ``level``
+    (V): :func:`advance_along` with (1a)'s exact jump."""
+    advance_along(_bw_level_jump, ps, pp, level, t0)
+
+
+@njit(**INLINE)
+def advance_along(jump, ps, pp, level, t0):
+    """Advance a plant whose hysteresis is a state ``h`` moved by the voltage alone
+    (``h' = f(h, u, u_dot) u_dot`` plus ``delta_h``) over one sample [t0, t0 + Ts) under
+    ``level`` (V). ``jump(h, u0, u1, pp)`` is ``h`` after the monotone move ``u0 -> u1``
+    (Bouc-Wen: :func:`_bw_level_jump`; the generalized Bouc-Wen block passes its own).
 
     Notes
     -----
@@ -346,9 +363,6 @@ def _plant_advance(ps, pp, level, t0):
     """
     # (0) unpack
     d_p = pp[PP_D_P]
-    A_bw = pp[PP_A_BW]
-    B_bw = pp[PP_B_BW]
-    G_bw = pp[PP_G_BW]
     wc = pp[PP_WC]
     slew = pp[PP_SLEW]
     n_sub = int(pp[PP_N_SUB])
@@ -364,7 +378,7 @@ def _plant_advance(ps, pp, level, t0):
     u_a = ps[PS_U_A]
     # (1) ZOH amplifier: the staircase jump, (1a) exactly across it
     if wc == 0.0:
-        h = bw_jump(h, level - u_a, A_bw, B_bw, G_bw)
+        h = jump(h, u_a, level, pp)
         u_a = level
     u_m = u_a
     for j in range(n_sub):
@@ -374,8 +388,8 @@ def _plant_advance(ps, pp, level, t0):
         if wc != 0.0:
             u_m = amp_lag(u_a, level, 0.5 * dts, wc, slew)
             u_e = amp_lag(u_a, level, dts, wc, slew)
-            h_m = bw_jump(h, u_m - u_a, A_bw, B_bw, G_bw)
-            h = bw_jump(h_m, u_e - u_m, A_bw, B_bw, G_bw)
+            h_m = jump(h, u_a, u_m, pp)
+            h = jump(h_m, u_m, u_e, pp)
             u_a = u_e
         # (3) delta_h: its integral is exact, its midpoint value enters v
         if h_dist:

@@ -44,8 +44,8 @@ from numba import njit
 
 from .. import _digital_kernels as DK
 from .. import _kernels as K
-from .._digital_kernels import _bw_segment, _dh_integral, amp_lag
-from .._kernels import ASSEMBLER, JIT, L_M0, L_X, PK_D_P, sgn
+from .._digital_kernels import _bw_segment
+from .._kernels import ASSEMBLER, INLINE, JIT, L_M0, L_X, PK_D_P, sgn
 
 
 PUBLISHED_BETAS = {"B_bw": 0.0032, "beta_2": 0.0035, "beta_3": -0.0010, "beta_4": -0.0003,
@@ -368,78 +368,30 @@ def gbw_jump(h, u0, u1, A_bw, B_bw, G_bw, b2, b3, b4, b5, b6, n_bw):
     return h
 
 
+@njit(**INLINE)
+def _gbw_level_jump(h, u0, u1, pp):
+    """(G1) across the monotone move ``u0 -> u1`` (:func:`gbw_jump`) with the pack's
+    parameters: the ``jump`` of :func:`~piezoloop._digital_kernels.advance_along`."""
+    o = DK.PP_MAT + int(pp[DK.PP_N]) * (int(pp[DK.PP_N]) + 4)
+    return gbw_jump(h, u0, u1, pp[DK.PP_A_BW], pp[DK.PP_B_BW], pp[DK.PP_G_BW],
+                    pp[o + GP_BETA_2], pp[o + GP_BETA_3], pp[o + GP_BETA_4],
+                    pp[o + GP_BETA_5], pp[o + GP_BETA_6], pp[o + GP_N_BW])
+
+
 @njit(**JIT)   # a call, not inlined: Dahl's note below register_plant (models/dahl.py)
 def gbw_advance(ps, pp, level, t0):
     """The sampled generalized Bouc-Wen plant over one sample [t0, t0 + Ts) under ``level``.
 
     Notes
     -----
-    :func:`~piezoloop._digital_kernels._plant_advance` line for line, with
-    :func:`gbw_jump` for ``bw_jump``: without amplifier bandwidth the output jumps to
-    ``level`` at t0 and (G1) moves h across the step (exactly for n = 1); then u is held, so
-    h moves only by ``delta_h`` (its integral, exact) and the linear part takes its exact
-    ZOH substeps on ``v = d_p u - h``. With a bandwidth the output follows
-    :func:`~piezoloop._digital_kernels.amp_lag` (monotone within the sample), h jumps along
-    it to each substep's middle and end, and v at the middle drives the linear part.
+    The Bouc-Wen plant's sample (:func:`~piezoloop._digital_kernels.advance_along`: the
+    amplifier, its substeps, ``delta_h`` and the exact ZOH of the linear part) with
+    :func:`gbw_jump` moving h across each voltage move: without amplifier bandwidth the
+    output jumps to ``level`` at t0 and (G1) moves h across the step (exactly for n = 1);
+    then u is held, so h moves only by ``delta_h``; with a bandwidth h jumps along
+    :func:`~piezoloop._digital_kernels.amp_lag` to each substep's middle and end.
     """
-    # (0) unpack
-    d_p = pp[DK.PP_D_P]
-    A_bw = pp[DK.PP_A_BW]
-    B_bw = pp[DK.PP_B_BW]
-    G_bw = pp[DK.PP_G_BW]
-    wc = pp[DK.PP_WC]
-    slew = pp[DK.PP_SLEW]
-    n_sub = int(pp[DK.PP_N_SUB])
-    n = int(pp[DK.PP_N])
-    o = DK.PP_MAT + n * (n + 4)
-    b2 = pp[o + GP_BETA_2]
-    b3 = pp[o + GP_BETA_3]
-    b4 = pp[o + GP_BETA_4]
-    b5 = pp[o + GP_BETA_5]
-    b6 = pp[o + GP_BETA_6]
-    n_bw = pp[o + GP_N_BW]
-    dts = pp[DK.PP_TS] / n_sub
-    o_phi = DK.PP_MAT
-    o_gam = DK.PP_MAT + n * n
-    o_tmp = DK.PS_S + n
-    dx = pp[DK.PP_DIST]
-    x_sine = pp[DK.PP_DIST + 1] != 0.0
-    h_dist = pp[DK.PP_DIST + 4] != 0.0 or pp[DK.PP_DIST + 5] != 0.0
-    h = ps[DK.PS_H]
-    u_a = ps[DK.PS_U_A]
-    # (1) ZOH amplifier: the staircase jump, (G1) in u across it
-    if wc == 0.0:
-        h = gbw_jump(h, u_a, level, A_bw, B_bw, G_bw, b2, b3, b4, b5, b6, n_bw)
-        u_a = level
-    u_m = u_a
-    for j in range(n_sub):
-        ta = t0 + j * dts
-        h_m = h
-        # (2) with a bandwidth: the output along the substep, h along it
-        if wc != 0.0:
-            u_m = amp_lag(u_a, level, 0.5 * dts, wc, slew)
-            u_e = amp_lag(u_a, level, dts, wc, slew)
-            h_m = gbw_jump(h, u_a, u_m, A_bw, B_bw, G_bw, b2, b3, b4, b5, b6, n_bw)
-            h = gbw_jump(h_m, u_m, u_e, A_bw, B_bw, G_bw, b2, b3, b4, b5, b6, n_bw)
-            u_a = u_e
-        # (3) delta_h: its integral is exact, its midpoint value enters v
-        if h_dist:
-            h_m += _dh_integral(pp, DK.PP_DIST, ta, ta + 0.5 * dts)
-            h += _dh_integral(pp, DK.PP_DIST, ta, ta + dts)
-        if x_sine:
-            dx = pp[DK.PP_DIST] + pp[DK.PP_DIST + 1] * math.sin(
-                pp[DK.PP_DIST + 2] * (ta + 0.5 * dts) + pp[DK.PP_DIST + 3])
-        v = d_p * u_m - h_m
-        # (4) (1b) + creep + modes + sensor filter: exact ZOH of the substep
-        for i in range(n):
-            acc = pp[o_gam + 2 * i] * v + pp[o_gam + 2 * i + 1] * dx
-            for m in range(n):
-                acc += pp[o_phi + n * i + m] * ps[DK.PS_S + m]
-            ps[o_tmp + i] = acc
-        for i in range(n):
-            ps[DK.PS_S + i] = ps[o_tmp + i]
-    ps[DK.PS_H] = h
-    ps[DK.PS_U_A] = u_a
+    DK.advance_along(_gbw_level_jump, ps, pp, level, t0)
 
 
 K.register_plant(GeneralizedBoucWen, generalized_bouc_wen_plant, gbw_advance)
