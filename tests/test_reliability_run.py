@@ -398,6 +398,7 @@ sc = pl.make_scenario(1)
 pl.run(sc, t_end=0.01)
 pl.simulate(set=1, t_end=0.01, **pl.digital.REALISTIC)
 pl.hand.grasp(t_end=0.01)
+monte_carlo(n_runs=2, t_end=0.01)  # its kernels loaded before the signal: LLVM does not stop mid-compile
 print("running", flush=True)
 try:
     {call}
@@ -417,7 +418,7 @@ LONG_CALLS = {
 }
 
 
-def _interrupt(cmd, sig, ready=None, settle=0.5):
+def _interrupt(cmd, sig, ready=None, settle=0.5, wait=10):
     env = dict(os.environ, PYTHONPATH=SRC + os.pathsep + os.environ.get("PYTHONPATH", ""))
     proc = subprocess.Popen(cmd, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
                             env=env)
@@ -428,7 +429,7 @@ def _interrupt(cmd, sig, ready=None, settle=0.5):
         assert proc.poll() is None, "the run ended before the signal"
         sent = time.time()
         proc.send_signal(sig)
-        out, err = proc.communicate(timeout=10)
+        out, err = proc.communicate(timeout=wait)
     finally:
         if proc.poll() is None:
             proc.kill()
@@ -461,8 +462,10 @@ def test_ctrl_c_stops_the_command_line(argv, tmp_path):
     out_dir = tmp_path / "bench"
     call = ("from piezoloop.cli import main; "
             f"sys.exit(main({argv.format(out=str(out_dir))}))")
+    # the benchmark compiles kernels of its own after "running" (a compile in LLVM does not
+    # see the signal until it returns): what is checked is that it stops, cleanly
     rc, out, err, _ = _interrupt([sys.executable, "-c", SNIPPET.format(call=call)],
-                                 signal.SIGINT, ready="running")
+                                 signal.SIGINT, ready="running", wait=120)
     assert not out_dir.exists() or not any(out_dir.iterdir())
     # the exit status of an interrupt is cli.main's business (130 once it maps click's Abort)
     assert rc in (1, 130) and err.strip().splitlines()[-1].startswith("error: "), err
