@@ -114,17 +114,32 @@ def test_stiffness_estimate_needs_the_true_stiffness():
         assert e == pytest.approx(200.0, abs=10.0)
 
 
+def _random_hand(rng):
+    """A :class:`HK.Hand` of seeded values in [0.5, 2] (fingers as in a real run): the
+    deficit fit, the adapted stiffness and the shared force on, a massless object."""
+    def u():
+        return float(rng.uniform(0.5, 2.0))
+
+    stage = HK.LawModel(1.0773, 0.40648, 0.00833, 0.00833, -1e3, 1e3)
+    model = HK.LawModel(1.0, 0.4, 0.008, 0.009, -1e3, 1e3)
+    fingers = []
+    for gap, e_x, e_y in ((1.0, 0.0, 1.0), (2.0, -0.8, -0.5), (3.0, 0.8, -0.5)):
+        theta = u()
+        gains = HK.LawGains(u(), 0.0, 0.0, 0.0, u(), u(), theta * theta / model.B, u(),
+                            0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0)
+        fingers.append(HK.Finger(stage, model, gains, 2.0 * theta, 1e-3, gap, e_x, e_y, 500.0))
+    return HK.Hand(
+        fingers=tuple(fingers), obj=HK.HandObject.make(u(), u(), u(), 0.0, u(), u()),
+        est=HK.Estimator.make(HK.EST_OBSERVER, 1, u(), u(), u(), 1, 1),
+        force=HK.ForceLoop.make(u(), u(), u(), u(), u(), u(), 1, u(), u()),
+        det=HK.Detection.make(u(), 2, u(), u(), u(), u(), u()),
+        samp=HK.Sampling(1, 1, 0.0), track=HK.Tracking.make(None), push_ex=u(), push_ey=u())
+
+
 def test_kernel_compiled_equals_python():
     rng = np.random.default_rng(4)
-    r = H.grasp(t_end=0.01)  # packs of a real run
-    fp = np.zeros((3, HK.N_FP))
-    fp[:, HK.FP_D_P:HK.FP_G_BW + 1] = [1.0773, 0.40648, 0.00833, 0.00833]
-    fp[:, HK.FP_M_D_P:HK.FP_M_G_BW + 1] = [1.0, 0.4, 0.008, 0.009]
-    fp[:, HK.FP_A], fp[:, HK.FP_B], fp[:, HK.FP_M_A], fp[:, HK.FP_M_B] = -1e3, 1e3, -1e3, 1e3
-    fp[:, HK.FP_GAP] = [1.0, 2.0, 3.0]
-    fp[:, HK.FP_EX], fp[:, HK.FP_EY], fp[:, HK.FP_V_A] = [0, -0.8, 0.8], [1, -0.5, -0.5], 500
-    hp = rng.uniform(0.5, 2.0, HK.N_HP)
-    hp[HK.HP_ESTIMATOR], hp[HK.HP_TRACK], hp[HK.HP_MASS] = HK.EST_OBSERVER, 0.0, 0.0
+    r = H.grasp(t_end=0.01)
+    hand = _random_hand(rng)
     dsc = np.zeros((3, HK.N_D))
     dsc[:, HK.D_MODE] = [0, 1, 2]
     z = rng.uniform(-3, 3, HK.N_Z)
@@ -132,15 +147,44 @@ def test_kernel_compiled_equals_python():
     d1, d2 = np.empty(HK.N_Z), np.empty(HK.N_Z)
     o1, o2 = np.empty((3, HK.N_O)), np.empty((3, HK.N_O))
     hold = rng.uniform(-1, 1, (3, 2))
-    hp[HK.HP_Q_Y] = 0.0
-    hp[HK.HP_SHARE] = 1.0
     fsig = pl.signals.Steps(times=(0.2,), levels=(3.0,), rise_time=0.3, initial=1.0).kernel_pack()
     psig = pl.signals.Sine(amplitude=0.5, frequency=3.0).kernel_pack()
-    HK.hand_rhs(0.3, z, fp, hp, dsc, 0.1, noise, hold, False, d1, o1, fsig, psig)
-    HK.hand_rhs.py_func(0.3, z, fp, hp, dsc, 0.1, noise, hold, False, d2, o2, fsig, psig)
+    HK.hand_rhs(0.3, z, hand, dsc, 0.1, noise, hold, False, d1, o1, fsig, psig)
+    HK.hand_rhs.py_func(0.3, z, hand, dsc, 0.1, noise, hold, False, d2, o2, fsig, psig)
     np.testing.assert_allclose(d1, d2, rtol=1e-13, atol=1e-12)
     np.testing.assert_allclose(o1, o2, rtol=1e-13, atol=1e-12)
     assert r.t.size == 101
+
+
+def test_the_records_hold_the_derived_constants_of_the_equations(monkeypatch):
+    """What grasp hands the kernels (captured on its way to the run): each finger's true
+    stage and its model (here nominal set 1) with A = -1/tau, B = 1/tau, theta^2 / B and
+    2 theta of its observer on the model, the model's tau back from A, its direction a unit
+    vector at its angle; the object's 1 + k_ob s_a of (H3'); Holt's gains of a double pole
+    exp(-dt / tau_b) (level 1 - rho^2, trend (1 - rho)^2)."""
+    seen = []
+    run = H._run
+    monkeypatch.setattr(H, "_run", lambda hand, *a: seen.append(hand) or run(hand, *a))
+    H.grasp(t_end=0.01, models="nominal", baseline_s=2e-3, dt=1e-4)
+    (hand,) = seen
+    stages = H.default_fingers()
+    model = pl.TABLE_I[1]
+    g = pl.Gains()
+    for i, f in enumerate(hand.fingers):
+        for rec, st in ((f.stage, stages[i]), (f.model, model)):
+            assert (rec.d_p, rec.A_bw, rec.B_bw, rec.G_bw) == (st.d_p, st.A_bw, st.B_bw, st.G_bw)
+            assert rec.A == pytest.approx(-1.0 / st.tau, rel=1e-15)
+            assert rec.B == pytest.approx(1.0 / st.tau, rel=1e-15)
+        assert f.gains.theta2_B == pytest.approx(g.theta ** 2 * model.tau, rel=1e-14)
+        assert f.two_theta == 2.0 * g.theta and f.tau == pytest.approx(model.tau, rel=1e-14)
+        assert math.hypot(f.e_x, f.e_y) == pytest.approx(1.0, rel=1e-15)
+        assert math.degrees(math.atan2(f.e_y, f.e_x)) % 360 == pytest.approx(H.ANGLES_DEG[i])
+        assert f.gap == H.GAPS_DEFAULT[i]
+    assert hand.obj.one_k_s_a == pytest.approx(1.0 + K0 * H.S_A_DEFAULT, rel=1e-15)
+    rho = math.exp(-0.05)
+    assert hand.det.holt_a == pytest.approx(1.0 - rho ** 2, rel=1e-14)
+    assert hand.det.holt_b == pytest.approx((1.0 - rho) ** 2, rel=1e-14)
+    assert hand.force.T_end == pytest.approx(hand.force.T_ramp + hand.force.T_release)
 
 
 def test_monte_carlo_is_seeded_and_worker_independent():

@@ -87,17 +87,13 @@ def test_deficit_envelope_bounds_every_stage_in_the_box_and_is_reached(compiled)
     env = HK.deficit_envelope if compiled else HK.deficit_envelope.py_func
     model = H.default_fingers()[1]
     s = 0.2
-    fp = np.zeros((3, HK.N_FP))
-    fp[0, HK.FP_M_D_P:HK.FP_M_G_BW + 1] = model.d_p, model.A_bw, model.B_bw, model.G_bw
-    fp[0, HK.FP_M_A], fp[0, HK.FP_M_B] = -1.0 / model.tau, 1.0 / model.tau
-    hp = np.zeros(HK.N_HP)
-    hp[HK.HP_SPREAD] = s
+    f = HK.Finger.make(model, model, pl.Gains(), 0.0, 90.0, 500.0)
     rng = np.random.default_rng(11)
     draws = model.to_array() * rng.uniform(1 - s, 1 + s, size=(200, 5))
     for u in (0.5, 5.0, 30.0, 70.0):
         x_m = H.static_elongation(model, u)
         h_m = model.d_p * u - x_m
-        E = env(u, h_m, 0.0, 0, fp, hp)
+        E = env(u, h_m, 0.0, f, s)
         worst = max(x_m - H.static_elongation(pl.PlantParams(*d), u) for d in draws)
         corner = model._replace(d_p=model.d_p * (1 - s), A_bw=model.A_bw * (1 + s),
                                 B_bw=model.B_bw * (1 - s), G_bw=model.G_bw * (1 - s))
@@ -106,7 +102,7 @@ def test_deficit_envelope_bounds_every_stage_in_the_box_and_is_reached(compiled)
     # the lag: tau' x' + x' = v on a ramp v = a t settles to x' = a (t - tau'), so the
     # deficit against the model's lag is (tau' - tau) a <= s tau x_m_dot
     a = 500.0
-    assert env(0.0, 0.0, a, 0, fp, hp) == pytest.approx(s * model.tau * a, rel=1e-12)
+    assert env(0.0, 0.0, a, f, s) == pytest.approx(s * model.tau * a, rel=1e-12)
 
 
 def test_force_interval_holds_the_true_force_on_seeded_draws():
@@ -475,21 +471,26 @@ def test_bad_model_and_profile_input_raises(bad, match):
         H.grasp(**bad)
 
 
+def _hand(est, det):
+    """A :class:`Hand` for the event tests: three fingers on the model (1, 0.4, 0.008,
+    0.009, tau 1 ms), ramp 0.1 s, release at 1.5 s, the given estimator and detector."""
+    from piezoloop import _hand_kernels as HK
+    m = HK.LawModel(1.0, 0.4, 0.008, 0.009, -1e3, 1e3)
+    g = HK.LawGains(*[0.0] * len(HK.LawGains._fields))
+    f = HK.Finger(m, m, g, 0.0, 1e-3, 0.0, 0.0, 0.0, 0.0)
+    return HK.Hand((f, f, f), HK.HandObject.make(1.0, 0.0, 1.3, 0.0, 1.0, 0.0), est,
+                   HK.ForceLoop.make(0.0, 0.1, 1.5, 0.0, 0.0, 0.0, 0, 0.0, 0.0), det,
+                   HK.Sampling(0, 0, 0.0), HK.Tracking.make(None), 0.0, 0.0)
+
+
 def test_events_with_the_deficit_fit_compiled_equal_python():
     """_events (the Holt jump, the deficit fit's update and the detection), compiled and as
     py_func, from the same state of a real run's packs."""
     from piezoloop import _hand_kernels as HK
     rng = np.random.default_rng(7)
     r = H.grasp(t_end=0.01)
-    fp = np.zeros((3, HK.N_FP))
-    fp[:, HK.FP_M_D_P:HK.FP_M_G_BW + 1] = [1.0, 0.4, 0.008, 0.009]
-    fp[:, HK.FP_M_A], fp[:, HK.FP_M_B] = -1e3, 1e3
-    hp = np.zeros(HK.N_HP)
-    hp[HK.HP_THRESH], hp[HK.HP_Z_THRESH], hp[HK.HP_SIGMA] = 0.02, 6.0, 0.005
-    hp[HK.HP_N_DEBOUNCE], hp[HK.HP_HOLT_A], hp[HK.HP_HOLT_B] = 2, 0.05, 0.001
-    hp[HK.HP_S_A_HAT], hp[HK.HP_K_HAT], hp[HK.HP_CAL_MIN] = 1.3, 0.27, 1.0
-    hp[HK.HP_T_RELEASE], hp[HK.HP_T_RAMP], hp[HK.HP_ESTIMATOR] = 1.5, 0.1, HK.EST_OBSERVER
-    hp[HK.HP_FIT] = 1.0
+    hand = _hand(est=HK.Estimator.make(HK.EST_OBSERVER, 1, 0.27, 1.3, 1.0, 0, 0),
+                 det=HK.Detection.make(0.02, 2, 0.05, 0.001, 0.005, 6.0, 0.0))
     z = rng.uniform(0, 20, HK.N_Z)
     dsc = H._new_dsc()
     dsc[:, HK.D_TH:HK.D_TH + HK.N_PHI] = rng.normal(0, 0.1, (3, HK.N_PHI))
@@ -502,15 +503,15 @@ def test_events_with_the_deficit_fit_compiled_equal_python():
     z[o + HK.S_X_M] = z[o + HK.S_X_HAT] - res[1] + 1.0
     d1, d2 = dsc.copy(), dsc.copy()
     z1, z2 = z.copy(), z.copy()
-    t1 = HK._events(0.05, z1, fp, hp, d1, math.inf, np.zeros(3), res)
-    t2 = HK._events.py_func(0.05, z2, fp, hp, d2, math.inf, np.zeros(3), res)
+    t1 = HK._events(0.05, z1, hand, d1, math.inf, np.zeros(3), res)
+    t2 = HK._events.py_func(0.05, z2, hand, d2, math.inf, np.zeros(3), res)
     assert t1 == t2 == math.inf
     np.testing.assert_allclose(d1, d2, rtol=1e-13, atol=1e-13)
     np.testing.assert_allclose(z1, z2, rtol=1e-13, atol=1e-13)
     assert d1[1, HK.D_MODE] == HK.MODE_CONTACT and d1[0, HK.D_MODE] == HK.MODE_APPROACH
     # the fit's statistic is the innovation over its standard deviation
     S = 0.005 ** 2 + 1e-6 * sum(v * v for v in HK.deficit_regressors.py_func(
-        z[o + HK.S_X_M], z[o + HK.S_H_M], z[o + HK.S_U], 1, fp))
+        z[o + HK.S_X_M], z[o + HK.S_H_M], z[o + HK.S_U], hand.fingers[1].model))
     assert d1[1, HK.D_STAT] == pytest.approx(1.0 / math.sqrt(S), rel=1e-12)
     assert d1[1, HK.D_E] == pytest.approx(1.0, rel=1e-12)
     assert r.t.size == 101
@@ -546,10 +547,8 @@ def test_stiffness_freeze_is_the_increment_of_the_sums(compiled):
     s_a_hat, computed here in NumPy; compiled and as py_func."""
     HK = H.HK
     rng = np.random.default_rng(5)
-    fp = np.zeros((3, HK.N_FP))
-    hp = np.zeros(HK.N_HP)
-    hp[HK.HP_NORM], hp[HK.HP_K_HAT], hp[HK.HP_S_A_HAT] = 1.0, 0.27, 1.3
-    hp[HK.HP_T_RAMP], hp[HK.HP_T_RELEASE], hp[HK.HP_ESTIMATOR] = 0.1, 1.5, HK.EST_OBSERVER
+    hand = _hand(est=HK.Estimator.make(HK.EST_OBSERVER, 0, 0.27, 1.3, 0.0, 0, 1),
+                 det=HK.Detection.make(0.0, 0, 0.0, 0.0, 0.0, 0.0, 0.0))
     dsc = H._new_dsc()
     dsc[:, HK.D_MODE] = HK.MODE_CONTACT
     dsc[:, HK.D_GAMMA] = rng.uniform(0.9, 1.1, 3)
@@ -566,10 +565,10 @@ def test_stiffness_freeze_is_the_increment_of_the_sums(compiled):
     dsc[0, HK.D_K_SET], dsc[0, HK.D_K_Y0] = 1.0, y.sum() - 30.0
     dsc[0, HK.D_K_F0] = F.sum() - 3.0
     ev = HK._events if compiled else HK._events.py_func
-    t_all = ev(0.2, z, fp, hp, dsc, 0.1, np.zeros(3), res)
+    t_all = ev(0.2, z, hand, dsc, 0.1, np.zeros(3), res)
     assert t_all == 0.1
     assert dsc[:, HK.D_K_EST] == pytest.approx([0.1] * 3, rel=1e-12)
     # before the ramp's end nothing is frozen
     dsc[:, HK.D_K_EST] = 0.0
-    ev(0.19, z, fp, hp, dsc, 0.1, np.zeros(3), res)
+    ev(0.19, z, hand, dsc, 0.1, np.zeros(3), res)
     assert (dsc[:, HK.D_K_EST] == 0.0).all()

@@ -33,6 +33,7 @@ reference, then retraction (``docs/hand.md`` 3).
 """
 
 import math
+from typing import NamedTuple
 
 import numpy as np
 from numba import njit
@@ -50,34 +51,6 @@ N_FINGERS = 3
 Z_PX, Z_PY, Z_VX, Z_VY = 36, 37, 38, 39
 Z_CX, Z_CY = 40, 41     # translation of the grip by the centring loop, µm
 N_Z = 42
-
-# --- finger pack fp[i, :] -----------------------------------------------------
-FP_D_P, FP_A_BW, FP_B_BW, FP_G_BW, FP_A, FP_B = 0, 1, 2, 3, 4, 5          # true stage
-FP_M_D_P, FP_M_A_BW, FP_M_B_BW, FP_M_G_BW, FP_M_A, FP_M_B = 6, 7, 8, 9, 10, 11  # its model
-FP_GAP, FP_EX, FP_EY, FP_V_A = 12, 13, 14, 15
-FP_M_PHI = 16         # exp(A Ts) of the model: the free-motion model's ZOH (digital loop)
-N_FP = 17
-
-# --- hand pack hp -------------------------------------------------------------
-HP_KAPPA_1, HP_THETA, HP_KAPPA_I, HP_LAMBDA, HP_B_MIN = 0, 1, 2, 3, 4
-HP_K_OB, HP_C_OB, HP_S_A = 5, 6, 7            # true object and actuator compliance
-HP_K_HAT, HP_S_A_HAT = 8, 9                   # what the controller assumes
-HP_MASS, HP_C_S, HP_F_C = 10, 11, 12          # object mass, support damping, friction
-HP_F_D, HP_F_TOUCH, HP_T_RAMP, HP_T_RELEASE = 13, 14, 15, 16
-HP_OMEGA_V, HP_OMEGA_F, HP_K_F = 17, 18, 19
-HP_THRESH, HP_N_DEBOUNCE, HP_ESTIMATOR, HP_TRACK = 20, 21, 22, 23
-HP_R_AMP, HP_R_W, HP_R_OFF, HP_R_PHASE = 24, 25, 26, 27
-HP_HOLT_A, HP_HOLT_B = 28, 29                 # residual baseline (level, trend) gains
-HP_CAL_MIN = 30                               # shortest approach (µm) that calibrates
-HP_OMEGA_C, HP_F_MIN_C = 31, 32               # centring loop rate (1/s), its force floor
-HP_SAMPLED, HP_DELAY, HP_Q_Y = 33, 34, 35     # sampled controller, one-sample delay, ADC step
-HP_ADAPT = 36                                 # force loop gain from the felt stiffness
-HP_SIGMA, HP_Z_THRESH, HP_FIT = 37, 38, 39    # fit's noise (µm), its threshold, fit estimate
-HP_PUSH_EX, HP_PUSH_EY = 40, 41               # direction of the push on the object
-HP_SHARE = 42                                 # regulate the grasp's mean force estimate
-HP_NORM = 43                                  # force loop gain by the grasp's stiffness estimate
-HP_SPREAD = 44                                # stated relative error of every model parameter
-N_HP = 45
 
 # --- estimators of the contact force (docs/hand.md 2) -------------------------
 EST_STIFFNESS, EST_OBSERVER, EST_BOTH = 0, 1, 2
@@ -125,6 +98,203 @@ N_O = 12
 STATUS_OK, STATUS_NONFINITE, STATUS_BOUND = 0, 1, 2
 
 
+# --- the parameters: records passed by value (docs/hand.md "The kernels' records") -------
+# numba sees each record as a NamedTuple of floats and ints, read by name; the derived
+# constants are formed once here, in Python, with the very expressions the kernels used to
+# form at every call (the same bits). The state (S_, Z_, D_, O_ above) stays in arrays:
+# it is what the kernels write.
+
+def law_model(stage):
+    """The :class:`LawModel` of a Bouc-Wen stage (``d_p, A_bw, B_bw, G_bw, tau``):
+    ``A = -1/tau``, ``B = 1/tau`` (1/s) of (1b)."""
+    return LawModel(float(stage.d_p), float(stage.A_bw), float(stage.B_bw), float(stage.G_bw),
+                    -1.0 / float(stage.tau), 1.0 / float(stage.tau))
+
+
+class Finger(NamedTuple):
+    """One finger: its true stage, the controller's model of it, its place on the hand.
+
+    ``stage`` and ``model`` are :class:`LawModel` records (d_p µm/V, A_bw µm/V, B_bw 1/V,
+    G_bw 1/V, A = -1/tau and B = 1/tau in 1/s): the true stage (1a)-(1b) and what the
+    finger's observer, law and free-motion model believe. ``gains``: the corrected law's
+    :class:`LawGains` on that model (``theta2_B = theta^2 / B``; no dither, no h_hat
+    saturation); ``two_theta`` (1/s) the observer's gain 2 theta of (4); ``tau`` (s) the
+    model's time constant ``-1/A`` of the envelope (E1); ``gap`` g_i (µm) of (H2);
+    ``e_x, e_y`` the unit vector from the centre to the finger; ``v_a`` the approach speed
+    (µm/s).
+    """
+
+    stage: LawModel
+    model: LawModel
+    gains: LawGains
+    two_theta: float
+    tau: float
+    gap: float
+    e_x: float
+    e_y: float
+    v_a: float
+
+    @classmethod
+    def make(cls, stage, model, gains, gap, angle_deg, v_a):
+        """From two ``PlantParams`` (true, model), a ``Gains`` (``kappa_1``, ``theta``,
+        ``kappa_I``, ``lambda_``, ``b_min``), the gap (µm), the direction (degrees from x)
+        and the approach speed (µm/s)."""
+        m = law_model(model)
+        theta = float(gains.theta)
+        g = LawGains(float(gains.kappa_1), 0.0, 0.0, 0.0, float(gains.kappa_I),
+                     float(gains.lambda_), theta * theta / m.B, float(gains.b_min),
+                     0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0)
+        phi = math.radians(angle_deg)
+        return cls(law_model(stage), m, g, 2.0 * theta, -1.0 / m.A, float(gap),
+                   math.cos(phi), math.sin(phi), float(v_a))
+
+
+class HandObject(NamedTuple):
+    """The object and the contact, eqs. (H3)-(H6'): stiffness ``k_ob`` (mN/µm), damping
+    ``c_ob`` (mN s/µm; 0: the elastic contact (H3')), the true actuator compliance ``s_a``
+    (µm/mN), ``one_k_s_a = 1 + k_ob s_a`` of (H3'), mass (mN s^2/µm; 0: quasi-static),
+    support damping ``c_s`` (mN s/µm), friction ``F_c`` (mN)."""
+
+    k_ob: float
+    c_ob: float
+    s_a: float
+    one_k_s_a: float
+    mass: float
+    c_s: float
+    F_c: float
+
+    @classmethod
+    def make(cls, k_ob, c_ob, s_a, mass, c_s, F_c):
+        k_ob, s_a = float(k_ob), float(s_a)
+        return cls(k_ob, float(c_ob), s_a, 1.0 + k_ob * s_a, float(mass), float(c_s),
+                   float(F_c))
+
+
+class Estimator(NamedTuple):
+    """The force estimate from position (docs/hand.md 2): ``kind`` (``EST_*``), ``fit``
+    (1: the free elongation corrected by the deficit fit), the assumed stiffness ``k_hat``
+    (mN/µm) and compliance ``s_a_hat`` (µm/mN), ``k_s_a_hat = s_a_hat k_hat``, ``cal_min``
+    (µm; the shortest approach that calibrates the free-motion gain, inf: none), ``adapt``
+    (1: the force loop's gain from the felt stiffness), ``norm`` (1: by the grasp's
+    stiffness estimate (K1))."""
+
+    kind: int
+    fit: int
+    k_hat: float
+    s_a_hat: float
+    k_s_a_hat: float
+    cal_min: float
+    adapt: int
+    norm: int
+
+    @classmethod
+    def make(cls, kind, fit, k_hat, s_a_hat, cal_min, adapt, norm):
+        k_hat, s_a_hat = float(k_hat), float(s_a_hat)
+        return cls(int(kind), int(fit), k_hat, s_a_hat, s_a_hat * k_hat, float(cal_min),
+                   int(adapt), int(norm))
+
+
+class ForceLoop(NamedTuple):
+    """The reference generator and the force loop (docs/hand.md 3): touch force
+    ``F_touch`` (mN), ramp ``T_ramp`` and release ``T_release`` (s), ``T_end = T_release +
+    T_ramp`` (s, the release's end), the generator's bandwidths ``omega_v``, ``omega_f``
+    (1/s; ``w_f2 = omega_f^2``, ``two_w_f = 2 omega_f``), the force integrator's ``K_F``
+    (1/s), ``share`` (1: regulate the grasp's mean estimate, 3.6), the centring loop's
+    ``omega_c`` (1/s; ``c_gain = (2/3) omega_c``) and its force floor ``F_min_c`` (mN;
+    ``F_min_sum = 3 F_min_c``)."""
+
+    F_touch: float
+    T_ramp: float
+    T_release: float
+    T_end: float
+    omega_v: float
+    w_f2: float
+    two_w_f: float
+    K_F: float
+    share: int
+    c_gain: float
+    omega_c: float
+    F_min_sum: float
+
+    @classmethod
+    def make(cls, F_touch, T_ramp, T_release, omega_v, omega_f, K_F, share, omega_c,
+             F_min_c):
+        T_ramp, T_release, w_f = float(T_ramp), float(T_release), float(omega_f)
+        omega_c, F_min_c = float(omega_c), float(F_min_c)
+        return cls(float(F_touch), T_ramp, T_release, T_release + T_ramp, float(omega_v),
+                   w_f * w_f, 2.0 * w_f, float(K_F), int(share), 2.0 / 3.0 * omega_c,
+                   omega_c, 3.0 * F_min_c)
+
+
+class Detection(NamedTuple):
+    """The contact detector (docs/hand.md 3.2): the residual's threshold ``thresh`` (µm),
+    ``n_debounce`` samples in a row, Holt's gains ``holt_a``, ``holt_b``, the fit's noise
+    ``sigma`` (µm; ``sigma2 = sigma^2``) and threshold ``z_thresh`` (sigmas), the stated
+    relative model error ``spread`` of (E1)."""
+
+    thresh: float
+    n_debounce: int
+    holt_a: float
+    holt_b: float
+    sigma: float
+    sigma2: float
+    z_thresh: float
+    spread: float
+
+    @classmethod
+    def make(cls, thresh, n_debounce, holt_a, holt_b, sigma, z_thresh, spread):
+        sigma = float(sigma)
+        return cls(float(thresh), int(n_debounce), float(holt_a), float(holt_b), sigma,
+                   sigma * sigma, float(z_thresh), float(spread))
+
+
+class Sampling(NamedTuple):
+    """The continuous hand's sampled controller (``grasp(sampled=True)``): ``sampled``
+    (1: y_k and u_dot_k held over each step), ``delay`` (samples, 0 or 1), the converter's
+    step ``q_y`` (µm; 0: none)."""
+
+    sampled: int
+    delay: int
+    q_y: float
+
+
+class Tracking(NamedTuple):
+    """Position tracking without contact logic (``grasp(reference=...)``): ``track`` (1:
+    on), the sine ``x_d = off + amp sin(w t + phase)`` (µm, rad/s, rad), ``a_w = amp w``,
+    ``a_w2 = -amp w^2``."""
+
+    track: int
+    amp: float
+    w: float
+    off: float
+    phase: float
+    a_w: float
+    a_w2: float
+
+    @classmethod
+    def make(cls, reference=None):
+        if reference is None:
+            return cls(0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0)
+        amp, w = float(reference.amplitude), 2.0 * math.pi * float(reference.frequency)
+        return cls(1, amp, w, float(reference.offset), float(reference.phase), amp * w,
+                   -amp * w * w)
+
+
+class Hand(NamedTuple):
+    """The whole hand's parameters: three :class:`Finger` records and the hand's blocks;
+    ``push_ex, push_ey`` the direction of the push on the object."""
+
+    fingers: tuple
+    obj: HandObject
+    est: Estimator
+    force: ForceLoop
+    det: Detection
+    samp: Sampling
+    track: Tracking
+    push_ex: float
+    push_ey: float
+
+
 @njit(**INLINE)
 def smoothstep(s):
     """Quintic 0 -> 1 on s in [0, 1] (C2), clipped outside."""
@@ -144,18 +314,19 @@ def smoothstep_rate(s):
 
 
 @njit(**INLINE)
-def force_command(t, t_all, hp, fsig):
+def force_command(t, t_all, fl, fsig):
     """(F_cmd, F_cmd_dot, F_ff), mN and mN/s: F_touch until all fingers touch, a quintic
     ramp to the set-point F_d(t) (the signal ``fsig``) over ``T_ramp``, and the release
     ramp to 0 from ``T_release``. ``F_ff`` is the part of the rate that the profile's
-    own rate gives (the force loop's feedforward; 0 for a constant set-point)."""
+    own rate gives (the force loop's feedforward; 0 for a constant set-point). ``fl`` is
+    the :class:`ForceLoop`."""
     F_d, F_d_dot, _ = signal_eval(fsig, t)
-    F_t = hp[HP_F_TOUCH]
-    T = hp[HP_T_RAMP]
+    F_t = fl.F_touch
+    T = fl.T_ramp
     s_up = (t - t_all) / T
     up = smoothstep(s_up) if t >= t_all else 0.0
     up_dot = smoothstep_rate(s_up) / T if t >= t_all else 0.0
-    s_dn = (t - hp[HP_T_RELEASE]) / T
+    s_dn = (t - fl.T_release) / T
     down = smoothstep(s_dn)
     down_dot = smoothstep_rate(s_dn) / T
     level = F_t + (F_d - F_t) * up
@@ -165,32 +336,33 @@ def force_command(t, t_all, hp, fsig):
 
 
 @njit(**INLINE)
-def contact_force(x, g, pe, delta, hp):
-    """(F, delta_dot): eqs. (H2)-(H4), or (H3') without object damping. F >= 0."""
-    k = hp[HP_K_OB]
-    c = hp[HP_C_OB]
-    s_a = hp[HP_S_A]
+def contact_force(x, g, pe, delta, ob):
+    """(F, delta_dot): eqs. (H2)-(H4), or (H3') without object damping, on the
+    :class:`HandObject` ``ob``. F >= 0."""
+    k = ob.k_ob
+    c = ob.c_ob
     q = x - g + pe
     if c > 0.0:
-        F = max(0.0, (q - delta) / s_a)
+        F = max(0.0, (q - delta) / ob.s_a)
         return F, (F - k * delta) / c
-    return max(0.0, k * q / (1.0 + k * s_a)), 0.0
+    return max(0.0, k * q / ob.one_k_s_a), 0.0
 
 
 @njit(**INLINE)
-def deficit_regressors(x_m, h_m, u, i, fp):
+def deficit_regressors(x_m, h_m, u, m):
     """The directions a model error moves the free-motion deficit ``x_m - x`` along a
-    monotone approach (docs/hand.md 3.2): 1, u, h_m, u h_m and x_m_dot, scaled."""
+    monotone approach (docs/hand.md 3.2): 1, u, h_m, u h_m and x_m_dot, scaled; ``m`` the
+    finger's model (:class:`LawModel`)."""
     u_s = U_SCALE * u
     h_s = H_SCALE * h_m
-    x_m_dot = fp[i, FP_M_A] * x_m + fp[i, FP_M_B] * (fp[i, FP_M_D_P] * u - h_m)
+    x_m_dot = m.A * x_m + m.B * (m.d_p * u - h_m)
     return (1.0, u_s, h_s, u_s * h_s, XD_SCALE * x_m_dot)
 
 
 @njit(**INLINE)
-def deficit_fit(x_m, h_m, u, i, fp, dsc):
-    """The fitted deficit ``phi . theta`` of finger ``i`` (µm)."""
-    phi = deficit_regressors(x_m, h_m, u, i, fp)
+def deficit_fit(x_m, h_m, u, i, m, dsc):
+    """The fitted deficit ``phi . theta`` of finger ``i`` (µm), ``m`` its model."""
+    phi = deficit_regressors(x_m, h_m, u, m)
     acc = 0.0
     for j in range(N_PHI):
         acc += phi[j] * dsc[i, D_TH + j]
@@ -198,53 +370,56 @@ def deficit_fit(x_m, h_m, u, i, fp, dsc):
 
 
 @njit(**INLINE)
-def force_estimate(y, x_m, dsc, i, hp, h_m, u, fp):
+def force_estimate(y, x_m, dsc, i, est, h_m, u, m):
     """Finger ``i``'s contact force from position only (docs/hand.md 2), mN.
 
     ``y`` the measured tip (µm), ``x_m``, ``h_m`` the free-motion model's elongation
-    and hysteresis (µm), ``u`` its voltage (V)."""
-    if hp[HP_FIT] != 0.0:
+    and hysteresis (µm), ``u`` its voltage (V); ``est`` the :class:`Estimator`, ``m``
+    the finger's model."""
+    if est.fit != 0:
         # the free elongation is the model's less the deficit fitted on the approach
-        x_free = x_m - deficit_fit(x_m, h_m, u, i, fp, dsc)
-        return (x_free - y) / hp[HP_S_A_HAT]
-    if hp[HP_ESTIMATOR] == EST_OBSERVER:
+        x_free = x_m - deficit_fit(x_m, h_m, u, i, m, dsc)
+        return (x_free - y) / est.s_a_hat
+    if est.kind == EST_OBSERVER:
         # free elongation predicted by the model, its gain calibrated on the
         # free approach (x_free = x_free0 + gamma (x_m - x_m0))
         x_free = dsc[i, D_X_FREE0] + dsc[i, D_GAMMA] * (x_m - dsc[i, D_X_M0])
-        return (x_free - y) / hp[HP_S_A_HAT]
-    return hp[HP_K_HAT] * (y - dsc[i, D_G_HAT])
+        return (x_free - y) / est.s_a_hat
+    return est.k_hat * (y - dsc[i, D_G_HAT])
 
 
 @njit(**INLINE)
-def centring_rate(all_in, out, dsc, fp, hp):
+def centring_rate(all_in, out, dsc, hand):
     """(c_x_dot, c_y_dot), µm/s: the grip's translation against the object's
     displacement estimated from the fingers' positions (docs/hand.md 3.5)."""
     # with m_i = y_i - g_hat_i = F_i / k - p.e_i and sum_i e_i = 0, sum m / sum F
     # estimates 1 / k_ob and p_hat = (2/3) sum_i (F_hat_i / k_est - m_i) e_i
     cx_dot = 0.0
     cy_dot = 0.0
-    if all_in and hp[HP_OMEGA_C] > 0.0:
+    fl = hand.force
+    if all_in and fl.omega_c > 0.0:
         sum_m = 0.0
         sum_F = 0.0
         for i in range(N_FINGERS):
             sum_m += out[i, O_Y] - dsc[i, D_G_HAT]
             sum_F += out[i, O_F_HAT]
-        if sum_F > 3.0 * hp[HP_F_MIN_C] and sum_m > 0.0:
+        if sum_F > fl.F_min_sum and sum_m > 0.0:
             inv_k = sum_m / sum_F
             for i in range(N_FINGERS):
+                f = hand.fingers[i]
                 s_i = out[i, O_F_HAT] * inv_k - (out[i, O_Y] - dsc[i, D_G_HAT])
-                cx_dot += s_i * fp[i, FP_EX]
-                cy_dot += s_i * fp[i, FP_EY]
-            cx_dot *= 2.0 / 3.0 * hp[HP_OMEGA_C]
-            cy_dot *= 2.0 / 3.0 * hp[HP_OMEGA_C]
+                cx_dot += s_i * f.e_x
+                cy_dot += s_i * f.e_y
+            cx_dot *= fl.c_gain
+            cy_dot *= fl.c_gain
     return cx_dot, cy_dot
 
 
 @njit(**INLINE)
-def regulated_force(all_in, out, hp):
-    """The grasp's mean force estimate (mN) once all fingers hold, with ``HP_SHARE``;
-    NaN otherwise (each finger then regulates its own estimate)."""
-    if hp[HP_SHARE] == 0.0 or not all_in:
+def regulated_force(all_in, out, fl):
+    """The grasp's mean force estimate (mN) once all fingers hold, with ``fl.share``
+    (:class:`ForceLoop`); NaN otherwise (each finger then regulates its own estimate)."""
+    if fl.share == 0 or not all_in:
         return math.nan
     acc = 0.0
     for i in range(N_FINGERS):
@@ -253,51 +428,52 @@ def regulated_force(all_in, out, hp):
 
 
 @njit(**INLINE)
-def grasp_reference(i, mode, r, r_dot, z, y, F_hat, F_reg, F_cmd, F_ff, fp, hp, dsc):
-    """(r_ddot, eta_dot) of finger ``i``'s reference generator (docs/hand.md 3).
+def grasp_reference(i, mode, r, r_dot, z, y, F_hat, F_reg, F_cmd, F_ff, f, hand, dsc):
+    """(r_ddot, eta_dot) of finger ``i`` (its record ``f``)'s reference generator
+    (docs/hand.md 3).
 
     ``F_reg`` (mN) is the force the press integrates against: the finger's own
-    estimate ``F_hat``, or the grasp's mean estimate (``HP_SHARE``, docs/hand.md 3.6).
+    estimate ``F_hat``, or the grasp's mean estimate (``ForceLoop.share``, docs/hand.md 3.6).
 
     ``F_ff`` (mN/s), the set-point profile's own rate, is fed forward through the
     assumed stiffness into the press ``eta`` and the filter's rate (0: the loop of
     a constant set-point)."""
     o = N_FS * i
+    fl = hand.force
+    est = hand.est
     if mode == MODE_APPROACH:
         # velocity servo toward the approach speed v_a
-        return hp[HP_OMEGA_V] * (fp[i, FP_V_A] - r_dot), 0.0
+        return fl.omega_v * (f.v_a - r_dot), 0.0
     if mode == MODE_CONTACT:
         # y_T = g_hat + eta: eta integrates the force error (F_d / k_hat
         # at equilibrium for a known stiffness)
         y_T = (dsc[i, D_G_HAT] + z[o + S_ETA]
-               + z[Z_CX] * fp[i, FP_EX] + z[Z_CY] * fp[i, FP_EY])
+               + z[Z_CX] * f.e_x + z[Z_CY] * f.e_y)
         # the object's stiffness as the finger feels it, where the
         # estimate is informative; the assumed k_hat elsewhere
-        k_use = hp[HP_K_HAT]
+        k_use = est.k_hat
         if dsc[i, D_K_EST] > 0.0:
             # the grasp's own stiffness, frozen during the ramp (3.3): the loop's
             # rate K_F k_ob / k_use is then K_F whatever the object
             k_use = dsc[i, D_K_EST]
         press = y - dsc[i, D_G_HAT]
-        if (hp[HP_ADAPT] != 0.0 and hp[HP_ESTIMATOR] == EST_OBSERVER
+        if (est.adapt != 0 and est.kind == EST_OBSERVER
                 and press > 1.0 and F_hat > 0.2):
             k_use = min(max(F_hat / press, 0.2 * k_use), 5.0 * k_use)
-        eta_dot = hp[HP_K_F] * (F_cmd - F_reg) / k_use
+        eta_dot = fl.K_F * (F_cmd - F_reg) / k_use
         if F_ff != 0.0:
             # through k_hat: the frozen k_est reads the object's damping too (3.3)
-            y_T_dot = F_ff / hp[HP_K_HAT]
+            y_T_dot = F_ff / est.k_hat
             eta_dot += y_T_dot
-            w_f = hp[HP_OMEGA_F]
-            return w_f * w_f * (y_T - r) - 2.0 * w_f * (r_dot - y_T_dot), eta_dot
+            return fl.w_f2 * (y_T - r) - fl.two_w_f * (r_dot - y_T_dot), eta_dot
     else:
         y_T = 0.0
         eta_dot = 0.0
-    w_f = hp[HP_OMEGA_F]
-    return w_f * w_f * (y_T - r) - 2.0 * w_f * r_dot, eta_dot
+    return fl.w_f2 * (y_T - r) - fl.two_w_f * r_dot, eta_dot
 
 
 @njit(**JIT)
-def hand_rhs(t, z, fp, hp, dsc, t_all, y_noise, hold, use_hold, dz, out, fsig, psig):
+def hand_rhs(t, z, hand, dsc, t_all, y_noise, hold, use_hold, dz, out, fsig, psig):
     """Time derivative of the hand's state ``z`` (length ``N_Z``) into ``dz``.
 
     ``dsc`` holds each finger's mode and contact estimate (constant over a
@@ -306,35 +482,37 @@ def hand_rhs(t, z, fp, hp, dsc, t_all, y_noise, hold, use_hold, dz, out, fsig, p
     stage the held rate ``hold[i, 1]`` (V/s, so ``u`` ramps between samples):
     the sampled-data loop. ``out`` (3, ``N_O``) receives each finger's outputs.
     ``fsig`` is the set-point's signal pack (mN), ``psig`` the push on the object (mN,
-    along ``HP_PUSH_EX``, ``HP_PUSH_EY``).
+    along ``hand.push_ex``, ``hand.push_ey``). ``hand`` is the :class:`Hand` record.
     """
     px = z[Z_PX]
     py = z[Z_PY]
     fx = 0.0
     fy = 0.0
-    kappa_1 = hp[HP_KAPPA_1]
-    kappa_I = hp[HP_KAPPA_I]
-    theta = hp[HP_THETA]
-    F_cmd, _, F_ff = force_command(t, t_all, hp, fsig)
-    all_in = t_all < math.inf and t < hp[HP_T_RELEASE] + hp[HP_T_RAMP]
+    ob = hand.obj
+    trk = hand.track
+    q_y = hand.samp.q_y
+    F_cmd, _, F_ff = force_command(t, t_all, hand.force, fsig)
+    all_in = t_all < math.inf and t < hand.force.T_end
     for i in range(N_FINGERS):
         o = N_FS * i
+        f = hand.fingers[i]
         x = z[o + S_X]
-        ex = fp[i, FP_EX]
-        ey = fp[i, FP_EY]
+        ex = f.e_x
+        ey = f.e_y
         # (1) contact, eqs. (H2)-(H4): the force compresses only
-        F, delta_dot = contact_force(x, fp[i, FP_GAP], px * ex + py * ey, z[o + S_DELTA], hp)
+        F, delta_dot = contact_force(x, f.gap, px * ex + py * ey, z[o + S_DELTA], ob)
         dz[o + S_DELTA] = delta_dot
         fx -= F * ex
         fy -= F * ey
         # (2) the sensor sees the tip, eq. (H1), plus noise
-        y = x - hp[HP_S_A] * F + y_noise[i]
-        if hp[HP_Q_Y] > 0.0:
-            y = hp[HP_Q_Y] * math.floor(y / hp[HP_Q_Y] + 0.5)   # the converter's step
+        y = x - ob.s_a * F + y_noise[i]
+        if q_y > 0.0:
+            y = q_y * math.floor(y / q_y + 0.5)   # the converter's step
         if use_hold:
             y = hold[i, 0]
         # (3) force estimate from position only (docs/hand.md 2)
-        F_hat = force_estimate(y, z[o + S_X_M], dsc, i, hp, z[o + S_H_M], z[o + S_U], fp)
+        F_hat = force_estimate(y, z[o + S_X_M], dsc, i, hand.est, z[o + S_H_M], z[o + S_U],
+                               f.model)
         if dsc[i, D_MODE] != MODE_CONTACT:
             F_hat = 0.0
             all_in = False
@@ -342,12 +520,13 @@ def hand_rhs(t, z, fp, hp, dsc, t_all, y_noise, hold, use_hold, dz, out, fsig, p
         out[i, O_F] = F
         out[i, O_F_HAT] = F_hat
     # (3h) the grip translates by c (c_dot = omega_c p_hat) to bring the object back
-    cx_dot, cy_dot = centring_rate(all_in, out, dsc, fp, hp)
+    cx_dot, cy_dot = centring_rate(all_in, out, dsc, hand)
     dz[Z_CX] = cx_dot
     dz[Z_CY] = cy_dot
-    F_mean = regulated_force(all_in, out, hp)
+    F_mean = regulated_force(all_in, out, hand.force)
     for i in range(N_FINGERS):
         o = N_FS * i
+        f = hand.fingers[i]
         x = z[o + S_X]
         h = z[o + S_H]
         x_hat = z[o + S_X_HAT]
@@ -360,53 +539,46 @@ def hand_rhs(t, z, fp, hp, dsc, t_all, y_noise, hold, use_hold, dz, out, fsig, p
         y = out[i, O_Y]
         F_hat = out[i, O_F_HAT]
         # (4) reference generator: the position reference the law tracks
-        if hp[HP_TRACK] != 0.0:
-            phi = hp[HP_R_W] * t + hp[HP_R_PHASE]
+        if trk.track != 0:
+            phi = trk.w * t + trk.phase
             s_phi = math.sin(phi)
-            x_d = hp[HP_R_OFF] + hp[HP_R_AMP] * s_phi
-            x_d_dot = hp[HP_R_AMP] * hp[HP_R_W] * math.cos(phi)
-            x_d_ddot = -hp[HP_R_AMP] * hp[HP_R_W] * hp[HP_R_W] * s_phi
+            x_d = trk.off + trk.amp * s_phi
+            x_d_dot = trk.a_w * math.cos(phi)
+            x_d_ddot = trk.a_w2 * s_phi
             eta_dot = 0.0
         else:
             F_reg = F_hat if math.isnan(F_mean) else F_mean
             r_ddot, eta_dot = grasp_reference(i, mode, r, r_dot, z, y, F_hat, F_reg, F_cmd,
-                                              F_ff, fp, hp, dsc)
+                                              F_ff, f, hand, dsc)
             x_d = r
             x_d_dot = r_dot
             x_d_ddot = r_ddot
         # (5) the corrected law (C1)-(C5), the continuous loop's unit, in the finger's
-        #     model, on the measured y (no dither, no h_hat saturation)
-        d_p = fp[i, FP_M_D_P]
-        A_bw = fp[i, FP_M_A_BW]
-        B_bw = fp[i, FP_M_B_BW]
-        G_bw = fp[i, FP_M_G_BW]
-        A = fp[i, FP_M_A]
-        B = fp[i, FP_M_B]
-        theta2_B = theta * theta / B
+        #     model, on the measured y (no dither, no h_hat saturation: f.gains)
+        m = f.model
+        st = f.stage
         x_tilde = y - x_d
         innovation = x_hat - y
-        m = LawModel(d_p, A_bw, B_bw, G_bw, A, B)
-        g = LawGains(kappa_1, 0.0, 0.0, 0.0, kappa_I, hp[HP_LAMBDA], theta2_B, hp[HP_B_MIN],
-                     0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0)
-        u_dot, _, _ = corrected_law(t, y, x_hat, h_hat, u, xi, x_d, x_d_dot, x_d_ddot, 0.0, m, g)
+        u_dot, _, _ = corrected_law(t, y, x_hat, h_hat, u, xi, x_d, x_d_dot, x_d_ddot, 0.0, m,
+                                    f.gains)
         if use_hold:
             u_dot = hold[i, 1]
         # (6) true stage (1a)-(1b): the free elongation x
-        dz[o + S_H] = bouc_wen_rate(h, u_dot, fp[i, FP_A_BW], fp[i, FP_B_BW], fp[i, FP_G_BW])
-        dz[o + S_X] = fp[i, FP_A] * x + fp[i, FP_B] * (fp[i, FP_D_P] * u - h)
+        dz[o + S_H] = bouc_wen_rate(h, u_dot, st.A_bw, st.B_bw, st.G_bw)
+        dz[o + S_X] = st.A * x + st.B * (st.d_p * u - h)
         # (7) observer (4), the continuous loop's unit, on the measured y (it sees the
         #     contact as a disturbance)
         dz[o + S_X_HAT], dz[o + S_H_HAT], _, _ = _observer(x_hat, h_hat, y, u, u_dot, m,
-                                                           2.0 * theta, theta2_B)
+                                                           f.two_theta, f.gains.theta2_B)
         # (8) free-motion model (1a)-(1b), open loop from the start (rest)
         h_m = z[o + S_H_M]
-        dz[o + S_H_M] = bouc_wen_rate(h_m, u_dot, A_bw, B_bw, G_bw)
-        dz[o + S_X_M] = A * z[o + S_X_M] + B * (d_p * u - h_m)
+        dz[o + S_H_M] = bouc_wen_rate(h_m, u_dot, m.A_bw, m.B_bw, m.G_bw)
+        dz[o + S_X_M] = m.A * z[o + S_X_M] + m.B * (m.d_p * u - h_m)
         # (9) controller states and the object's indentation
         dz[o + S_U] = u_dot
         dz[o + S_XI] = x_tilde
-        dz[o + S_R] = r_dot if hp[HP_TRACK] == 0.0 else 0.0
-        dz[o + S_R_DOT] = x_d_ddot if hp[HP_TRACK] == 0.0 else 0.0
+        dz[o + S_R] = r_dot if trk.track == 0 else 0.0
+        dz[o + S_R_DOT] = x_d_ddot if trk.track == 0 else 0.0
         dz[o + S_ETA] = eta_dot
         out[i, O_Y_D] = x_d
         out[i, O_U] = u
@@ -419,29 +591,29 @@ def hand_rhs(t, z, fp, hp, dsc, t_all, y_noise, hold, use_hold, dz, out, fsig, p
         out[i, O_CUSUM] = dsc[i, D_CUSUM]
     # (10) object, eq. (H5)-(H6), with the push
     P = signal_eval(psig, t)[0]
-    object_rate(fx + P * hp[HP_PUSH_EX], fy + P * hp[HP_PUSH_EY], z, hp, dz)
+    object_rate(fx + P * hand.push_ex, fy + P * hand.push_ey, z, ob, dz)
 
 
 @njit(**INLINE)
-def object_rate(fx, fy, z, hp, dz):
+def object_rate(fx, fy, z, ob, dz):
     """Object rates into ``dz[Z_PX:Z_VY + 1]``, eqs. (H5)-(H6'): it yields to the net
-    force ``(fx, fy)`` (mN) beyond the friction F_c."""
+    force ``(fx, fy)`` (mN) beyond the friction F_c (``ob`` the :class:`HandObject`)."""
     f_abs = math.sqrt(fx * fx + fy * fy)
-    scale = max(0.0, 1.0 - hp[HP_F_C] / f_abs) if f_abs > 0.0 else 0.0
-    if hp[HP_MASS] > 0.0:
+    scale = max(0.0, 1.0 - ob.F_c / f_abs) if f_abs > 0.0 else 0.0
+    if ob.mass > 0.0:
         dz[Z_PX] = z[Z_VX]
         dz[Z_PY] = z[Z_VY]
-        dz[Z_VX] = (scale * fx - hp[HP_C_S] * z[Z_VX]) / hp[HP_MASS]
-        dz[Z_VY] = (scale * fy - hp[HP_C_S] * z[Z_VY]) / hp[HP_MASS]
+        dz[Z_VX] = (scale * fx - ob.c_s * z[Z_VX]) / ob.mass
+        dz[Z_VY] = (scale * fy - ob.c_s * z[Z_VY]) / ob.mass
     else:
-        dz[Z_PX] = scale * fx / hp[HP_C_S]
-        dz[Z_PY] = scale * fy / hp[HP_C_S]
+        dz[Z_PX] = scale * fx / ob.c_s
+        dz[Z_PY] = scale * fy / ob.c_s
         dz[Z_VX] = 0.0
         dz[Z_VY] = 0.0
 
 
 @njit(**INLINE)
-def fit_update(d, x_m, h_m, u, i, fp, hp, dsc):
+def fit_update(d, x_m, h_m, u, i, m, det, dsc):
     """One recursive least-squares step of the deficit fit of finger ``i``; returns the
     statistic ``e / sqrt(sigma^2 + phi P phi^T)`` of the innovation ``e`` (sigmas).
 
@@ -449,8 +621,9 @@ def fit_update(d, x_m, h_m, u, i, fp, hp, dsc):
     Under free motion with a model error in the span of the regressors and white
     sensor noise ``sigma``, the statistic is standard normal; the contact adds
     ``s_a F`` outside that span. A sample above ``FIT_GATE`` does not update the fit.
+    ``m`` is the finger's model, ``det`` the :class:`Detection`.
     """
-    phi = deficit_regressors(x_m, h_m, u, i, fp)
+    phi = deficit_regressors(x_m, h_m, u, m)
     e = d
     for j in range(N_PHI):
         e -= phi[j] * dsc[i, D_TH + j]
@@ -467,7 +640,7 @@ def fit_update(d, x_m, h_m, u, i, fp, hp, dsc):
         Pphi3 += dsc[i, D_P + 3 * N_PHI + k] * phi[k]
         Pphi4 += dsc[i, D_P + 4 * N_PHI + k] * phi[k]
     Pphi = (Pphi0, Pphi1, Pphi2, Pphi3, Pphi4)
-    S = hp[HP_SIGMA] * hp[HP_SIGMA]
+    S = det.sigma2
     for j in range(N_PHI):
         S += phi[j] * Pphi[j]
     stat = e / math.sqrt(S)
@@ -482,10 +655,11 @@ def fit_update(d, x_m, h_m, u, i, fp, hp, dsc):
 
 
 @njit(**INLINE)
-def deficit_envelope(u, h_m, x_m_dot_max, i, fp, hp):
+def deficit_envelope(u, h_m, x_m_dot_max, f, s):
     """The largest free-motion deficit ``x_m - x`` (µm) that a true stage within
     ``model * [1 - s, 1 + s]`` (every one of d_p, A_bw, B_bw, G_bw, tau; ``s`` =
-    ``HP_SPREAD``) can show at the model's voltage ``u`` (V) and hysteresis ``h_m`` (µm)
+    ``Detection.spread``; ``f`` the :class:`Finger`, its ``model`` and ``tau``) can show
+    at the model's voltage ``u`` (V) and hysteresis ``h_m`` (µm)
     on a monotone approach from rest, eq. (E1) of docs/hand.md 3.2::
 
         E = s d_p u + H(u; (1 + s) A_bw, (1 - s) beta) - h_m + s tau max |x_m_dot|
@@ -493,47 +667,51 @@ def deficit_envelope(u, h_m, x_m_dot_max, i, fp, hp):
     with ``H(u; A, beta) = A / beta (1 - exp(-beta u))`` the rising branch of (1a),
     ``beta = B_bw + G_bw``. The branch term is clipped at 0 (conservative where the
     approach was not monotone)."""
-    s = hp[HP_SPREAD]
+    m = f.model
     u_p = max(u, 0.0)
-    A_hi = (1.0 + s) * fp[i, FP_M_A_BW]
-    b_lo = (1.0 - s) * (fp[i, FP_M_B_BW] + fp[i, FP_M_G_BW])
+    A_hi = (1.0 + s) * m.A_bw
+    b_lo = (1.0 - s) * (m.B_bw + m.G_bw)
     H_hi = A_hi * u_p if abs(b_lo) * u_p < 1e-9 else A_hi / b_lo * -math.expm1(-b_lo * u_p)
-    tau = -1.0 / fp[i, FP_M_A]
-    return s * fp[i, FP_M_D_P] * u_p + max(0.0, H_hi - h_m) + s * tau * x_m_dot_max
+    return s * m.d_p * u_p + max(0.0, H_hi - h_m) + s * f.tau * x_m_dot_max
 
 
 @njit(**JIT)
-def _events(t, z, fp, hp, dsc, t_all, y_noise, out_res):
+def _events(t, z, hand, dsc, t_all, y_noise, out_res):
     """Mode switches at a step boundary (10 kHz at the default step); returns t_all.
 
-    Contact, for ``HP_N_DEBOUNCE`` samples in a row (docs/hand.md 3.2): the
+    Contact, for ``Detection.n_debounce`` samples in a row (docs/hand.md 3.2): the
     trend-removed residual ``x_hat - y`` (the observer's free-motion
-    prediction minus the measurement) above ``HP_THRESH`` and the deficit
-    fit's statistic (D2) above ``HP_Z_THRESH``; or the cumulative sum (E3) of
+    prediction minus the measurement) above ``Detection.thresh`` and the deficit
+    fit's statistic (D2) above ``Detection.z_thresh``; or the cumulative sum (E3) of
     the deficit's excess over the model-error envelope (E1) above
     ``EXCESS_LIMIT``, which a finger pressing from rest passes. The contact point ``g_hat`` is the
     measured position then, less the compression the residual already shows
     (estimator ``both``/``observer``). Bumpless: ``r, r_dot`` continue.
     """
+    det = hand.det
+    est = hand.est
+    fl = hand.force
+    tracking = hand.track.track != 0
     all_touch = True
     for i in range(N_FINGERS):
         o = N_FS * i
+        f = hand.fingers[i]
+        m = f.model
         mode = dsc[i, D_MODE]
-        if mode == MODE_APPROACH and hp[HP_TRACK] == 0.0:
+        if mode == MODE_APPROACH and not tracking:
             # the free-motion deficit x_m - y against its fit on the model-error
             # directions (recursive least squares, prior FIT_PRIOR): a model error is
             # in their span, a contact (s_a F, growing with the indentation) is not
             y_k = z[o + S_X_HAT] - out_res[i]
             d = z[o + S_X_M] - y_k
-            stat = fit_update(d, z[o + S_X_M], z[o + S_H_M], z[o + S_U], i, fp, hp, dsc)
+            stat = fit_update(d, z[o + S_X_M], z[o + S_H_M], z[o + S_U], i, m, det, dsc)
             # the deficit beyond what any model error within the stated spread explains at
             # the current motion (E1): a contact, whatever the fit absorbed (a finger
             # already pressing at rest shows no jump and no misfit, docs/hand.md 3.2)
-            x_m_dot = (fp[i, FP_M_A] * z[o + S_X_M]
-                       + fp[i, FP_M_B] * (fp[i, FP_M_D_P] * z[o + S_U] - z[o + S_H_M]))
+            x_m_dot = m.A * z[o + S_X_M] + m.B * (m.d_p * z[o + S_U] - z[o + S_H_M])
             dsc[i, D_XD_MAX] = max(dsc[i, D_XD_MAX], abs(x_m_dot))
-            excess = (d - deficit_envelope(z[o + S_U], z[o + S_H_M], dsc[i, D_XD_MAX], i, fp,
-                                           hp)) / hp[HP_SIGMA]
+            excess = (d - deficit_envelope(z[o + S_U], z[o + S_H_M], dsc[i, D_XD_MAX], f,
+                                           det.spread)) / det.sigma
             dsc[i, D_EXCESS] = excess
             cusum = max(0.0, dsc[i, D_CUSUM] + excess - EXCESS_DRIFT)
             dsc[i, D_CUSUM] = cusum
@@ -541,15 +719,15 @@ def _events(t, z, fp, hp, dsc, t_all, y_noise, out_res):
             # with the position) is predicted one sample ahead and removed
             pred = dsc[i, D_LEVEL] + dsc[i, D_TREND]
             jump = out_res[i] - pred
-            dsc[i, D_LEVEL] = pred + hp[HP_HOLT_A] * jump
-            dsc[i, D_TREND] += hp[HP_HOLT_B] * jump
+            dsc[i, D_LEVEL] = pred + det.holt_a * jump
+            dsc[i, D_TREND] += det.holt_b * jump
             res = jump
-            by_fit = res > hp[HP_THRESH] and stat > hp[HP_Z_THRESH]
+            by_fit = res > det.thresh and stat > det.z_thresh
             if by_fit or cusum > EXCESS_LIMIT:
                 dsc[i, D_COUNT] += 1.0
             else:
                 dsc[i, D_COUNT] = 0.0
-            if dsc[i, D_COUNT] >= hp[HP_N_DEBOUNCE]:
+            if dsc[i, D_COUNT] >= det.n_debounce:
                 if not by_fit:
                     # confirmed by the envelope alone: the trend removal has absorbed the
                     # compression, the deficit against the model is s_a F (and model error)
@@ -560,14 +738,14 @@ def _events(t, z, fp, hp, dsc, t_all, y_noise, out_res):
                 dsc[i, D_JUMP] = res
                 # the measured position at detection (out_res = x_hat - y)
                 y = z[o + S_X_HAT] - out_res[i]
-                if hp[HP_ESTIMATOR] == EST_STIFFNESS:
+                if est.kind == EST_STIFFNESS:
                     dsc[i, D_G_HAT] = y
-                elif hp[HP_FIT] != 0.0:
+                elif est.fit != 0:
                     # less the compression the fit's innovation shows (s_a F = e)
-                    dsc[i, D_G_HAT] = y - dsc[i, D_E] / (hp[HP_S_A_HAT] * hp[HP_K_HAT])
+                    dsc[i, D_G_HAT] = y - dsc[i, D_E] / est.k_s_a_hat
                 else:
                     # less the compression the jump already shows (s_a F = jump)
-                    dsc[i, D_G_HAT] = y - res / (hp[HP_S_A_HAT] * hp[HP_K_HAT])
+                    dsc[i, D_G_HAT] = y - res / est.k_s_a_hat
                 # bumpless: eta starts where the reference is
                 z[o + S_ETA] = z[o + S_R] - dsc[i, D_G_HAT]
                 # free-motion model from here: the free elongation now is
@@ -577,28 +755,28 @@ def _events(t, z, fp, hp, dsc, t_all, y_noise, out_res):
                 dsc[i, D_X_FREE0] = x_free0
                 dsc[i, D_X_M0] = z[o + S_X_M]
                 gamma = 1.0
-                if abs(z[o + S_X_M]) > hp[HP_CAL_MIN]:
+                if abs(z[o + S_X_M]) > est.cal_min:
                     gamma = min(max(x_free0 / z[o + S_X_M], 0.5), 2.0)
                 dsc[i, D_GAMMA] = gamma
         if dsc[i, D_MODE] == MODE_APPROACH:
             all_touch = False
-        if dsc[i, D_MODE] == MODE_CONTACT and t >= hp[HP_T_RELEASE] + hp[HP_T_RAMP]:
+        if dsc[i, D_MODE] == MODE_CONTACT and t >= fl.T_end:
             dsc[i, D_MODE] = MODE_RETRACT
-        if dsc[i, D_MODE] == MODE_APPROACH and t >= hp[HP_T_RELEASE]:
+        if dsc[i, D_MODE] == MODE_APPROACH and t >= fl.T_release:
             dsc[i, D_MODE] = MODE_RETRACT
-    if hp[HP_NORM] != 0.0 and t_all < math.inf and dsc[0, D_K_EST] == 0.0:
+    if est.norm != 0 and t_all < math.inf and dsc[0, D_K_EST] == 0.0:
         if dsc[0, D_K_SET] == 0.0:
-            stiffness_snapshot(z, fp, hp, dsc, out_res, D_K_F0, D_K_Y0)
+            stiffness_snapshot(z, hand, dsc, out_res, D_K_F0, D_K_Y0)
             dsc[0, D_K_SET] = 1.0
-        elif t >= t_all + K_EST_AT * hp[HP_T_RAMP]:
-            freeze_stiffness(z, fp, hp, dsc, out_res)
-    if all_touch and t_all == math.inf and hp[HP_TRACK] == 0.0:
+        elif t >= t_all + K_EST_AT * fl.T_ramp:
+            freeze_stiffness(z, hand, dsc, out_res)
+    if all_touch and t_all == math.inf and not tracking:
         return t
     return t_all
 
 
 @njit(**INLINE)
-def stiffness_snapshot(z, fp, hp, dsc, out_res, slot_F, slot_y):
+def stiffness_snapshot(z, hand, dsc, out_res, slot_F, slot_y):
     """``sum_i F_hat_i`` (mN) and ``sum_i y_i`` (µm) of the three fingers into
     ``dsc[0, slot_F]``, ``dsc[0, slot_y]``."""
     sum_y = 0.0
@@ -607,13 +785,14 @@ def stiffness_snapshot(z, fp, hp, dsc, out_res, slot_F, slot_y):
         o = N_FS * i
         y = z[o + S_X_HAT] - out_res[i]
         sum_y += y
-        sum_F += force_estimate(y, z[o + S_X_M], dsc, i, hp, z[o + S_H_M], z[o + S_U], fp)
+        sum_F += force_estimate(y, z[o + S_X_M], dsc, i, hand.est, z[o + S_H_M], z[o + S_U],
+                                hand.fingers[i].model)
     dsc[0, slot_F] = sum_F
     dsc[0, slot_y] = sum_y
 
 
 @njit(**INLINE)
-def freeze_stiffness(z, fp, hp, dsc, out_res):
+def freeze_stiffness(z, hand, dsc, out_res):
     """The grasp's contact stiffness between the snapshot taken when all fingers
     touched and now, ``k_est = Delta sum_i F_hat_i / Delta sum_i y_i`` (mN/µm;
     the object's displacement cancels, ``sum_i e_i = 0``, docs/hand.md 3.5, and so
@@ -626,10 +805,10 @@ def freeze_stiffness(z, fp, hp, dsc, out_res):
     force), so an upward estimate would slow the loop exactly where it must not."""
     F0 = dsc[0, D_K_F0]
     y0 = dsc[0, D_K_Y0]
-    stiffness_snapshot(z, fp, hp, dsc, out_res, D_K_F0, D_K_Y0)
+    stiffness_snapshot(z, hand, dsc, out_res, D_K_F0, D_K_Y0)
     dF = dsc[0, D_K_F0] - F0
     dy = dsc[0, D_K_Y0] - y0
-    k = hp[HP_K_HAT]
+    k = hand.est.k_hat
     k_est = k
     if dy > 0.0 and dF > 0.0:
         k_est = min(max(dF / dy, 0.2 * k), k)
@@ -638,14 +817,15 @@ def freeze_stiffness(z, fp, hp, dsc, out_res):
 
 
 @njit(**JIT)
-def integrate_hand(z0, dt, n_steps, record_every, a, b, c, fp, hp, dsc, noise, bound,
+def integrate_hand(z0, dt, n_steps, record_every, a, b, c, hand, dsc, noise, bound,
                    rec_t, rec_z, rec_o, z_end, info, fsig, psig):
     """Fixed-step Runge-Kutta (tableau ``a, b, c``) of :func:`hand_rhs` with events.
 
     ``noise[k, i]`` is finger ``i``'s sensor noise over step ``k`` (µm; one
     row per step plus one). Writes every ``record_every`` steps into
     ``rec_t``, ``rec_z`` and ``rec_o`` (rows, 3, ``N_O``); ``info`` receives
-    ``[t_all]``. Returns (rows written, status, time reached).
+    ``[t_all]``. ``hand`` is the :class:`Hand` record. Returns (rows written, status,
+    time reached).
     """
     s = b.shape[0]
     K = np.zeros((s, N_Z))
@@ -655,7 +835,8 @@ def integrate_hand(z0, dt, n_steps, record_every, a, b, c, fp, hp, dsc, noise, b
     res = np.zeros(N_FINGERS)
     hold = np.zeros((N_FINGERS, 2))
     u_dot_prev = np.zeros(N_FINGERS)
-    sampled = hp[HP_SAMPLED] != 0.0
+    sampled = hand.samp.sampled != 0
+    delayed = hand.samp.delay != 0
     t_all = math.inf
     n_rec = 0
     t = 0.0
@@ -664,22 +845,22 @@ def integrate_hand(z0, dt, n_steps, record_every, a, b, c, fp, hp, dsc, noise, b
         t = k * dt
         y_noise = noise[k]
         # outputs at the step's start, then the events they trigger
-        hand_rhs(t, z, fp, hp, dsc, t_all, y_noise, hold, False, K[0], out, fsig, psig)
+        hand_rhs(t, z, hand, dsc, t_all, y_noise, hold, False, K[0], out, fsig, psig)
         for i in range(N_FINGERS):
             res[i] = out[i, O_RES]
-        t_all = _events(t, z, fp, hp, dsc, t_all, y_noise, res)
-        hand_rhs(t, z, fp, hp, dsc, t_all, y_noise, hold, False, K[0], out, fsig, psig)
+        t_all = _events(t, z, hand, dsc, t_all, y_noise, res)
+        hand_rhs(t, z, hand, dsc, t_all, y_noise, hold, False, K[0], out, fsig, psig)
         if sampled:
             # the sample y_k and the rate the law computes from it, held over the
             # step (after a one-sample computation delay if asked)
             for i in range(N_FINGERS):
                 hold[i, 0] = out[i, O_Y]
-                if hp[HP_DELAY] != 0.0:
+                if delayed:
                     hold[i, 1] = u_dot_prev[i]
                     u_dot_prev[i] = out[i, O_U_DOT]
                 else:
                     hold[i, 1] = out[i, O_U_DOT]
-            hand_rhs(t, z, fp, hp, dsc, t_all, y_noise, hold, True, K[0], out, fsig, psig)
+            hand_rhs(t, z, hand, dsc, t_all, y_noise, hold, True, K[0], out, fsig, psig)
         if k % record_every == 0:
             rec_t[n_rec] = t
             rec_z[n_rec] = z
@@ -693,7 +874,7 @@ def integrate_hand(z0, dt, n_steps, record_every, a, b, c, fp, hp, dsc, noise, b
                 for m in range(st):
                     acc += a[st, m] * K[m, j]
                 zs[j] = z[j] + dt * acc
-            hand_rhs(t + c[st] * dt, zs, fp, hp, dsc, t_all, y_noise, hold, sampled, K[st],
+            hand_rhs(t + c[st] * dt, zs, hand, dsc, t_all, y_noise, hold, sampled, K[st],
                      out, fsig, psig)
         bad = False
         for j in range(N_Z):
@@ -728,7 +909,7 @@ OBJ_SLOTS = (S_DELTA, N_FS + S_DELTA, 2 * N_FS + S_DELTA, Z_PX, Z_PY, Z_VX, Z_VY
 
 
 @njit(**INLINE)
-def _object_rhs(xs, z, fp, hp, dz, P):
+def _object_rhs(xs, z, hand, dz, P):
     """Rates of the indentations and the object (eqs. (H2)-(H6')) with the fingers'
     free elongations ``xs`` (µm) and the push ``P`` (mN) given; ``dz`` receives them in
     the ``OBJ_SLOTS``."""
@@ -736,18 +917,19 @@ def _object_rhs(xs, z, fp, hp, dz, P):
     fy = 0.0
     for i in range(N_FINGERS):
         o = N_FS * i
-        ex = fp[i, FP_EX]
-        ey = fp[i, FP_EY]
-        F, delta_dot = contact_force(xs[i], fp[i, FP_GAP], z[Z_PX] * ex + z[Z_PY] * ey,
-                                     z[o + S_DELTA], hp)
+        f = hand.fingers[i]
+        ex = f.e_x
+        ey = f.e_y
+        F, delta_dot = contact_force(xs[i], f.gap, z[Z_PX] * ex + z[Z_PY] * ey,
+                                     z[o + S_DELTA], hand.obj)
         dz[o + S_DELTA] = delta_dot
         fx -= F * ex
         fy -= F * ey
-    object_rate(fx + P * hp[HP_PUSH_EX], fy + P * hp[HP_PUSH_EY], z, hp, dz)
+    object_rate(fx + P * hand.push_ex, fy + P * hand.push_ey, z, hand.obj, dz)
 
 
 @njit(**JIT)
-def integrate_hand_digital(z, n_samples, n_obj, fp, hp, dsc, ps, pp, cs, cp, fm, noise,
+def integrate_hand_digital(z, n_samples, n_obj, hand, dsc, ps, pp, cs, cp, fm, noise,
                            bound, rec_t, rec_z, rec_o, info, fsig, psig):
     """The grasp on the sampled-data loop of ``piezoloop.digital``, one row per sample.
 
@@ -763,8 +945,10 @@ def integrate_hand_digital(z, n_samples, n_obj, fp, hp, dsc, ps, pp, cs, cp, fm,
         Samples t_k = k Ts, k = 0 ... n_samples - 1.
     n_obj : int
         RK4 substeps of the object per sample.
-    fp, hp, dsc : ndarray
-        Finger pack, hand pack and discrete state (as :func:`integrate_hand`).
+    hand : Hand
+        The hand's record (as :func:`integrate_hand`).
+    dsc : ndarray
+        The discrete state (as :func:`integrate_hand`).
     ps, pp : ndarray (3, .)
         Each finger's plant state and plant pack (``_digital_kernels.PS_*``, ``PP_*``).
     cs, cp : ndarray (3, .)
@@ -834,31 +1018,33 @@ def integrate_hand_digital(z, n_samples, n_obj, fp, hp, dsc, ps, pp, cs, cp, fm,
     n_done = 0
     for k in range(n_samples):
         t = k * Ts
-        F_cmd, _, F_ff = force_command(t, t_all, hp, fsig)
-        all_in = t_all < math.inf and t < hp[HP_T_RELEASE] + hp[HP_T_RAMP]
+        F_cmd, _, F_ff = force_command(t, t_all, hand.force, fsig)
+        all_in = t_all < math.inf and t < hand.force.T_end
         # (1) contact and the sensor
         for i in range(N_FINGERS):
             o = N_FS * i
+            f = hand.fingers[i]
             x = DK._plant_output(ps[i], pp[i], 0)
             x_s = DK._plant_output(ps[i], pp[i], 1)
             x0[i] = x
             z[o + S_X] = x
-            ex = fp[i, FP_EX]
-            ey = fp[i, FP_EY]
-            F = contact_force(x, fp[i, FP_GAP], z[Z_PX] * ex + z[Z_PY] * ey, z[o + S_DELTA],
-                              hp)[0]
-            y = DK.quantise(x_s - hp[HP_S_A] * F + noise[k, i], pp[i, DK.PP_LO],
+            ex = f.e_x
+            ey = f.e_y
+            F = contact_force(x, f.gap, z[Z_PX] * ex + z[Z_PY] * ey, z[o + S_DELTA],
+                              hand.obj)[0]
+            y = DK.quantise(x_s - hand.obj.s_a * F + noise[k, i], pp[i, DK.PP_LO],
                             pp[i, DK.PP_HI], pp[i, DK.PP_ADC_Q])
             # (2) force estimate from position only
-            F_hat = force_estimate(y, z[o + S_X_M], dsc, i, hp, z[o + S_H_M], z[o + S_U], fp)
+            F_hat = force_estimate(y, z[o + S_X_M], dsc, i, hand.est, z[o + S_H_M], z[o + S_U],
+                                   f.model)
             if dsc[i, D_MODE] != MODE_CONTACT:
                 F_hat = 0.0
                 all_in = False
             out[i, O_Y] = y
             out[i, O_F] = F
             out[i, O_F_HAT] = F_hat
-        cx_dot, cy_dot = centring_rate(all_in, out, dsc, fp, hp)
-        F_mean = regulated_force(all_in, out, hp)
+        cx_dot, cy_dot = centring_rate(all_in, out, dsc, hand)
+        F_mean = regulated_force(all_in, out, hand.force)
         for i in range(N_FINGERS):
             o = N_FS * i
             mode = dsc[i, D_MODE]
@@ -866,8 +1052,8 @@ def integrate_hand_digital(z, n_samples, n_obj, fp, hp, dsc, ps, pp, cs, cp, fm,
             r_dot = z[o + S_R_DOT]
             F_reg = out[i, O_F_HAT] if math.isnan(F_mean) else F_mean
             r_ddot[i], eta_dot[i] = grasp_reference(i, mode, r, r_dot, z, out[i, O_Y],
-                                                    out[i, O_F_HAT], F_reg, F_cmd, F_ff, fp,
-                                                    hp, dsc)
+                                                    out[i, O_F_HAT], F_reg, F_cmd, F_ff,
+                                                    hand.fingers[i], hand, dsc)
             # (3) the law's reference over this sample: r + r_dot tau + r_ddot tau^2 / 2
             c = cp[i]
             c[o_ref + 4] = cs[i, DK.CS_K] * c[DK.CP_TS]
@@ -906,7 +1092,7 @@ def integrate_hand_digital(z, n_samples, n_obj, fp, hp, dsc, ps, pp, cs, cp, fm,
         n_done = k + 1
         # (4) contact events on this sample's residual (effective from the next one)
         modes_before = dsc[:, D_MODE].copy()
-        t_all = _events(t, z, fp, hp, dsc, t_all, noise[k], res)
+        t_all = _events(t, z, hand, dsc, t_all, noise[k], res)
         for i in range(N_FINGERS):
             o = N_FS * i
             if (modes_before[i] == MODE_APPROACH and dsc[i, D_MODE] == MODE_CONTACT
@@ -919,17 +1105,17 @@ def integrate_hand_digital(z, n_samples, n_obj, fp, hp, dsc, ps, pp, cs, cp, fm,
                     sy += y_ring[i, q]
                     sx += xm_ring[i, q]
                 gamma = 1.0
-                if abs(sx) > hp[HP_CAL_MIN] * ANCHOR_WINDOW:
+                if abs(sx) > hand.est.cal_min * ANCHOR_WINDOW:
                     gamma = min(max(sy / sx, 0.5), 2.0)
                 dsc[i, D_GAMMA] = gamma
                 dsc[i, D_X_FREE0] = 0.0
                 dsc[i, D_X_M0] = 0.0
             # free-motion model (1a)-(1b) + known creep in the finger's model, open
             # loop from rest, driven by the applied level
-            h_m = DK.bw_jump(z[o + S_H_M], lvl[i] - lvl_prev[i], fp[i, FP_M_A_BW],
-                             fp[i, FP_M_B_BW], fp[i, FP_M_G_BW])
+            md = hand.fingers[i].model
+            h_m = DK.bw_jump(z[o + S_H_M], lvl[i] - lvl_prev[i], md.A_bw, md.B_bw, md.G_bw)
             z[o + S_H_M] = h_m
-            v_m = fp[i, FP_M_D_P] * lvl[i] - h_m
+            v_m = md.d_p * lvl[i] - h_m
             acc_out = 0.0
             for a in range(n_m):
                 acc = fm[i, n_m * n_m + a] * v_m
@@ -959,7 +1145,7 @@ def integrate_hand_digital(z, n_samples, n_obj, fp, hp, dsc, ps, pp, cs, cp, fm,
                 frac = (j + cst) / n_obj
                 for i in range(N_FINGERS):
                     xs[i] = x0[i] + frac * (x1[i] - x0[i])
-                _object_rhs(xs, zs, fp, hp, K[st], P)
+                _object_rhs(xs, zs, hand, K[st], P)
             for m in OBJ_SLOTS:
                 z[m] += h_o / 6.0 * (K[0, m] + 2.0 * K[1, m] + 2.0 * K[2, m] + K[3, m])
         for j in range(N_Z):

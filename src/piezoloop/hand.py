@@ -544,46 +544,22 @@ def grasp(object_stiffness_mN_per_um=K_OB_DEFAULT, object_damping=C_OB_DEFAULT,
     else:
         model_stages = _resolve_fingers(models)
     g = gains or (DG.DIGITAL_GAINS if digital else Gains())
-    fp = np.zeros((3, HK.N_FP))
-    for i, (st, md) in enumerate(zip(stages, model_stages)):
-        fp[i, HK.FP_D_P:HK.FP_G_BW + 1] = st.d_p, st.A_bw, st.B_bw, st.G_bw
-        fp[i, HK.FP_A], fp[i, HK.FP_B] = -1.0 / st.tau, 1.0 / st.tau
-        fp[i, HK.FP_M_D_P:HK.FP_M_G_BW + 1] = md.d_p, md.A_bw, md.B_bw, md.G_bw
-        fp[i, HK.FP_M_A], fp[i, HK.FP_M_B] = -1.0 / md.tau, 1.0 / md.tau
-        phi = math.radians(ANGLES_DEG[i])
-        fp[i, HK.FP_GAP], fp[i, HK.FP_EX], fp[i, HK.FP_EY] = gaps[i], math.cos(phi), math.sin(phi)
-        fp[i, HK.FP_V_A] = v_a[i]
-        fp[i, HK.FP_M_PHI] = math.exp(-dt / md.tau)
-    hp = np.zeros(HK.N_HP)
-    hp[HK.HP_KAPPA_1], hp[HK.HP_THETA] = g.kappa_1, g.theta
-    hp[HK.HP_KAPPA_I], hp[HK.HP_LAMBDA], hp[HK.HP_B_MIN] = g.kappa_I, g.lambda_, g.b_min
-    hp[HK.HP_K_OB], hp[HK.HP_C_OB], hp[HK.HP_S_A] = k_ob, c_ob, s_a
-    hp[HK.HP_K_HAT], hp[HK.HP_S_A_HAT] = k_hat, s_a_hat
-    hp[HK.HP_MASS], hp[HK.HP_C_S], hp[HK.HP_F_C] = mass, c_s, F_c
-    hp[HK.HP_F_D], hp[HK.HP_F_TOUCH] = F_d, F_t
-    hp[HK.HP_T_RAMP], hp[HK.HP_T_RELEASE] = ramp_s, release_s
-    hp[HK.HP_OMEGA_V], hp[HK.HP_OMEGA_F], hp[HK.HP_K_F] = omega_approach, omega_force, force_gain
-    hp[HK.HP_THRESH], hp[HK.HP_N_DEBOUNCE] = threshold, int(debounce)
-    hp[HK.HP_SIGMA] = max(sigma_fit, SIGMA_FLOOR_UM)
-    hp[HK.HP_ESTIMATOR] = ESTIMATORS[estimator]
-    # residual baseline: Holt's level and trend with a double pole at exp(-dt / tau_b)
-    rho = math.exp(-dt / baseline_s)
-    hp[HK.HP_HOLT_A], hp[HK.HP_HOLT_B] = 1.0 - rho * rho, (1.0 - rho) ** 2
-    hp[HK.HP_CAL_MIN] = 1.0 if calibrate is True else math.inf
-    hp[HK.HP_FIT] = float(calibrate == "fit" and estimator == "observer")
-    hp[HK.HP_OMEGA_C], hp[HK.HP_F_MIN_C] = centering_gain, 0.2 * F_lo
-    hp[HK.HP_PUSH_EX], hp[HK.HP_PUSH_EY] = math.cos(push_dir), math.sin(push_dir)
-    hp[HK.HP_Z_THRESH] = detection_sigmas
-    hp[HK.HP_SPREAD] = model_spread
-    hp[HK.HP_SHARE] = float(force_regulation == "grasp")
-    hp[HK.HP_SAMPLED], hp[HK.HP_DELAY], hp[HK.HP_Q_Y] = float(bool(sampled)), delay_samples, \
-        adc_step_um
-    hp[HK.HP_ADAPT] = float(bool(adapt_stiffness))
-    hp[HK.HP_NORM] = float(bool(normalise_force_gain))
-    if reference is not None:
-        hp[HK.HP_TRACK] = 1.0
-        hp[HK.HP_R_AMP], hp[HK.HP_R_W] = reference.amplitude, 2.0 * math.pi * reference.frequency
-        hp[HK.HP_R_OFF], hp[HK.HP_R_PHASE] = reference.offset, reference.phase
+    # the kernels' records (docs/hand.md "The kernels' records"), derived constants formed once
+    rho = math.exp(-dt / baseline_s)    # the residual's baseline: Holt's double pole
+    hand = HK.Hand(
+        fingers=tuple(HK.Finger.make(st, md, g, gaps[i], ANGLES_DEG[i], v_a[i])
+                      for i, (st, md) in enumerate(zip(stages, model_stages))),
+        obj=HK.HandObject.make(k_ob, c_ob, s_a, mass, c_s, F_c),
+        est=HK.Estimator.make(ESTIMATORS[estimator], calibrate == "fit" and estimator == "observer",
+                              k_hat, s_a_hat, 1.0 if calibrate is True else math.inf,
+                              bool(adapt_stiffness), bool(normalise_force_gain)),
+        force=HK.ForceLoop.make(F_t, ramp_s, release_s, omega_approach, omega_force, force_gain,
+                                force_regulation == "grasp", centering_gain, 0.2 * F_lo),
+        det=HK.Detection.make(threshold, debounce, 1.0 - rho * rho, (1.0 - rho) ** 2,
+                              max(sigma_fit, SIGMA_FLOOR_UM), detection_sigmas, model_spread),
+        samp=HK.Sampling(int(bool(sampled)), int(delay_samples), float(adc_step_um)),
+        track=HK.Tracking.make(reference),
+        push_ex=math.cos(push_dir), push_ey=math.sin(push_dir))
     # (memory) the noise sequence and the record, refused before anything is allocated
     rows = n_steps + 1 if digital else n_steps // record_every + 1
     check_memory(8 * (3 * (n_steps + 1) + rows * (1 + HK.N_Z + 3 * HK.N_O)),
@@ -618,7 +594,7 @@ def grasp(object_stiffness_mN_per_um=K_OB_DEFAULT, object_damping=C_OB_DEFAULT,
                     models=[md._asdict() for md in model_stages])
     sigs = (fsig, psig)
     if not digital:
-        return _run(fp, hp, noise, n_steps, dt, record_every, settings, sigs)
+        return _run(hand, noise, n_steps, dt, record_every, settings, sigs)
     if record_every != 1:
         raise PiezoloopError("the digital loop records every sample: leave record_every out")
     jobs = [make_sampled_scenario(params=st, model=md, gains=g, warn=False,
@@ -640,7 +616,7 @@ def grasp(object_stiffness_mN_per_um=K_OB_DEFAULT, object_damping=C_OB_DEFAULT,
                                    bandwidth_hz=sc0.amplifier.bandwidth_hz),
                     modes=[list(m) for m in sc0.modes], creep=[list(c) for c in sc0.creep],
                     noise_um=sens.noise_um, gains=g._asdict(), model_creep=bool(model_creep))
-    return _run_digital(fp, hp, noise, n_steps, jobs, settings, sigs)
+    return _run_digital(hand, noise, n_steps, jobs, settings, sigs)
 
 
 def static_elongation(stage, u):
@@ -1093,7 +1069,7 @@ def _new_dsc():
     return dsc
 
 
-def _integrate(fp, hp, noise, n_steps, dt, record_every, z0=None, sigs=None):
+def _integrate(hand, noise, n_steps, dt, record_every, z0=None, sigs=None):
     """The kernel call: (rows, status, t_reached, t_all, dsc, rec_t, rec_z, rec_o)."""
     tab = DORMAND_PRINCE
     n_rec = n_steps // record_every + 1
@@ -1105,7 +1081,7 @@ def _integrate(fp, hp, noise, n_steps, dt, record_every, z0=None, sigs=None):
     z_end, info = np.empty(HK.N_Z), np.zeros(1)
     # in a worker thread, so that Ctrl-C and SIGTERM reach Python within a fraction of a second
     n, status, t_stop = call_interruptibly(HK.integrate_hand, z0, float(dt), int(n_steps),
-                                           int(record_every), tab.a, tab.b, tab.c, fp, hp, dsc,
+                                           int(record_every), tab.a, tab.b, tab.c, hand, dsc,
                                            noise, 1e6, rec_t, rec_z, rec_o, z_end, info,
                                            fsig, psig)
     return n, status, t_stop, float(info[0]), dsc, rec_t[:n], rec_z[:n], rec_o[:n]
@@ -1119,7 +1095,7 @@ class _QuadraticPiece:
         return np.array([1.0, 0.0, 1.0, 2.0, 0.0, 1.0, 0.0, 0.0, 0.0])
 
 
-def _run_digital(fp, hp, noise, n_steps, scenarios, settings, sigs):
+def _run_digital(hand, noise, n_steps, scenarios, settings, sigs):
     """The grasp on the digital loop: packs of ``piezoloop.digital`` per finger, one kernel."""
     rest = InitialConditions(0.0, 0.0, 0.0, 0.0, 0.0)
     pps, pss, cps, css, fms = [], [], [], [], []
@@ -1139,20 +1115,20 @@ def _run_digital(fp, hp, noise, n_steps, scenarios, settings, sigs):
     dsc = _new_dsc()
     z, info = np.zeros(HK.N_Z), np.zeros(1)
     n_done, status = call_interruptibly(
-        HK.integrate_hand_digital, z, n, OBJECT_SUBSTEPS, fp, hp, dsc, np.array(pss),
+        HK.integrate_hand_digital, z, n, OBJECT_SUBSTEPS, hand, dsc, np.array(pss),
         np.array(pps), np.array(css), np.array(cps), np.array(fms), noise, 1e6, rec_t, rec_z,
         rec_o, info, *sigs)
     return _wrap(n_done, status, float(info[0]), dsc, rec_t[:n_done], rec_z[:n_done],
-                 rec_o[:n_done], settings, sigs[1], hp)
+                 rec_o[:n_done], settings, sigs[1], hand)
 
 
-def _run(fp, hp, noise, n_steps, dt, record_every, settings, sigs):
-    n, status, t_stop, t_all, dsc, t, z, o = _integrate(fp, hp, noise, n_steps, dt,
+def _run(hand, noise, n_steps, dt, record_every, settings, sigs):
+    n, status, t_stop, t_all, dsc, t, z, o = _integrate(hand, noise, n_steps, dt,
                                                          record_every, sigs=sigs)
-    return _wrap(n, status, t_all, dsc, t, z, o, settings, sigs[1], hp)
+    return _wrap(n, status, t_all, dsc, t, z, o, settings, sigs[1], hand)
 
 
-def _wrap(n, status, t_all, dsc, t, z, o, settings, psig, hp):
+def _wrap(n, status, t_all, dsc, t, z, o, settings, psig, hand):
     obj = z[:, [HK.Z_PX, HK.Z_PY]]
     result = dict(t=t, y=o[:, :, HK.O_Y], y_d=o[:, :, HK.O_Y_D], u=o[:, :, HK.O_U],
                   force=o[:, :, HK.O_F], force_hat=o[:, :, HK.O_F_HAT],
@@ -1163,7 +1139,7 @@ def _wrap(n, status, t_all, dsc, t, z, o, settings, psig, hp):
     diverged = status != HK.STATUS_OK
     from .signals import evaluate_pack
     P = evaluate_pack(psig, t)[0]
-    push = np.stack([P * hp[HK.HP_PUSH_EX], P * hp[HK.HP_PUSH_EY]], axis=1)
+    push = np.stack([P * hand.push_ex, P * hand.push_ey], axis=1)
     metrics = grasp_metrics(t, result["force"], obj, dsc[:, HK.D_T_DET], t_all, settings,
                             diverged, y=result["y"], u=result["u"], mode=result["mode"],
                             force_cmd=result["force_cmd"], force_hat=result["force_hat"],
