@@ -125,11 +125,11 @@ def _random_hand(rng):
     fingers = []
     for gap, e_x, e_y in ((1.0, 0.0, 1.0), (2.0, -0.8, -0.5), (3.0, 0.8, -0.5)):
         theta = u()
-        gains = HK.LawGains(u(), 0.0, 0.0, 0.0, u(), u(), theta * theta / model.B, u(),
-                            0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0)
-        fingers.append(HK.Finger(stage, model, gains, 2.0 * theta, 1e-3, gap, e_x, e_y, 500.0))
+        fingers.append(HK.Finger(stage, model, theta * theta / model.B, 2.0 * theta, 1e-3, gap,
+                                 e_x, e_y, 500.0))
     return HK.Hand(
-        fingers=tuple(fingers), obj=HK.HandObject.make(u(), u(), u(), 0.0, u(), u()),
+        fingers=tuple(fingers), gains=HK.HandGains(u(), u(), u(), u()),
+        obj=HK.HandObject.make(u(), u(), u(), 0.0, u(), u()),
         est=HK.Estimator.make(HK.EST_OBSERVER, 1, u(), u(), u(), 1, 1),
         force=HK.ForceLoop.make(u(), u(), u(), u(), u(), u(), 1, u(), u()),
         det=HK.Detection.make(u(), 2, u(), u(), u(), u(), u()),
@@ -175,11 +175,12 @@ def test_the_records_hold_the_derived_constants_of_the_equations(monkeypatch):
             assert (rec.d_p, rec.A_bw, rec.B_bw, rec.G_bw) == (st.d_p, st.A_bw, st.B_bw, st.G_bw)
             assert rec.A == pytest.approx(-1.0 / st.tau, rel=1e-15)
             assert rec.B == pytest.approx(1.0 / st.tau, rel=1e-15)
-        assert f.gains.theta2_B == pytest.approx(g.theta ** 2 * model.tau, rel=1e-14)
+        assert f.theta2_B == pytest.approx(g.theta ** 2 * model.tau, rel=1e-14)
         assert f.two_theta == 2.0 * g.theta and f.tau == pytest.approx(model.tau, rel=1e-14)
         assert math.hypot(f.e_x, f.e_y) == pytest.approx(1.0, rel=1e-15)
         assert math.degrees(math.atan2(f.e_y, f.e_x)) % 360 == pytest.approx(H.ANGLES_DEG[i])
         assert f.gap == H.GAPS_DEFAULT[i]
+    assert hand.gains == (g.kappa_1, g.kappa_I, g.lambda_, g.b_min)
     assert hand.obj.one_k_s_a == pytest.approx(1.0 + K0 * H.S_A_DEFAULT, rel=1e-15)
     rho = math.exp(-0.05)
     assert hand.det.holt_a == pytest.approx(1.0 - rho ** 2, rel=1e-14)

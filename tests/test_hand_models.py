@@ -87,7 +87,7 @@ def test_deficit_envelope_bounds_every_stage_in_the_box_and_is_reached(compiled)
     env = HK.deficit_envelope if compiled else HK.deficit_envelope.py_func
     model = H.default_fingers()[1]
     s = 0.2
-    f = HK.Finger.make(model, model, pl.Gains(), 0.0, 90.0, 500.0)
+    f = HK.Finger.make(model, model, 1.0, 0.0, 90.0, 500.0)
     rng = np.random.default_rng(11)
     draws = model.to_array() * rng.uniform(1 - s, 1 + s, size=(200, 5))
     for u in (0.5, 5.0, 30.0, 70.0):
@@ -476,9 +476,8 @@ def _hand(est, det):
     0.009, tau 1 ms), ramp 0.1 s, release at 1.5 s, the given estimator and detector."""
     from piezoloop import _hand_kernels as HK
     m = HK.LawModel(1.0, 0.4, 0.008, 0.009, -1e3, 1e3)
-    g = HK.LawGains(*[0.0] * len(HK.LawGains._fields))
-    f = HK.Finger(m, m, g, 0.0, 1e-3, 0.0, 0.0, 0.0, 0.0)
-    return HK.Hand((f, f, f), HK.HandObject.make(1.0, 0.0, 1.3, 0.0, 1.0, 0.0), est,
+    f = HK.Finger(m, m, 0.0, 0.0, 1e-3, 0.0, 0.0, 0.0, 0.0)
+    return HK.Hand((f, f, f), HK.HandGains(0.0, 0.0, 0.0, 0.0), HK.HandObject.make(1.0, 0.0, 1.3, 0.0, 1.0, 0.0), est,
                    HK.ForceLoop.make(0.0, 0.1, 1.5, 0.0, 0.0, 0.0, 0, 0.0, 0.0), det,
                    HK.Sampling(0, 0, 0.0), HK.Tracking.make(None), 0.0, 0.0)
 

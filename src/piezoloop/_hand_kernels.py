@@ -111,22 +111,38 @@ def law_model(stage):
                     -1.0 / float(stage.tau), 1.0 / float(stage.tau))
 
 
+class HandGains(NamedTuple):
+    """The corrected law's gains every finger runs (docs/corrected-law.md): ``kappa_1``
+    (1/s), ``kappa_I`` (1/s^2), ``lambda_`` (1/s), ``b_min`` (µm/V); no dither, no h_hat
+    saturation (:func:`finger_law_gains`)."""
+
+    kappa_1: float
+    kappa_I: float
+    lambda_: float
+    b_min: float
+
+    @classmethod
+    def make(cls, gains):
+        """From a ``Gains`` (or any record with these fields)."""
+        return cls(float(gains.kappa_1), float(gains.kappa_I), float(gains.lambda_),
+                   float(gains.b_min))
+
+
 class Finger(NamedTuple):
     """One finger: its true stage, the controller's model of it, its place on the hand.
 
     ``stage`` and ``model`` are :class:`LawModel` records (d_p µm/V, A_bw µm/V, B_bw 1/V,
     G_bw 1/V, A = -1/tau and B = 1/tau in 1/s): the true stage (1a)-(1b) and what the
-    finger's observer, law and free-motion model believe. ``gains``: the corrected law's
-    :class:`LawGains` on that model (``theta2_B = theta^2 / B``; no dither, no h_hat
-    saturation); ``two_theta`` (1/s) the observer's gain 2 theta of (4); ``tau`` (s) the
-    model's time constant ``-1/A`` of the envelope (E1); ``gap`` g_i (µm) of (H2);
-    ``e_x, e_y`` the unit vector from the centre to the finger; ``v_a`` the approach speed
-    (µm/s).
+    finger's observer, law and free-motion model believe. ``theta2_B = theta^2 / B``
+    (µm/s^2 per µm) and ``two_theta`` (1/s): the observer's gains of (4) on that
+    model; ``tau`` (s) the model's time constant ``-1/A`` of the envelope (E1); ``gap`` g_i
+    (µm) of (H2); ``e_x, e_y`` the unit vector from the centre to the finger; ``v_a`` the
+    approach speed (µm/s).
     """
 
     stage: LawModel
     model: LawModel
-    gains: LawGains
+    theta2_B: float
     two_theta: float
     tau: float
     gap: float
@@ -135,18 +151,23 @@ class Finger(NamedTuple):
     v_a: float
 
     @classmethod
-    def make(cls, stage, model, gains, gap, angle_deg, v_a):
-        """From two ``PlantParams`` (true, model), a ``Gains`` (``kappa_1``, ``theta``,
-        ``kappa_I``, ``lambda_``, ``b_min``), the gap (µm), the direction (degrees from x)
-        and the approach speed (µm/s)."""
+    def make(cls, stage, model, theta, gap, angle_deg, v_a):
+        """From two ``PlantParams`` (true, model), the observer's theta (1/s), the gap
+        (µm), the direction (degrees from x) and the approach speed (µm/s)."""
         m = law_model(model)
-        theta = float(gains.theta)
-        g = LawGains(float(gains.kappa_1), 0.0, 0.0, 0.0, float(gains.kappa_I),
-                     float(gains.lambda_), theta * theta / m.B, float(gains.b_min),
-                     0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0)
+        theta = float(theta)
         phi = math.radians(angle_deg)
-        return cls(law_model(stage), m, g, 2.0 * theta, -1.0 / m.A, float(gap),
-                   math.cos(phi), math.sin(phi), float(v_a))
+        return cls(law_model(stage), m, theta * theta / m.B, 2.0 * theta, -1.0 / m.A,
+                   float(gap), math.cos(phi), math.sin(phi), float(v_a))
+
+
+@njit(**INLINE)
+def finger_law_gains(g, f):
+    """The :class:`LawGains` of finger ``f``'s corrected law: the hand's gains ``g``
+    (:class:`HandGains`), the finger's ``theta2_B``, and zeros for the dither, the h_hat
+    saturation and the other laws' gains (so LLVM drops those branches)."""
+    return LawGains(g.kappa_1, 0.0, 0.0, 0.0, g.kappa_I, g.lambda_, f.theta2_B, g.b_min,
+                    0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0)
 
 
 class HandObject(NamedTuple):
@@ -281,10 +302,11 @@ class Tracking(NamedTuple):
 
 
 class Hand(NamedTuple):
-    """The whole hand's parameters: three :class:`Finger` records and the hand's blocks;
-    ``push_ex, push_ey`` the direction of the push on the object."""
+    """The whole hand's parameters: three :class:`Finger` records, the law's gains and the
+    hand's blocks; ``push_ex, push_ey`` the direction of the push on the object."""
 
     fingers: tuple
+    gains: HandGains
     obj: HandObject
     est: Estimator
     force: ForceLoop
@@ -554,13 +576,13 @@ def hand_rhs(t, z, hand, dsc, t_all, y_noise, hold, use_hold, dz, out, fsig, psi
             x_d_dot = r_dot
             x_d_ddot = r_ddot
         # (5) the corrected law (C1)-(C5), the continuous loop's unit, in the finger's
-        #     model, on the measured y (no dither, no h_hat saturation: f.gains)
+        #     model, on the measured y (no dither, no h_hat saturation)
         m = f.model
         st = f.stage
         x_tilde = y - x_d
         innovation = x_hat - y
         u_dot, _, _ = corrected_law(t, y, x_hat, h_hat, u, xi, x_d, x_d_dot, x_d_ddot, 0.0, m,
-                                    f.gains)
+                                    finger_law_gains(hand.gains, f))
         if use_hold:
             u_dot = hold[i, 1]
         # (6) true stage (1a)-(1b): the free elongation x
@@ -569,7 +591,7 @@ def hand_rhs(t, z, hand, dsc, t_all, y_noise, hold, use_hold, dz, out, fsig, psi
         # (7) observer (4), the continuous loop's unit, on the measured y (it sees the
         #     contact as a disturbance)
         dz[o + S_X_HAT], dz[o + S_H_HAT], _, _ = _observer(x_hat, h_hat, y, u, u_dot, m,
-                                                           f.two_theta, f.gains.theta2_B)
+                                                           f.two_theta, f.theta2_B)
         # (8) free-motion model (1a)-(1b), open loop from the start (rest)
         h_m = z[o + S_H_M]
         dz[o + S_H_M] = bouc_wen_rate(h_m, u_dot, m.A_bw, m.B_bw, m.G_bw)

@@ -547,8 +547,9 @@ def grasp(object_stiffness_mN_per_um=K_OB_DEFAULT, object_damping=C_OB_DEFAULT,
     # the kernels' records (docs/hand.md "The kernels' records"), derived constants formed once
     rho = math.exp(-dt / baseline_s)    # the residual's baseline: Holt's double pole
     hand = HK.Hand(
-        fingers=tuple(HK.Finger.make(st, md, g, gaps[i], ANGLES_DEG[i], v_a[i])
+        fingers=tuple(HK.Finger.make(st, md, g.theta, gaps[i], ANGLES_DEG[i], v_a[i])
                       for i, (st, md) in enumerate(zip(stages, model_stages))),
+        gains=HK.HandGains.make(g),
         obj=HK.HandObject.make(k_ob, c_ob, s_a, mass, c_s, F_c),
         est=HK.Estimator.make(ESTIMATORS[estimator], calibrate == "fit" and estimator == "observer",
                               k_hat, s_a_hat, 1.0 if calibrate is True else math.inf,
