@@ -10,14 +10,46 @@ this one run on this machine. Usage::
 
 The plain-Python horizon is shorter (default 0.2 s of the 2 s) and its time is
 scaled to 2 s; it says so when it prints.
+
+With ``--old-src DIR`` (the ``src`` of another checkout, e.g. ``git archive main | tar -x
+-C /tmp/main``) it times instead the default 2 s grasp and the realistic digital one on
+both trees, each in child processes of its own (its own numba cache, compiled in a first
+round that is not timed), in alternating rounds, and prints the best of each and the
+ratio new / old: the baseline measured in the same run, as wall time and as the process's
+CPU time (all its threads; steadier than the wall time on a shared machine)::
+
+    PYTHONPATH=src python benchmarks/hand.py --old-src /tmp/main/src [--rounds 3]
 """
 
 import argparse
 import json
 import os
+import shutil
 import subprocess
 import sys
+import tempfile
 import time
+from pathlib import Path
+
+SRC = Path(__file__).resolve().parent.parent / "src"
+
+TIMER = r"""
+import json, sys, time
+import piezoloop.hand as H
+repeat = int(sys.argv[1])
+out = {}
+for name, kw in (("grasp", {}), ("grasp realistic", {"condition": "realistic"})):
+    H.grasp(**kw)   # compile, or load the cache
+    wall = cpu = float("inf")
+    for _ in range(repeat):
+        t0, c0 = time.perf_counter(), time.process_time()
+        H.grasp(**kw)
+        wall = min(wall, time.perf_counter() - t0)
+        cpu = min(cpu, time.process_time() - c0)
+    out[name + " wall"] = wall
+    out[name + " CPU"] = cpu
+print(json.dumps(out))
+"""
 
 CHILD = r"""
 import json, sys, time
@@ -35,7 +67,14 @@ def main(argv=None):
     ap.add_argument("--repeat", type=int, default=5, help="Compiled runs (best is kept).")
     ap.add_argument("--baseline-t-end", type=float, default=0.2,
                     help="Simulated seconds of the plain-Python run.")
+    ap.add_argument("--old-src", type=Path,
+                    help="src folder of another tree: time both trees' grasps instead")
+    ap.add_argument("--rounds", type=int, default=3,
+                    help="With --old-src: alternating timed rounds per tree.")
     args = ap.parse_args(argv)
+    if args.old_src:
+        compare_trees(args.old_src, args.repeat, args.rounds)
+        return
     import piezoloop.hand as H
 
     H.grasp()  # compile (or load the cache)
@@ -55,6 +94,32 @@ def main(argv=None):
           f"timed, scaled to 2 s) | {scaled:.2f} | {scaled / best:.0f} |")
     print(f"plain-Python run reproduces the compiled one: {same}")
     print(f"target (under 1 s for 2 s): {'met' if best < 1.0 else 'NOT met'}")
+
+
+def compare_trees(old_src, repeat, rounds):
+    """Best wall time of each grasp on this tree and on ``old_src``, alternating rounds."""
+    trees = {"new": SRC, "old": Path(old_src)}
+    caches = {k: tempfile.mkdtemp(prefix=f"piezoloop-hand-{k}-") for k in trees}
+    best = {k: {} for k in trees}
+    try:
+        for rnd in range(rounds + 1):    # round 0 compiles into each tree's cache
+            for k, src in trees.items():
+                env = dict(os.environ, PYTHONPATH=str(src), NUMBA_CACHE_DIR=caches[k])
+                out = subprocess.run([sys.executable, "-c", TIMER, str(repeat)], env=env,
+                                     capture_output=True, text=True, check=True)
+                if rnd == 0:
+                    continue
+                for name, sec in json.loads(out.stdout.strip().splitlines()[-1]).items():
+                    best[k][name] = min(best[k].get(name, float("inf")), sec)
+    finally:
+        for c in caches.values():
+            shutil.rmtree(c, ignore_errors=True)
+    print(f"load average {os.getloadavg()[0]:.2f} (1 min); best of {rounds} rounds x {repeat}")
+    print("| run | this tree (s) | old tree (s) | new / old |")
+    print("|---|---:|---:|---:|")
+    for name in best["new"]:
+        n, o = best["new"][name], best["old"][name]
+        print(f"| {name}, 2 s | {n:.4f} | {o:.4f} | {n / o:.3f} |")
 
 
 def _timed(fn):

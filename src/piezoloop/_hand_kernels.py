@@ -30,6 +30,11 @@ Per finger the controller is the corrected law of ``docs/corrected-law.md``
 a reference generator ``(r, r_dot)`` whose input depends on the finger's
 mode: approach at speed ``v_a``, then force regulation through the position
 reference, then retraction (``docs/hand.md`` 3).
+
+The parameters arrive as one :class:`Hand` record (its :class:`Finger` records and the
+hand's blocks), passed by value and read by name; the state the kernels write stays in
+arrays indexed by the slot constants ``S_*``, ``Z_*``, ``D_*``, ``O_*`` (``docs/hand.md``
+section 11).
 """
 
 import math
