@@ -1457,3 +1457,269 @@ def gbw_lagged_staircase_ode(levels, Ts, u_init, g, wc, slew, x0, h0, rtol=1e-11
         xs.append(w[2])
         hs.append(w[1])
     return np.array(xs), np.array(hs)
+
+
+# --- the amplifier's bandwidth in the sampled loop (docs/digital.md section 1, step 3) -----
+# Written from docs/digital.md section 1 and the ``Amplifier`` Notes: the command through
+# the delay line, the DAC and the slew-limited staircase as without a bandwidth; with
+# ``bandwidth_hz`` the output u_a is the first-order lag of that staircase, its rate clamped:
+#   u_a' = clip(w_c (level - u_a), -slew, slew),  w_c = 2 pi bandwidth_hz
+# and the stage (1a) + the linear part of section 1 is driven by u_a:
+#   h' = f(h, u_a')  (eq. (1a)),   s' = F s + G (d_p u_a - h)   (:func:`stage_matrices`)
+# all in time by solve_ivp, nothing in closed form.
+
+def amplifier_lag_rate(u_a, level, wc, slew):
+    """u_a' of the amplifier's first-order lag, its rate clamped to ``slew`` (V/s)."""
+    return min(max(wc * (level - u_a), -slew), slew)
+
+
+class LaggedStageReference(StageReference):
+    """:class:`StageReference` with the amplifier's bandwidth: over each sample
+    ``[u_a, h, s]`` of ``u_a' = clip(w_c (level - u_a), -slew, slew)``, (1a) with
+    ``u_dot = u_a'`` and the linear stage on ``v = d_p u_a - h``, integrated by
+    ``solve_ivp`` (DOP853, ``rtol``) in time. Two kinks are events at which the
+    integration restarts, so each piece is smooth: ``h = 0`` (``|h|`` in (1a)) and the
+    knee ``|level - u_a| = slew / w_c`` (the clamp). ``level`` is the staircase
+    (DAC, clip, slew steps) as without a bandwidth; the amplifier starts at the initial
+    voltage. :meth:`apply` returns that level (what the controller's model is told)."""
+
+    def __init__(self, p, Ts, delay, amplifier, sensor, modes, creep, x0, h0, u0,
+                 rtol=1e-12, atol=1e-13):
+        super().__init__(p, Ts, delay, amplifier, sensor, modes, creep, x0, h0, u0)
+        self.wc = 2.0 * math.pi * amplifier.bandwidth_hz
+        self.slew = (math.inf if amplifier.slew_V_per_ms is None
+                     else 1e3 * amplifier.slew_V_per_ms)
+        self.u_a = float(u0)
+        self.rtol, self.atol = rtol, atol
+
+    def rates(self, t, w, level):
+        ud = amplifier_lag_rate(w[0], level, self.wc, self.slew)
+        v = self.p.d_p * w[0] - w[1]
+        return np.concatenate([[ud, bouc_wen_f(w[1], ud, self.p)], self.F @ w[2:] + self.G * v])
+
+    def apply(self, u_cmd):
+        if self.delay:
+            self.line.append(float(u_cmd))
+            out = self.line.pop(0)
+        else:
+            out = u_cmd
+        u_min, u_max, q, slew_step = self.amp
+        level = amplifier_level(out, self.level, u_min, u_max, q, slew_step)
+        self.level = level
+        knee = self.slew / self.wc
+
+        def h_zero(t, w, lv):
+            return w[1]
+        h_zero.terminal = True
+
+        def at_knee(t, w, lv):
+            return abs(lv - w[0]) - knee
+        at_knee.terminal = True
+
+        w = np.concatenate([[self.u_a, self.h], self.s])
+        t = 0.0
+        # within a sample |level - u_a| only falls and h crosses 0 at most once, so each
+        # event is watched until it has fired once
+        watch_h = w[1] != 0.0
+        watch_knee = math.isfinite(knee) and abs(level - w[0]) > knee
+        while t < self.Ts:
+            events = [e for e, on in ((h_zero, watch_h), (at_knee, watch_knee)) if on]
+            sol = solve_ivp(self.rates, (t, self.Ts), w, method="DOP853", rtol=self.rtol,
+                            atol=self.atol, args=(level,), events=events or None)
+            if sol.status == 1:
+                for e, te, ye in zip(events, sol.t_events, sol.y_events):
+                    if te.size:
+                        t, w = float(te[0]), ye[0].copy()
+                        if e is h_zero:
+                            w[1], watch_h = 0.0, False
+                        else:                      # exactly on the knee
+                            w[0] = level - math.copysign(knee, level - w[0])
+                            watch_knee = False
+                        break
+                continue
+            t, w = self.Ts, sol.y[:, -1].copy()
+        self.u_a, self.h, self.s = float(w[0]), float(w[1]), w[2:].copy()
+        return level
+
+
+# --- the hand's other modes (docs/hand.md 2, 3.3, 9) ------------------------------------
+# The estimators `stiffness` and `both` (section 2), the grasp's regulation of its mean force
+# estimate (force_regulation="grasp", section 9), a force profile F_d(t) with its rate fed
+# forward through k_hat (section 9) and a push P(t) on the object (section 9, (H5)-(H6)),
+# written from docs/hand.md in the same per-step sequence as HandGraspReference.
+
+def quintic_rate(s):
+    """d/ds of :func:`quintic` (0 outside [0, 1])."""
+    if s <= 0.0 or s >= 1.0:
+        return 0.0
+    return 30.0 * s * s * (1.0 - s) ** 2
+
+
+def quintic_steps(times, levels, rise_time, initial=0.0):
+    """(v(t), v'(t)) of a staircase of quintic ramps, the ``signals.Steps`` of its docstring:
+    ``initial`` before ``times[0]``, from ``times[i]`` a ramp ``L_prev + (L_i - L_prev)
+    s((t - times[i]) / rise_time)`` with ``s`` the quintic of :func:`quintic`."""
+    def value(t):
+        v, dv, prev = initial, 0.0, initial
+        for t_i, L in zip(times, levels):
+            if t >= t_i:
+                s = (t - t_i) / rise_time
+                v = prev + (L - prev) * quintic(s)
+                dv = (L - prev) * quintic_rate(s) / rise_time
+            prev = L
+        return v, dv
+    return value
+
+
+class HandModesReference(HandGraspReference):
+    """:class:`HandGraspReference` with the modes docs/hand.md names beside the default:
+
+        estimator (section 2): ``observer``; ``stiffness``, F_hat = k_hat (y - g_hat) with
+          g_hat = y at the detection; ``both``, the same with g_hat = y - jump / (s_a_hat
+          k_hat), the compression the residual already shows taken off
+        force_regulation="grasp" (section 9): while all fingers hold (the centring loop's
+          condition, 3.5), every press integrates K_F (F_cmd - mean_i F_hat_i) / k_use
+        a profile F_d(t) (section 9): F_cmd = (F_touch + (F_d(t) - F_touch) up)(1 - down)
+          with the quintic ramps ``up`` from t_all and ``down`` from release_s; the
+          profile's own rate F_ff = F_d'(t) up (1 - down) is fed forward through k_hat:
+          eta' += F_ff / k_hat, and the filter tracks that rate,
+          r'' = omega_f^2 (y_T - r) - 2 omega_f (r' - F_ff / k_hat)
+        a push P(t) along ``push_dir_deg`` on the object (H5): p' = (-sum_i F_i e_i + P) / c_s.
+
+    ``profile``: t -> (F_d, F_d') in mN, mN/s (default the constant ``settings["force_mN"]``);
+    ``push``: t -> P in mN (default none). Continuous loop only (no ``sampled``).
+    """
+
+    def __init__(self, settings, gains, profile=None, push=None, push_dir_deg=0.0):
+        s = settings
+        base = dict(s, estimator="observer", force_regulation="finger", force_profile=False,
+                    push_mN=0.0)
+        super().__init__(base, gains)
+        assert s["estimator"] in ("observer", "stiffness", "both") and not s["sampled"]
+        self.estimator = s["estimator"]
+        self.share = s["force_regulation"] == "grasp"
+        F_d = s["force_mN"]
+        self.profile = profile if profile is not None else (lambda t: (F_d, 0.0))
+        self.push = push if push is not None else (lambda t: 0.0)
+        a = math.radians(push_dir_deg)
+        self.push_e = (math.cos(a), math.sin(a))
+        # the centring loop's floor 3 x 0.2 F_d (3.5): with a profile, its smallest set-point
+        self.F_min = s.get("force_min_mN", F_d)
+
+    def force_command(self, t):
+        """(F_cmd, F_ff) of section 9, mN and mN/s."""
+        F_d, F_d_dot = self.profile(t)
+        up = quintic((t - self.t_all) / self.ramp) if t >= self.t_all else 0.0
+        down = quintic((t - self.release) / self.ramp)
+        return ((self.F_touch + (F_d - self.F_touch) * up) * (1.0 - down),
+                F_d_dot * up * (1.0 - down))
+
+    def outputs(self, t, z, noise):
+        ys, Fs, Fh, _ = super().outputs(t, z, noise)
+        return ys, Fs, Fh, self.force_command(t)[0]
+
+    def estimate(self, i, y, x_m):
+        d = self.d[i]
+        if d["mode"] != 1 or self.estimator == "observer":
+            return super().estimate(i, y, x_m)
+        return self.k_hat * (y - d["g_hat"])
+
+    def decide(self, t, z, noise, ys=None):
+        if ys is None:
+            ys = self.outputs(t, z, noise)[0]
+        before = [d["mode"] for d in self.d]
+        super().decide(t, z, noise, ys=ys)
+        if self.estimator == "stiffness":
+            # the contact point is the reading at the detection; bumpless from it
+            for i in range(3):
+                if before[i] == 0 and self.d[i]["mode"] == 1:
+                    self.d[i]["g_hat"] = ys[i]
+                    z[12 * i + 8] = z[12 * i + 6] - ys[i]
+
+    def rhs(self, t, z, noise):
+        ys, Fs, Fh, F_cmd = self.outputs(t, z, noise)
+        F_ff = self.force_command(t)[1]
+        dz = np.zeros(self.N)
+        all_in = (self.t_all < math.inf and t < self.release + self.ramp
+                  and all(d["mode"] == 1 for d in self.d))
+        if all_in and self.omega_c > 0.0:                                           # 3.5
+            m = [ys[i] - self.d[i]["g_hat"] for i in range(3)]
+            sum_m, sum_F = sum(m), sum(Fh)
+            if sum_F > 3.0 * 0.2 * self.F_min and sum_m > 0.0:
+                for i in range(3):
+                    w = Fh[i] * sum_m / sum_F - m[i]
+                    dz[38] += 2.0 / 3.0 * self.omega_c * w * self.e[i][0]
+                    dz[39] += 2.0 / 3.0 * self.omega_c * w * self.e[i][1]
+        F_mean = sum(Fh) / 3.0
+        P = self.push(t)
+        fnet = [P * self.push_e[0], P * self.push_e[1]]                             # (H5)
+        for i in range(3):
+            o = 12 * i
+            x, h, x_hat, h_hat, u, xi, r, r_dot, eta, x_m, h_m, delta = z[o:o + 12]
+            d, y = self.d[i], ys[i]
+            ff = 0.0
+            if d["mode"] == 0:                                                      # 3.1
+                r_ddot, eta_dot = self.omega_v * (self.v_a[i] - r_dot), 0.0
+            else:
+                if d["mode"] == 1:                                                  # 3.3, 9
+                    y_T = d["g_hat"] + eta + z[38] * self.e[i][0] + z[39] * self.e[i][1]
+                    k_use = self.k_est if self.k_est > 0.0 else self.k_hat
+                    F_reg = F_mean if (self.share and all_in) else Fh[i]
+                    ff = F_ff / self.k_hat
+                    eta_dot = self.K_F * (F_cmd - F_reg) / k_use + ff
+                else:                                                               # 3.4
+                    y_T, eta_dot = 0.0, 0.0
+                r_ddot = self.omega_f ** 2 * (y_T - r) - 2.0 * self.omega_f * (r_dot - ff)
+            mdl, fg = self.models[i], self.fingers[i]
+            u_dot = corrected_law_on(y, x_hat, h_hat, u, xi, r, r_dot, r_ddot, self.g, mdl)
+            dz[o + 1] = bouc_wen_f(h, u_dot, fg)                                    # (1a)
+            dz[o] = (fg.d_p * u - h - x) / fg.tau                                   # (1b)
+            inn = x_hat - y                                                          # (4)
+            B = 1.0 / mdl.tau
+            dz[o + 2] = (mdl.d_p * u - h_hat - x_hat) / mdl.tau - 2.0 * self.g.theta * inn
+            dz[o + 3] = bouc_wen_f(h_hat, u_dot, mdl) + self.g.theta ** 2 / B * inn
+            dz[o + 4], dz[o + 5], dz[o + 6], dz[o + 7], dz[o + 8] = (u_dot, y - r, r_dot,
+                                                                     r_ddot, eta_dot)
+            dz[o + 10] = bouc_wen_f(h_m, u_dot, mdl)                                # model copy
+            dz[o + 9] = (mdl.d_p * u - h_m - x_m) / mdl.tau
+            dz[o + 11] = (Fs[i] - self.k_ob * delta) / self.c_ob                    # (H4)
+            fnet[0] -= Fs[i] * self.e[i][0]
+            fnet[1] -= Fs[i] * self.e[i][1]
+        dz[36], dz[37] = fnet[0] / self.c_s, fnet[1] / self.c_s                     # (H6)
+        return dz
+
+
+def push_metrics_reference(t, force, force_cmd, push_xy, t_all, ramp, release, window,
+                           profile=False, F_d=None):
+    """docs/hand.md section 9's scores from the records: the share (P1) each finger must
+    carry, ``F_req_i = F_ref + (2/3) P . e_i``; ``push_force_error_pct`` (per finger, the
+    largest ``|F_i - F_req_i| / F_req_i`` over the hold while the push acts and for
+    ``window`` after), ``push_required_change_pct`` (the largest ``(2/3) |P . e_i| /
+    F_ref`` there), ``squeeze_force_error_pct`` (the mean of the three forces against the
+    mean set-point over the whole hold) and ``force_error_pct`` (each finger against its
+    set-point over the hold outside the push's window). ``F_ref`` is the set-point given
+    (``F_d``), or with ``profile`` the recorded command. ``push_xy``: (n, 2), mN."""
+    e = np.array([[math.cos(math.radians(a)), math.sin(math.radians(a))]
+                  for a in HAND_ANGLES_DEG])
+    P_e = push_xy @ e.T
+    hold = (t >= t_all + ramp + window - 1e-12) & (t <= release + 1e-12)
+    acting = np.hypot(push_xy[:, 0], push_xy[:, 1]) > 1e-12
+    pushed = np.zeros(t.size, dtype=bool)
+    for k in np.nonzero(acting)[0]:
+        pushed |= (t >= t[k]) & (t <= t[k] + window + 1e-12)
+    F_ref = force_cmd if profile else np.full(force.shape, F_d)
+    out = dict(force_error_pct=[], push_force_error_pct=[])
+    need = 0.0
+    for i in range(3):
+        err = np.abs(force[:, i] - F_ref[:, i]) / F_ref[:, i]
+        out["force_error_pct"].append(100.0 * err[hold & ~pushed].max())
+        if (hold & pushed).any():
+            req = F_ref[:, i] + 2.0 / 3.0 * P_e[:, i]
+            out["push_force_error_pct"].append(
+                100.0 * (np.abs(force[:, i] - req) / req)[hold & pushed].max())
+            need = max(need, 100.0 * np.abs(2.0 / 3.0 * P_e[:, i] / F_ref[:, i])[hold & pushed].max())
+    out["push_required_change_pct"] = need if (hold & pushed).any() else None
+    mean_ref = F_ref[hold].mean(axis=1)
+    out["squeeze_force_error_pct"] = 100.0 * np.max(np.abs(force[hold].mean(axis=1) - mean_ref)
+                                                    / mean_ref)
+    return out
