@@ -1710,6 +1710,7 @@ def push_metrics_reference(t, force, force_cmd, push_xy, t_all, ramp, release, w
     F_ref = force_cmd if profile else np.full(force.shape, F_d)
     out = dict(force_error_pct=[], push_force_error_pct=[])
     need = 0.0
+    F_ref = np.where(F_ref > 0.0, F_ref, np.nan)        # a profile's command: 0 off contact
     for i in range(3):
         err = np.abs(force[:, i] - F_ref[:, i]) / F_ref[:, i]
         out["force_error_pct"].append(100.0 * err[hold & ~pushed].max())
