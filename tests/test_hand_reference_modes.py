@@ -147,3 +147,106 @@ def test_force_profile_equals_the_reference():
     # the command followed the profile (8 mN held after the ramp, before the release)
     held = (rec["t"] > 0.3) & (rec["t"] < s["release_s"])
     np.testing.assert_allclose(rec["force_cmd"][held], 8.0, rtol=0, atol=1e-12)
+
+
+def test_step_push_under_finger_regulation_equals_the_reference():
+    # push_mN as a number: a step from push_start_s for push_duration_s with 1 ms quintic
+    # edges (the grasp docstring); each finger on its own estimate, centring at 60 1/s
+    start, duration, P = 0.25, 0.04, 2.0
+    r, rec, ref = modes_against_reference(
+        push_mN=P, push_start_s=start, push_duration_s=duration, push_direction_deg=-90.0,
+        push=lambda t: R.quintic_steps((start, start + duration), (P, 0.0), 1e-3)(t)[0],
+        push_dir_deg=-90.0, **SHORT)
+    assert ref.omega_c == 60.0
+    assert_same_grasp(r, rec, ref)
+    assert_same_metrics(r, rec, ref)
+    # along -y the finger at 90 deg must carry (2/3) P less, the two others (1/3) P more
+    s = r.settings
+    P_t = np.array([R.quintic_steps((start, start + duration), (P, 0.0), 1e-3)(t)[0]
+                    for t in rec["t"]])
+    mine = R.push_metrics_reference(rec["t"], rec["force"], rec["force_cmd"],
+                                    np.outer(P_t, [0.0, -1.0]), ref.t_all, s["ramp_s"],
+                                    s["release_s"], s["settle_window_s"], F_d=s["force_mN"])
+    for key, value in mine.items():
+        np.testing.assert_allclose(r.metrics[key], value, rtol=1e-6, atol=1e-9, err_msg=key)
+    assert mine["push_required_change_pct"] == pytest.approx(100 * 2 / 3 * P / 5.0, rel=1e-9)
+
+
+def test_stiffness_estimator_with_the_true_stiffness_on_a_softer_object():
+    # k_ob / 3, told to the controller: the stiffness estimate is then right, and (K1)
+    # normalises the loop on it; gaps 40/20/30 change the order of the contacts
+    k = 1 / 3.738 / 3
+    r, rec, ref = modes_against_reference(estimator="stiffness", object_stiffness_mN_per_um=k,
+                                          assumed_stiffness_mN_per_um=k, gaps_um=(40, 20, 30),
+                                          **SHORT)
+    assert_same_grasp(r, rec, ref)
+    assert_same_metrics(r, rec, ref)
+    _phases(rec, ref)
+
+
+# --- the whole horizon and the fine-step reference (slow) -------------------------------
+
+@pytest.mark.slow
+def test_section_9_profile_over_the_whole_grasp_equals_the_reference():
+    # docs/hand.md section 9's profile, 1 -> 10 mN over 0.5 s from 0.3 s, the whole 2 s
+    times, levels, rise, initial = (0.3,), (10.0,), 0.5, 1.0
+    r, rec, ref = modes_against_reference(
+        force_mN=Steps(times=times, levels=levels, rise_time=rise, initial=initial),
+        profile=R.quintic_steps(times, levels, rise, initial))
+    assert_same_grasp(r, rec, ref)
+    assert_same_metrics(r, rec, ref)
+    s = r.settings
+    mine = R.push_metrics_reference(rec["t"], rec["force"], rec["force_cmd"],
+                                    np.zeros((rec["t"].size, 2)), ref.t_all, s["ramp_s"],
+                                    s["release_s"], s["settle_window_s"], profile=True)
+    np.testing.assert_allclose(r.metrics["force_error_pct"], mine["force_error_pct"],
+                               rtol=1e-6, atol=1e-9)
+
+
+@pytest.mark.slow
+def test_section_9_grasp_regulated_push_over_the_whole_grasp_equals_the_reference():
+    # the table's row: grasp regulation, a 2 mN push from 0.8 s for 0.2 s with 50 ms edges
+    times, levels, rise = (0.8, 1.0), (2.0, 0.0), 0.05
+    r, rec, ref = modes_against_reference(
+        force_regulation="grasp", push_mN=pl.signals.Steps(times=times, levels=levels,
+                                                           rise_time=rise),
+        push=lambda t: R.quintic_steps(times, levels, rise)(t)[0])
+    assert_same_grasp(r, rec, ref)
+    assert_same_metrics(r, rec, ref)
+    s = r.settings
+    P = np.array([R.quintic_steps(times, levels, rise)(t)[0] for t in rec["t"]])
+    mine = R.push_metrics_reference(rec["t"], rec["force"], rec["force_cmd"],
+                                    np.outer(P, [1.0, 0.0]), ref.t_all, s["ramp_s"],
+                                    s["release_s"], s["settle_window_s"], F_d=s["force_mN"])
+    for key, value in mine.items():
+        np.testing.assert_allclose(r.metrics[key], value, rtol=1e-6, atol=1e-9, err_msg=key)
+
+
+@pytest.mark.slow
+def test_modes_are_within_their_step_error_of_the_fine_step_reference():
+    # every mode at once (the both estimator, grasp regulation, a profile, a push), the
+    # reference's continuous part in 4 Dormand-Prince steps per step, the decisions still
+    # per step: the same samples, and the gap is the library's step error
+    times, levels, rise, initial = (0.24,), (8.0,), 0.05, 5.0
+    ptimes, plevels, prise = (0.24, 0.30), (2.0, 0.0), 0.02
+    kw = dict(estimator="both", force_regulation="grasp",
+              force_mN=Steps(times=times, levels=levels, rise_time=rise, initial=initial),
+              push_mN=pl.signals.Steps(times=ptimes, levels=plevels, rise_time=prise),
+              profile=R.quintic_steps(times, levels, rise, initial),
+              push=lambda t: R.quintic_steps(ptimes, plevels, prise)(t)[0], **SHORT)
+    gaps, ys = {}, {}
+    for n in (1, 2, 4):
+        r, rec, ref = modes_against_reference(substeps=n, **kw)
+        np.testing.assert_array_equal(r.mode, rec["mode"])
+        assert r.metrics["contact_detected_s"] == [d["t_det"] for d in ref.d]
+        free = r.t < min(r.metrics["contact_time_s"])
+        ys[n] = rec["y"]
+        gaps[n] = (np.abs(r.y - rec["y"])[free].max(), np.abs(r.y - rec["y"]).max(),
+                   np.abs(r.force - rec["force"]).max())
+    # measured: 1e-13 / 1e-13 mN at n = 1; 1.05e-8 µm free, 4.0e-4 µm, 2.6e-4 mN at n = 4
+    assert gaps[1][1] <= 1e-9 and gaps[1][2] <= 1e-9          # the same step: rounding
+    assert gaps[4][0] <= 1e-7
+    assert gaps[4][1] <= 1e-3 and gaps[4][2] <= 5e-4
+    # the fine reference has converged well below that gap: halving its step again moves
+    # it by a fraction of the library's step error (measured 0.11 of it)
+    assert np.abs(ys[2] - ys[4]).max() < 0.25 * gaps[4][1]
