@@ -7,7 +7,10 @@ the reference loop of ``tests/test_digital_reference.py`` (``y`` and ``y_meas`` 
 study's metrics (t >= 2 s); for the hand, the gap to the same-step reference and to
 solve_ivp over the approach and first contact, and the whole grasp (detection, force loop,
 centring, release, the sampled variant) against the same-step reference
-(``tests/test_hand_reference.py``). Not a
+(``tests/test_hand_reference.py``); the hand's other modes (estimators, grasp regulation,
+profiles, pushes: ``tests/test_hand_reference_modes.py``), the amplifier's bandwidth path
+(``tests/test_amplifier_reference.py``) and the coded published law's 10 s run against the
+library's own rounding twins (``tests/test_coded_published_reference.py``). Not a
 speed figure: the seconds printed are the reference's cost.
 
 Run: ``PYTHONPATH=src:tests python benchmarks/reference_gaps.py [--long]`` (``--long``: the
@@ -99,6 +102,9 @@ def main(argv=None):
     hand_grasp_gaps(args.long)
     if args.long:
         hand_fine_step_gap()
+    hand_modes_gaps(args.long)
+    amplifier_gaps()
+    coded_published_twins()
 
 
 HAND_CASES = (
@@ -183,3 +189,119 @@ def hand_fine_step_gap():
 
 if __name__ == "__main__":
     main()
+
+
+def hand_modes_gaps(long):
+    """The hand's other modes (``tests/test_hand_reference_modes.py``) against
+    ``reference.HandModesReference`` on the same step; with ``long`` also every mode at once
+    against the reference at dt/2 and dt/4 (the library's step error)."""
+    import math
+    import test_hand_reference_modes as TM
+    from piezoloop.signals import Steps
+    prof = (0.24,), (8.0,), 0.05, 5.0
+    prof_ramp = (0.12,), (8.0,), 0.15, 5.0
+    push = (0.24, 0.30), (2.0, 0.0), 0.02
+    cases = [
+        ("estimator stiffness", dict(estimator="stiffness")),
+        ("estimator both", dict(estimator="both")),
+        ("stiffness, k known, k_ob x1/3", dict(estimator="stiffness",
+                                              object_stiffness_mN_per_um=1 / 3.738 / 3,
+                                              assumed_stiffness_mN_per_um=1 / 3.738 / 3,
+                                              gaps_um=(40, 20, 30))),
+        ("grasp regulation, 2 mN push 20 ms edges", dict(
+            force_regulation="grasp", push_mN=pl.signals.Steps(push[0], push[1], push[2]),
+            push_direction_deg=30.0, push_dir_deg=30.0,
+            push=lambda t: R.quintic_steps(*push)(t)[0])),
+        ("2 mN 1 ms step push along -90 deg, finger", dict(
+            push_mN=2.0, push_start_s=0.25, push_duration_s=0.04, push_direction_deg=-90.0,
+            push_dir_deg=-90.0,
+            push=lambda t: R.quintic_steps((0.25, 0.29), (2.0, 0.0), 1e-3)(t)[0])),
+        ("profile 5 -> 8 mN across the ramp's end", dict(force_mN=Steps(*prof_ramp),
+                                                        profile=R.quintic_steps(*prof_ramp))),
+    ]
+    for name, kw in cases:
+        t0 = time.perf_counter()
+        r, rec, ref = TM.modes_against_reference(**kw, **TM.SHORT)
+        cost = time.perf_counter() - t0
+        same = (np.array_equal(r.mode, rec["mode"])
+                and r.metrics["contact_detected_s"] == [d["t_det"] for d in ref.d])
+        line = ", ".join(f"{k} {np.abs(getattr(r, k) - rec[k]).max():.1e}"
+                         for k in TM.TRAJECTORIES)
+        print(f"hand mode {name:40s} 0.48 s: {line}; decisions "
+              f"{'same samples' if same else 'DIFFER'}  (both {cost:.1f} s)")
+    if not long:
+        return
+    kw = dict(estimator="both", force_regulation="grasp", force_mN=Steps(*prof),
+              push_mN=pl.signals.Steps(*push), profile=R.quintic_steps(*prof),
+              push=lambda t: R.quintic_steps(*push)(t)[0], **TM.SHORT)
+    ys = {}
+    for n in (2, 4):
+        r, rec, ref = TM.modes_against_reference(substeps=n, **kw)
+        ys[n] = rec["y"]
+        free = r.t < min(r.metrics["contact_time_s"])
+        print(f"hand, every mode, vs the reference at dt/{n}: free motion "
+              f"{np.abs(r.y - rec['y'])[free].max():.1e} µm, y {np.abs(r.y - rec['y']).max():.1e}"
+              f" µm, force {np.abs(r.force - rec['force']).max():.1e} mN, object "
+              f"{np.abs(r.object_xy - rec['object_xy']).max():.1e} µm")
+    x = np.abs(ys[2] - ys[4]).max() / np.abs(r.y - ys[4]).max()
+    print(f"  dt/2 against dt/4: {x:.3f} of the library's gap, order p = "
+          f"{-math.log2(x / (1 - x)):.2f}")
+
+
+def amplifier_gaps():
+    """The amplifier's bandwidth (``tests/test_amplifier_reference.py``): SampledPlant and the
+    closed loop at 10/20/40 substeps against ``reference.LaggedStageReference``."""
+    import test_amplifier_reference as TA
+    cmds = TA._commands()
+    ic = pl.InitialConditions()
+    for name, amp, modes, creep in (
+            ("2 kHz, 10 V/ms, 16-bit DAC, modes, creep", TA.AMP, TA.MODES, TA.CREEP),
+            ("2 kHz, no slew limit, no DAC", pl.Amplifier(u_min=-150.0, u_max=150.0,
+                                                          bandwidth_hz=2000.0), (), ())):
+        ref = TA._reference_open_loop(amp, modes, creep, cmds, ic)
+        lib = {n: TA._library_open_loop(amp, modes, creep, cmds, n) for n in (10, 20, 40)}
+        g = {n: np.abs(lib[n][:, 1] - ref[:, 1]).max() for n in lib}
+        rich = (4.0 * lib[40][:, 1] - lib[20][:, 1]) / 3.0
+        print(f"amplifier {name}: SampledPlant y gap at 10/20/40 substeps "
+              f"{g[10]:.2e} / {g[20]:.2e} / {g[40]:.2e} µm (ratios {g[10] / g[20]:.3f}, "
+              f"{g[20] / g[40]:.3f}); Richardson 20/40 {np.abs(rich - ref[:, 1]).max():.1e} µm")
+    kw = dict(digital.REALISTIC)
+    kw["amplifier"] = pl.Amplifier(u_min=-150.0, u_max=150.0, slew_V_per_ms=10.0,
+                                   bandwidth_hz=2000.0)
+    kw["sensor"] = pl.Sensor(noise_um=0.01, seed=0)
+    for n in (10, 20, 40):
+        r = pl.simulate(set=1, controller="corrected", t_end=0.03, substeps=n, **kw)
+        rows = TA._reference_loop(r.scenario, r.t.size)
+        print(f"amplifier closed loop, no converters, {n} substeps, 30 ms: y "
+              f"{np.abs(r.y - rows[:, 1]).max():.2e} µm, u {np.abs(r.u - rows[:, 4]).max():.2e} V")
+    kw = dict(digital.REALISTIC)
+    kw["amplifier"] = pl.Amplifier(u_min=-150.0, u_max=150.0, slew_V_per_ms=10.0, bits=16,
+                                   bandwidth_hz=2000.0)
+    r = pl.simulate(set=1, controller="corrected", t_end=0.03, **kw)
+    rows = TA._reference_loop(r.scenario, r.t.size)
+    print(f"amplifier closed loop, realistic converters, 10 substeps, 30 ms: y "
+          f"{np.abs(r.y - rows[:, 1]).max():.2e} µm, y_meas "
+          f"{np.abs(r.y_meas - rows[:, 2]).max():.1e} µm, u {np.abs(r.u - rows[:, 4]).max():.1e} V")
+
+
+def coded_published_twins():
+    """published-as-coded over 10 s: the reference against the library's rounding twins
+    (``tests/test_coded_published_reference.py``)."""
+    import test_coded_published_reference as TC
+    kw = dict(digital.REALISTIC)
+    lib = pl.simulate(set=1, controller="published-as-coded", t_end=10.0, **kw)
+    ic = lib.scenario.initial
+    twins = [pl.simulate(set=1, controller="published-as-coded", t_end=10.0,
+                         initial=ic._replace(h_hat=ic.h_hat + d), **kw) for d in TC.NUDGES]
+    rows = TD.reference_loop(lib.scenario, lib.t.size)
+    mine = TD.reference_metrics(rows, TD.y_d_of(rows), 2.0)
+    part = [TC._first_parting(lib.y, tw.y) for tw in twins]
+    spread = [np.abs(lib.y - tw.y).max() for tw in twins]
+    print(f"published-as-coded 10 s: reference parts at sample "
+          f"{TC._first_parting(lib.y, rows[:, 1])} (twins {min(part)}-{max(part)}), y gap "
+          f"{np.abs(lib.y - rows[:, 1]).max():.4f} µm (twins {min(spread):.4f}-{max(spread):.4f})")
+    for key in TC.METRICS:
+        ens = np.array([lib.metrics[key]] + [tw.metrics[key] for tw in twins])
+        print(f"  {key:18s} reference {mine[key]:.6g}, library {lib.metrics[key]:.6g} (rel "
+              f"{abs(mine[key] / lib.metrics[key] - 1):.1e}), twins {ens.mean():.6g} +- "
+              f"{ens.std(ddof=1):.2g}: {(mine[key] - ens.mean()) / ens.std(ddof=1):+.2f} sigma")

@@ -127,8 +127,9 @@ def test_grasp_regulation_under_a_push_equals_the_reference():
 
 
 def test_force_profile_equals_the_reference():
-    # 5 -> 8 mN over 50 ms from 0.24 s: the profile's rate fed forward through k_hat
-    times, levels, rise, initial = (0.24,), (8.0,), 0.05, 5.0
+    # 5 -> 8 mN over 0.15 s from 0.12 s, across the end of the force ramp (t_all + 0.1 s =
+    # 0.18 s): the profile's rate fed forward through k_hat, weighted by the ramps
+    times, levels, rise, initial = (0.12,), (8.0,), 0.15, 5.0
     prof = R.quintic_steps(times, levels, rise, initial)
     r, rec, ref = modes_against_reference(
         force_mN=Steps(times=times, levels=levels, rise_time=rise, initial=initial),
@@ -248,5 +249,7 @@ def test_modes_are_within_their_step_error_of_the_fine_step_reference():
     assert gaps[4][0] <= 1e-7
     assert gaps[4][1] <= 1e-3 and gaps[4][2] <= 5e-4
     # the fine reference has converged well below that gap: halving its step again moves
-    # it by a fraction of the library's step error (measured 0.11 of it)
+    # it by a fraction of the library's step error (measured 0.14 of it: for an error
+    # ~ dt^p that fraction is x / (1 + x), x = 2^-p, so p is about 2.6 over the grasp, the
+    # kinks of F = max(0, ...) inside steps keeping it below the tableau's 5)
     assert np.abs(ys[2] - ys[4]).max() < 0.25 * gaps[4][1]
