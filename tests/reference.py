@@ -1577,8 +1577,9 @@ class HandModesReference(HandGraspReference):
         estimator (section 2): ``observer``; ``stiffness``, F_hat = k_hat (y - g_hat) with
           g_hat = y at the detection; ``both``, the same with g_hat = y - jump / (s_a_hat
           k_hat), the compression the residual already shows taken off
-        force_regulation="grasp" (section 9): while all fingers hold (the centring loop's
-          condition, 3.5), every press integrates K_F (F_cmd - mean_i F_hat_i) / k_use
+        force_regulation="grasp" (section 9): while all fingers are in contact and the
+          release ramp has not ended (3.5), every press integrates
+          K_F (F_cmd - mean_i F_hat_i) / k_use
         a profile F_d(t) (section 9): F_cmd = (F_touch + (F_d(t) - F_touch) up)(1 - down)
           with the quintic ramps ``up`` from t_all and ``down`` from release_s; the
           profile's own rate F_ff = F_d'(t) up (1 - down) is fed forward through k_hat:
