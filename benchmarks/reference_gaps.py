@@ -229,6 +229,14 @@ def hand_modes_gaps(long):
                          for k in TM.TRAJECTORIES)
         print(f"hand mode {name:40s} 0.48 s: {line}; decisions "
               f"{'same samples' if same else 'DIFFER'}  (both {cost:.1f} s)")
+    for name, kw in TM.DIGITAL_CASES.items():
+        r, rec, ref = TM.digital_modes_against_reference(**kw, **TM.SHORT)
+        same = (np.array_equal(r.mode, rec["mode"])
+                and r.metrics["contact_detected_s"] == [d["t_det"] for d in ref.d])
+        line = ", ".join(f"{k} {np.abs(getattr(r, k) - rec[k]).max():.1e}"
+                         for k in TM.TRAJECTORIES)
+        print(f"hand mode realistic digital {name:26s} 0.48 s: {line}; decisions "
+              f"{'same samples' if same else 'DIFFER'}")
     if not long:
         return
     kw = dict(estimator="both", force_regulation="grasp", force_mN=Steps(*prof),

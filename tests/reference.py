@@ -1571,31 +1571,12 @@ def quintic_steps(times, levels, rise_time, initial=0.0):
     return value
 
 
-class HandModesReference(HandGraspReference):
-    """:class:`HandGraspReference` with the modes docs/hand.md names beside the default:
+class HandModes:
+    """The modes of :class:`HandModesReference` that do not depend on the loop (the set-point,
+    the estimate, the detection's contact point), mixed into the continuous and the digital
+    grasp references."""
 
-        estimator (section 2): ``observer``; ``stiffness``, F_hat = k_hat (y - g_hat) with
-          g_hat = y at the detection; ``both``, the same with g_hat = y - jump / (s_a_hat
-          k_hat), the compression the residual already shows taken off
-        force_regulation="grasp" (section 9): while all fingers are in contact and the
-          release ramp has not ended (3.5), every press integrates
-          K_F (F_cmd - mean_i F_hat_i) / k_use
-        a profile F_d(t) (section 9): F_cmd = (F_touch + (F_d(t) - F_touch) up)(1 - down)
-          with the quintic ramps ``up`` from t_all and ``down`` from release_s; the
-          profile's own rate F_ff = F_d'(t) up (1 - down) is fed forward through k_hat:
-          eta' += F_ff / k_hat, and the filter tracks that rate,
-          r'' = omega_f^2 (y_T - r) - 2 omega_f (r' - F_ff / k_hat)
-        a push P(t) along ``push_dir_deg`` on the object (H5): p' = (-sum_i F_i e_i + P) / c_s.
-
-    ``profile``: t -> (F_d, F_d') in mN, mN/s (default the constant ``settings["force_mN"]``);
-    ``push``: t -> P in mN (default none). Continuous loop only (no ``sampled``).
-    """
-
-    def __init__(self, settings, gains, profile=None, push=None, push_dir_deg=0.0):
-        s = settings
-        base = dict(s, estimator="observer", force_regulation="finger", force_profile=False,
-                    push_mN=0.0)
-        super().__init__(base, gains)
+    def _init_modes(self, s, profile, push, push_dir_deg):
         assert s["estimator"] in ("observer", "stiffness", "both") and not s["sampled"]
         self.estimator = s["estimator"]
         self.share = s["force_regulation"] == "grasp"
@@ -1606,6 +1587,13 @@ class HandModesReference(HandGraspReference):
         self.push_e = (math.cos(a), math.sin(a))
         # the centring loop's floor 3 x 0.2 F_d (3.5): with a profile, its smallest set-point
         self.F_min = s.get("force_min_mN", F_d)
+
+    @staticmethod
+    def _base_settings(s):
+        """The settings as the default grasp's reference accepts them (the modes are set
+        by :meth:`_init_modes`)."""
+        return dict(s, estimator="observer", force_regulation="finger", force_profile=False,
+                    push_mN=0.0)
 
     def force_command(self, t):
         """(F_cmd, F_ff) of section 9, mN and mN/s."""
@@ -1636,6 +1624,31 @@ class HandModesReference(HandGraspReference):
                 if before[i] == 0 and self.d[i]["mode"] == 1:
                     self.d[i]["g_hat"] = ys[i]
                     z[12 * i + 8] = z[12 * i + 6] - ys[i]
+
+
+class HandModesReference(HandModes, HandGraspReference):
+    """:class:`HandGraspReference` with the modes docs/hand.md names beside the default:
+
+        estimator (section 2): ``observer``; ``stiffness``, F_hat = k_hat (y - g_hat) with
+          g_hat = y at the detection; ``both``, the same with g_hat = y - jump / (s_a_hat
+          k_hat), the compression the residual already shows taken off
+        force_regulation="grasp" (section 9): while all fingers are in contact and the
+          release ramp has not ended (3.5), every press integrates
+          K_F (F_cmd - mean_i F_hat_i) / k_use
+        a profile F_d(t) (section 9): F_cmd = (F_touch + (F_d(t) - F_touch) up)(1 - down)
+          with the quintic ramps ``up`` from t_all and ``down`` from release_s; the
+          profile's own rate F_ff = F_d'(t) up (1 - down) is fed forward through k_hat:
+          eta' += F_ff / k_hat, and the filter tracks that rate,
+          r'' = omega_f^2 (y_T - r) - 2 omega_f (r' - F_ff / k_hat)
+        a push P(t) along ``push_dir_deg`` on the object (H5): p' = (-sum_i F_i e_i + P) / c_s.
+
+    ``profile``: t -> (F_d, F_d') in mN, mN/s (default the constant ``settings["force_mN"]``);
+    ``push``: t -> P in mN (default none). Continuous loop only (no ``sampled``).
+    """
+
+    def __init__(self, settings, gains, profile=None, push=None, push_dir_deg=0.0):
+        super().__init__(self._base_settings(settings), gains)
+        self._init_modes(settings, profile, push, push_dir_deg)
 
     def rhs(self, t, z, noise):
         ys, Fs, Fh, F_cmd = self.outputs(t, z, noise)
@@ -1725,3 +1738,117 @@ def push_metrics_reference(t, force, force_cmd, push_xy, t_all, ramp, release, w
     out["squeeze_force_error_pct"] = 100.0 * np.max(np.abs(force[hold].mean(axis=1) - mean_ref)
                                                     / mean_ref)
     return out
+
+
+class HandDigitalModesReference(HandModes, HandDigitalReference):
+    """:class:`HandDigitalReference` (the realistic digital grasp, docs/hand.md 6.1) with the
+    modes of :class:`HandModesReference`: per sample t_k the set-point and its feed-forward
+    F_ff at t_k, the press on the mean estimate under ``force_regulation="grasp"``, and the
+    push P at each RK4 stage's time in the object's step (7)."""
+
+    def __init__(self, settings, profile=None, push=None, push_dir_deg=0.0, n_obj=2):
+        super().__init__(self._base_settings(settings), n_obj)
+        self._init_modes(settings, profile, push, push_dir_deg)
+
+    def object_rates_pushed(self, xs, w, t):
+        dw = self.object_rates(xs, w)
+        P = self.push(t)
+        dw[3] += P * self.push_e[0] / self.c_s                                     # (H5)
+        dw[4] += P * self.push_e[1] / self.c_s
+        return dw
+
+    def run_digital(self, noise, n):
+        Ts = self.Ts
+        z = np.zeros(self.N)
+        rec = dict(t=[], y=[], force=[], force_hat=[], force_cmd=[], object_xy=[], mode=[])
+        ring_y, ring_xm = [], []
+        for k in range(n):
+            t = k * Ts
+            F_cmd, F_ff = self.force_command(t)
+            x0, ys, Fs, Fh = [0.0] * 3, [0.0] * 3, [0.0] * 3, [0.0] * 3
+            for i in range(3):                                                   # (1)
+                o = 12 * i
+                x0[i] = self.stages[i].position()
+                q = x0[i] - self.gaps[i] + z[36] * self.e[i][0] + z[37] * self.e[i][1]
+                Fs[i] = max(0.0, (q - z[o + 11]) / self.s_a)
+                ys[i] = converter(x0[i] - self.s_a * Fs[i] + noise[k, i], *self.stages[i].adc)
+                Fh[i] = self.estimate(i, ys[i], z[o + 9])                       # (2)
+            all_in = (self.t_all < math.inf and t < self.release + self.ramp
+                      and all(d["mode"] == 1 for d in self.d))
+            c_dot = [0.0, 0.0]
+            if all_in and self.omega_c > 0.0:                                    # 3.5
+                m = [ys[i] - self.d[i]["g_hat"] for i in range(3)]
+                if sum(Fh) > 3.0 * 0.2 * self.F_min and sum(m) > 0.0:
+                    for i in range(3):
+                        w = Fh[i] * sum(m) / sum(Fh) - m[i]
+                        c_dot[0] += 2.0 / 3.0 * self.omega_c * w * self.e[i][0]
+                        c_dot[1] += 2.0 / 3.0 * self.omega_c * w * self.e[i][1]
+            F_mean = sum(Fh) / 3.0
+            r_ddot, eta_dot, levels, x1 = [0.0] * 3, [0.0] * 3, [0.0] * 3, [0.0] * 3
+            lvl_prev = [st.level for st in self.stages]
+            u_cmds = [0.0] * 3
+            for i in range(3):
+                o, d = 12 * i, self.d[i]
+                r, r_dot = z[o + 6], z[o + 7]
+                ff = 0.0
+                if d["mode"] == 0:
+                    r_ddot[i] = self.omega_v * (self.v_a[i] - r_dot)
+                else:
+                    if d["mode"] == 1:                                           # 3.3, 9
+                        y_T = d["g_hat"] + z[o + 8] + z[38] * self.e[i][0] + z[39] * self.e[i][1]
+                        k_use = self.k_est if self.k_est > 0.0 else self.k_hat
+                        F_reg = F_mean if (self.share and all_in) else Fh[i]
+                        ff = F_ff / self.k_hat
+                        eta_dot[i] = self.K_F * (F_cmd - F_reg) / k_use + ff
+                    else:
+                        y_T = 0.0
+                    r_ddot[i] = (self.omega_f ** 2 * (y_T - r)
+                                 - 2.0 * self.omega_f * (r_dot - ff))
+                law = self.laws[i]                                               # (3)
+                u_cmds[i] = law.step_on(ys[i], lvl_prev[i], r, r_dot, r_ddot[i])
+                z[o + 2], z[o + 3], z[o + 4] = law.z[0], law.z[1], lvl_prev[i]
+            rec["t"].append(t)
+            rec["y"].append(ys)
+            rec["force"].append(Fs)
+            rec["force_hat"].append(Fh)
+            rec["force_cmd"].append([F_cmd if d["mode"] == 1 else 0.0 for d in self.d])
+            rec["object_xy"].append(z[36:38].copy())
+            rec["mode"].append([d["mode"] for d in self.d])
+            for i in range(3):
+                levels[i] = self.stages[i].apply(u_cmds[i])                     # (5)
+                x1[i] = self.stages[i].position()
+            ring_y.append(ys)
+            ring_xm.append([z[12 * i + 9] for i in range(3)])
+            before = [d["mode"] for d in self.d]
+            self.decide(t, z, None, ys=ys)                                       # (4)
+            for i in range(3):
+                o, d = 12 * i, self.d[i]
+                if before[i] == 0 and d["mode"] == 1 and k >= 14:
+                    sy = sum(ring_y[k - 5 - j][i] for j in range(10))
+                    sx = sum(ring_xm[k - 5 - j][i] for j in range(10))
+                    d["gamma"] = min(max(sy / sx, 0.5), 2.0) if abs(sx) > 10.0 else 1.0
+                    d["x_free0"], d["x_m0"] = 0.0, 0.0
+                mdl = self.models[i]                                             # (5) model
+                z[o + 10] = bw_jump_closed_form(z[o + 10], levels[i] - lvl_prev[i], mdl)
+                Phi, gam, c, xm = self.free[i]
+                xm[:] = Phi @ xm + gam * (mdl.d_p * levels[i] - z[o + 10])
+                z[o + 9] = float(c @ xm)
+                z[o + 6] += Ts * z[o + 7] + 0.5 * Ts * Ts * r_ddot[i]            # (6)
+                z[o + 7] += Ts * r_ddot[i]
+                z[o + 8] += Ts * eta_dot[i]
+            z[38] += Ts * c_dot[0]
+            z[39] += Ts * c_dot[1]
+            w = np.array([z[11], z[23], z[35], z[36], z[37]])                    # (7)
+            h = Ts / self.n_obj
+            for j in range(self.n_obj):
+                xs = lambda f: [x0[i] + f * (x1[i] - x0[i]) for i in range(3)]  # noqa: E731
+                ta = t + j * h
+                k1 = self.object_rates_pushed(xs(j / self.n_obj), w, ta)
+                k2 = self.object_rates_pushed(xs((j + 0.5) / self.n_obj), w + 0.5 * h * k1,
+                                              ta + 0.5 * h)
+                k3 = self.object_rates_pushed(xs((j + 0.5) / self.n_obj), w + 0.5 * h * k2,
+                                              ta + 0.5 * h)
+                k4 = self.object_rates_pushed(xs((j + 1.0) / self.n_obj), w + h * k3, ta + h)
+                w = w + h / 6.0 * (k1 + 2.0 * k2 + 2.0 * k3 + k4)
+            z[11], z[23], z[35], z[36], z[37] = w
+        return {key: np.array(v) for key, v in rec.items()}

@@ -13,6 +13,9 @@ docs/hand.md, adds what that leaves out:
 * a push on the object (section 9, (H5)), and the push metrics of section 9 recomputed
   from the records (``reference.push_metrics_reference``).
 
+and the same modes on the realistic digital grasp (docs/hand.md 6.1,
+``reference.HandDigitalModesReference``).
+
 Same fixed Dormand-Prince step, same seeded noise draw: the two agree to rounding, so the
 tolerance is that of the default grasp's test, trajectories within 1e-9 µm / mN and
 metrics within 1e-6 relative, and every discrete decision (detection sample, mode switch,
@@ -253,3 +256,58 @@ def test_modes_are_within_their_step_error_of_the_fine_step_reference():
     # ~ dt^p that fraction is x / (1 + x), x = 2^-p, so p is about 2.6 over the grasp, the
     # kinks of F = max(0, ...) inside steps keeping it below the tableau's 5)
     assert np.abs(ys[2] - ys[4]).max() < 0.25 * gaps[4][1]
+
+
+# --- the same modes on the realistic digital grasp (docs/hand.md 6.1) -------------------
+
+PROFILE = (0.12,), (8.0,), 0.15, 5.0
+PUSH = (0.24, 0.30), (2.0, 0.0), 0.02
+DIGITAL_CASES = {
+    "stiffness": dict(estimator="stiffness"),
+    "both": dict(estimator="both"),
+    "grasp regulation, push": dict(force_regulation="grasp", push_mN=Steps(*PUSH),
+                                   push_direction_deg=30.0, push_dir_deg=30.0,
+                                   push=lambda t: R.quintic_steps(*PUSH)(t)[0]),
+    "profile": dict(force_mN=Steps(*PROFILE), profile=R.quintic_steps(*PROFILE)),
+}
+
+
+def digital_modes_against_reference(profile=None, push=None, push_dir_deg=0.0, **kw):
+    """``pl.hand.grasp(condition="realistic", **kw)`` and ``HandDigitalModesReference`` on
+    the sensor's seeded draw."""
+    r = pl.hand.grasp(condition="realistic", **kw)
+    s = r.settings
+    noise = (np.random.default_rng(s["seed"]).standard_normal((r.t.size, 3))
+             * s["sensor"]["noise_um"])
+    ref = R.HandDigitalModesReference(s, profile=profile, push=push, push_dir_deg=push_dir_deg)
+    rec = ref.run_digital(noise, r.t.size)
+    return r, rec, ref
+
+
+@pytest.mark.parametrize("case", list(DIGITAL_CASES))
+def test_realistic_digital_modes_equal_the_reference(case):
+    # the digital loop's stage, converters, slew, delay and law under the hand's layer with
+    # each mode: the same ADC codes, estimates to rounding (measured forces 2.1e-13 mN)
+    r, rec, ref = digital_modes_against_reference(**DIGITAL_CASES[case], **SHORT)
+    assert_same_grasp(r, rec, ref)
+    assert_same_metrics(r, rec, ref)
+    np.testing.assert_array_equal(r.y, rec["y"])          # the same converter codes
+    assert set(np.unique(rec["mode"])) == {0, 1, 2} and ref.k_est > 0.0
+
+
+@pytest.mark.slow
+def test_section_9_realistic_grasp_regulated_push_equals_the_reference():
+    # the table's realistic row (grasp regulation, 2 mN for 0.2 s, 50 ms edges), the whole 2 s
+    times, levels, rise = (0.8, 1.0), (2.0, 0.0), 0.05
+    r, rec, ref = digital_modes_against_reference(
+        force_regulation="grasp", push_mN=Steps(times=times, levels=levels, rise_time=rise),
+        push=lambda t: R.quintic_steps(times, levels, rise)(t)[0])
+    assert_same_grasp(r, rec, ref)
+    assert_same_metrics(r, rec, ref)
+    s = r.settings
+    P = np.array([R.quintic_steps(times, levels, rise)(t)[0] for t in rec["t"]])
+    mine = R.push_metrics_reference(rec["t"], rec["force"], rec["force_cmd"],
+                                    np.outer(P, [1.0, 0.0]), ref.t_all, s["ramp_s"],
+                                    s["release_s"], s["settle_window_s"], F_d=s["force_mN"])
+    for key, value in mine.items():
+        np.testing.assert_allclose(r.metrics[key], value, rtol=1e-6, atol=1e-9, err_msg=key)
