@@ -1481,21 +1481,34 @@ class LaggedStageReference(StageReference):
     integration restarts, so each piece is smooth: ``h = 0`` (``|h|`` in (1a)) and the
     knee ``|level - u_a| = slew / w_c`` (the clamp). ``level`` is the staircase
     (DAC, clip, slew steps) as without a bandwidth; the amplifier starts at the initial
-    voltage. :meth:`apply` returns that level (what the controller's model is told)."""
+    voltage. :meth:`apply` returns that level (what the controller's model is told).
+
+    ``disturbance`` (a ``Disturbance``-like, offset + sine per part): ``delta_h(t)`` added to
+    (1a) and ``delta_x(t)`` to (1b) in the same integration. Without a bandwidth
+    (``bandwidth_hz`` None) the output is the staircase: (1a) across its step by
+    :func:`bw_jump_ode`, then the sample integrated with ``u_a`` held (the reference of the
+    disturbances' substep path, docs/digital.md section 1)."""
 
     def __init__(self, p, Ts, delay, amplifier, sensor, modes, creep, x0, h0, u0,
-                 rtol=1e-12, atol=1e-13):
+                 rtol=1e-12, atol=1e-13, disturbance=None):
         super().__init__(p, Ts, delay, amplifier, sensor, modes, creep, x0, h0, u0)
-        self.wc = 2.0 * math.pi * amplifier.bandwidth_hz
+        bw = amplifier.bandwidth_hz
+        self.wc = math.inf if bw is None else 2.0 * math.pi * bw
         self.slew = (math.inf if amplifier.slew_V_per_ms is None
                      else 1e3 * amplifier.slew_V_per_ms)
         self.u_a = float(u0)
         self.rtol, self.atol = rtol, atol
+        self.dist, self.k = disturbance, 0
 
     def rates(self, t, w, level):
-        ud = amplifier_lag_rate(w[0], level, self.wc, self.slew)
+        ud = 0.0 if self.wc == math.inf else amplifier_lag_rate(w[0], level, self.wc, self.slew)
         v = self.p.d_p * w[0] - w[1]
-        return np.concatenate([[ud, bouc_wen_f(w[1], ud, self.p)], self.F @ w[2:] + self.G * v])
+        dw = np.concatenate([[ud, bouc_wen_f(w[1], ud, self.p)], self.F @ w[2:] + self.G * v])
+        if self.dist is not None:                       # delta_x into (1b), delta_h into (1a)
+            d_x, d_h = disturbance_signal(self.k * self.Ts + t, self.dist)
+            dw[1] += d_h
+            dw[2] += d_x
+        return dw
 
     def apply(self, u_cmd):
         if self.delay:
@@ -1505,6 +1518,9 @@ class LaggedStageReference(StageReference):
             out = u_cmd
         u_min, u_max, q, slew_step = self.amp
         level = amplifier_level(out, self.level, u_min, u_max, q, slew_step)
+        if self.wc == math.inf:          # no bandwidth: the staircase, (1a) across its step
+            self.h = bw_jump_ode(self.h, level - self.u_a, self.p)
+            self.u_a = level
         self.level = level
         knee = self.slew / self.wc
 
@@ -1539,6 +1555,7 @@ class LaggedStageReference(StageReference):
                 continue
             t, w = self.Ts, sol.y[:, -1].copy()
         self.u_a, self.h, self.s = float(w[0]), float(w[1]), w[2:].copy()
+        self.k += 1
         return level
 
 

@@ -46,16 +46,17 @@ def _commands(n=150):
     return cmds
 
 
-def _reference_open_loop(amp, modes, creep, cmds, ic):
+def _reference_open_loop(amp, modes, creep, cmds, ic, disturbance=None):
     st = R.LaggedStageReference(pl.TABLE_I[1], TS, 1, amp, NO_ADC, modes, creep, ic.x, ic.h,
-                                ic.u)
+                                ic.u, disturbance=disturbance)
     rows = [(st.apply(c), st.position()) for c in cmds]
     return np.array(rows)
 
 
-def _library_open_loop(amp, modes, creep, cmds, substeps):
+def _library_open_loop(amp, modes, creep, cmds, substeps, disturbance=None):
     sp = digital.SampledPlant(pl.TABLE_I[1], TS, 1, amplifier=amp, modes=modes, creep=creep,
-                              substeps=substeps, n_samples=len(cmds) + 1)
+                              substeps=substeps, n_samples=len(cmds) + 1,
+                              disturbance=disturbance)
     rows = [(sp.apply(c), sp.position) for c in cmds]
     return np.array(rows)
 
@@ -109,7 +110,8 @@ def _reference_loop(sc, n):
     ref = types.SimpleNamespace(offset=p0.offset, amplitude=p0.amplitude,
                                 frequency=p0.frequency, phase=p0.phase)
     stage = R.LaggedStageReference(sc.plant, sc.sample_time, sc.delay_samples, sc.amplifier,
-                                   sc.sensor, sc.modes, sc.creep, ic.x, ic.h, ic.u)
+                                   sc.sensor, sc.modes, sc.creep, ic.x, ic.h, ic.u,
+                                   disturbance=sc.disturbance)
     ctrl = R.CorrectedLawReference(sc.model, sc.gains, sc.sample_time, sc.delay_samples,
                                    sc.amplifier, ref, ic.x_hat, ic.h_hat, ic.u)
     return R.sampled_loop(stage, ctrl, R.sensor_noise(sc.sensor, n), n)
@@ -153,3 +155,63 @@ def test_realistic_loop_with_converters_through_the_bandwidth_equals_the_referen
     np.testing.assert_allclose(r.u_cmd, rows[:, 3], rtol=0, atol=1e-9)
     np.testing.assert_allclose(r.u, rows[:, 4], rtol=0, atol=1e-9)
     np.testing.assert_allclose(r.y, rows[:, 1], rtol=0, atol=1e-4)
+
+
+# --- the disturbances' substep path (docs/digital.md section 1) ---------------------------
+# delta_x enters (1b) and delta_h (1a); the library integrates delta_h exactly over each
+# substep and puts the midpoint v (and delta_x) into the ZOH matrices: second order in the
+# substep, like the bandwidth's path. The reference adds both to the same solve_ivp.
+
+FAST = pl.Disturbance(x_offset=30.0, x_amplitude=500.0, x_omega=2 * math.pi * 500,
+                      h_amplitude=200.0, h_omega=2 * math.pi * 300)
+DELTA_H = pl.Disturbance(h_amplitude=200.0, h_omega=2 * math.pi * 300)
+STAIRCASE = pl.Amplifier(u_min=-150.0, u_max=150.0, slew_V_per_ms=10.0)
+
+
+def _substep_gaps(amp, dist, modes=(), creep=()):
+    cmds = _commands()
+    ic = pl.InitialConditions()
+    ref = _reference_open_loop(amp, modes, creep, cmds, ic, dist)
+    return {n: np.abs(_library_open_loop(amp, modes, creep, cmds, n, dist)[:, 1]
+                      - ref[:, 1]).max() for n in (None, 20, 40)}
+
+
+def test_disturbances_on_the_staircase_converge_to_the_reference_at_second_order():
+    # 500 µm/s at 500 Hz into (1b), 200 µm/s at 300 Hz into (1a), no amplifier bandwidth:
+    # measured 1.1e-5 / 2.7e-6 / 6.9e-7 µm at 10 / 20 / 40 substeps (4.00x)
+    g = _substep_gaps(STAIRCASE, FAST)
+    assert g[None] <= 2e-5
+    assert 3.6 < g[None] / g[20] < 4.4 and 3.6 < g[20] / g[40] < 4.4
+
+
+def test_bandwidth_with_delta_h_converges_to_the_reference():
+    # the amplifier's lag and delta_h together on the realistic stage: within 5e-4 µm at the
+    # default 10 substeps (measured 2.2e-4 / 5.3e-5 / 2.4e-5 µm at 10 / 20 / 40) and
+    # converging, but the second halving gains only 2.16x (the first 4.11x, while the lag's
+    # second-order term still dominates): a first-order term, see the next test
+    g = _substep_gaps(AMP, DELTA_H, MODES, CREEP)
+    assert g[None] <= 5e-4
+    assert g[None] / g[20] > 1.8 and g[20] / g[40] > 1.8
+
+
+@pytest.mark.xfail(strict=True, reason=(
+    "advance_along jumps h along the amplifier's output with (1a) and then adds the integral "
+    "of delta_h (a Lie splitting): with both acting the substep error is first order, not "
+    "the second order docs/digital.md section 1 states (measured 4.11x, then 2.16x per "
+    "halving; 2.27x, 2.17x without modes and creep)"))
+def test_bandwidth_with_delta_h_converges_at_second_order():
+    g = _substep_gaps(AMP, DELTA_H, MODES, CREEP)
+    assert 3.6 < g[None] / g[20] < 4.4 and 3.6 < g[20] / g[40] < 4.4
+
+
+def test_realistic_loop_under_the_papers_disturbance_equals_the_reference():
+    # pl.simulate(disturbance="paper") on the realistic condition (converters on, no
+    # bandwidth): the substeps' error is 1e-9 µm, so the codes are the same and the
+    # commands the reference's to rounding
+    r = pl.simulate(set=1, controller="corrected", disturbance="paper", t_end=0.05,
+                    **digital.REALISTIC)
+    rows = _reference_loop(r.scenario, r.t.size)
+    assert r.scenario.disturbance == pl.DISTURBANCES["paper"]
+    np.testing.assert_array_equal(r.y_meas, rows[:, 2])
+    np.testing.assert_allclose(r.u_cmd, rows[:, 3], rtol=0, atol=1e-9)
+    np.testing.assert_allclose(r.y, rows[:, 1], rtol=0, atol=1e-8)
