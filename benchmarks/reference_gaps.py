@@ -273,6 +273,14 @@ def amplifier_gaps():
         print(f"amplifier {name}: SampledPlant y gap at 10/20/40 substeps "
               f"{g[10]:.2e} / {g[20]:.2e} / {g[40]:.2e} µm (ratios {g[10] / g[20]:.3f}, "
               f"{g[20] / g[40]:.3f}); Richardson 20/40 {np.abs(rich - ref[:, 1]).max():.1e} µm")
+    for name, amp, dist, modes, creep in (
+            ("staircase, delta_x 500 µm/s at 500 Hz + delta_h 200 µm/s at 300 Hz",
+             TA.STAIRCASE, TA.FAST, (), ()),
+            ("2 kHz amplifier + delta_h 200 µm/s at 300 Hz, modes, creep",
+             TA.AMP, TA.DELTA_H, TA.MODES, TA.CREEP)):
+        g = TA._substep_gaps(amp, dist, modes, creep)
+        print(f"disturbance {name}: y gap at 10/20/40 substeps {g[None]:.2e} / {g[20]:.2e} / "
+              f"{g[40]:.2e} µm (ratios {g[None] / g[20]:.3f}, {g[20] / g[40]:.3f})")
     kw = dict(digital.REALISTIC)
     kw["amplifier"] = pl.Amplifier(u_min=-150.0, u_max=150.0, slew_V_per_ms=10.0,
                                    bandwidth_hz=2000.0)
