@@ -1,0 +1,313 @@
+"""The hand's other modes against an independent reference (issue 16).
+
+``tests/test_hand_reference.py`` holds the default grasp (the ``observer`` estimate, each
+finger regulating its own force, a constant set-point, no push) to
+``reference.HandGraspReference``. Here ``reference.HandModesReference``, written again from
+docs/hand.md, adds what that leaves out:
+
+* the ``stiffness`` and ``both`` force estimators (section 2);
+* ``force_regulation="grasp"`` (section 9): every press on the mean force estimate while
+  all fingers hold, the centring loop at its 200 1/s;
+* a force profile (section 9): a time-varying set-point, its rate fed forward through
+  ``k_hat`` into the press and the reference filter;
+* a push on the object (section 9, (H5)), and the push metrics of section 9 recomputed
+  from the records (``reference.push_metrics_reference``).
+
+and the same modes on the realistic digital grasp (docs/hand.md 6.1,
+``reference.HandDigitalModesReference``).
+
+Same fixed Dormand-Prince step, same seeded noise draw: the two agree to rounding, so the
+tolerance is that of the default grasp's test, trajectories within 1e-9 µm / mN and
+metrics within 1e-6 relative, and every discrete decision (detection sample, mode switch,
+grasp start, stiffness snapshot) on the same sample. The slow test holds the library to the
+fine-step reference (4 Dormand-Prince steps per step, the decisions still per step): its
+step error, with the decisions unchanged.
+"""
+
+import math
+
+import numpy as np
+import pytest
+
+import piezoloop as pl
+from piezoloop.integrate import DORMAND_PRINCE
+from piezoloop.signals import Steps
+
+import reference as R
+
+TABLEAU = (DORMAND_PRINCE.a, DORMAND_PRINCE.b, DORMAND_PRINCE.c)
+TRAJECTORIES = ("y", "force", "force_hat", "force_cmd", "object_xy")
+# a short run that holds every phase: the three detections (43-83 ms), the ramp from
+# t_all, a hold window, the release at 0.33 s and the retraction
+SHORT = dict(t_end=0.48, release_s=0.33, settle_window_s=0.05)
+
+
+def modes_against_reference(profile=None, push=None, push_dir_deg=0.0, substeps=1, **kw):
+    """(library HandResult, reference records, reference) of ``pl.hand.grasp(**kw)`` and
+    ``reference.HandModesReference`` on the same seeded noise and fixed step; ``profile``,
+    ``push``: the reference's own (value, rate) and value functions of the signals given
+    to the library."""
+    r = pl.hand.grasp(**kw)
+    s = r.settings
+    noise = np.random.default_rng(s["seed"]).standard_normal((r.t.size, 3)) * s["noise_um"]
+    ref = R.HandModesReference(s, pl.Gains(), profile=profile, push=push,
+                               push_dir_deg=push_dir_deg)
+    rec = ref.run(noise, r.t.size - 1, TABLEAU, substeps=substeps)
+    return r, rec, ref
+
+
+def assert_same_grasp(r, rec, ref, atol=1e-9):
+    np.testing.assert_array_equal(r.t, rec["t"])
+    np.testing.assert_array_equal(r.mode, rec["mode"])
+    assert r.metrics["contact_detected_s"] == [d["t_det"] for d in ref.d]
+    assert r.metrics["grasp_start_s"] == ref.t_all
+    for key in TRAJECTORIES:
+        np.testing.assert_allclose(getattr(r, key), rec[key], rtol=0, atol=atol, err_msg=key)
+    k = r.metrics["stiffness_estimate_mN_per_um"]
+    assert (k is None and ref.k_est == 0.0) or k == pytest.approx(ref.k_est, rel=1e-9)
+
+
+def assert_same_metrics(r, rec, ref, rtol=1e-6, atol=1e-9):
+    s = r.settings
+    mine = R.grasp_metrics_reference(rec["t"], rec["force"], rec["object_xy"],
+                                     [d["t_det"] for d in ref.d], ref.t_all, s["force_mN"],
+                                     s["ramp_s"], s["release_s"], s["settle_window_s"])
+    for key in ("contact_time_s", "detection_delay_s", "peak_force_mN",
+                "object_displacement_um", "contact_detected_s", "grasp_start_s"):
+        np.testing.assert_allclose(r.metrics[key], mine[key], rtol=rtol, atol=atol,
+                                   err_msg=key)
+    return mine
+
+
+def _phases(rec, ref):
+    """The run exercised what it claims: every finger detected, in contact, retracting."""
+    assert set(np.unique(rec["mode"])) == {0, 1, 2} and (rec["mode"][-1] == 2).all()
+    assert all(d["by_fit"] for d in ref.d) and ref.k_est > 0.0
+    assert rec["force"][-1].max() == 0.0
+
+
+@pytest.mark.parametrize("estimator", ["stiffness", "both"])
+def test_stiffness_and_both_estimators_equal_the_reference(estimator):
+    r, rec, ref = modes_against_reference(estimator=estimator, **SHORT)
+    assert_same_grasp(r, rec, ref)
+    mine = assert_same_metrics(r, rec, ref)
+    np.testing.assert_allclose(r.metrics["force_error_pct"], mine["force_error_pct"],
+                               rtol=1e-6, atol=1e-9)
+    _phases(rec, ref)
+    # the estimate is k_hat (y - g_hat): its contact points differ by the compression
+    # the residual showed at detection (both) or not (stiffness)
+    in_contact = rec["mode"] == 1
+    y, Fh = rec["y"], rec["force_hat"]
+    g = np.array([d["g_hat"] for d in ref.d])
+    np.testing.assert_allclose(Fh[in_contact], (ref.k_hat * (y - g))[in_contact], rtol=1e-12,
+                               atol=1e-12)
+
+
+def test_grasp_regulation_under_a_push_equals_the_reference():
+    # force_regulation="grasp" (the presses on the mean estimate, centring at 200 1/s)
+    # and a 2 mN push along 30 deg for 0.06 s with 20 ms edges, within the hold
+    times, levels, rise = (0.24, 0.30), (2.0, 0.0), 0.02
+    push = pl.signals.Steps(times=times, levels=levels, rise_time=rise)
+    r, rec, ref = modes_against_reference(
+        force_regulation="grasp", push_mN=push, push_direction_deg=30.0,
+        push=lambda t: R.quintic_steps(times, levels, rise)(t)[0], push_dir_deg=30.0,
+        **SHORT)
+    assert r.settings["centering_gain"] == 200.0 == ref.omega_c
+    assert_same_grasp(r, rec, ref)
+    assert_same_metrics(r, rec, ref)
+    _phases(rec, ref)
+    s = r.settings
+    a = math.radians(30.0)
+    P = np.array([R.quintic_steps(times, levels, rise)(t)[0] for t in rec["t"]])
+    mine = R.push_metrics_reference(rec["t"], rec["force"], rec["force_cmd"],
+                                    np.outer(P, [math.cos(a), math.sin(a)]), ref.t_all,
+                                    s["ramp_s"], s["release_s"], s["settle_window_s"],
+                                    F_d=s["force_mN"])
+    for key, value in mine.items():
+        np.testing.assert_allclose(r.metrics[key], value, rtol=1e-6, atol=1e-9, err_msg=key)
+    # the push acted within the hold, and the forces moved by (P1)'s share
+    assert mine["push_required_change_pct"] > 20.0
+
+
+def test_force_profile_equals_the_reference():
+    # 5 -> 8 mN over 0.15 s from 0.12 s, across the end of the force ramp (t_all + 0.1 s =
+    # 0.18 s): the profile's rate fed forward through k_hat, weighted by the ramps
+    times, levels, rise, initial = (0.12,), (8.0,), 0.15, 5.0
+    prof = R.quintic_steps(times, levels, rise, initial)
+    r, rec, ref = modes_against_reference(
+        force_mN=Steps(times=times, levels=levels, rise_time=rise, initial=initial),
+        profile=prof, **SHORT)
+    assert r.settings["force_profile"]
+    assert_same_grasp(r, rec, ref)
+    assert_same_metrics(r, rec, ref)
+    _phases(rec, ref)
+    s = r.settings
+    mine = R.push_metrics_reference(rec["t"], rec["force"], rec["force_cmd"],
+                                    np.zeros((rec["t"].size, 2)), ref.t_all, s["ramp_s"],
+                                    s["release_s"], s["settle_window_s"], profile=True)
+    for key in ("force_error_pct", "squeeze_force_error_pct"):
+        np.testing.assert_allclose(r.metrics[key], mine[key], rtol=1e-6, atol=1e-9,
+                                   err_msg=key)
+    # the command followed the profile (8 mN held after the ramp, before the release)
+    held = (rec["t"] > 0.3) & (rec["t"] < s["release_s"])
+    np.testing.assert_allclose(rec["force_cmd"][held], 8.0, rtol=0, atol=1e-12)
+
+
+def test_step_push_under_finger_regulation_equals_the_reference():
+    # push_mN as a number: a step from push_start_s for push_duration_s with 1 ms quintic
+    # edges (the grasp docstring); each finger on its own estimate, centring at 60 1/s
+    start, duration, P = 0.25, 0.04, 2.0
+    r, rec, ref = modes_against_reference(
+        push_mN=P, push_start_s=start, push_duration_s=duration, push_direction_deg=-90.0,
+        push=lambda t: R.quintic_steps((start, start + duration), (P, 0.0), 1e-3)(t)[0],
+        push_dir_deg=-90.0, **SHORT)
+    assert ref.omega_c == 60.0
+    assert_same_grasp(r, rec, ref)
+    assert_same_metrics(r, rec, ref)
+    # along -y the finger at 90 deg must carry (2/3) P less, the two others (1/3) P more
+    s = r.settings
+    P_t = np.array([R.quintic_steps((start, start + duration), (P, 0.0), 1e-3)(t)[0]
+                    for t in rec["t"]])
+    mine = R.push_metrics_reference(rec["t"], rec["force"], rec["force_cmd"],
+                                    np.outer(P_t, [0.0, -1.0]), ref.t_all, s["ramp_s"],
+                                    s["release_s"], s["settle_window_s"], F_d=s["force_mN"])
+    for key, value in mine.items():
+        np.testing.assert_allclose(r.metrics[key], value, rtol=1e-6, atol=1e-9, err_msg=key)
+    assert mine["push_required_change_pct"] == pytest.approx(100 * 2 / 3 * P / 5.0, rel=1e-9)
+
+
+def test_stiffness_estimator_with_the_true_stiffness_on_a_softer_object():
+    # k_ob / 3, told to the controller: the stiffness estimate is then right, and (K1)
+    # normalises the loop on it; gaps 40/20/30 change the order of the contacts
+    k = 1 / 3.738 / 3
+    r, rec, ref = modes_against_reference(estimator="stiffness", object_stiffness_mN_per_um=k,
+                                          assumed_stiffness_mN_per_um=k, gaps_um=(40, 20, 30),
+                                          **SHORT)
+    assert_same_grasp(r, rec, ref)
+    assert_same_metrics(r, rec, ref)
+    _phases(rec, ref)
+
+
+# --- the whole horizon and the fine-step reference (slow) -------------------------------
+
+@pytest.mark.slow
+def test_section_9_profile_over_the_whole_grasp_equals_the_reference():
+    # docs/hand.md section 9's profile, 1 -> 10 mN over 0.5 s from 0.3 s, the whole 2 s
+    times, levels, rise, initial = (0.3,), (10.0,), 0.5, 1.0
+    r, rec, ref = modes_against_reference(
+        force_mN=Steps(times=times, levels=levels, rise_time=rise, initial=initial),
+        profile=R.quintic_steps(times, levels, rise, initial))
+    assert_same_grasp(r, rec, ref)
+    assert_same_metrics(r, rec, ref)
+    s = r.settings
+    mine = R.push_metrics_reference(rec["t"], rec["force"], rec["force_cmd"],
+                                    np.zeros((rec["t"].size, 2)), ref.t_all, s["ramp_s"],
+                                    s["release_s"], s["settle_window_s"], profile=True)
+    np.testing.assert_allclose(r.metrics["force_error_pct"], mine["force_error_pct"],
+                               rtol=1e-6, atol=1e-9)
+
+
+@pytest.mark.slow
+def test_section_9_grasp_regulated_push_over_the_whole_grasp_equals_the_reference():
+    # the table's row: grasp regulation, a 2 mN push from 0.8 s for 0.2 s with 50 ms edges
+    times, levels, rise = (0.8, 1.0), (2.0, 0.0), 0.05
+    r, rec, ref = modes_against_reference(
+        force_regulation="grasp", push_mN=pl.signals.Steps(times=times, levels=levels,
+                                                           rise_time=rise),
+        push=lambda t: R.quintic_steps(times, levels, rise)(t)[0])
+    assert_same_grasp(r, rec, ref)
+    assert_same_metrics(r, rec, ref)
+    s = r.settings
+    P = np.array([R.quintic_steps(times, levels, rise)(t)[0] for t in rec["t"]])
+    mine = R.push_metrics_reference(rec["t"], rec["force"], rec["force_cmd"],
+                                    np.outer(P, [1.0, 0.0]), ref.t_all, s["ramp_s"],
+                                    s["release_s"], s["settle_window_s"], F_d=s["force_mN"])
+    for key, value in mine.items():
+        np.testing.assert_allclose(r.metrics[key], value, rtol=1e-6, atol=1e-9, err_msg=key)
+
+
+@pytest.mark.slow
+def test_modes_are_within_their_step_error_of_the_fine_step_reference():
+    # every mode at once (the both estimator, grasp regulation, a profile, a push), the
+    # reference's continuous part in 4 Dormand-Prince steps per step, the decisions still
+    # per step: the same samples, and the gap is the library's step error
+    times, levels, rise, initial = (0.24,), (8.0,), 0.05, 5.0
+    ptimes, plevels, prise = (0.24, 0.30), (2.0, 0.0), 0.02
+    kw = dict(estimator="both", force_regulation="grasp",
+              force_mN=Steps(times=times, levels=levels, rise_time=rise, initial=initial),
+              push_mN=pl.signals.Steps(times=ptimes, levels=plevels, rise_time=prise),
+              profile=R.quintic_steps(times, levels, rise, initial),
+              push=lambda t: R.quintic_steps(ptimes, plevels, prise)(t)[0], **SHORT)
+    gaps, ys = {}, {}
+    for n in (1, 2, 4):
+        r, rec, ref = modes_against_reference(substeps=n, **kw)
+        np.testing.assert_array_equal(r.mode, rec["mode"])
+        assert r.metrics["contact_detected_s"] == [d["t_det"] for d in ref.d]
+        free = r.t < min(r.metrics["contact_time_s"])
+        ys[n] = rec["y"]
+        gaps[n] = (np.abs(r.y - rec["y"])[free].max(), np.abs(r.y - rec["y"]).max(),
+                   np.abs(r.force - rec["force"]).max())
+    # measured: 1e-13 / 1e-13 mN at n = 1; 1.05e-8 µm free, 4.0e-4 µm, 2.6e-4 mN at n = 4
+    assert gaps[1][1] <= 1e-9 and gaps[1][2] <= 1e-9          # the same step: rounding
+    assert gaps[4][0] <= 1e-7
+    assert gaps[4][1] <= 1e-3 and gaps[4][2] <= 5e-4
+    # the fine reference has converged well below that gap: halving its step again moves
+    # it by a fraction of the library's step error (measured 0.14 of it: for an error
+    # ~ dt^p that fraction is x / (1 + x), x = 2^-p, so p is about 2.6 over the grasp, the
+    # kinks of F = max(0, ...) inside steps keeping it below the tableau's 5)
+    assert np.abs(ys[2] - ys[4]).max() < 0.25 * gaps[4][1]
+
+
+# --- the same modes on the realistic digital grasp (docs/hand.md 6.1) -------------------
+
+PROFILE = (0.12,), (8.0,), 0.15, 5.0
+PUSH = (0.24, 0.30), (2.0, 0.0), 0.02
+DIGITAL_CASES = {
+    "stiffness": dict(estimator="stiffness"),
+    "both": dict(estimator="both"),
+    "grasp regulation, push": dict(force_regulation="grasp", push_mN=Steps(*PUSH),
+                                   push_direction_deg=30.0, push_dir_deg=30.0,
+                                   push=lambda t: R.quintic_steps(*PUSH)(t)[0]),
+    "profile": dict(force_mN=Steps(*PROFILE), profile=R.quintic_steps(*PROFILE)),
+}
+
+
+def digital_modes_against_reference(profile=None, push=None, push_dir_deg=0.0, **kw):
+    """``pl.hand.grasp(condition="realistic", **kw)`` and ``HandDigitalModesReference`` on
+    the sensor's seeded draw."""
+    r = pl.hand.grasp(condition="realistic", **kw)
+    s = r.settings
+    noise = (np.random.default_rng(s["seed"]).standard_normal((r.t.size, 3))
+             * s["sensor"]["noise_um"])
+    ref = R.HandDigitalModesReference(s, profile=profile, push=push, push_dir_deg=push_dir_deg)
+    rec = ref.run_digital(noise, r.t.size)
+    return r, rec, ref
+
+
+@pytest.mark.parametrize("case", list(DIGITAL_CASES))
+def test_realistic_digital_modes_equal_the_reference(case):
+    # the digital loop's stage, converters, slew, delay and law under the hand's layer with
+    # each mode: the same ADC codes, estimates to rounding (measured forces 2.1e-13 mN)
+    r, rec, ref = digital_modes_against_reference(**DIGITAL_CASES[case], **SHORT)
+    assert_same_grasp(r, rec, ref)
+    assert_same_metrics(r, rec, ref)
+    np.testing.assert_array_equal(r.y, rec["y"])          # the same converter codes
+    assert set(np.unique(rec["mode"])) == {0, 1, 2} and ref.k_est > 0.0
+
+
+@pytest.mark.slow
+def test_section_9_realistic_grasp_regulated_push_equals_the_reference():
+    # the table's realistic row (grasp regulation, 2 mN for 0.2 s, 50 ms edges), the whole 2 s
+    times, levels, rise = (0.8, 1.0), (2.0, 0.0), 0.05
+    r, rec, ref = digital_modes_against_reference(
+        force_regulation="grasp", push_mN=Steps(times=times, levels=levels, rise_time=rise),
+        push=lambda t: R.quintic_steps(times, levels, rise)(t)[0])
+    assert_same_grasp(r, rec, ref)
+    assert_same_metrics(r, rec, ref)
+    s = r.settings
+    P = np.array([R.quintic_steps(times, levels, rise)(t)[0] for t in rec["t"]])
+    mine = R.push_metrics_reference(rec["t"], rec["force"], rec["force_cmd"],
+                                    np.outer(P, [1.0, 0.0]), ref.t_all, s["ramp_s"],
+                                    s["release_s"], s["settle_window_s"], F_d=s["force_mN"])
+    for key, value in mine.items():
+        np.testing.assert_allclose(r.metrics[key], value, rtol=1e-6, atol=1e-9, err_msg=key)
