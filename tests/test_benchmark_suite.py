@@ -285,3 +285,31 @@ def test_tally_counts_a_tie_by_the_difference_not_by_the_baselines_size():
 
 def test_tally_of_a_diverged_corrected_law_is_a_loss():
     assert S.tally([{"corrected_um": None, "best_baseline_um": 0.1, "ratio": 0.0}]) == (0, 0, 1)
+
+
+def test_loop_table_analyses_the_gains_the_rows_run_with():
+    """Each controller's loop-table entry (and the bandwidth table's linear loop) carries
+    the gains of its rows: corrected-notch the set's NOTCH_GAINS_BY_SET (not the kind's
+    default NOTCH_GAINS), the baselines the tuning ``simulate`` derives in the realistic
+    condition. Checked against what a realistic row's scenario holds, on sets 1 and 2
+    (whose corrected-notch gains differ from each other and from the default)."""
+    from piezoloop import digital
+
+    case = S.Case("sine 10 Hz", Sine(40.0, 10.0), 0.01, "sine", 10.0)
+    assert digital.NOTCH_GAINS_BY_SET[2] != digital.NOTCH_GAINS_BY_SET[1]
+    for set_no in (1, 2):
+        table = {r["controller"]: r for r in S.loop_table(set_no)}
+        assert set(table) == set(S.LAWS) | {"pi", "pi-notch", "feedforward-pi"}
+        for c, entry in table.items():
+            g = S.run_one(c, case, "realistic", set_no, metrics_from=0.0).scenario.gains
+            assert entry["gains"] == (g._asdict() if c in S.LAWS else g.summary()), (c, set_no)
+        assert table["corrected-notch"]["gains"] != digital.NOTCH_GAINS._asdict()
+    # the linear loop behind the bandwidth table's T is the loop table's loop
+    from piezoloop import analysis
+    R = digital.REALISTIC
+    L = S.predicted_loop("corrected-notch", 1)
+    ref = analysis.loop(S.TABLE_I[1], digital.NOTCH_GAINS_BY_SET[1], R["sample_time"],
+                        R["delay_samples"], R["modes"], creep=R["creep"],
+                        controller="corrected-notch").L
+    z = np.exp(2j * math.pi * np.array([1.0, 50.0, 300.0]) * R["sample_time"])
+    np.testing.assert_allclose([complex(L(x)) for x in z], [complex(ref(x)) for x in z])

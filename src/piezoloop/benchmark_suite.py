@@ -340,6 +340,29 @@ def _options(condition):
     return dict(digital.REALISTIC)
 
 
+def law_gains(controller, set_no):
+    """The gains a piezoloop law's rows run with on Table I set ``set_no`` (in every
+    condition): the corrected law :data:`~piezoloop.digital.DIGITAL_GAINS` (its default),
+    corrected-notch the set's :data:`~piezoloop.digital.NOTCH_GAINS_BY_SET`. The loop
+    table and the bandwidth table's linear loops analyse these, not the kinds' defaults."""
+    if controller == "corrected-notch":
+        return digital.NOTCH_GAINS_BY_SET[set_no]
+    if controller == "corrected":
+        return digital.DIGITAL_GAINS
+    raise PiezoloopError(f"law_gains: {controller!r} is not one of piezoloop's laws {LAWS}")
+
+
+def baseline_tuning(kind, set_no):
+    """The tuning a baseline's rows run with on set ``set_no`` in the realistic condition
+    (what ``pl.simulate(controller=kind, **digital.REALISTIC)`` derives: ``baselines.tune``
+    of the set's model with the realistic modes at 10 kHz); the loop table analyses it."""
+    from . import baselines
+
+    R = digital.REALISTIC
+    return baselines.tune(kind, TABLE_I[set_no], sample_time=R["sample_time"],
+                          modes=R["modes"])
+
+
 def run_one(controller, case, condition, set_no, params=None, metrics_from=METRICS_FROM_S,
             **extra):
     """One simulation of the suite; returns the result object (traces and metrics)."""
@@ -348,7 +371,7 @@ def run_one(controller, case, condition, set_no, params=None, metrics_from=METRI
     model = TABLE_I[set_no]
     opts = _options(condition)
     if controller == "corrected-notch":
-        opts.update(NOTCH_DESIGN, gains=digital.NOTCH_GAINS_BY_SET[set_no])
+        opts.update(NOTCH_DESIGN, gains=law_gains(controller, set_no))
     opts.update(extra)
     if condition == "pi-plant" and params is None:
         params = pi_plant(set_no)
@@ -443,26 +466,27 @@ def run_suite(quick=False, scheduler=None, workers=None):
 
 def loop_table(set_no=1):
     """Crossover, margins and peak sensitivity of each closed-loop controller, realistic
-    (all from :func:`piezoloop.baselines.grid_margins` of the linearised loop)."""
+    linear elements (modes, creep, 10 kHz, one sample of delay; all from
+    :func:`piezoloop.baselines.grid_margins` of the linearised loop), each with the gains its
+    rows run with (:func:`law_gains`, :func:`baseline_tuning`; ``gains`` in each entry)."""
     from . import analysis, baselines
 
     model = TABLE_I[set_no]
+    R = digital.REALISTIC
     rows = []
-    a = analysis.loop(model, sample_time=1e-4, delay_samples=1,
-                      modes=digital.REALISTIC["modes"], creep=digital.REALISTIC["creep"])
-    gm, pm, fc, ms = baselines.grid_margins(a.L, 1e-4)
-    rows.append({"controller": "corrected", "crossover_hz": fc, "gain_margin": gm,
-                 "phase_margin_deg": pm, "peak_sensitivity": ms,
-                 "L_at_1kHz": a.mode_gains.get(1000.0)})
-    a = analysis.loop(model, sample_time=1e-4, delay_samples=1,
-                      modes=digital.REALISTIC["modes"], controller="corrected-notch")
-    gm, pm, fc, ms = baselines.grid_margins(a.L, 1e-4)
-    rows.append({"controller": "corrected-notch", "crossover_hz": fc, "gain_margin": gm,
-                 "phase_margin_deg": pm, "peak_sensitivity": ms,
-                 "L_at_1kHz": a.mode_gains.get(1000.0)})
+    for law in LAWS:
+        g = law_gains(law, set_no)
+        a = analysis.loop(model, g, R["sample_time"], R["delay_samples"], R["modes"],
+                          creep=R["creep"], controller=law)
+        gm, pm, fc, ms = baselines.grid_margins(a.L, R["sample_time"])
+        rows.append({"controller": law, "crossover_hz": fc, "gain_margin": gm,
+                     "phase_margin_deg": pm, "peak_sensitivity": ms,
+                     "L_at_1kHz": a.mode_gains.get(1000.0), "gains": g._asdict()})
     for kind in ("pi", "pi-notch", "feedforward-pi"):
-        a = baselines.loop_analysis(baselines.tune(kind, model), model)
-        rows.append({"controller": kind, **_loop_row(a)})
+        t = baseline_tuning(kind, set_no)
+        a = baselines.loop_analysis(t, model, delay_samples=R["delay_samples"],
+                                    modes=R["modes"], creep=R["creep"])
+        rows.append({"controller": kind, **_loop_row(a), "gains": t.summary()})
     return rows
 
 
@@ -579,11 +603,11 @@ def predicted_loop(controller, set_no=1):
 
     model = TABLE_I[set_no]
     if controller in LAWS:
-        return analysis.loop(model, sample_time=1e-4, delay_samples=1,
-                             modes=digital.REALISTIC["modes"],
+        return analysis.loop(model, law_gains(controller, set_no), sample_time=1e-4,
+                             delay_samples=1, modes=digital.REALISTIC["modes"],
                              creep=digital.REALISTIC["creep"], controller=controller).L
     if controller in ("pi", "pi-notch", "feedforward-pi"):
-        tuning = baselines.tune(controller, model)
+        tuning = baseline_tuning(controller, set_no)
         # the small-signal slope about h = 0 (dh/du = A_bw there): what a 1 µm sine from
         # rest sees; behind the compensator the model's slope divides it out
         ratio = ((model.d_p - model.A_bw) / tuning.slope if controller != "feedforward-pi"
