@@ -1,63 +1,99 @@
 """Gains of ``corrected-notch`` with the internal model of the reference (3i), by the
 baselines' rule: ``digital.NOTCH_GAINS_BY_SET``.
 
-    python benchmarks/internal_model_design.py [--set 1] [--without] [--lines-hz 5]
+    python benchmarks/internal_model_design.py [--set 1] [--scan] [--without] [--old-rule]
 
-For each candidate (outer double pole p: kappa_1 = 2 p, kappa_I = p^2; inner rate lambda;
-observer theta; the internal model's rate g, its lines at 5, 10, 15 and 20 Hz, which hold
-every line set of the suite's references) the linearised realistic loop of the set (10 kHz,
-one sample of delay, modes at 1 and 3 kHz; ``analysis.loop(controller="corrected-notch")``)
-at the nominal plant and at the highest-slope ±20 % corner (d_p +20 %, A_bw -20 %,
-B_bw +20 %, G_bw +20 %): crossover and peak sensitivity. The rule (docs/baselines.md
-section 2): the largest crossover with Ms <= 1.35 at both. The candidates are the ones
-this design went through (docs/digital.md section 10): the best (p, lambda, theta) of a
-7 x 5 x 5 scan without the model with Ms headroom, each with a few rates g.
-``--without`` runs the same candidates with g = 0 (what the internal model costs in Ms);
-``--lines-hz 50`` checks the 50 Hz sine's one line instead of 5-20 Hz.
+The rule (docs/baselines.md section 2, ``tuning.notch_rule``): the largest crossover whose
+linearised realistic loop (10 kHz, one sample of delay, modes at 1 and 3 kHz, creep;
+``analysis.loop(controller="corrected-notch")``) is stable with Ms <= 1.35 at the nominal
+slope and at the highest ±20 % corner slope, ``r_hi`` of ``baselines.slope_ratios`` (the
+largest ratio of a corner's branch slope to the model's along the model's loop, the figure
+feedforward-pi is tuned with: set 1 1.55, set 2 6.02, set 3 1.22), the internal model's
+lines at 5, 10, 15, 20 Hz and, separately, the 50 Hz sine's one line.
+
+Candidates: the outer double pole p (kappa_1 = 2 p, kappa_I = p^2), the inner rate lambda,
+the observer's theta and the internal model's rate g. Without ``--scan`` the script checks
+the short list below (the scan's best per set and their neighbours); ``--scan`` runs the
+grid (P x LAMBDA x THETA without the model, then G on the five fastest passing designs).
+``--without``: the candidates with g = 0. ``--old-rule``: also Ms at the one corner the
+rule of issue 20 step 3 used (d_p +20 %, A_bw -20 %, B_bw +20 %, G_bw +20 % at the
+operating point), for comparison. One line per candidate and the choice.
 """
 
 import argparse
+import itertools
+import math
 import warnings
 
-from piezoloop import Gains, TABLE_I, analysis, digital
+from piezoloop import Gains, TABLE_I, analysis, digital, tuning
 
 CANDIDATES = {   # set: (p, lambda, theta, g)
-    1: ((1500., 350., 300., 2.), (1500., 350., 200., 5.), (1750., 300., 200., 2.),
-        (1750., 300., 200., 3.), (1750., 300., 200., 4.), (1750., 300., 200., 5.),
-        (2000., 300., 200., 2.)),
-    2: ((1500., 300., 200., 1.), (1500., 300., 200., 2.), (1500., 300., 200., 5.)),
-    3: ((1750., 400., 200., 5.), (1750., 400., 200., 10.), (2000., 300., 300., 10.),
-        (1750., 500., 200., 5.)),
+    1: ((1500., 350., 300., 2.), (1750., 300., 200., 3.), (1750., 300., 200., 4.),
+        (1750., 300., 200., 5.), (1750., 350., 200., 0.), (2000., 300., 200., 2.)),
+    2: ((1000., 65., 50., 0.), (1150., 80., 50., 0.), (1150., 80., 50., 0.5),
+        (1250., 75., 50., 0.), (1250., 75., 50., 0.5), (1250., 80., 50., 0.),
+        (1350., 80., 50., 0.), (1500., 300., 200., 2.)),
+    3: ((1750., 400., 200., 5.), (1750., 400., 200., 10.), (1750., 400., 200., 12.),
+        (2000., 300., 300., 10.), (1750., 500., 200., 5.)),
 }
+P = (400., 500., 600., 800., 1000., 1250., 1500., 1750., 2000., 2500.)
+LAMBDA = (100., 150., 200., 250., 300., 400., 500.)
+THETA = (100., 200., 300., 500.)
+G = (0.5, 1., 2., 4., 5., 10.)
+
+
+def gains_of(p, lam, theta, g):
+    return Gains(kappa_1=2.0 * p, kappa_I=p * p, lambda_=lam, theta=theta,
+                 internal_model_rate=g)
+
+
+def old_rule_ms(m, gains):
+    """Ms at the one corner of the rule before (its operating point, the 5-20 Hz lines)."""
+    high = m._replace(d_p=1.2 * m.d_p, A_bw=0.8 * m.A_bw, B_bw=1.2 * m.B_bw, G_bw=1.2 * m.G_bw)
+    a = analysis.loop(m, gains._replace(internal_model_hz=5.0), 1e-4, 1,
+                      digital.REALISTIC["modes"], controller="corrected-notch", plant=high)
+    return a.peak_sensitivity if a.stable else math.inf
+
+
+def line(cand, res, extra=""):
+    p, lam, theta, g = cand
+    return (f"{p:6.0f} {lam:5.0f} {theta:5.0f} {g:5.1f}: {res['crossover_hz']:6.1f} "
+            f"{res['ms_nominal']:6.3f} {res['ms_high']:6.3f}{extra}"
+            + ("  ok" if res["passed"] else ""))
 
 
 def main(argv=None):
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--set", type=int, default=1, choices=(1, 2, 3), help="Table I set")
+    ap.add_argument("--scan", action="store_true", help="the whole grid, not the short list")
     ap.add_argument("--without", action="store_true", help="the candidates with g = 0")
-    ap.add_argument("--lines-hz", type=float, default=5.0,
-                    help="the internal model's fundamental (5: lines 5-20 Hz; 50: one line)")
+    ap.add_argument("--old-rule", action="store_true",
+                    help="also Ms at the old rule's one corner")
     args = ap.parse_args(argv)
     warnings.simplefilter("ignore")
     m = TABLE_I[args.set]
-    modes = digital.REALISTIC["modes"]
-    high = m._replace(d_p=1.2 * m.d_p, A_bw=0.8 * m.A_bw, B_bw=1.2 * m.B_bw, G_bw=1.2 * m.G_bw)
+    first = tuning.notch_rule(m, gains_of(1000., 300., 300., 0.))
+    print(f"set {args.set}: highest corner slope ratio r_hi = {first['slope_ratio']:.3f}")
     print("p (1/s), lambda (1/s), theta (1/s), g (1/s): crossover (Hz), Ms nominal, "
-          "Ms highest-slope corner")
+          "Ms at r_hi (worst of the 5-20 Hz lines and the 50 Hz line)"
+          + (", Ms at the old rule's corner" if args.old_rule else ""))
+    if args.scan:
+        passing = []
+        for p, lam, theta in itertools.product(P, LAMBDA, THETA):
+            res = tuning.notch_rule(m, gains_of(p, lam, theta, 0.0))
+            print(line((p, lam, theta, 0.0), res), flush=True)
+            if res["passed"]:
+                passing.append((res["crossover_hz"], (p, lam, theta)))
+        cands = [c + (g,) for _, c in sorted(passing, reverse=True)[:5] for g in G]
+    else:
+        cands = [c[:3] + ((0.0,) if args.without else c[3:]) for c in CANDIDATES[args.set]]
     best = None
-    for p, lam, theta, g in CANDIDATES[args.set]:
-        g = 0.0 if args.without else g
-        gains = Gains(kappa_1=2.0 * p, kappa_I=p * p, lambda_=lam, theta=theta,
-                      internal_model_rate=g, internal_model_hz=args.lines_hz)
-        a = analysis.loop(m, gains, 1e-4, 1, modes, controller="corrected-notch")
-        b = analysis.loop(m, gains, 1e-4, 1, modes, controller="corrected-notch", plant=high)
-        ms_a = a.peak_sensitivity if a.stable else float("inf")
-        ms_b = b.peak_sensitivity if b.stable else float("inf")
-        ok = ms_a <= 1.35 and ms_b <= 1.35
-        print(f"{p:6.0f} {lam:5.0f} {theta:5.0f} {g:5.1f}: {a.crossover_hz:6.1f} "
-              f"{ms_a:6.3f} {ms_b:6.3f}" + ("  ok" if ok else ""), flush=True)
-        if ok and (best is None or a.crossover_hz > best[0]):
-            best = (a.crossover_hz, gains._replace(internal_model_hz=0.0))
+    for cand in cands:
+        res = tuning.notch_rule(m, gains_of(*cand))
+        extra = f" {old_rule_ms(m, gains_of(*cand)):6.3f}" if args.old_rule else ""
+        print(line(cand, res, extra), flush=True)
+        if res["passed"] and (best is None or res["crossover_hz"] > best[0]):
+            best = (res["crossover_hz"], gains_of(*cand))
     print(f"chosen: {best[1] if best else None}"
           + (f" (crossover {best[0]:.1f} Hz)" if best else ""))
     print(f"digital.NOTCH_GAINS_BY_SET[{args.set}]: {digital.NOTCH_GAINS_BY_SET[args.set]}")

@@ -8,7 +8,7 @@ import numpy as np
 import pytest
 
 import piezoloop as pl
-from piezoloop import analysis, digital
+from piezoloop import analysis, digital, tuning
 from piezoloop.signals import Sine
 
 REST = pl.InitialConditions(x=0.0, h=0.0, x_hat=0.0, h_hat=0.0, u=0.0)
@@ -58,14 +58,51 @@ def test_the_innovation_notch_takes_the_mode_out_of_the_controller_only():
 
 
 def test_default_notch_gains_meet_the_rule_at_the_nominal_and_the_highest_slope_corner():
+    """NOTCH_GAINS on set 1 by the baselines' rule (tuning.notch_rule)."""
+    res = tuning.notch_rule(pl.TABLE_I[1], digital.NOTCH_GAINS)
+    assert res["passed"] and res["ms_nominal"] <= res["ms_high"] <= 1.35
+
+
+def test_the_rule_scales_the_loop_by_the_baselines_highest_corner_slope():
+    """The rule's highest slope is the one feedforward-pi is tuned with (the same function,
+    baselines.slope_ratios, the same 32 corners), and the loop at it is the nominal loop
+    with the plant's gain times that ratio: L(z) scales exactly, at every frequency."""
+    from piezoloop import baselines as B
+
     m = pl.TABLE_I[1]
-    hi = m._replace(d_p=1.2 * m.d_p, A_bw=0.8 * m.A_bw, B_bw=1.2 * m.B_bw, G_bw=1.2 * m.G_bw)
+    r_hi = B.slope_ratios(m, "feedforward-pi")[1]
+    assert tuning.notch_rule(m, digital.NOTCH_GAINS)["slope_ratio"] == r_hi
+    R = digital.REALISTIC
     with warnings.catch_warnings():
         warnings.simplefilter("ignore")
-        for plant in (m, hi):
-            a = analysis.loop(m, None, 1e-4, 1, digital.REALISTIC["modes"], plant=plant,
-                              controller="corrected-notch")
-            assert a.stable and a.peak_sensitivity <= 1.35
+        a = analysis.loop(m, digital.NOTCH_GAINS, 1e-4, 1, R["modes"], creep=R["creep"],
+                          controller="corrected-notch")
+        b = analysis.loop(m, digital.NOTCH_GAINS, 1e-4, 1, R["modes"], creep=R["creep"],
+                          controller="corrected-notch", slope_ratio=r_hi)
+    z = np.exp(2j * math.pi * np.array([0.1, 10.0, 60.0, 1000.0]) * 1e-4)
+    La = np.array([complex(a.L(x)) for x in z])
+    Lb = np.array([complex(b.L(x)) for x in z])
+    np.testing.assert_allclose(Lb, r_hi * La, rtol=1e-9)
+    assert b.branch_slope == pytest.approx(r_hi * a.branch_slope)
+    with pytest.raises(pl.PiezoloopError, match="slope_ratio"):
+        analysis.loop(m, None, 1e-4, 1, R["modes"], controller="corrected-notch",
+                      slope_ratio=0.0)
+
+
+@pytest.mark.parametrize("set_no", [1, 2, 3])
+def test_the_suites_gains_meet_the_baselines_rule(set_no):
+    """Each set's NOTCH_GAINS_BY_SET by the same written rule as the baselines: Ms <= 1.35
+    at the nominal and at the highest corner slope (set 2: 6.02), internal model's 5-20 Hz
+    lines and its 50 Hz line each. The set 2 gains of before (p 1500, lambda 300, theta
+    200, g 2, chosen at one corner of slope ratio 1.49) break it: Ms 3.5."""
+    g = digital.NOTCH_GAINS_BY_SET[set_no]
+    res = tuning.notch_rule(pl.TABLE_I[set_no], g)
+    assert res["passed"], res
+    if set_no == 2:
+        old = pl.Gains(kappa_1=3000.0, kappa_I=2250000.0, lambda_=300.0, theta=200.0,
+                       internal_model_rate=2.0)
+        assert res["slope_ratio"] > 6.0
+        assert tuning.notch_rule(pl.TABLE_I[2], old)["ms_high"] > 2.0
 
 
 def test_sampled_only_laws_need_sample_time_and_the_notch_a_mode():

@@ -104,19 +104,15 @@ def test_the_internal_model_is_refused_where_it_does_not_act():
 def test_the_suites_tunings_meet_the_rule_with_their_internal_model():
     """Each set's corrected-notch tuning with its internal model (lines 5, 10, 15, 20 Hz,
     which hold every line set of the suite's references below 20 Hz, and the one 50 Hz
-    line of the 50 Hz sine): Ms <= 1.35 at the nominal and at the highest-slope ±20 %
-    corner (the baselines' rule, docs/baselines.md section 2)."""
+    line of the 50 Hz sine): Ms <= 1.35 at the nominal and at the highest ±20 % corner
+    slope (the baselines' rule, docs/baselines.md section 2, ``tuning.notch_rule``); sets 1
+    and 3 carry the model (set 2's rule leaves none: every rate tried lowers its crossover)."""
+    from piezoloop import tuning
+
     for s, g in digital.NOTCH_GAINS_BY_SET.items():
-        m = pl.TABLE_I[s]
-        hi = m._replace(d_p=1.2 * m.d_p, A_bw=0.8 * m.A_bw, B_bw=1.2 * m.B_bw, G_bw=1.2 * m.G_bw)
-        assert g.internal_model_rate > 0.0
-        for plant, f0 in ((m, 5.0), (hi, 5.0), (m, 50.0), (hi, 50.0)):
-            with warnings.catch_warnings():
-                warnings.simplefilter("ignore")
-                a = analysis.loop(m, g._replace(internal_model_hz=f0), R["sample_time"],
-                                  R["delay_samples"], R["modes"], plant=plant,
-                                  controller="corrected-notch")
-            assert a.stable and a.peak_sensitivity <= 1.35
+        assert (g.internal_model_rate > 0.0) == (s != 2)
+        res = tuning.notch_rule(pl.TABLE_I[s], g, lines_hz=(5.0, 50.0))
+        assert res["passed"], (s, res)
 
 
 @pytest.mark.skipif(shutil.which("cc") is None and shutil.which("gcc") is None,

@@ -300,7 +300,8 @@ def loop_margins(L, sample_time, poles=(), f_min_hz=1e-6):
 
 
 def _linearised(model, gains, sample_time, delay_samples, modes, creep, plant,
-                sensor_bandwidth_hz, t_op, controller="corrected", notch_hz=None):
+                sensor_bandwidth_hz, t_op, controller="corrected", notch_hz=None,
+                slope_ratio=1.0):
     """The linearised sampled loop of :func:`loop`: (..., K, P, L, closed-loop poles, b)."""
     import control
 
@@ -319,7 +320,10 @@ def _linearised(model, gains, sample_time, delay_samples, modes, creep, plant,
     cs, cp, y, h = operating_point(model, gains, Ts, d, plant, t_op, controller, notch)
     Ak, Bk, Ck, Dk = controller_linearisation(cs, cp, y)
     K = control.ss(Ak, Bk, Ck, Dk, Ts)
-    b = branch_slope(plant, h, 1.0)
+    slope_ratio = float(slope_ratio)
+    if not (math.isfinite(slope_ratio) and slope_ratio > 0.0):
+        raise PiezoloopError(f"slope_ratio must be a finite number > 0, got {slope_ratio}")
+    b = slope_ratio * branch_slope(plant, h, 1.0)
     sys = linear_plant(plant.tau, modes, creep, sensor_bandwidth_hz)
     Pc = control.ss(sys.A, sys.B[:, :1] * b, sys.C[1:, :], np.zeros((1, 1)))
     P = control.c2d(Pc, Ts, method="zoh")
@@ -333,13 +337,14 @@ def _linearised(model, gains, sample_time, delay_samples, modes, creep, plant,
 
 def loop_peak_sensitivity(model=None, gains=None, sample_time=1e-4, delay_samples=1, modes=(),
                           *, creep=(), plant=None, sensor_bandwidth_hz=None, t_op=0.5,
-                          controller="corrected", notch_hz=None):
+                          controller="corrected", notch_hz=None, slope_ratio=1.0):
     """(stable, Ms) of the loop of :func:`loop` without its margins (the tuner's inner call).
 
     Same arguments as :func:`loop`; Ms is NaN for an unstable closed loop.
     """
     *_, L, poles, b = _linearised(model, gains, sample_time, delay_samples, modes, creep,
-                                  plant, sensor_bandwidth_hz, t_op, controller, notch_hz)
+                                  plant, sensor_bandwidth_hz, t_op, controller, notch_hz,
+                                  slope_ratio)
     if not float(np.max(np.abs(poles))) < 1.0:
         return False, math.nan
     return True, peak_sensitivity(L, sample_time, poles)
@@ -347,7 +352,7 @@ def loop_peak_sensitivity(model=None, gains=None, sample_time=1e-4, delay_sample
 
 def loop(model=None, gains=None, sample_time=1e-4, delay_samples=1, modes=(), *, creep=(),
          plant=None, sensor_bandwidth_hz=None, t_op=0.5, controller="corrected",
-         notch_hz=None):
+         notch_hz=None, slope_ratio=1.0):
     """Linearised sampled-data loop of the digital corrected law.
 
     Parameters
@@ -373,6 +378,13 @@ def loop(model=None, gains=None, sample_time=1e-4, delay_samples=1, modes=(), *,
     notch_hz : float, optional
         ``corrected-notch``: the notch's frequency (default the first mode's, with
         its damping).
+    slope_ratio : float
+        The true branch slope over the plant's at the operating point (> 0): the plant is
+        ``slope_ratio * dv/du`` times the linear stage, as
+        :func:`piezoloop.baselines.loop_analysis` scales the baselines' loops. The tuning
+        rule (docs/baselines.md section 2) checks every law at the highest ratio of a
+        ±20 % corner's slope to the model's along the model's loop
+        (``baselines.slope_ratios``); ``branch_slope`` reports the scaled slope.
 
     Returns
     -------
@@ -385,7 +397,7 @@ def loop(model=None, gains=None, sample_time=1e-4, delay_samples=1, modes=(), *,
     """
     model, plant, gains, Ts, d, modes, creep, K, P, L, poles, b = _linearised(
         model, gains, sample_time, delay_samples, modes, creep, plant, sensor_bandwidth_hz, t_op,
-        controller, notch_hz)
+        controller, notch_hz, slope_ratio)
     # margins and Ms from a dense evaluation of L on the unit circle (``loop_margins``,
     # ``peak_sensitivity``), not python-control's crossings and grid, which the slow creep
     # pole misleads

@@ -151,8 +151,9 @@ def slope_ratios(model, kind, spread=CORNER_SPREAD):
     """(r_lo, r_hi): range of the true loop gain over its design value on the ±spread corners.
 
     For ``pi``/``pi-notch`` the ratio is ``b_true / b`` over each corner's own
-    loop; behind the compensator it is ``b_true(h) / b_model(h)`` along the
-    model's loop.
+    loop; behind the compensator (``feedforward-pi``), and for the corrected laws, which
+    divide by their model's slope too (``tuning.notch_rule``), it is
+    ``b_true(h) / b_model(h)`` along the model's loop.
     """
     from .digital import corner_plants
 

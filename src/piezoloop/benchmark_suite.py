@@ -697,15 +697,35 @@ def _score(row):
     return row["max_abs_error_um"]
 
 
+@functools.lru_cache(maxsize=None)
+def meets_rule(controller, set_no):
+    """Whether a piezoloop law's suite gains (:func:`law_gains`) meet the baselines' written
+    rule on set ``set_no`` (``tuning.notch_rule``: Ms <= 1.35 at the nominal slope and at
+    the highest ±20 % corner slope, the realistic linear elements). A law whose gains break
+    it is not a contender in :func:`margins`: its rows stay in the tables, but a win with a
+    tuning the baselines were not allowed would not be a fair one (the corrected law's
+    ``DIGITAL_GAINS`` on set 2: Ms 1.95 at the slope ratio 6.02)."""
+    from . import tuning
+
+    return tuning.notch_rule(TABLE_I[set_no], law_gains(controller, set_no),
+                             controller=controller)["passed"]
+
+
+def _set_of(plant):
+    return int(str(plant).split()[-1])
+
+
 def margins(rows):
     """Per (reference, condition, plant): piezoloop's best law's max error (of
-    :data:`LAWS`), the best baseline's, and their ratio (> 1: piezoloop's law wins by that
-    factor)."""
+    :data:`LAWS`, those whose gains meet the rule on the set, :func:`meets_rule`), the best
+    baseline's, and their ratio (> 1: piezoloop's law wins by that factor)."""
     out = []
     keys = list(dict.fromkeys((r["reference"], r["condition"], r["plant"]) for r in rows))
     for key in keys:
         group = [r for r in rows if (r["reference"], r["condition"], r["plant"]) == key]
-        corr = min((r for r in group if r["controller"] in LAWS), key=_score)
+        laws = [r for r in group if r["controller"] in LAWS]
+        fair = [r for r in laws if meets_rule(r["controller"], _set_of(key[2]))]
+        corr = min(fair or laws, key=_score)
         base = [r for r in group if r["controller"] not in LAWS + ("published",)]
         best = min(base, key=_score)
         out.append({"reference": key[0], "condition": key[1], "plant": key[2],
@@ -796,10 +816,15 @@ def summary_markdown(rows, loops, quick=False, bandwidth=None):
                 lines.append("| " + " | ".join(markdown_cell(_f(r.get(k), s) if k != "controller"
                                                          else r[k]) for k, _, s in cols) + " |")
             lines.append("")
+    sets = sorted({_set_of(r["plant"]) for r in rows})
+    out_of_rule = [f"{c} on set {n}" for n in sets for c in LAWS if not meets_rule(c, n)]
     lines += ["## piezoloop's best law's margin over the best baseline", "",
               "ratio = best baseline's max |e| / the better of piezoloop's laws (corrected, "
               "corrected-notch) (> 1: piezoloop wins by that factor; < 1: it loses; a loss by "
-              "at most 5 % or 1 nm is a tie).", "",
+              "at most 5 % or 1 nm is a tie). Only a law whose gains meet the baselines' "
+              "rule on the set (Ms <= 1.35 at the nominal and at the highest corner slope) "
+              "contends" + (f"; not: {', '.join(out_of_rule)}" if out_of_rule else "") + ".",
+              "",
               "| reference | condition | plant | law | its max \\|e\\| (µm) | best baseline "
               "| its max \\|e\\| (µm) | ratio |", "|---|---|---|---|---:|---|---:|---:|"]
     for m in marg:

@@ -65,23 +65,27 @@ the nominal plant (1.21) and at the highest-slope ±20 % corner of set 1 (1.35),
 condition (the baselines' rule; docs/digital.md section 8, ``benchmarks/preview_design.py``)."""
 NOTCH_GAINS_BY_SET = {
     1: Gains(kappa_1=3500.0, kappa_I=3062500.0, lambda_=300.0, theta=200.0,
-             internal_model_rate=4.0),
-    2: Gains(kappa_1=3000.0, kappa_I=2250000.0, lambda_=300.0, theta=200.0,
-             internal_model_rate=2.0),
+             internal_model_rate=5.0),
+    2: Gains(kappa_1=2500.0, kappa_I=1562500.0, lambda_=80.0, theta=50.0,
+             internal_model_rate=0.0),
     3: Gains(kappa_1=3500.0, kappa_I=3062500.0, lambda_=400.0, theta=200.0,
              internal_model_rate=10.0),
 }
 """``corrected-notch`` gains of the benchmark for each Table I set (the baselines are tuned
-per set too), with the internal model of the reference's lines (3i): by the same rule, the
-largest crossover with Ms <= 1.35 at the nominal plant and at the highest-slope ±20 %
-corner, the internal model's lines at 5, 10, 15, 20 Hz (every line set of the suite's
-references lies within them), over a grid of the outer pole p (kappa_1 = 2 p,
-kappa_I = p^2), lambda, theta and the internal model's rate g
-(``python benchmarks/internal_model_design.py --set N``; docs/digital.md section 10):
-set 1 57.7 Hz, Ms 1.21 / 1.35; set 2 49.3 Hz, 1.19 / 1.35; set 3 77.0 Hz, 1.27 / 1.34.
-Before issue 20 step 3: set 1 :data:`NOTCH_GAINS`, set 2 (p 1000, lambda 200, theta 300;
-32.8 Hz), set 3 (p 2000, lambda 300, theta 300; 63.2 Hz), no internal model (the grid had
-theta fixed at 300; docs/baselines.md section 4a)."""
+per set too), with the internal model of the reference's lines (3i), by the baselines'
+written rule (``tuning.notch_rule``, docs/baselines.md section 2): the largest crossover
+with Ms <= 1.35 at the nominal slope and at the highest ±20 % corner slope ``r_hi`` of
+``baselines.slope_ratios`` (the ratio of a corner's branch slope to the model's along the
+model's loop, over the 32 corners: 1.55, 6.02, 1.22 for sets 1-3, the figure feedforward-pi
+is tuned with), the realistic linear elements with creep, the internal model's lines at
+5, 10, 15, 20 Hz and the 50 Hz line each checked, over a grid of the outer pole p
+(kappa_1 = 2 p, kappa_I = p^2), lambda, theta and the internal model's rate g
+(``python benchmarks/internal_model_design.py --set N [--scan]``; docs/digital.md
+section 10): set 1 59.0 Hz, Ms 1.21 / 1.35; set 2 12.5 Hz, 1.05 / 1.35 (no internal model:
+every rate g > 0 tried lowers the crossover, 9-10 Hz); set 3 77.0 Hz, 1.27 / 1.34.
+Before issue 20 step 4 the rule checked one corner (d_p +20 %, A_bw -20 %, B_bw +20 %,
+G_bw +20 %) at the operating point, slope ratio 1.30 / 1.49 / 1.22: set 1 had g = 4
+(57.7 Hz), set 2 p 1500, lambda 300, theta 200, g 2 (49.3 Hz; Ms 3.49 at set 2's r_hi)."""
 """Default gains of the digital law (``sample_time > 0``); derivation in docs/digital.md.
 
 The continuous-time mode keeps the paper's gains (:class:`~piezoloop.Gains`)."""

@@ -177,6 +177,64 @@ def worst_peak_sensitivity(model, gains, sample_time, delay_samples, modes, cree
     return worst
 
 
+NOTCH_RULE_LINES_HZ = (5.0, 50.0)
+"""The internal model's line sets the rule checks ``corrected-notch`` with: the harmonics of
+5 Hz (lines 5, 10, 15, 20 Hz, which hold every line set of the suite's references below
+20 Hz) and the one 50 Hz line of the 50 Hz sine (``internal_model_hz``)."""
+
+
+def notch_rule(model, gains, *, controller="corrected-notch", lines_hz=NOTCH_RULE_LINES_HZ,
+               sample_time=1e-4, delay_samples=1, modes=None, creep=None, ms_max=MS_MAX):
+    """The baselines' written rule (docs/baselines.md section 2) applied to a law's gains.
+
+    The linearised realistic loop (:func:`piezoloop.analysis.loop`: modes, creep, ZOH,
+    ``delay_samples``) must be stable with peak sensitivity <= ``ms_max`` at the nominal
+    slope and at the highest slope of the ±20 % corners, ``r_hi`` of
+    :func:`piezoloop.baselines.slope_ratios`: the largest ratio of a corner's branch slope
+    to the model's along the model's loop, both directions, over the 32 corners, the figure
+    feedforward-pi is tuned with (the law, like the compensator, divides by its model's
+    slope, so the loop gain it sees scales by that ratio). The loop at ``r_hi`` is the
+    nominal loop with its plant scaled by ``r_hi`` (``slope_ratio``), as
+    :func:`piezoloop.baselines.loop_analysis` scales the baselines'. A lower slope only
+    lowers the loop gain and is not checked, as for the baselines.
+
+    With the internal model on (``gains.internal_model_rate > 0``) each line set of
+    ``lines_hz`` is checked (``internal_model_hz``); without it, the loop once.
+
+    Returns
+    -------
+    dict
+        ``slope_ratio`` (r_hi), ``crossover_hz`` (nominal, the first line set),
+        ``ms_nominal``, ``ms_high`` (the worst over the line sets; inf where unstable),
+        ``passed``.
+    """
+    import warnings
+
+    from . import analysis
+    from . import baselines as B
+    from .digital import REALISTIC, _digital_gains
+
+    modes = REALISTIC["modes"] if modes is None else modes
+    creep = REALISTIC["creep"] if creep is None else creep
+    gains = _digital_gains(gains, {}, controller)
+    r_hi = max(1.0, B.slope_ratios(model, controller)[1])
+    sets = lines_hz if gains.internal_model_rate > 0.0 else (gains.internal_model_hz,)
+    fc, ms = math.nan, {1.0: 0.0, r_hi: 0.0}
+    for f0 in sets:
+        g = gains._replace(internal_model_hz=float(f0))
+        for r in ms:
+            with warnings.catch_warnings():
+                warnings.simplefilter("ignore")
+                a = analysis.loop(model, g, sample_time, delay_samples, modes, creep=creep,
+                                  controller=controller, slope_ratio=r)
+            value = a.peak_sensitivity if a.stable else math.inf
+            ms[r] = max(ms[r], value if math.isfinite(value) else math.inf)
+            if r == 1.0 and math.isnan(fc):
+                fc = a.crossover_hz
+    return {"slope_ratio": r_hi, "crossover_hz": float(fc), "ms_nominal": ms[1.0],
+            "ms_high": ms[r_hi], "passed": bool(max(ms.values()) <= ms_max)}
+
+
 def baseline_tunings(model, sample_time, delay_samples=1, modes=(), creep=()):
     """The baselines' tunings by their own rule, each with its loop's margins.
 
