@@ -98,7 +98,14 @@ def branch_slopes(model, amplitude_um=DESIGN_AMPLITUDE_UM, n=400, cycles=4):
     by bisection so that the last cycle's half span, (max v - min v) / 2, equals
     the amplitude, and the slopes and ``h_max`` are read on that cycle.
     """
-    model = validate_plant(model)
+    return _branch_slopes(validate_plant(model), float(amplitude_um), int(n), int(cycles))
+
+
+@functools.lru_cache(maxsize=256)
+def _branch_slopes(model, amplitude_um, n, cycles):
+    # memoised (a pure function of its arguments, returning floats): every baseline run
+    # tunes from the model (``tune`` -> ``design_slope``), and the 60 bisections of the
+    # loop cost 20 ms a run, as much as a short run itself
     cycle = 4 * n - 2                      # samples of one cycle U -> -U -> U
     last = slice(n + (cycles - 1) * cycle, n + cycles * cycle)
 

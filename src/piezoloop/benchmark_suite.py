@@ -381,8 +381,26 @@ def run_one(controller, case, condition, set_no, params=None, metrics_from=METRI
                        metrics_from=metrics_from, warn=False, **opts)
 
 
-def run_task(task, quick=False):
-    """One row of the table (a dict); a pure function of the task (seeded noise)."""
+FIGURE_SET = 1
+"""The set whose realistic runs :func:`figures` draws."""
+
+
+def _figure_trace(r):
+    """What :func:`figures` draws of a run: its traces over the metric window."""
+    from types import SimpleNamespace
+
+    t = np.asarray(r.t)
+    m = t >= METRICS_FROM_S
+    return SimpleNamespace(t=t[m], y_d=np.asarray(r.y_d)[m], y=np.asarray(r.y)[m],
+                           error=np.asarray(r.error)[m], u=np.asarray(r.u)[m])
+
+
+def run_task(task, quick=False, keep=None):
+    """One row of the table (a dict); a pure function of the task (seeded noise).
+
+    ``keep``: a dict that receives, for a realistic run of :data:`FIGURE_SET`, the traces
+    :func:`figures` draws (``keep[(controller, reference index)]``), so that the figures
+    do not run the same simulation again."""
     controller, i, condition, set_no = task
     case = references(quick)[i]
     row = {"controller": controller, "reference": case.name, "condition": condition,
@@ -395,11 +413,13 @@ def run_task(task, quick=False):
         return row
     r = run_one(controller, case, condition, set_no)
     row.update(status="ok", **row_metrics(case, r))
+    if keep is not None and condition == "realistic" and set_no == FIGURE_SET:
+        keep[(controller, i)] = _figure_trace(r)
     return row
 
 
-def _chunk(tasks, quick):
-    return [run_task(t, quick) for t in tasks]
+def _chunk(tasks, quick, keep=None):
+    return [run_task(t, quick, keep) for t in tasks]
 
 
 def _pool_size(workers):
@@ -408,7 +428,7 @@ def _pool_size(workers):
     return max(1, int(workers))
 
 
-def run_suite(quick=False, scheduler=None, workers=None):
+def run_suite(quick=False, scheduler=None, workers=None, keep=None):
     """All rows, in :func:`plan` order, whatever runs them.
 
     Parameters
@@ -420,6 +440,9 @@ def run_suite(quick=False, scheduler=None, workers=None):
         "processes": a process pool; an address: a dask.distributed cluster.
     workers : int, optional
         Pool size (default the usable cores).
+    keep : dict, optional
+        Filled with the figures' traces (:func:`run_task`) where the tasks run in this
+        process (threads, synchronous); other schedulers leave it alone.
     """
     tasks = plan(quick)
     workers = _pool_size(workers)
@@ -428,11 +451,11 @@ def run_suite(quick=False, scheduler=None, workers=None):
     chunks = [c for c in chunks if c]
     if scheduler in (None, "threads", "synchronous") and (workers == 1 or
                                                           scheduler == "synchronous"):
-        parts = [_chunk(c, quick) for c in chunks]
+        parts = [_chunk(c, quick, keep) for c in chunks]
     elif scheduler in (None, "threads"):
         from concurrent.futures import ThreadPoolExecutor
         with ThreadPoolExecutor(max_workers=workers) as pool:
-            parts = list(pool.map(lambda c: _chunk(c, quick), chunks))
+            parts = list(pool.map(lambda c: _chunk(c, quick, keep), chunks))
     elif scheduler == "processes":
         from concurrent.futures import ProcessPoolExecutor
         with ProcessPoolExecutor(max_workers=workers) as pool:
@@ -954,11 +977,13 @@ def output_names(quick=False, make_figures=True):
     return names
 
 
-def figures(out_dir, quick=False, set_no=1, save=None):
+def figures(out_dir, quick=False, set_no=FIGURE_SET, save=None, runs=None):
     """Per reference: tracking and error of every controller; y against u; error vs frequency.
 
     Realistic condition, Table I set ``set_no``. ``save(fig, path)`` stores a
-    figure (default: :func:`piezoloop.plots.save`, atomic). Returns the paths."""
+    figure (default: :func:`piezoloop.plots.save`, atomic). ``runs``: traces already run
+    (``run_suite(keep=...)``), by (controller, reference index); the others are run here.
+    Returns the paths."""
     import matplotlib
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
@@ -970,9 +995,10 @@ def figures(out_dir, quick=False, set_no=1, save=None):
             _plots_save(fig, path, dpi=90)
     files = []
     sine_err = {}
-    for case in references(quick):
-        runs = {c: run_one(c, case, "realistic", set_no) for c in CONTROLLERS
-                if c != "published"}
+    kept = runs if runs is not None and set_no == FIGURE_SET else {}
+    for k, case in enumerate(references(quick)):
+        runs = {c: kept.get((c, k)) or _figure_trace(run_one(c, case, "realistic", set_no))
+                for c in CONTROLLERS if c != "published"}
         fig, (ax1, ax2) = plt.subplots(2, 1, figsize=(8, 6), sharex=True)
         first = next(iter(runs.values()))
         m = first.t >= METRICS_FROM_S
@@ -1050,7 +1076,8 @@ def write(out_dir, quick=False, scheduler=None, workers=None, make_figures=True,
 
     check_destinations([os.path.join(out_dir, n) for n in output_names(quick, make_figures)],
                        overwrite)    # all of them before the suite runs
-    rows = run_suite(quick, scheduler, workers)
+    traces = {} if make_figures else None
+    rows = run_suite(quick, scheduler, workers, keep=traces)
     loops = loop_table(1)
     bandwidth = bandwidth_table(1, quick=quick, workers=_pool_size(workers))
     tunings = {f"{k} set {s}": baselines.tune(k, TABLE_I[s]).summary()
@@ -1072,6 +1099,7 @@ def write(out_dir, quick=False, scheduler=None, workers=None, make_figures=True,
                            overwrite=overwrite)
             finally:
                 plt.close(fig)
-        files = figures(out_dir, quick, save=save) if make_figures else []
+        files = figures(out_dir, quick, save=save, runs=traces) if make_figures else []
+        traces = None
         staged.commit()
     return rows, files

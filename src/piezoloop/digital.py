@@ -400,6 +400,20 @@ def linear_plant(tau, modes=(), creep=(), sensor_bandwidth_hz=None):
     """
     import control
 
+    Am, Bm, C = _linear_matrices(float(tau), _hashable(modes), _hashable(creep),
+                                 float(sensor_bandwidth_hz) if sensor_bandwidth_hz else None)
+    return control.ss(Am.copy(), Bm.copy(), C.copy(), np.zeros((2, 2)))
+
+
+def _hashable(pairs):
+    return tuple(tuple(float(x) for x in p) for p in pairs)
+
+
+@functools.lru_cache(maxsize=256)
+def _linear_matrices(tau, modes, creep, sensor_bandwidth_hz):
+    """(A, B, C) of :func:`linear_plant`, read-only; memoised: :func:`plant_pack` needs
+    only the matrices, and building a python-control system for every run cost 6 ms of
+    each of the benchmark's runs (about as much as a short run's kernel)."""
     A_st, B_st = -1.0 / tau, 1.0 / tau
     n = 1 + len(creep) + 2 * len(modes) + (1 if sensor_bandwidth_hz else 0)
     Am = np.zeros((n, n))
@@ -429,7 +443,9 @@ def linear_plant(tau, modes=(), creep=(), sensor_bandwidth_hz=None):
         Am[n - 1, n - 1] -= wf
         C[1] = 0.0
         C[1, n - 1] = 1.0
-    return control.ss(Am, Bm, C, np.zeros((2, 2)))
+    for M_ in (Am, Bm, C):
+        M_.setflags(write=False)
+    return Am, Bm, C
 
 
 def zoh(sys, dt):
@@ -1189,16 +1205,18 @@ def plant_pack(params, Ts, delay, amplifier, sensor, modes, creep, dist, initial
     check_fast_dynamics(modes, sensor, Ts)
     # a model that is its own stage (no (1b), no tau) writes the stage slot itself; its
     # sampled_pack refuses a linear part beyond that slot
-    sys = linear_plant(getattr(params, "tau", 1.0), modes, creep, sensor.bandwidth_hz)
+    A, B, C = _linear_matrices(float(getattr(params, "tau", 1.0)), _hashable(modes),
+                               _hashable(creep),
+                               float(sensor.bandwidth_hz) if sensor.bandwidth_hz else None)
     dist_pack = np.asarray(dist.to_array(), dtype=float)
     exact = (amplifier.bandwidth_hz is None and dist_pack[4] == 0.0 and dist_pack[5] == 0.0
              and dist_pack[1] == 0.0 and getattr(params, "zoh_exact", True))
     n_sub = int(substeps) if substeps is not None else (1 if exact else SUBSTEPS)
     if n_sub < 1:
         raise PiezoloopError(f"substeps must be >= 1, got {substeps!r}")
-    Phi, Gam = zoh(sys, Ts / n_sub)
-    n = sys.nstates
-    C = np.asarray(sys.C)
+    Phi, Gam = _zoh_cached(A.tobytes(), B.tobytes(), A.shape[0], B.shape[1], float(Ts / n_sub))
+    Phi, Gam = Phi.copy(), Gam.copy()
+    n = A.shape[0]
     fixed = np.zeros(DK.N_PP_FIXED)
     fixed[DK.PP_KIND] = kind
     # the model's own part: its slots, its pack after the matrices, h(0), its states
