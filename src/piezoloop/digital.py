@@ -248,12 +248,21 @@ class Sensor:
         """The noise sequence of ``n`` samples, µm (a function of the seed only)."""
         if self.noise_um == 0.0:
             return np.zeros(n)
-        return np.random.default_rng(self.seed).standard_normal(n) * self.noise_um
+        return _standard_normal(self.seed, int(n)) * self.noise_um
 
     def read(self, y, noise=0.0):
         """ADC reading of positions ``y`` (µm) with ``noise`` (µm), NumPy (for checks)."""
         lo, hi, q = self.pack()
         return np.vectorize(DK.quantise.py_func)(np.asarray(y, float) + noise, lo, hi, q)
+
+
+@functools.lru_cache(maxsize=8)
+def _standard_normal(seed, n):
+    """The seeded standard normal sequence of :meth:`Sensor.noise`, read-only; memoised:
+    the benchmark's 32 corners of a row draw the same 10^4-10^5 numbers (1 ms a run)."""
+    z = np.random.default_rng(seed).standard_normal(n)
+    z.setflags(write=False)
+    return z
 
 
 @dataclass(frozen=True)
@@ -614,12 +623,20 @@ def notch(f_hz, zeta_zero, sample_time, zeta_pole=NOTCH_ZETA_POLE):
     ``c2d(method="tustin", prewarp_frequency=w)``), so that the discrete
     notch sits exactly at ``f_hz``.
     """
-    import control
-
-    w = 2.0 * math.pi * _finite("notch f_hz", f_hz)
+    _finite("notch f_hz", f_hz)
     if not 0.0 < f_hz < 0.5 / sample_time:
         raise PiezoloopError(f"notch f_hz must be in (0, Nyquist = {0.5 / sample_time:g}) Hz, "
                              f"got {f_hz}")
+    return _notch_cached(float(f_hz), float(zeta_zero), float(sample_time), float(zeta_pole))
+
+
+@functools.lru_cache(maxsize=64)
+def _notch_cached(f_hz, zeta_zero, sample_time, zeta_pole):
+    # memoised: a pure function of four floats, returning floats; python-control's Tustin
+    # transform costs 3 ms, and every baseline and corrected-notch run asks for it
+    import control
+
+    w = 2.0 * math.pi * f_hz
     N = control.tf([1.0, 2.0 * zeta_zero * w, w * w], [1.0, 2.0 * zeta_pole * w, w * w])
     Nd = control.c2d(N, sample_time, method="tustin", prewarp_frequency=w)
     num = np.atleast_1d(np.squeeze(Nd.num[0][0]))
