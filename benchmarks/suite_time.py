@@ -1,7 +1,7 @@
 """Wall time of ``piezoloop benchmark`` for this tree against a baseline commit, run
 alternately on the same machine (the figure and its ratio to the baseline's, in one run).
 
-    python benchmarks/suite_time.py [--base 44cd58f] [--rounds 2] [--full] [--workers 2]
+    python benchmarks/suite_time.py [--base 6c862b9] [--rounds 2] [--full] [--workers 2]
 
 The baseline is ``git archive`` of ``--base`` unpacked into a temporary folder and run with
 ``PYTHONPATH`` on its ``src``; each round runs the baseline and this tree once each (the
@@ -32,7 +32,7 @@ def run(src, out, args, cache):
 
 def main(argv=None):
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    ap.add_argument("--base", default="44cd58f", help="baseline commit")
+    ap.add_argument("--base", default="6c862b9", help="baseline commit")
     ap.add_argument("--rounds", type=int, default=2)
     ap.add_argument("--full", action="store_true", help="the full suite, not --quick")
     ap.add_argument("--workers", type=int, default=2)
