@@ -494,7 +494,8 @@ def _signal_pack(reference):
 
 INTERNAL_MODEL_MAX_HZ = 20.0
 """Highest line of the internal model (3i), Hz: half the lowest crossover of the
-``corrected-notch`` tunings (33-63 Hz, :data:`NOTCH_GAINS_BY_SET`), where the law's
+``corrected-notch`` tunings with the model (59 and 77 Hz, :data:`NOTCH_GAINS_BY_SET`; set 2's,
+12.5 Hz, has none), where the law's
 reference-to-position response keeps the phase under 90 degrees that the internal model's
 convergence needs (docs/digital.md section 10; lines above it are left out)."""
 
