@@ -514,19 +514,33 @@ harmonics 5.0-5.7 Hz the realistic max error grew from 7.5 to 8.6 nm at g = 10 1
 1 Hz sine's harmonics 1-8 Hz from 6.0 to 7.9 nm (docs/digital.md section 10)."""
 
 
+INTERNAL_MODEL_LOW_ODD = 3
+"""A fundamental below :data:`INTERNAL_MODEL_MIN_HZ` given as ``internal_model_hz``, or a
+triangle's (a periodic piecewise polynomial's), gives its first three odd harmonics from
+:data:`INTERNAL_MODEL_MIN_HZ` on (a 1 Hz triangle: 5, 7, 9 Hz); a sine's gives none. The
+triangle and the hysteresis loop are half-wave symmetric (their even harmonics vanish), so
+the odd ones are the error's, 2 f0 apart. Three by the rule (``tuning.notch_rule``, set 1
+with g = 5: Ms 1.340 at the highest corner slope; five lines, 5-13 Hz: 1.356, over):
+the 1 Hz triangle on set 3's corners 0.209 -> 0.104 µm, set 1's 0.994 -> 0.631 µm
+(docs/digital.md section 10)."""
+
+
 def internal_model_lines(ref, f0_hz=0.0, f_max_hz=None, f_min_hz=None):
     """The internal model's lines (rad/s, at most ``_digital_kernels.IM_MAX``) for the
     signal pack ``ref``: the harmonics ``k f0`` of ``f0_hz`` if given; else a one-sine
     reference's harmonics, a multi-sine's own lines, a periodic piecewise polynomial's
     (a triangle's) harmonics of its period; none for the others (steps). Lines outside
-    ``[f_min_hz, f_max_hz]`` are left out, and a fundamental below ``f_min_hz`` gives
-    none (its harmonics would be closer than ``f_min_hz``); a fundamental above
+    ``[f_min_hz, f_max_hz]`` are left out, and a sine's fundamental below ``f_min_hz`` gives
+    none (its harmonics would be closer than ``f_min_hz``); a given or a triangle's
+    fundamental below ``f_min_hz`` gives its first :data:`INTERNAL_MODEL_LOW_ODD` odd
+    harmonics from ``f_min_hz`` on; a fundamental above
     ``f_max_hz`` and up to :data:`INTERNAL_MODEL_FUNDAMENTAL_MAX_HZ` is the one line. Defaults:
     :data:`INTERNAL_MODEL_MAX_HZ`, :data:`INTERNAL_MODEL_MIN_HZ`."""
     f_max_hz = INTERNAL_MODEL_MAX_HZ if f_max_hz is None else f_max_hz
     f_min_hz = INTERNAL_MODEL_MIN_HZ if f_min_hz is None else f_min_hz
     w_max = 2.0 * math.pi * f_max_hz
     w_min = 2.0 * math.pi * f_min_hz * (1.0 - 1e-12)
+    low_odd = f0_hz > 0.0
     if f0_hz <= 0.0:
         if ref[0] == DK.SIG_SINES and int(ref[2]) > 1:
             lines = sorted(abs(float(ref[4 + 3 * i])) for i in range(int(ref[2])))
@@ -535,11 +549,15 @@ def internal_model_lines(ref, f0_hz=0.0, f_max_hz=None, f_min_hz=None):
             f0_hz = abs(float(ref[4])) / (2.0 * math.pi)
         elif ref[0] == DK.SIG_PPOLY and ref[1] > 0.0:
             f0_hz = 1.0 / float(ref[1])
+            low_odd = True
         else:
             return ()
     w0 = 2.0 * math.pi * f0_hz
     if not w0 >= w_min:
-        return ()
+        if not (low_odd and w0 > 0.0):
+            return ()
+        odd = [k * w0 for k in range(1, 10_000, 2) if k * w0 >= w_min][:INTERNAL_MODEL_LOW_ODD]
+        return tuple(w for w in odd if w <= w_max)
     if w_max < w0 <= 2.0 * math.pi * INTERNAL_MODEL_FUNDAMENTAL_MAX_HZ:
         return (w0,)
     return tuple(k * w0 for k in range(1, DK.IM_MAX + 1) if k * w0 <= w_max)

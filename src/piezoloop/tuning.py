@@ -177,10 +177,12 @@ def worst_peak_sensitivity(model, gains, sample_time, delay_samples, modes, cree
     return worst
 
 
-NOTCH_RULE_LINES_HZ = (5.0, 50.0)
-"""The internal model's line sets the rule checks ``corrected-notch`` with: the harmonics of
-5 Hz (lines 5, 10, 15, 20 Hz, which hold every line set of the suite's references below
-20 Hz) and the one 50 Hz line of the 50 Hz sine (``internal_model_hz``)."""
+NOTCH_RULE_LINES_HZ = (5.0, 50.0, 1.0)
+"""The internal model's line sets the rule checks ``corrected-notch`` with
+(``internal_model_hz``): the harmonics of 5 Hz (lines 5, 10, 15, 20 Hz, which hold every
+line set of the suite's references below 20 Hz but the 1 Hz triangles'), the one 50 Hz
+line of the 50 Hz sine, and a 1 Hz fundamental's odd harmonics 5, 7, 9 Hz (the 1 Hz
+triangles', ``digital.INTERNAL_MODEL_LOW_ODD``)."""
 
 
 def notch_rule(model, gains, *, controller="corrected-notch", lines_hz=NOTCH_RULE_LINES_HZ,
