@@ -313,3 +313,21 @@ def test_loop_table_analyses_the_gains_the_rows_run_with():
                         controller="corrected-notch").L
     z = np.exp(2j * math.pi * np.array([1.0, 50.0, 300.0]) * R["sample_time"])
     np.testing.assert_allclose([complex(L(x)) for x in z], [complex(ref(x)) for x in z])
+
+
+def test_a_law_whose_gains_break_the_rule_does_not_contend():
+    """The corrected law's DIGITAL_GAINS break the baselines' rule on set 2 (Ms 1.95 at its
+    highest corner slope, 6.02) and meet it on sets 1 and 3; corrected-notch's per-set gains
+    meet it everywhere. A set 2 row where the corrected law has the lowest error is not
+    piezoloop's: the margin takes corrected-notch's."""
+    assert [S.meets_rule("corrected", n) for n in (1, 2, 3)] == [True, False, True]
+    assert all(S.meets_rule("corrected-notch", n) for n in (1, 2, 3))
+    rows = [{"controller": c, "reference": "sine 1 Hz", "condition": "realistic", "plant": p,
+             "status": "ok", "diverged": False, "max_abs_error_um": e}
+            for p in ("set 1", "set 2")
+            for c, e in (("corrected", 0.005), ("corrected-notch", 0.011), ("pi", 8.8),
+                         ("feedforward-pi", 0.0063), ("published", 200.0))]
+    m = {r["plant"]: r for r in S.margins(rows)}
+    assert m["set 1"]["law"] == "corrected" and m["set 1"]["ratio"] > 1.0
+    assert m["set 2"]["law"] == "corrected-notch" and m["set 2"]["corrected_um"] == 0.011
+    assert S.tally([m["set 2"]]) == (0, 0, 1)
