@@ -7,7 +7,9 @@ The baseline is ``git archive`` of ``--base`` unpacked into a temporary folder a
 ``PYTHONPATH`` on its ``src``; each round runs the baseline and this tree once each (the
 order alternates), with their own numba cache folders warmed by a first untimed run.
 Prints each run's wall time and the load average before and after it, the ratio per round,
-and whether the two trees' rows (``results.json``) are the same bit for bit.
+and whether the two trees' rows (``results.json``) are the same bit for bit (they are not
+where the base's gains or lines differ on purpose: against 6c862b9 the 1 Hz triangles'
+corrected-notch rows of sets 1 and 3, which gained the internal model's 5-9 Hz lines).
 """
 
 import argparse
