@@ -340,6 +340,29 @@ def _options(condition):
     return dict(digital.REALISTIC)
 
 
+def law_gains(controller, set_no):
+    """The gains a piezoloop law's rows run with on Table I set ``set_no`` (in every
+    condition): the corrected law :data:`~piezoloop.digital.DIGITAL_GAINS` (its default),
+    corrected-notch the set's :data:`~piezoloop.digital.NOTCH_GAINS_BY_SET`. The loop
+    table and the bandwidth table's linear loops analyse these, not the kinds' defaults."""
+    if controller == "corrected-notch":
+        return digital.NOTCH_GAINS_BY_SET[set_no]
+    if controller == "corrected":
+        return digital.DIGITAL_GAINS
+    raise PiezoloopError(f"law_gains: {controller!r} is not one of piezoloop's laws {LAWS}")
+
+
+def baseline_tuning(kind, set_no):
+    """The tuning a baseline's rows run with on set ``set_no`` in the realistic condition
+    (what ``pl.simulate(controller=kind, **digital.REALISTIC)`` derives: ``baselines.tune``
+    of the set's model with the realistic modes at 10 kHz); the loop table analyses it."""
+    from . import baselines
+
+    R = digital.REALISTIC
+    return baselines.tune(kind, TABLE_I[set_no], sample_time=R["sample_time"],
+                          modes=R["modes"])
+
+
 def run_one(controller, case, condition, set_no, params=None, metrics_from=METRICS_FROM_S,
             **extra):
     """One simulation of the suite; returns the result object (traces and metrics)."""
@@ -348,7 +371,7 @@ def run_one(controller, case, condition, set_no, params=None, metrics_from=METRI
     model = TABLE_I[set_no]
     opts = _options(condition)
     if controller == "corrected-notch":
-        opts.update(NOTCH_DESIGN, gains=digital.NOTCH_GAINS_BY_SET[set_no])
+        opts.update(NOTCH_DESIGN, gains=law_gains(controller, set_no))
     opts.update(extra)
     if condition == "pi-plant" and params is None:
         params = pi_plant(set_no)
@@ -358,8 +381,26 @@ def run_one(controller, case, condition, set_no, params=None, metrics_from=METRI
                        metrics_from=metrics_from, warn=False, **opts)
 
 
-def run_task(task, quick=False):
-    """One row of the table (a dict); a pure function of the task (seeded noise)."""
+FIGURE_SET = 1
+"""The set whose realistic runs :func:`figures` draws."""
+
+
+def _figure_trace(r):
+    """What :func:`figures` draws of a run: its traces over the metric window."""
+    from types import SimpleNamespace
+
+    t = np.asarray(r.t)
+    m = t >= METRICS_FROM_S
+    return SimpleNamespace(t=t[m], y_d=np.asarray(r.y_d)[m], y=np.asarray(r.y)[m],
+                           error=np.asarray(r.error)[m], u=np.asarray(r.u)[m])
+
+
+def run_task(task, quick=False, keep=None):
+    """One row of the table (a dict); a pure function of the task (seeded noise).
+
+    ``keep``: a dict that receives, for a realistic run of :data:`FIGURE_SET`, the traces
+    :func:`figures` draws (``keep[(controller, reference index)]``), so that the figures
+    do not run the same simulation again."""
     controller, i, condition, set_no = task
     case = references(quick)[i]
     row = {"controller": controller, "reference": case.name, "condition": condition,
@@ -372,11 +413,13 @@ def run_task(task, quick=False):
         return row
     r = run_one(controller, case, condition, set_no)
     row.update(status="ok", **row_metrics(case, r))
+    if keep is not None and condition == "realistic" and set_no == FIGURE_SET:
+        keep[(controller, i)] = _figure_trace(r)
     return row
 
 
-def _chunk(tasks, quick):
-    return [run_task(t, quick) for t in tasks]
+def _chunk(tasks, quick, keep=None):
+    return [run_task(t, quick, keep) for t in tasks]
 
 
 def _pool_size(workers):
@@ -385,7 +428,7 @@ def _pool_size(workers):
     return max(1, int(workers))
 
 
-def run_suite(quick=False, scheduler=None, workers=None):
+def run_suite(quick=False, scheduler=None, workers=None, keep=None):
     """All rows, in :func:`plan` order, whatever runs them.
 
     Parameters
@@ -397,6 +440,9 @@ def run_suite(quick=False, scheduler=None, workers=None):
         "processes": a process pool; an address: a dask.distributed cluster.
     workers : int, optional
         Pool size (default the usable cores).
+    keep : dict, optional
+        Filled with the figures' traces (:func:`run_task`) where the tasks run in this
+        process (threads, synchronous); other schedulers leave it alone.
     """
     tasks = plan(quick)
     workers = _pool_size(workers)
@@ -405,11 +451,11 @@ def run_suite(quick=False, scheduler=None, workers=None):
     chunks = [c for c in chunks if c]
     if scheduler in (None, "threads", "synchronous") and (workers == 1 or
                                                           scheduler == "synchronous"):
-        parts = [_chunk(c, quick) for c in chunks]
+        parts = [_chunk(c, quick, keep) for c in chunks]
     elif scheduler in (None, "threads"):
         from concurrent.futures import ThreadPoolExecutor
         with ThreadPoolExecutor(max_workers=workers) as pool:
-            parts = list(pool.map(lambda c: _chunk(c, quick), chunks))
+            parts = list(pool.map(lambda c: _chunk(c, quick, keep), chunks))
     elif scheduler == "processes":
         from concurrent.futures import ProcessPoolExecutor
         with ProcessPoolExecutor(max_workers=workers) as pool:
@@ -443,26 +489,27 @@ def run_suite(quick=False, scheduler=None, workers=None):
 
 def loop_table(set_no=1):
     """Crossover, margins and peak sensitivity of each closed-loop controller, realistic
-    (all from :func:`piezoloop.baselines.grid_margins` of the linearised loop)."""
+    linear elements (modes, creep, 10 kHz, one sample of delay; all from
+    :func:`piezoloop.baselines.grid_margins` of the linearised loop), each with the gains its
+    rows run with (:func:`law_gains`, :func:`baseline_tuning`; ``gains`` in each entry)."""
     from . import analysis, baselines
 
     model = TABLE_I[set_no]
+    R = digital.REALISTIC
     rows = []
-    a = analysis.loop(model, sample_time=1e-4, delay_samples=1,
-                      modes=digital.REALISTIC["modes"], creep=digital.REALISTIC["creep"])
-    gm, pm, fc, ms = baselines.grid_margins(a.L, 1e-4)
-    rows.append({"controller": "corrected", "crossover_hz": fc, "gain_margin": gm,
-                 "phase_margin_deg": pm, "peak_sensitivity": ms,
-                 "L_at_1kHz": a.mode_gains.get(1000.0)})
-    a = analysis.loop(model, sample_time=1e-4, delay_samples=1,
-                      modes=digital.REALISTIC["modes"], controller="corrected-notch")
-    gm, pm, fc, ms = baselines.grid_margins(a.L, 1e-4)
-    rows.append({"controller": "corrected-notch", "crossover_hz": fc, "gain_margin": gm,
-                 "phase_margin_deg": pm, "peak_sensitivity": ms,
-                 "L_at_1kHz": a.mode_gains.get(1000.0)})
+    for law in LAWS:
+        g = law_gains(law, set_no)
+        a = analysis.loop(model, g, R["sample_time"], R["delay_samples"], R["modes"],
+                          creep=R["creep"], controller=law)
+        gm, pm, fc, ms = baselines.grid_margins(a.L, R["sample_time"])
+        rows.append({"controller": law, "crossover_hz": fc, "gain_margin": gm,
+                     "phase_margin_deg": pm, "peak_sensitivity": ms,
+                     "L_at_1kHz": a.mode_gains.get(1000.0), "gains": g._asdict()})
     for kind in ("pi", "pi-notch", "feedforward-pi"):
-        a = baselines.loop_analysis(baselines.tune(kind, model), model)
-        rows.append({"controller": kind, **_loop_row(a)})
+        t = baseline_tuning(kind, set_no)
+        a = baselines.loop_analysis(t, model, delay_samples=R["delay_samples"],
+                                    modes=R["modes"], creep=R["creep"])
+        rows.append({"controller": kind, **_loop_row(a), "gains": t.summary()})
     return rows
 
 
@@ -579,11 +626,11 @@ def predicted_loop(controller, set_no=1):
 
     model = TABLE_I[set_no]
     if controller in LAWS:
-        return analysis.loop(model, sample_time=1e-4, delay_samples=1,
-                             modes=digital.REALISTIC["modes"],
+        return analysis.loop(model, law_gains(controller, set_no), sample_time=1e-4,
+                             delay_samples=1, modes=digital.REALISTIC["modes"],
                              creep=digital.REALISTIC["creep"], controller=controller).L
     if controller in ("pi", "pi-notch", "feedforward-pi"):
-        tuning = baselines.tune(controller, model)
+        tuning = baseline_tuning(controller, set_no)
         # the small-signal slope about h = 0 (dh/du = A_bw there): what a 1 µm sine from
         # rest sees; behind the compensator the model's slope divides it out
         ratio = ((model.d_p - model.A_bw) / tuning.slope if controller != "feedforward-pi"
@@ -673,15 +720,35 @@ def _score(row):
     return row["max_abs_error_um"]
 
 
+@functools.lru_cache(maxsize=None)
+def meets_rule(controller, set_no):
+    """Whether a piezoloop law's suite gains (:func:`law_gains`) meet the baselines' written
+    rule on set ``set_no`` (``tuning.notch_rule``: Ms <= 1.35 at the nominal slope and at
+    the highest ±20 % corner slope, the realistic linear elements). A law whose gains break
+    it is not a contender in :func:`margins`: its rows stay in the tables, but a win with a
+    tuning the baselines were not allowed would not be a fair one (the corrected law's
+    ``DIGITAL_GAINS`` on set 2: Ms 1.95 at the slope ratio 6.02)."""
+    from . import tuning
+
+    return tuning.notch_rule(TABLE_I[set_no], law_gains(controller, set_no),
+                             controller=controller)["passed"]
+
+
+def _set_of(plant):
+    return int(str(plant).split()[-1])
+
+
 def margins(rows):
     """Per (reference, condition, plant): piezoloop's best law's max error (of
-    :data:`LAWS`), the best baseline's, and their ratio (> 1: piezoloop's law wins by that
-    factor)."""
+    :data:`LAWS`, those whose gains meet the rule on the set, :func:`meets_rule`), the best
+    baseline's, and their ratio (> 1: piezoloop's law wins by that factor)."""
     out = []
     keys = list(dict.fromkeys((r["reference"], r["condition"], r["plant"]) for r in rows))
     for key in keys:
         group = [r for r in rows if (r["reference"], r["condition"], r["plant"]) == key]
-        corr = min((r for r in group if r["controller"] in LAWS), key=_score)
+        laws = [r for r in group if r["controller"] in LAWS]
+        fair = [r for r in laws if meets_rule(r["controller"], _set_of(key[2]))]
+        corr = min(fair or laws, key=_score)
         base = [r for r in group if r["controller"] not in LAWS + ("published",)]
         best = min(base, key=_score)
         out.append({"reference": key[0], "condition": key[1], "plant": key[2],
@@ -772,10 +839,15 @@ def summary_markdown(rows, loops, quick=False, bandwidth=None):
                 lines.append("| " + " | ".join(markdown_cell(_f(r.get(k), s) if k != "controller"
                                                          else r[k]) for k, _, s in cols) + " |")
             lines.append("")
+    sets = sorted({_set_of(r["plant"]) for r in rows})
+    out_of_rule = [f"{c} on set {n}" for n in sets for c in LAWS if not meets_rule(c, n)]
     lines += ["## piezoloop's best law's margin over the best baseline", "",
               "ratio = best baseline's max |e| / the better of piezoloop's laws (corrected, "
               "corrected-notch) (> 1: piezoloop wins by that factor; < 1: it loses; a loss by "
-              "at most 5 % or 1 nm is a tie).", "",
+              "at most 5 % or 1 nm is a tie). Only a law whose gains meet the baselines' "
+              "rule on the set (Ms <= 1.35 at the nominal and at the highest corner slope) "
+              "contends" + (f"; not: {', '.join(out_of_rule)}" if out_of_rule else "") + ".",
+              "",
               "| reference | condition | plant | law | its max \\|e\\| (µm) | best baseline "
               "| its max \\|e\\| (µm) | ratio |", "|---|---|---|---|---:|---|---:|---:|"]
     for m in marg:
@@ -905,11 +977,13 @@ def output_names(quick=False, make_figures=True):
     return names
 
 
-def figures(out_dir, quick=False, set_no=1, save=None):
+def figures(out_dir, quick=False, set_no=FIGURE_SET, save=None, runs=None):
     """Per reference: tracking and error of every controller; y against u; error vs frequency.
 
     Realistic condition, Table I set ``set_no``. ``save(fig, path)`` stores a
-    figure (default: :func:`piezoloop.plots.save`, atomic). Returns the paths."""
+    figure (default: :func:`piezoloop.plots.save`, atomic). ``runs``: traces already run
+    (``run_suite(keep=...)``), by (controller, reference index); the others are run here.
+    Returns the paths."""
     import matplotlib
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
@@ -921,9 +995,10 @@ def figures(out_dir, quick=False, set_no=1, save=None):
             _plots_save(fig, path, dpi=90)
     files = []
     sine_err = {}
-    for case in references(quick):
-        runs = {c: run_one(c, case, "realistic", set_no) for c in CONTROLLERS
-                if c != "published"}
+    kept = runs if runs is not None and set_no == FIGURE_SET else {}
+    for k, case in enumerate(references(quick)):
+        runs = {c: kept.get((c, k)) or _figure_trace(run_one(c, case, "realistic", set_no))
+                for c in CONTROLLERS if c != "published"}
         fig, (ax1, ax2) = plt.subplots(2, 1, figsize=(8, 6), sharex=True)
         first = next(iter(runs.values()))
         m = first.t >= METRICS_FROM_S
@@ -938,7 +1013,9 @@ def figures(out_dir, quick=False, set_no=1, save=None):
         ax1.legend(fontsize=7, ncol=3)
         ax1.set_title(f"{case.name}, realistic, set {set_no}")
         slug = _slug(case)
-        fig.tight_layout()
+        # fixed margins: tight_layout draws every figure a second time (a third of the
+        # figures' cost, 5 s of the quick suite)
+        fig.subplots_adjust(left=0.1, right=0.98, bottom=0.09, top=0.95, hspace=0.08)
         path = os.path.join(out_dir, f"tracking_{slug}.png")
         save(fig, path)
         files.append(path)
@@ -949,7 +1026,7 @@ def figures(out_dir, quick=False, set_no=1, save=None):
         ax.set_ylabel("y (µm)")
         ax.legend(fontsize=7)
         ax.set_title(f"y against u, {case.name}")
-        fig.tight_layout()
+        fig.subplots_adjust(left=0.13, right=0.97, bottom=0.1, top=0.94)
         path = os.path.join(out_dir, f"loops_{slug}.png")
         save(fig, path)
         files.append(path)
@@ -965,7 +1042,7 @@ def figures(out_dir, quick=False, set_no=1, save=None):
     ax.set_ylabel("max |y - y_d| (µm)")
     ax.legend(fontsize=7)
     ax.set_title(f"error against frequency, realistic, set {set_no}")
-    fig.tight_layout()
+    fig.subplots_adjust(left=0.14, right=0.97, bottom=0.13, top=0.92)
     path = os.path.join(out_dir, "error_vs_frequency.png")
     save(fig, path)
     files.append(path)
@@ -1001,7 +1078,8 @@ def write(out_dir, quick=False, scheduler=None, workers=None, make_figures=True,
 
     check_destinations([os.path.join(out_dir, n) for n in output_names(quick, make_figures)],
                        overwrite)    # all of them before the suite runs
-    rows = run_suite(quick, scheduler, workers)
+    traces = {} if make_figures else None
+    rows = run_suite(quick, scheduler, workers, keep=traces)
     loops = loop_table(1)
     bandwidth = bandwidth_table(1, quick=quick, workers=_pool_size(workers))
     tunings = {f"{k} set {s}": baselines.tune(k, TABLE_I[s]).summary()
@@ -1023,6 +1101,7 @@ def write(out_dir, quick=False, scheduler=None, workers=None, make_figures=True,
                            overwrite=overwrite)
             finally:
                 plt.close(fig)
-        files = figures(out_dir, quick, save=save) if make_figures else []
+        files = figures(out_dir, quick, save=save, runs=traces) if make_figures else []
+        traces = None
         staged.commit()
     return rows, files

@@ -65,23 +65,27 @@ the nominal plant (1.21) and at the highest-slope ±20 % corner of set 1 (1.35),
 condition (the baselines' rule; docs/digital.md section 8, ``benchmarks/preview_design.py``)."""
 NOTCH_GAINS_BY_SET = {
     1: Gains(kappa_1=3500.0, kappa_I=3062500.0, lambda_=300.0, theta=200.0,
-             internal_model_rate=4.0),
-    2: Gains(kappa_1=3000.0, kappa_I=2250000.0, lambda_=300.0, theta=200.0,
-             internal_model_rate=2.0),
+             internal_model_rate=5.0),
+    2: Gains(kappa_1=2500.0, kappa_I=1562500.0, lambda_=80.0, theta=50.0,
+             internal_model_rate=0.0),
     3: Gains(kappa_1=3500.0, kappa_I=3062500.0, lambda_=400.0, theta=200.0,
              internal_model_rate=10.0),
 }
 """``corrected-notch`` gains of the benchmark for each Table I set (the baselines are tuned
-per set too), with the internal model of the reference's lines (3i): by the same rule, the
-largest crossover with Ms <= 1.35 at the nominal plant and at the highest-slope ±20 %
-corner, the internal model's lines at 5, 10, 15, 20 Hz (every line set of the suite's
-references lies within them), over a grid of the outer pole p (kappa_1 = 2 p,
-kappa_I = p^2), lambda, theta and the internal model's rate g
-(``python benchmarks/internal_model_design.py --set N``; docs/digital.md section 10):
-set 1 57.7 Hz, Ms 1.21 / 1.35; set 2 49.3 Hz, 1.19 / 1.35; set 3 77.0 Hz, 1.27 / 1.34.
-Before issue 20 step 3: set 1 :data:`NOTCH_GAINS`, set 2 (p 1000, lambda 200, theta 300;
-32.8 Hz), set 3 (p 2000, lambda 300, theta 300; 63.2 Hz), no internal model (the grid had
-theta fixed at 300; docs/baselines.md section 4a)."""
+per set too), with the internal model of the reference's lines (3i), by the baselines'
+written rule (``tuning.notch_rule``, docs/baselines.md section 2): the largest crossover
+with Ms <= 1.35 at the nominal slope and at the highest ±20 % corner slope ``r_hi`` of
+``baselines.slope_ratios`` (the ratio of a corner's branch slope to the model's along the
+model's loop, over the 32 corners: 1.55, 6.02, 1.22 for sets 1-3, the figure feedforward-pi
+is tuned with), the realistic linear elements with creep, the internal model's lines at
+5, 10, 15, 20 Hz and the 50 Hz line each checked, over a grid of the outer pole p
+(kappa_1 = 2 p, kappa_I = p^2), lambda, theta and the internal model's rate g
+(``python benchmarks/internal_model_design.py --set N [--scan]``; docs/digital.md
+section 10): set 1 59.0 Hz, Ms 1.21 / 1.35; set 2 12.5 Hz, 1.05 / 1.35 (no internal model:
+every rate g > 0 tried lowers the crossover, 9-10 Hz); set 3 77.0 Hz, 1.27 / 1.34.
+Before issue 20 step 4 the rule checked one corner (d_p +20 %, A_bw -20 %, B_bw +20 %,
+G_bw +20 %) at the operating point, slope ratio 1.30 / 1.49 / 1.22: set 1 had g = 4
+(57.7 Hz), set 2 p 1500, lambda 300, theta 200, g 2 (49.3 Hz; Ms 3.49 at set 2's r_hi)."""
 """Default gains of the digital law (``sample_time > 0``); derivation in docs/digital.md.
 
 The continuous-time mode keeps the paper's gains (:class:`~piezoloop.Gains`)."""
@@ -244,12 +248,21 @@ class Sensor:
         """The noise sequence of ``n`` samples, µm (a function of the seed only)."""
         if self.noise_um == 0.0:
             return np.zeros(n)
-        return np.random.default_rng(self.seed).standard_normal(n) * self.noise_um
+        return _standard_normal(self.seed, int(n)) * self.noise_um
 
     def read(self, y, noise=0.0):
         """ADC reading of positions ``y`` (µm) with ``noise`` (µm), NumPy (for checks)."""
         lo, hi, q = self.pack()
         return np.vectorize(DK.quantise.py_func)(np.asarray(y, float) + noise, lo, hi, q)
+
+
+@functools.lru_cache(maxsize=8)
+def _standard_normal(seed, n):
+    """The seeded standard normal sequence of :meth:`Sensor.noise`, read-only; memoised:
+    the benchmark's 32 corners of a row draw the same 10^4-10^5 numbers (1 ms a run)."""
+    z = np.random.default_rng(seed).standard_normal(n)
+    z.setflags(write=False)
+    return z
 
 
 @dataclass(frozen=True)
@@ -396,6 +409,20 @@ def linear_plant(tau, modes=(), creep=(), sensor_bandwidth_hz=None):
     """
     import control
 
+    Am, Bm, C = _linear_matrices(float(tau), _hashable(modes), _hashable(creep),
+                                 float(sensor_bandwidth_hz) if sensor_bandwidth_hz else None)
+    return control.ss(Am.copy(), Bm.copy(), C.copy(), np.zeros((2, 2)))
+
+
+def _hashable(pairs):
+    return tuple(tuple(float(x) for x in p) for p in pairs)
+
+
+@functools.lru_cache(maxsize=256)
+def _linear_matrices(tau, modes, creep, sensor_bandwidth_hz):
+    """(A, B, C) of :func:`linear_plant`, read-only; memoised: :func:`plant_pack` needs
+    only the matrices, and building a python-control system for every run cost 6 ms of
+    each of the benchmark's runs (about as much as a short run's kernel)."""
     A_st, B_st = -1.0 / tau, 1.0 / tau
     n = 1 + len(creep) + 2 * len(modes) + (1 if sensor_bandwidth_hz else 0)
     Am = np.zeros((n, n))
@@ -425,7 +452,9 @@ def linear_plant(tau, modes=(), creep=(), sensor_bandwidth_hz=None):
         Am[n - 1, n - 1] -= wf
         C[1] = 0.0
         C[1, n - 1] = 1.0
-    return control.ss(Am, Bm, C, np.zeros((2, 2)))
+    for M_ in (Am, Bm, C):
+        M_.setflags(write=False)
+    return Am, Bm, C
 
 
 def zoh(sys, dt):
@@ -465,7 +494,8 @@ def _signal_pack(reference):
 
 INTERNAL_MODEL_MAX_HZ = 20.0
 """Highest line of the internal model (3i), Hz: half the lowest crossover of the
-``corrected-notch`` tunings (33-63 Hz, :data:`NOTCH_GAINS_BY_SET`), where the law's
+``corrected-notch`` tunings with the model (59 and 77 Hz, :data:`NOTCH_GAINS_BY_SET`; set 2's,
+12.5 Hz, has none), where the law's
 reference-to-position response keeps the phase under 90 degrees that the internal model's
 convergence needs (docs/digital.md section 10; lines above it are left out)."""
 
@@ -484,19 +514,33 @@ harmonics 5.0-5.7 Hz the realistic max error grew from 7.5 to 8.6 nm at g = 10 1
 1 Hz sine's harmonics 1-8 Hz from 6.0 to 7.9 nm (docs/digital.md section 10)."""
 
 
+INTERNAL_MODEL_LOW_ODD = 3
+"""A fundamental below :data:`INTERNAL_MODEL_MIN_HZ` given as ``internal_model_hz``, or a
+triangle's (a periodic piecewise polynomial's), gives its first three odd harmonics from
+:data:`INTERNAL_MODEL_MIN_HZ` on (a 1 Hz triangle: 5, 7, 9 Hz); a sine's gives none. The
+triangle and the hysteresis loop are half-wave symmetric (their even harmonics vanish), so
+the odd ones are the error's, 2 f0 apart. Three by the rule (``tuning.notch_rule``, set 1
+with g = 5: Ms 1.340 at the highest corner slope; five lines, 5-13 Hz: 1.356, over):
+the 1 Hz triangle on set 3's corners 0.209 -> 0.104 µm, set 1's 0.994 -> 0.631 µm
+(docs/digital.md section 10)."""
+
+
 def internal_model_lines(ref, f0_hz=0.0, f_max_hz=None, f_min_hz=None):
     """The internal model's lines (rad/s, at most ``_digital_kernels.IM_MAX``) for the
     signal pack ``ref``: the harmonics ``k f0`` of ``f0_hz`` if given; else a one-sine
     reference's harmonics, a multi-sine's own lines, a periodic piecewise polynomial's
     (a triangle's) harmonics of its period; none for the others (steps). Lines outside
-    ``[f_min_hz, f_max_hz]`` are left out, and a fundamental below ``f_min_hz`` gives
-    none (its harmonics would be closer than ``f_min_hz``); a fundamental above
+    ``[f_min_hz, f_max_hz]`` are left out, and a sine's fundamental below ``f_min_hz`` gives
+    none (its harmonics would be closer than ``f_min_hz``); a given or a triangle's
+    fundamental below ``f_min_hz`` gives its first :data:`INTERNAL_MODEL_LOW_ODD` odd
+    harmonics from ``f_min_hz`` on; a fundamental above
     ``f_max_hz`` and up to :data:`INTERNAL_MODEL_FUNDAMENTAL_MAX_HZ` is the one line. Defaults:
     :data:`INTERNAL_MODEL_MAX_HZ`, :data:`INTERNAL_MODEL_MIN_HZ`."""
     f_max_hz = INTERNAL_MODEL_MAX_HZ if f_max_hz is None else f_max_hz
     f_min_hz = INTERNAL_MODEL_MIN_HZ if f_min_hz is None else f_min_hz
     w_max = 2.0 * math.pi * f_max_hz
     w_min = 2.0 * math.pi * f_min_hz * (1.0 - 1e-12)
+    low_odd = f0_hz > 0.0
     if f0_hz <= 0.0:
         if ref[0] == DK.SIG_SINES and int(ref[2]) > 1:
             lines = sorted(abs(float(ref[4 + 3 * i])) for i in range(int(ref[2])))
@@ -505,11 +549,15 @@ def internal_model_lines(ref, f0_hz=0.0, f_max_hz=None, f_min_hz=None):
             f0_hz = abs(float(ref[4])) / (2.0 * math.pi)
         elif ref[0] == DK.SIG_PPOLY and ref[1] > 0.0:
             f0_hz = 1.0 / float(ref[1])
+            low_odd = True
         else:
             return ()
     w0 = 2.0 * math.pi * f0_hz
     if not w0 >= w_min:
-        return ()
+        if not (low_odd and w0 > 0.0):
+            return ()
+        odd = [k * w0 for k in range(1, 10_000, 2) if k * w0 >= w_min][:INTERNAL_MODEL_LOW_ODD]
+        return tuple(w for w in odd if w <= w_max)
     if w_max < w0 <= 2.0 * math.pi * INTERNAL_MODEL_FUNDAMENTAL_MAX_HZ:
         return (w0,)
     return tuple(k * w0 for k in range(1, DK.IM_MAX + 1) if k * w0 <= w_max)
@@ -594,12 +642,20 @@ def notch(f_hz, zeta_zero, sample_time, zeta_pole=NOTCH_ZETA_POLE):
     ``c2d(method="tustin", prewarp_frequency=w)``), so that the discrete
     notch sits exactly at ``f_hz``.
     """
-    import control
-
-    w = 2.0 * math.pi * _finite("notch f_hz", f_hz)
+    _finite("notch f_hz", f_hz)
     if not 0.0 < f_hz < 0.5 / sample_time:
         raise PiezoloopError(f"notch f_hz must be in (0, Nyquist = {0.5 / sample_time:g}) Hz, "
                              f"got {f_hz}")
+    return _notch_cached(float(f_hz), float(zeta_zero), float(sample_time), float(zeta_pole))
+
+
+@functools.lru_cache(maxsize=64)
+def _notch_cached(f_hz, zeta_zero, sample_time, zeta_pole):
+    # memoised: a pure function of four floats, returning floats; python-control's Tustin
+    # transform costs 3 ms, and every baseline and corrected-notch run asks for it
+    import control
+
+    w = 2.0 * math.pi * f_hz
     N = control.tf([1.0, 2.0 * zeta_zero * w, w * w], [1.0, 2.0 * zeta_pole * w, w * w])
     Nd = control.c2d(N, sample_time, method="tustin", prewarp_frequency=w)
     num = np.atleast_1d(np.squeeze(Nd.num[0][0]))
@@ -1185,16 +1241,18 @@ def plant_pack(params, Ts, delay, amplifier, sensor, modes, creep, dist, initial
     check_fast_dynamics(modes, sensor, Ts)
     # a model that is its own stage (no (1b), no tau) writes the stage slot itself; its
     # sampled_pack refuses a linear part beyond that slot
-    sys = linear_plant(getattr(params, "tau", 1.0), modes, creep, sensor.bandwidth_hz)
+    A, B, C = _linear_matrices(float(getattr(params, "tau", 1.0)), _hashable(modes),
+                               _hashable(creep),
+                               float(sensor.bandwidth_hz) if sensor.bandwidth_hz else None)
     dist_pack = np.asarray(dist.to_array(), dtype=float)
     exact = (amplifier.bandwidth_hz is None and dist_pack[4] == 0.0 and dist_pack[5] == 0.0
              and dist_pack[1] == 0.0 and getattr(params, "zoh_exact", True))
     n_sub = int(substeps) if substeps is not None else (1 if exact else SUBSTEPS)
     if n_sub < 1:
         raise PiezoloopError(f"substeps must be >= 1, got {substeps!r}")
-    Phi, Gam = zoh(sys, Ts / n_sub)
-    n = sys.nstates
-    C = np.asarray(sys.C)
+    Phi, Gam = _zoh_cached(A.tobytes(), B.tobytes(), A.shape[0], B.shape[1], float(Ts / n_sub))
+    Phi, Gam = Phi.copy(), Gam.copy()
+    n = A.shape[0]
     fixed = np.zeros(DK.N_PP_FIXED)
     fixed[DK.PP_KIND] = kind
     # the model's own part: its slots, its pack after the matrices, h(0), its states
