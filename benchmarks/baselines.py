@@ -18,16 +18,21 @@ from piezoloop.integrate import DORMAND_PRINCE
 
 
 def model_constants(scenario):
-    """The scenario's packs as one tuple of floats for the Python right-hand side."""
+    """The scenario's parameters as one tuple of floats for the Python right-hand side:
+    plant and model (d_p, A_bw, B_bw, G_bw, tau), the gains k_1, k_2, kappa_1, theta,
+    kappa_I, lambda, b_min, h_sat, the disturbance (8) and the reference (amplitude,
+    frequency, offset, phase): what the loop record is built from."""
     if scenario.controller != "corrected":
         raise ValueError("the baselines implement the corrected law only")
-    plant, ctrl, dist, ref = scenario.packs()
-    q = np.empty(K.N_Q)
-    K.prepare(plant, ctrl, dist, ref, q)
-    if q[K.Q_DITHER_LO] < math.inf:
+    if scenario.loop().gains.dither_lo < math.inf:
         # the baseline leaves out the dither (C7); it never acts for sets 1, 3, 4
         raise ValueError("the baselines do not implement the dither, which may act here")
-    return tuple(float(v) for v in (*plant, *ctrl[:K.C_H_SAT + 1], *dist, *ref))
+    from piezoloop.laws import LAWS
+    g = LAWS[scenario.controller].params(scenario.law_gains)
+    r = scenario.reference
+    return tuple(float(v) for v in (*scenario.plant, *scenario.model, *g[:8],
+                                    *scenario.disturbance, r.amplitude, r.frequency, r.offset,
+                                    r.phase))
 
 
 def python_law(t, y, x_hat, h_hat, u, xi, p):
@@ -77,14 +82,14 @@ def python_rhs(t, z, p):
 def check_against_kernels(scenario, n_points=200, seed=0):
     """Largest relative difference between ``python_rhs`` and ``closed_loop_rhs``."""
     p = model_constants(scenario)
-    plant, ctrl, dist, ref = scenario.packs()
+    P = scenario.loop()
     rng = np.random.default_rng(seed)
     dz, out = np.empty(K.N_STATE), np.empty(K.N_OUT)
     worst = 0.0
     for _ in range(n_points):
         z = rng.normal(0.0, [50.0, 5.0, 50.0, 5.0, 50.0, 0.1])
         t = rng.uniform(0.0, 10.0)
-        K.closed_loop_rhs(t, z, plant, ctrl, dist, ref, scenario.law, dz, out)
+        K.closed_loop_rhs(t, z, P, scenario.law, dz, out)
         mine = np.array(python_rhs(t, z, p))
         worst = max(worst, float(np.max(np.abs(mine - dz) / (1.0 + np.abs(dz)))))
     return worst

@@ -41,11 +41,15 @@ def parameters(scenario):
     """The C parameter vector (``enum`` of the C file) from a corrected-law scenario."""
     if scenario.controller != "corrected" or not scenario.fast:
         raise ValueError("the C baseline is the corrected law on a Bouc-Wen plant and one sine")
-    plant, ctrl, dist, ref = (np.asarray(p, dtype=float) for p in scenario.packs())
-    # ctrl: d_p A_bw B_bw G_bw tau | k_1 k_2 kappa_1 theta kappa_I lambda b_min h_sat
-    #       U f_u | dither U_d f_d | b_warn
-    return np.array([*plant[:5], *ctrl[:5], ctrl[7], ctrl[8], ctrl[9], ctrl[10], ctrl[11],
-                     ctrl[12], ctrl[15], ctrl[16], ctrl[17], *ref[:4], *dist[:8]], dtype=float)
+    from piezoloop.laws import LAWS
+    # what the loop record (``_kernels.loop_record``) is built from: the C file forms
+    # the derived constants itself, with the same expressions
+    g = LAWS[scenario.controller].params(scenario.law_gains)
+    r = scenario.reference
+    return np.array([*scenario.plant, *scenario.model, g.kappa_1, g.theta, g.kappa_I,
+                     g.lambda_, g.b_min, g.h_sat, g.dither_amp, g.dither_freq, g.b_warn,
+                     r.amplitude, r.frequency, r.offset, r.phase, *scenario.disturbance],
+                    dtype=float)
 
 
 def run_ode5(f, scenario, t_end=10.0, dt=1e-4, bound=1e12):

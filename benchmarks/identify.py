@@ -79,7 +79,7 @@ def numpy_projection(t, u, y, z):
 
     dt = t[1] - t[0]
     x, g = np.empty_like(t), np.empty_like(t)
-    K.plant_response(t, u, np.array([0.0, 1.0, z[0], z[1], 1.0]), 0.0, 0.0, 1, x, g)
+    K.plant_response(t, u, K.bouc_wen_record(0.0, 1.0, z[0], z[1], 1.0), 0.0, 0.0, 1, x, g)
     r = dt / math.exp(z[2])
     a = math.exp(-r)
     b0, b1 = 1.0 - (1.0 - a) / r, (1.0 - a) / r - a

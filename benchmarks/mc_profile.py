@@ -41,12 +41,12 @@ def main(argv=None):
     n = args.n_runs
     sc = pl.make_scenario(1, "corrected")
     plants = np.ascontiguousarray(draw_plants(sc.plant, n, 0.2, seed=0))
-    _, ctrl, dist, ref = sc.packs()
+    P = sc.loop()
 
     def rows(record_dt):
         n_grid = int(math.floor(10.0 / record_dt + 1e-9)) + 1
         out = np.zeros((n, 5)), np.zeros(n, dtype=np.int64), np.zeros(n), np.zeros((n, 4))
-        K.integrate_stiff_rows(plants, ctrl, dist, ref, sc.law, sc.initial.to_state(), 10.0,
+        K.integrate_stiff_rows(plants, P, sc.law, sc.initial.to_state(), 10.0,
                                record_dt, n_grid, 1e-6, 1e-6, 1e-6, 10.0, 10_000_000, 1e6,
                                2.0, *out)
         return out

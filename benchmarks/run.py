@@ -16,7 +16,7 @@ Targets (issue 3):
    ``benchmarks/c/corrected_ode5.c``, called through ctypes, checked against
    ``simulate``'s y before it is timed), through ``pl.simulate`` (issue 16; its stability
    check is kept per loop, so a loop's first run is shown too, and the kernel called as
-   the C loop is: packs, record arrays, one call);
+   the C loop is: the loop record, record arrays, one call);
 3. monte_carlo(1000 runs) <= 1.5 s wall on 2 cores (issue 16; 2 s in issue 3), >= 20x
    faster than a loop over LSODA, parallel efficiency >= 80 %;
 4. one simulated hour at 1e-4 s with peak RSS <= 500 MB, with a progress bar;
@@ -173,7 +173,7 @@ def bench_fixed(quick):
     c_dev = float(np.max(np.abs(cz[:, 0] - r10.y)))
     if not (ct.size == r10.t.size and c_dev < 1e-9):
         raise SystemExit(f"the C loop does not reproduce simulate's y ({c_dev:.1e} um)")
-    # the same loop called as the C one is: packs, record arrays and the kernel call
+    # the same loop called as the C one is: its record, record arrays and the kernel call
     # (simulate adds the step-stability check, the metrics and the Result around it)
     guard = importlib.import_module("piezoloop.guard")
     K = importlib.import_module("piezoloop._kernels")
@@ -184,7 +184,7 @@ def bench_fixed(quick):
         rec = np.empty(n + 1), np.empty((n + 1, K.N_STATE)), np.empty((n + 1, K.N_OUT))
         z_end = np.empty(K.N_STATE)
         guard.integrate_fixed_chunked(sc.initial.to_state(), 0.0, 1e-4, n, 1, *tab.stages,
-                                      *sc.packs(), sc.law, 1e6, *rec, z_end)
+                                      sc.loop(), sc.law, 1e6, *rec, z_end)
         return rec
 
     same_kernel = np.array_equal(kernel_call()[2][:, K.O_Y], r10.y)

@@ -43,7 +43,7 @@ def kernel_eigenvalues(params, controller):
     """Eigenvalues (1/s) of the compiled loop's Jacobian on the linear plant, k_1 = 0."""
     linear = params._replace(B_bw=0.0, G_bw=0.0)
     sc = pl.make_scenario(params=linear, controller=controller, k_1=0.0, warn=False)
-    packs = sc.packs()
+    P = sc.loop()
     z0, t, n = np.array([3.0, -2.0, 0.5, 0.1, 1.0, 0.0]), 0.3, 6
     J = np.empty((n, n))
     f_up, f_down, out = np.empty(n), np.empty(n), np.empty(K.N_OUT)
@@ -52,8 +52,8 @@ def kernel_eigenvalues(params, controller):
         up, down = z0.copy(), z0.copy()
         up[j] += step
         down[j] -= step
-        K.closed_loop_rhs(t, up, *packs, sc.law, f_up, out)
-        K.closed_loop_rhs(t, down, *packs, sc.law, f_down, out)
+        K.closed_loop_rhs(t, up, P, sc.law, f_up, out)
+        K.closed_loop_rhs(t, down, P, sc.law, f_down, out)
         J[:, j] = (f_up - f_down) / (2.0 * step)
     return np.linalg.eigvals(J)
 

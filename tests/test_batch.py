@@ -83,7 +83,7 @@ def test_metrics_only_grid_scores_what_the_recorded_grid_scores(set_number, cont
     (which evaluates it everywhere), and max |u_dot| is the recorded u_dot's maximum."""
     from piezoloop import _kernels as K
     sc = pl.make_scenario(set_number, controller, disturbance, warn=False)
-    _, ctrl, dist, ref = sc.packs()
+    P = sc.loop()
     t_end, dt_rec = 3.0, 1e-4
     n = int(round(t_end / dt_rec)) + 1
     for plant in draw_plants(sc.plant, 6, spread, seed=set_number):
@@ -93,7 +93,7 @@ def test_metrics_only_grid_scores_what_the_recorded_grid_scores(set_number, cont
             sc_k, counters = np.zeros(5), np.zeros(4)
             n_pts, status, _ = K.integrate_stiff(
                 sc.initial.to_state(), 0.0, t_end, dt_rec, n, 1e-6, 1e-6, 1e-6, t_end,
-                10_000_000, np.ascontiguousarray(plant), ctrl, dist, ref, sc.law, 1e6, 2.0,
+                10_000_000, P._replace(plant=K.bouc_wen_record(*plant)), sc.law, 1e6, 2.0,
                 *rec, np.empty(K.N_STATE), counters, sc_k)
             scores.append(sc_k)
         np.testing.assert_array_equal(scores[0], scores[1])

@@ -1,6 +1,6 @@
 """The published law as its authors coded it (``published-as-coded``, issue 18 part 1).
 
-* it is the printed law's kernel with ``-kappa_1`` in its slot: same packs, same
+* it is the printed law's kernel with ``-kappa_1`` as its kappa_1: same record, same
   trajectory bits as ``published`` with ``kappa_1 = -k``, continuous and digital;
 * its right-hand side against ``tests/reference.py``, where (8) is written
   with ``(A - kappa_1)`` as in the authors' chart ``hd``;
@@ -53,13 +53,12 @@ def test_the_coded_law_is_a_registered_law_with_the_printed_laws_gains():
 
 
 @pytest.mark.parametrize("kappa", [500.0, 123.5, -40.0])
-def test_packs_hold_minus_kappa_in_the_printed_laws_slot(kappa):
+def test_record_holds_minus_kappa_as_the_printed_laws_kappa_1(kappa):
     coded = pl.make_scenario(1, "published-as-coded", "paper", kappa_1=kappa)
     printed = pl.make_scenario(1, "published", "paper", kappa_1=-kappa)
     assert coded.law == printed.law
-    for a, b in zip(coded.packs(), printed.packs()):
-        assert np.array_equal(a, b)
-    assert coded.packs()[1][K.C_KAPPA_1] == -kappa
+    assert coded.loop() == printed.loop()
+    assert coded.loop().gains.kappa_1 == -kappa
     assert coded.law_gains == PublishedAsCodedGains(kappa_1=kappa)
 
 
@@ -88,11 +87,11 @@ def test_coded_law_refuses_A_bw_zero():
 
 def test_rhs_matches_the_reference_written_with_A_minus_kappa(rng):
     sc = pl.make_scenario(1, "published-as-coded", "paper", warn=False)
-    plant, ctrl, dist, ref = sc.packs()
+    P = sc.loop()
     dz, out = np.empty(6), np.empty(K.N_OUT)
     for z in rng.normal(0.0, [50.0, 5.0, 50.0, 5.0, 50.0, 0.1], size=(30, 6)):
         t = float(rng.uniform(0.0, 10.0))
-        K.closed_loop_rhs(t, z, plant, ctrl, dist, ref, sc.law, dz, out)
+        K.closed_loop_rhs(t, z, P, sc.law, dz, out)
         dz_ref, out_ref = R.closed_loop_rhs(t, z, sc.plant, sc.model, sc.gains, sc.reference,
                                             sc.disturbance, "published-as-coded")
         np.testing.assert_allclose(dz, dz_ref, rtol=1e-10, atol=1e-9)
@@ -156,7 +155,7 @@ def test_set_1_with_the_papers_disturbances_is_near_fig_9b(section_v):
 def _compiled_eigenvalues(params, controller):
     """Eigenvalues of the compiled loop's Jacobian (central differences) at k_1 = 0."""
     sc = pl.make_scenario(params=params, controller=controller, k_1=0.0, warn=False)
-    packs = sc.packs()
+    P = sc.loop()
     z0, t = np.array([3.0, -2.0, 0.5, 0.1, 1.0, 0.0]), 0.3
     J = np.empty((6, 6))
     up, down, out = np.empty(6), np.empty(6), np.empty(K.N_OUT)
@@ -164,8 +163,8 @@ def _compiled_eigenvalues(params, controller):
         step = 1e-3 * max(1.0, abs(z0[j]))
         e = np.zeros(6)
         e[j] = step
-        K.closed_loop_rhs(t, z0 + e, *packs, sc.law, up, out)
-        K.closed_loop_rhs(t, z0 - e, *packs, sc.law, down, out)
+        K.closed_loop_rhs(t, z0 + e, P, sc.law, up, out)
+        K.closed_loop_rhs(t, z0 - e, P, sc.law, down, out)
         J[:, j] = (up - down) / (2.0 * step)
     return np.sort_complex(np.linalg.eigvals(J))
 

@@ -19,7 +19,7 @@ def test_input_gain_is_the_slope_of_v_along_a_branch(set_number, direction):
     t = np.linspace(0.0, 1.0, 20001)
     u = direction * 40.0 * t
     x, h = np.empty_like(t), np.empty_like(t)
-    assert K.plant_response(t, u, p.to_array(), 0.0, 0.0, 2, x, h) == len(t)
+    assert K.plant_response(t, u, p.record(), 0.0, 0.0, 2, x, h) == len(t)
     v = p.d_p * u - h
     slope = np.gradient(v, u)
     u_dot = np.full_like(t, direction)

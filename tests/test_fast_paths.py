@@ -1,6 +1,6 @@
 """The fast paths of ``_kernels.py`` against the slow entry points and references.
 
-* ``_closed_loop`` on the prepared pack is ``closed_loop_rhs`` (compiled and
+* ``_closed_loop`` on the loop record is ``closed_loop_rhs`` (compiled and
   ``.py_func``) and ``tests/reference.py``;
 * ``integrate_fixed`` gives the bits of a loop of ``rk_step`` +
   ``closed_loop_rhs`` (the pre-optimisation driver), compiled and ``.py_func``;
@@ -28,9 +28,9 @@ import reference as R
 LAWS = ("corrected", "published", "open-loop")
 
 
-def _packs(controller, disturbance="paper", set_number=1):
+def _loop(controller, disturbance="paper", set_number=1):
     sc = pl.make_scenario(set_number, controller, disturbance, u_amplitude=40.0, warn=False)
-    return sc, sc.packs()
+    return sc, sc.loop()
 
 
 def _random_states(rng, n):
@@ -53,29 +53,27 @@ def test_sincos_matches_math():
 
 
 @pytest.mark.parametrize("controller", LAWS)
-def test_closed_loop_on_prepared_pack_is_closed_loop_rhs(controller, kernel, rng):
-    sc, (plant, ctrl, dist, ref) = _packs(controller)
-    q = np.empty(K.N_Q)
-    kernel(K.prepare)(plant, ctrl, dist, ref, q)
+def test_closed_loop_on_the_record_is_closed_loop_rhs(controller, kernel, rng):
+    sc, P = _loop(controller)
     dz, out = np.empty(6), np.empty(K.N_OUT)
     for z in _random_states(rng, 50):
         t = float(rng.uniform(0.0, 10.0))
-        phi = q[K.Q_R_W] * t + q[K.Q_R_PHASE]
-        fast = kernel(K._closed_loop)(t, *z, math.sin(phi), math.cos(phi), q, sc.law)
-        K.closed_loop_rhs(t, z, plant, ctrl, dist, ref, sc.law, dz, out)
+        phi = P.ref.w * t + P.ref.phase
+        fast = kernel(K._closed_loop)(t, *z, math.sin(phi), math.cos(phi), P, sc.law)
+        K.closed_loop_rhs(t, z, P, sc.law, dz, out)
         np.testing.assert_array_equal(np.array(fast[:6]), dz)
         np.testing.assert_array_equal(np.array(fast[6:]), out[[K.O_Y_D, K.O_U, K.O_U_DOT, K.O_H_D]])
-        kernel(K.closed_loop_rhs)(t, z, plant, ctrl, dist, ref, sc.law, dz, out)
+        kernel(K.closed_loop_rhs)(t, z, P, sc.law, dz, out)
         np.testing.assert_array_equal(np.array(fast[:6]), dz)
 
 
 @pytest.mark.parametrize("controller", LAWS)
 def test_closed_loop_rhs_matches_reference(controller, rng):
-    sc, (plant, ctrl, dist, ref) = _packs(controller)
+    sc, P = _loop(controller)
     dz, out = np.empty(6), np.empty(K.N_OUT)
     for z in _random_states(rng, 30):
         t = float(rng.uniform(0.0, 10.0))
-        K.closed_loop_rhs(t, z, plant, ctrl, dist, ref, sc.law, dz, out)
+        K.closed_loop_rhs(t, z, P, sc.law, dz, out)
         dz_ref, out_ref = R.closed_loop_rhs(t, z, sc.plant, sc.model, sc.gains, sc.reference,
                                             sc.disturbance, controller, u_amplitude=40.0,
                                             u_frequency=sc.u_frequency)
@@ -83,24 +81,23 @@ def test_closed_loop_rhs_matches_reference(controller, rng):
         np.testing.assert_allclose(out, out_ref, rtol=1e-10, atol=1e-9)
 
 
-def _slow_fixed(z0, dt, n_steps, tab, packs, law):
+def _slow_fixed(z0, dt, n_steps, tab, P, law):
     """The pre-optimisation driver: rk_step + closed_loop_rhs, record every step."""
-    plant, ctrl, dist, ref = packs
     n_stages = tab.b.shape[0]
     Kst, z_stage, z_new = np.empty((n_stages, 6)), np.empty(6), np.empty(6)
     out, dz = np.empty(K.N_OUT), np.empty(6)
     z = z0.copy()
     rows = []
-    K.closed_loop_rhs(0.0, z, plant, ctrl, dist, ref, law, dz, out)
+    K.closed_loop_rhs(0.0, z, P, law, dz, out)
     rows.append(np.concatenate([z, out]))
     t = 0.0
     for step in range(1, n_steps + 1):
-        K.closed_loop_rhs(t, z, plant, ctrl, dist, ref, law, Kst[0], out)
-        K.rk_step(t, z, dt, tab.a, tab.b, tab.c, plant, ctrl, dist, ref, law, Kst, z_stage,
+        K.closed_loop_rhs(t, z, P, law, Kst[0], out)
+        K.rk_step(t, z, dt, tab.a, tab.b, tab.c, P, law, Kst, z_stage,
                   z_new, out)
         t = step * dt
         z[:] = z_new
-        K.closed_loop_rhs(t, z, plant, ctrl, dist, ref, law, dz, out)
+        K.closed_loop_rhs(t, z, P, law, dz, out)
         rows.append(np.concatenate([z, out]))
     return np.array(rows)
 
@@ -108,41 +105,41 @@ def _slow_fixed(z0, dt, n_steps, tab, packs, law):
 @pytest.mark.parametrize("controller", LAWS)
 @pytest.mark.parametrize("solver", ["ode5", "ode4", "ode1"])
 def test_integrate_fixed_gives_the_bits_of_rk_step(controller, solver, kernel):
-    sc, packs = _packs(controller)
+    sc, P = _loop(controller)
     tab = FIXED_SOLVERS[solver]
     n_steps, dt = 60, 1e-4
     z0 = sc.initial.to_state()
     rec_t, rec_z, rec_o = np.empty(n_steps + 1), np.empty((n_steps + 1, 6)), np.empty((n_steps + 1, 5))
-    n, status, _ = kernel(K.integrate_fixed)(z0, 0.0, dt, n_steps, 1, *tab.stages, *packs,
+    n, status, _ = kernel(K.integrate_fixed)(z0, 0.0, dt, n_steps, 1, *tab.stages, P,
                                              sc.law, 1e6, rec_t, rec_z, rec_o, np.empty(6))
     assert n == n_steps + 1 and status == K.STATUS_OK
-    slow = _slow_fixed(z0, dt, n_steps, tab, packs, sc.law)
+    slow = _slow_fixed(z0, dt, n_steps, tab, P, sc.law)
     np.testing.assert_array_equal(np.column_stack([rec_z, rec_o]), slow)
 
 
 def test_integrate_fixed_decimated_record_is_a_subset(kernel):
-    sc, packs = _packs("corrected")
+    sc, P = _loop("corrected")
     tab = DORMAND_PRINCE
     z0 = sc.initial.to_state()
     full = [np.empty(41), np.empty((41, 6)), np.empty((41, 5))]
     dec = [np.empty(5), np.empty((5, 6)), np.empty((5, 5))]
-    K.integrate_fixed(z0, 0.0, 1e-4, 40, 1, *tab.stages, *packs, sc.law, 1e6, *full, np.empty(6),
+    K.integrate_fixed(z0, 0.0, 1e-4, 40, 1, *tab.stages, P, sc.law, 1e6, *full, np.empty(6),
                       0)
-    kernel(K.integrate_fixed)(z0, 0.0, 1e-4, 40, 10, *tab.stages, *packs, sc.law, 1e6, *dec,
+    kernel(K.integrate_fixed)(z0, 0.0, 1e-4, 40, 10, *tab.stages, P, sc.law, 1e6, *dec,
                               np.empty(6), 0)
     for a, b in zip(full, dec):
         np.testing.assert_array_equal(a[::10], b)
 
 
 def _stiff(kernel, sc, t_end, rtol, dt_record=1e-4, n_store=None):
-    plant, ctrl, dist, ref = sc.packs()
+    P = sc.loop()
     n_grid = int(math.floor(t_end / dt_record + 1e-9)) + 1
     n_store = n_grid if n_store is None else n_store
     rec = [np.empty(n_store), np.empty((n_store, 6)), np.empty((n_store, 5))]
     counters, scores, z_end = np.zeros(4), np.zeros(5), np.empty(6)
     n, status, t = kernel(K.integrate_stiff)(
         sc.initial.to_state(), 0.0, t_end, dt_record, n_grid, rtol, rtol, 1e-6, t_end, 10**7,
-        plant, ctrl, dist, ref, sc.law, 1e6, 2.0, *rec, z_end, counters, scores)
+        P, sc.law, 1e6, 2.0, *rec, z_end, counters, scores)
     return n, status, rec, counters, scores
 
 
@@ -234,18 +231,17 @@ def test_import_compiles_nothing():
 def test_exact_jacobian_matches_central_differences(disturbance, h_sat, kernel, rng):
     """``_jacobian_corrected`` (used by Rodas4) against central differences of f."""
     sc = pl.make_scenario(1, "corrected", disturbance, h_sat=h_sat)
-    q = np.empty(K.N_Q)
-    K.prepare(*sc.packs(), q)
+    P = sc.loop()
 
     def f(t, z):
         row = np.empty((1, 6))
-        K._rhs_row(t, z, q, K.LAW_CORRECTED, row, 0)
+        K._rhs_row(t, z, P, K.LAW_CORRECTED, row, 0)
         return row[0].copy()
 
     for z in _random_states(rng, 40):
         t = float(rng.uniform(0.0, 10.0))
         J, f_t = np.empty((6, 6)), np.empty(6)
-        kernel(K._jacobian_corrected)(t, z, q, J, f_t)
+        kernel(K._jacobian_corrected)(t, z, P, J, f_t)
         J_c = np.empty((6, 6))
         for j in range(6):
             e = np.zeros(6)
@@ -257,7 +253,7 @@ def test_exact_jacobian_matches_central_differences(disturbance, h_sat, kernel, 
         assert np.max(np.abs(f_t - f_t_c)) < 1e-6 * (1e-6 + np.abs(f_t_c).max())
         # the forward-difference Jacobian of the other laws agrees as well
         J_fd, f_t_fd = np.empty((6, 6)), np.empty(6)
-        K._jacobian(t, z, f(t, z), q, K.LAW_CORRECTED, J_fd, f_t_fd, np.empty(6), np.empty((1, 6)))
+        K._jacobian(t, z, f(t, z), P, K.LAW_CORRECTED, J_fd, f_t_fd, np.empty(6), np.empty((1, 6)))
         assert np.max(np.abs(J - J_fd) / row_scale) < 1e-5
 
 

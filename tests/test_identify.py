@@ -286,7 +286,7 @@ def test_projection_kernels_agree_with_numpy_and_scipy(s):
     # g = h / A_bw of (1a) with A_bw = 1 on the project's RK4 simulator, 64 substeps
     x, g = np.empty_like(t), np.empty_like(t)
     from piezoloop import _kernels as K
-    K.plant_response(t, u, np.array([0.0, 1.0, p.B_bw, p.G_bw, 1.0]), 0.0, 0.0, 64, x, g)
+    K.plant_response(t, u, K.bouc_wen_record(0.0, 1.0, p.B_bw, p.G_bw, 1.0), 0.0, 0.0, 64, x, g)
     ref = np.column_stack([_foh_lag(u, a, b0, b1), -_foh_lag(g, a, b0, b1),
                            a ** np.arange(t.size), np.ones(t.size)])
     np.testing.assert_allclose(X, ref, rtol=0, atol=1e-6 * np.max(np.abs(ref[:, :2])))

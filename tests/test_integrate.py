@@ -49,12 +49,12 @@ def exact_h(t):
 
 def fixed_final_x(integrate, tab, t_end, n_steps):
     scen = linear_scenario()
-    plant, ctrl, dist, ref = scen.packs()
+    P = scen.loop()
     # rows: step 0 and step n_steps (record_every = n_steps); numba does not bounds-check
     rec_t, rec_z, rec_o = np.empty(2), np.empty((2, K.N_STATE)), np.empty((2, K.N_OUT))
     z_end = np.empty(K.N_STATE)
     n_rec, status, t_stop = integrate(scen.initial.to_state(), 0.0, t_end / n_steps, n_steps,
-                                  n_steps, *tab.stages, plant, ctrl, dist, ref,
+                                  n_steps, *tab.stages, P,
                                   scen.law, 1e6, rec_t, rec_z, rec_o, z_end)
     assert status == K.STATUS_OK and n_rec == 2
     assert t_stop == pytest.approx(t_end, rel=1e-13)

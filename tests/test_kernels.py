@@ -48,10 +48,10 @@ def scenario_for(plant, model, controller, g, reference, dist, u_amplitude=10.0,
 
 
 def kernel_rhs(rhs, scen, t, z):
-    plant, ctrl, dist, ref = scen.packs()
+    P = scen.loop()
     dz = np.full(K.N_STATE, np.nan)
     out = np.full(K.N_OUT, np.nan)
-    rhs(t, np.array(z, dtype=float), plant, ctrl, dist, ref, scen.law, dz, out)
+    rhs(t, np.array(z, dtype=float), P, scen.law, dz, out)
     return dz, out
 
 
@@ -154,15 +154,15 @@ def test_rk_step_matches_textbook_step_on_reference_rhs(kernel, solver):
     tab = FIXED_SOLVERS[solver]
     scen = scenario_for(TABLE_I[1], TABLE_I[1], "corrected", Gains(), Reference(),
                         Disturbance(30.0, 0, 0, 0, 0, 25.0, 1.0, 0))
-    plant, ctrl, dist, ref = scen.packs()
+    P = scen.loop()
     z = np.array([3.0, -2.0, 0.5, 0.2, 1.0, 0.01])
     t, dt = 0.7, 1e-5
     n = tab.b.shape[0]
     Kst = np.zeros((max(n, 1), K.N_STATE))
     out = np.empty(K.N_OUT)
-    K.closed_loop_rhs(t, z, plant, ctrl, dist, ref, scen.law, Kst[0], out)
+    K.closed_loop_rhs(t, z, P, scen.law, Kst[0], out)
     z_new = np.empty(K.N_STATE)
-    kernel(K.rk_step)(t, z, dt, tab.a, tab.b, tab.c, plant, ctrl, dist, ref, scen.law, Kst,
+    kernel(K.rk_step)(t, z, dt, tab.a, tab.b, tab.c, P, scen.law, Kst,
                       np.empty(K.N_STATE), z_new, out)
     want = ref_impl.explicit_rk_step(lambda tt, zz: reference_rhs(scen, tt, zz)[0],
                                      t, z, dt, tab.a, tab.b, tab.c)
@@ -170,12 +170,12 @@ def test_rk_step_matches_textbook_step_on_reference_rhs(kernel, solver):
 
 
 def _fixed_run(integrate, scen, dt, n_steps, tab=DORMAND_PRINCE, every=1):
-    plant, ctrl, dist, ref = scen.packs()
+    P = scen.loop()
     n_rec = n_steps // every + 1
     rec_t, rec_z, rec_o = np.empty(n_rec), np.empty((n_rec, K.N_STATE)), np.empty((n_rec, K.N_OUT))
     z_end = np.empty(K.N_STATE)
     n, status, t_end = integrate(scen.initial.to_state(), 0.0, dt, n_steps, every, *tab.stages,
-                                 plant, ctrl, dist, ref, scen.law, 1e6, rec_t, rec_z,
+                                 P, scen.law, 1e6, rec_t, rec_z,
                                  rec_o, z_end)
     return n, status, t_end, rec_t[:n], rec_z[:n], rec_o[:n], z_end
 
@@ -218,15 +218,14 @@ def test_integrate_fixed_compiled_equals_py_func():
 
 def _adaptive_run(integrate, scen, t_end, dt_rec, rtol=1e-9, atol=1e-9):
     from piezoloop.integrate import MAX_FACTOR, MIN_FACTOR, SAFETY
-    plant, ctrl, dist, ref = scen.packs()
+    P = scen.loop()
     tab = DORMAND_PRINCE
     n_rec = int(round(t_end / dt_rec)) + 1
     rec_t, rec_z, rec_o = np.empty(n_rec), np.empty((n_rec, K.N_STATE)), np.empty((n_rec, K.N_OUT))
     z_end = np.empty(K.N_STATE)
     counters = np.array([0.0, 0.0, SAFETY, MIN_FACTOR, MAX_FACTOR])
     n, status, t_reached = integrate(scen.initial.to_state(), 0.0, t_end, dt_rec,
-                                     *tab.adaptive_stages, rtol, atol, 1e-6, t_end, 10**6, plant,
-                                     ctrl, dist, ref, scen.law, 1e6, rec_t, rec_z, rec_o, z_end,
+                                     *tab.adaptive_stages, rtol, atol, 1e-6, t_end, 10**6, P, scen.law, 1e6, rec_t, rec_z, rec_o, z_end,
                                      counters)
     return n, status, t_reached, rec_t[:n], rec_z[:n], z_end, counters
 
@@ -274,7 +273,7 @@ def test_plant_response_matches_solve_ivp(kernel, set_number):
     t = np.linspace(0.0, 0.4, 41)
     u = _sum_of_sines(t, seed=set_number)
     out_x, out_h = np.empty_like(t), np.empty_like(t)
-    n = kernel(K.plant_response)(t, u, p.to_array(), 1.5, -0.5, 200, out_x, out_h)
+    n = kernel(K.plant_response)(t, u, p.record(), 1.5, -0.5, 200, out_x, out_h)
     assert n == len(t)
     x_ref, h_ref = ref_impl.plant_response(t, u, p, 1.5, -0.5)
     # |h| has a kink where h changes sign, which costs RK4 its order on that
@@ -293,7 +292,7 @@ def test_plant_response_converges_at_fourth_order_in_substeps(kernel):
     subs = (8, 16, 32, 64)
     for m in subs:
         out_x, out_h = np.empty_like(t), np.empty_like(t)
-        kernel(K.plant_response)(t, u, p.to_array(), 0.0, 0.0, m, out_x, out_h)
+        kernel(K.plant_response)(t, u, p.record(), 0.0, 0.0, m, out_x, out_h)
         errors.append(np.max(np.abs(out_x - x_ref)))
     slope = np.polyfit(np.log(1.0 / np.array(subs)), np.log(errors), 1)[0]
     assert abs(slope - 4.0) < 0.15, (slope, errors)
@@ -306,7 +305,7 @@ def test_plant_response_stops_at_non_finite_state(kernel):
     u = 10000.0 * t
     out_x, out_h = np.full_like(t, np.nan), np.full_like(t, np.nan)
     with np.errstate(over="ignore", invalid="ignore"):  # py_func runs on NumPy scalars
-        n = kernel(K.plant_response)(t, u, p.to_array(), 0.0, 0.0, 4, out_x, out_h)
+        n = kernel(K.plant_response)(t, u, p.record(), 0.0, 0.0, 4, out_x, out_h)
     assert 1 < n < len(t)
     assert np.all(np.isfinite(out_x[:n])) and np.all(np.isfinite(out_h[:n]))
     assert abs(out_h[n - 1]) > 1e100
@@ -316,12 +315,12 @@ def test_plant_response_stops_at_non_finite_state(kernel):
 def test_integrate_fixed_refuses_a_record_too_short(compiled):
     T = DORMAND_PRINCE
     sc = make_scenario(1, "corrected", "none")
-    plant, ctrl, dist, ref = sc.packs()
+    P = sc.loop()
     f = K.integrate_fixed if compiled else K.integrate_fixed.py_func
     n_steps = 10
     rec_t, rec_z, rec_o = np.empty(n_steps), np.empty((n_steps, K.N_STATE)), np.empty((n_steps, K.N_OUT))
     with pytest.raises(ValueError, match="record arrays"):
-        f(sc.initial.to_state(), 0.0, 1e-4, n_steps, 1, *T.stages, plant, ctrl, dist, ref,
+        f(sc.initial.to_state(), 0.0, 1e-4, n_steps, 1, *T.stages, P,
           K.LAW_CORRECTED, 1e6, rec_t, rec_z, rec_o, np.empty(K.N_STATE))
 
 

@@ -42,11 +42,11 @@ def test_assembled_rhs_keeps_the_bits_pinned_before_the_split():
     assert len(keys) == 50
     for key in keys:
         sc = _scenario_of(key)
-        plant, ctrl, dist, ref = sc.packs()
+        P = sc.loop()
         dz, out = np.empty(6), np.empty(K.N_OUT)
         for t, z, dz_pin, out_pin in zip(data[key + "/t"], data[key + "/z"], data[key + "/dz"],
                                          data[key + "/out"]):
-            K.closed_loop_rhs(t, z, plant, ctrl, dist, ref, sc.law, dz, out)
+            K.closed_loop_rhs(t, z, P, sc.law, dz, out)
             assert np.array_equal(dz, dz_pin), key
             assert np.array_equal(out, out_pin, equal_nan=True), key
 
@@ -63,8 +63,7 @@ def _law_states(rng, n, set_number):
 def test_corrected_law_gradient_matches_differences_of_the_reference_law(set_number, h_sat,
                                                                          rng):
     sc = pl.make_scenario(set_number, "corrected", h_sat=h_sat, warn=False)
-    q = np.empty(K.N_Q)
-    K.prepare(*sc.packs(), q)
+    P = sc.loop()
     g, model, ref = sc.gains, sc.model, sc.reference
 
     def ref_u_dot(t, v):
@@ -74,13 +73,13 @@ def test_corrected_law_gradient_matches_differences_of_the_reference_law(set_num
         return R.corrected_law(t, y, x_hat, h_hat, u, xi, g, ref, model)[0]
 
     law = K.corrected_law
-    m, gq = K._model_of(q), K._gains_of(q)
+    m, gq = P.model, P.gains
     signs, dithered, used = set(), 0, 0
     t_all, z_all = _law_states(rng, 400, set_number)
     for t, z in zip(t_all, z_all):
         v = np.array([z[K.Z_X], z[K.Z_X_HAT], z[K.Z_H_HAT], z[K.Z_U], z[K.Z_XI]])
-        s, c = math.sin(q[K.Q_R_W] * t + q[K.Q_R_PHASE]), math.cos(q[K.Q_R_W] * t + q[K.Q_R_PHASE])
-        x_d, x_d_dot, x_d_ddot, x_d_dddot = K._reference.py_func(t, s, c, q)
+        s, c = math.sin(P.ref.w * t + P.ref.phase), math.cos(P.ref.w * t + P.ref.phase)
+        x_d, x_d_dot, x_d_ddot, x_d_dddot = K._reference.py_func(t, s, c, P.ref)
         u_dot, h_d, grad = law(t, *v, x_d, x_d_dot, x_d_ddot, x_d_dddot, m, gq)
         assert u_dot == ref_u_dot(t, v) or math.isclose(u_dot, ref_u_dot(t, v), rel_tol=1e-12)
         # central differences (steps 1e-7 relative, 1e-8 s); a kink inside the step shows
@@ -105,37 +104,36 @@ def test_corrected_law_gradient_matches_differences_of_the_reference_law(set_num
         np.testing.assert_allclose(np.array(grad), fd, rtol=0, atol=2e-6 * scale)
         signs.add((np.sign(u_dot), np.sign(z[K.Z_H_HAT])))
         dithered += K.dither_weight(min(max(z[K.Z_H_HAT], -h_sat), h_sat) if h_sat else
-                                    z[K.Z_H_HAT], q) > 0.0
+                                    z[K.Z_H_HAT], m, gq) > 0.0
     assert used >= 300
     assert {(1.0, 1.0), (1.0, -1.0), (-1.0, 1.0), (-1.0, -1.0)} <= signs
     if set_number == 2:
         assert dithered >= 50     # the dither's partials were exercised
     # the law unit's value is what the assembler uses: same bits as _law_xd
     t, z = t_all[0], z_all[0]
-    x_d, x_d_dot, x_d_ddot, _ = K._reference.py_func(t, 0.3, 0.9, q)
+    x_d, x_d_dot, x_d_ddot, _ = K._reference.py_func(t, 0.3, 0.9, P.ref)
     args = (t, z[0], z[2], z[3], z[4], z[5], x_d, x_d_dot, x_d_ddot)
-    assert K._law_xd(*args, q, K.LAW_CORRECTED)[2] == law(*args, 0.0, m, gq)[0]
+    assert K._law_xd(*args, P, K.LAW_CORRECTED)[2] == law(*args, 0.0, m, gq)[0]
 
 
 def test_exact_jacobian_includes_the_dither(rng):
     """``_jacobian_corrected`` where the dither acts (set 2, |h_hat| ~ 80 µm) against
     central differences of the assembled right-hand side."""
     sc = pl.make_scenario(2, "corrected", "paper", warn=False)
-    q = np.empty(K.N_Q)
-    K.prepare(*sc.packs(), q)
-    assert q[K.Q_DITHER_LO] < q[K.Q_DITHER_HI]
+    P = sc.loop()
+    assert P.gains.dither_lo < P.gains.dither_hi
 
     def f(t, z):
         row = np.empty((1, 6))
-        K._rhs_row(t, z, q, K.LAW_CORRECTED, row, 0)
+        K._rhs_row(t, z, P, K.LAW_CORRECTED, row, 0)
         return row[0].copy()
 
     checked = 0
     t_all, z_all = _law_states(rng, 80, 2)
     for t, z in zip(t_all[:40], z_all[:40]):
-        assert K.dither_weight(z[K.Z_H_HAT], q) > 0.0     # where the dither acts
+        assert K.dither_weight(z[K.Z_H_HAT], P.model, P.gains) > 0.0     # where the dither acts
         J, f_t = np.empty((6, 6)), np.empty(6)
-        K._jacobian_corrected(t, z, q, J, f_t)
+        K._jacobian_corrected(t, z, P, J, f_t)
         J_c = np.empty((6, 6))
         steps = 1e-6 * np.maximum(1.0, np.abs(z))
         one_sided = []

@@ -74,14 +74,14 @@ def test_kernel_uses_the_gain_S_inv_C_T(kernel, theta, tau):
     """d(z_hat')/dx is the gain, read off the kernel (open loop: u_dot does not see y)."""
     p = TABLE_I[1]._replace(tau=tau)
     scen = make_scenario(None, "open-loop", params=p, theta=theta, u_amplitude=3.0, warn=False)
-    plant, ctrl, dist, ref = scen.packs()
+    P = scen.loop()
     z = np.array([3.0, -2.0, 1.0, 0.5, 0.0, 0.0])
     rhs = kernel(K.closed_loop_rhs)
     dz0, dz1, out = np.empty(6), np.empty(6), np.empty(K.N_OUT)
-    rhs(0.4, z, plant, ctrl, dist, ref, scen.law, dz0, out)
+    rhs(0.4, z, P, scen.law, dz0, out)
     z1 = z.copy()
     z1[K.Z_X] += 1.0
-    rhs(0.4, z1, plant, ctrl, dist, ref, scen.law, dz1, out)
+    rhs(0.4, z1, P, scen.law, dz1, out)
     L = dz1[[K.Z_X_HAT, K.Z_H_HAT]] - dz0[[K.Z_X_HAT, K.Z_H_HAT]]
     np.testing.assert_allclose(L, ref_impl.observer_gain(theta, 1.0 / tau), rtol=1e-9)
 

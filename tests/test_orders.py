@@ -44,7 +44,7 @@ def _adaptive(n, dt_record):
     tab = DORMAND_PRINCE
     n_done, status, t = K.integrate_adaptive(
         sc.initial.to_state(), 0.0, T_END, dt_record, *tab.adaptive_stages,
-        LOOSE, LOOSE, h, h, 10**6, *sc.packs(), sc.law, 1e300, *rec, z_end, counters)
+        LOOSE, LOOSE, h, h, 10**6, sc.loop(), sc.law, 1e300, *rec, z_end, counters)
     assert status == K.STATUS_OK and n_done == n_rec and counters[0] == n
     return rec, z_end
 
@@ -57,7 +57,7 @@ def _stiff(n, kernel=K.integrate_rodas4, points_per_step=1):
     counters, scores, z_end = np.zeros(4), np.zeros(5), np.empty(6)
     n_done, status, t = kernel(
         sc.initial.to_state(), 0.0, T_END, h / points_per_step, m, LOOSE, LOOSE, h, h, 10**6,
-        *sc.packs(), sc.law, 1e300, 2.0, *rec, z_end, counters, scores)
+        sc.loop(), sc.law, 1e300, 2.0, *rec, z_end, counters, scores)
     assert status == K.STATUS_OK and n_done == m
     assert counters[0] == n and counters[2] == 0        # n steps, none rejected
     return rec, z_end

@@ -37,28 +37,32 @@ def test_defaults_are_the_papers_section_v():
 def test_A_and_B_of_1b_come_from_tau():
     p = PlantParams(1.0, 0.5, 0.01, 0.0, tau=2e-3)
     assert p.A == -500.0 and p.B == 500.0
-    np.testing.assert_array_equal(p.to_array()[[K.P_D_P, K.P_A_BW, K.P_B_BW, K.P_G_BW, K.P_TAU]],
-                                  [1.0, 0.5, 0.01, 0.0, 2e-3])
+    assert p.record() == K.BoucWenPlant(1.0, 0.5, 0.01, 0.0, -500.0, 500.0)
+    np.testing.assert_array_equal(p.to_array(), [1.0, 0.5, 0.01, 0.0, 2e-3])
 
 
-@pytest.mark.parametrize("controller, packed", [
+@pytest.mark.parametrize("controller, used", [
     ("corrected", ("kappa_1", "theta", "kappa_I", "lambda_", "b_min", "h_sat")),
     ("published", ("k_1", "k_2", "kappa_1", "theta", "h_sat")),
 ])
-def test_scenario_packs_put_each_value_in_its_slot(controller, packed):
-    """Each gain of the law lands in its slot; a gain of another law is not packed (0)."""
-    slots = {"k_1": K.C_K_1, "k_2": K.C_K_2, "kappa_1": K.C_KAPPA_1, "theta": K.C_THETA,
-             "kappa_I": K.C_KAPPA_I, "lambda_": K.C_LAMBDA, "b_min": K.C_B_MIN,
-             "h_sat": K.C_H_SAT}
-    given = {name: float(i + 1) for i, name in enumerate(slots)}
+def test_scenario_record_holds_each_value_under_its_name(controller, used):
+    """Each gain of the law lands in its field of the loop record, a gain of another law
+    is 0; the derived constants are the equations' (theta^2 / B, 2 theta, 2 pi f)."""
+    names = ("k_1", "k_2", "kappa_1", "theta", "kappa_I", "lambda_", "b_min", "h_sat")
+    given = {name: float(i + 1) for i, name in enumerate(names)}
     scen = make_scenario(2, controller, "paper", **given)
-    plant, ctrl, dist, ref = scen.packs()
-    np.testing.assert_array_equal(plant, TABLE_I[2].to_array())
-    np.testing.assert_array_equal(ctrl[:K.N_PLANT], TABLE_I[2].to_array())
-    assert {n: ctrl[i] for n, i in slots.items()} == {
-        n: (given[n] if n in packed else 0.0) for n in slots}
-    assert dist[K.D_X_OFF] == 30.0 and dist[K.D_H_AMP] == 25.0 and dist[K.D_H_OMEGA] == 1.0
-    assert ref[K.R_AMP] == 80.0 and ref[K.R_FREQ] == 0.1
+    P = scen.loop()
+    p = TABLE_I[2]
+    assert P.plant == (p.d_p, p.A_bw, p.B_bw, p.G_bw, -1.0 / p.tau, 1.0 / p.tau)
+    assert tuple(P.model) == tuple(P.plant)
+    got = {n: getattr(P.gains, n) for n in names if n != "theta"}
+    got["theta"] = P.two_theta / 2.0
+    assert got == {n: (given[n] if n in used else 0.0) for n in names}
+    theta = given["theta"]
+    assert P.theta2_B == P.gains.theta2_B == theta * theta / (1.0 / p.tau)
+    assert P.dist == (30.0, 0.0, 0.0, 0.0, 0.0, 25.0, 1.0, 0.0)
+    w = 2.0 * math.pi * 0.1
+    assert P.ref == (0.0, 80.0, w, 0.0, 80.0 * w, -80.0 * w * w)
 
 
 # --- validation ---------------------------------------------------------------------------

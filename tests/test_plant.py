@@ -29,7 +29,7 @@ def fl(lo, hi):
 
 def respond(kernel, t, u, p, x0=0.0, h0=0.0, substeps=5):
     out_x, out_h = np.full_like(t, np.nan), np.full_like(t, np.nan)
-    n = kernel(K.plant_response)(t, u, p.to_array(), x0, h0, substeps, out_x, out_h)
+    n = kernel(K.plant_response)(t, u, p.record(), x0, h0, substeps, out_x, out_h)
     return n, out_x, out_h
 
 

@@ -133,7 +133,7 @@ def test_step_limit_predicts_the_fixed_kernel_on_a_linear_loop():
         n = 1000
         rec = np.empty(n + 1), np.empty((n + 1, 6)), np.empty((n + 1, K.N_OUT))
         K.integrate_fixed(sc.initial.to_state(), 0.0, factor * limit, n, 1, *tab.stages,
-                          *sc.packs(), sc.law, math.inf, *rec, np.empty(6), 0)
+                          sc.loop(), sc.law, math.inf, *rec, np.empty(6), 0)
         final.append(np.max(np.abs(rec[1][-1])))
     assert final[0] < 10.0 and final[1] > 1e6
 
@@ -338,7 +338,7 @@ def _fixed(sc, n_steps, every, chunk_steps, solver="ode5", dt=1e-4):
     n_rec = n_steps // every + 1
     rec = [np.full(n_rec, np.nan), np.full((n_rec, K.N_STATE), np.nan),
            np.full((n_rec, K.N_OUT), np.nan), np.empty(K.N_STATE)]
-    args = (sc.initial.to_state(), 0.0, dt, n_steps, every, *tab.stages, *sc.packs(),
+    args = (sc.initial.to_state(), 0.0, dt, n_steps, every, *tab.stages, sc.loop(),
             sc.law, 1e6, *rec)
     if chunk_steps is None:
         head = K.integrate_fixed(*args, 0)

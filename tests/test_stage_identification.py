@@ -258,7 +258,7 @@ def test_bouc_wen_samples_kernel():
     h = SK.bouc_wen_samples(u, TRUE.A_bw, TRUE.B_bw, TRUE.G_bw, np.empty_like(u))
     h_py = SK.bouc_wen_samples.py_func(u, TRUE.A_bw, TRUE.B_bw, TRUE.G_bw, np.empty_like(u))
     x, h_rk = np.empty_like(t), np.empty_like(t)
-    K.plant_response(t, u, np.array(TRUE), 0.0, 0.0, 64, x, h_rk)
+    K.plant_response(t, u, K.bouc_wen_record(*TRUE), 0.0, 0.0, 64, x, h_rk)
     assert np.max(np.abs(h - h_py)) < 1e-12
     assert np.max(np.abs(h - h_rk)) < 1e-6
 

@@ -13,10 +13,15 @@ The closed loop is one autonomous-looking ODE in the state vector ``z``
 controller's integrator ``u`` (the laws set ``u_dot``, Remark 2) and the
 integral ``xi`` of the tracking error used by the corrected law.
 
-Parameter packs are flat float64 arrays; the ``P_*``, ``C_*``, ``D_*`` and
-``R_*`` constants name their slots. Every kernel opens by unpacking its pack
-into the paper's letters, then works in numbered steps tagged with equations.
-Kernels write into storage they are given, so batch drivers can reuse it.
+The loop's parameters are one record, :class:`Loop`: a NamedTuple of NamedTuples
+of floats (the true plant, the controller's model, the laws' gains, the observer's
+gain, the sine reference and the disturbance sines), built once in Python by
+:func:`loop_record` with every derived constant (``A = -1/tau``, ``theta^2 / B``,
+``2 pi f``) formed there under the name the equations use. numba passes it by value
+and reads its fields by name: no slot constants, nothing reference-counted in the
+stage loop. Every kernel opens by unpacking the record into the paper's letters,
+then works in numbered steps tagged with equations. Kernels write into storage
+they are given, so batch drivers can reuse it.
 
 Numba options are set once, in ``JIT``; ``INLINE`` adds numba-level inlining
 for the small scalar leaves and the per-stage glue, ``ASSEMBLER`` LLVM-level
@@ -24,9 +29,8 @@ inlining for the laws and the assemblers (typed once, see below).
 ``fastmath`` stays off: it would let LLVM drop the NaN checks that
 divergence detection relies on.
 
-The drivers work on a *prepared pack* ``q`` (``Q_*``, filled once per run by
-``prepare``) and call ``_closed_loop``/``_law`` on scalars; ``closed_loop_rhs``
-and ``control_law`` are the same equations behind the original signatures.
+The drivers take the record ``P`` and call ``_closed_loop``/``_law`` on scalars;
+``closed_loop_rhs`` and ``control_law`` are the same equations behind one call each.
 """
 
 import math
@@ -39,7 +43,6 @@ from numba.core.errors import NumbaIRAssumptionWarning
 from numba.core import cgutils
 from numba.extending import intrinsic, overload
 from llvmlite import ir
-from numba.np.unsafe.ndarray import to_fixed_tuple
 
 from .integrate import RODAS4 as _RODAS4, RODAS5 as _RODAS5, RODAS5P as _RODAS5P
 
@@ -95,27 +98,6 @@ def _sincos_overload(x):
 Z_X, Z_H, Z_X_HAT, Z_H_HAT, Z_U, Z_XI = 0, 1, 2, 3, 4, 5
 N_STATE = 6
 
-# --- plant pack: Bouc-Wen (1a) and dynamics (1b) ---------------------------
-P_D_P, P_A_BW, P_B_BW, P_G_BW, P_TAU = 0, 1, 2, 3, 4
-N_PLANT = 5
-
-# --- controller pack: the controller's model of the plant, then its gains ---
-C_D_P, C_A_BW, C_B_BW, C_G_BW, C_TAU = 0, 1, 2, 3, 4
-C_K_1, C_K_2, C_KAPPA_1, C_THETA = 5, 6, 7, 8
-C_KAPPA_I, C_LAMBDA, C_B_MIN, C_H_SAT = 9, 10, 11, 12
-C_U_AMP, C_U_FREQ = 13, 14  # open-loop voltage sine
-C_DITHER_AMP, C_DITHER_FREQ, C_B_WARN = 15, 16, 17  # corrected law, eq. (C7)
-N_CTRL = 18
-
-# --- disturbance pack: offset + amplitude * sin(omega t + phase) ------------
-D_X_OFF, D_X_AMP, D_X_OMEGA, D_X_PHASE = 0, 1, 2, 3
-D_H_OFF, D_H_AMP, D_H_OMEGA, D_H_PHASE = 4, 5, 6, 7
-N_DIST = 8
-
-# --- reference pack: x_d = offset + amplitude * sin(2 pi f t + phase) -------
-R_AMP, R_FREQ, R_OFF, R_PHASE = 0, 1, 2, 3
-N_REF = 4
-
 # --- controller kinds ---------------------------------------------------------
 LAW_OPEN_LOOP, LAW_PUBLISHED, LAW_CORRECTED = 0, 1, 2
 
@@ -160,101 +142,27 @@ def bouc_wen_rate(h, u_dot, A_bw, B_bw, G_bw):
     return bouc_wen_partials(h, u_dot, A_bw, B_bw, G_bw)[0]
 
 
-# --- prepared pack: every constant the fast kernels need, computed once -----
-# Divisions and products that the equations repeat at every evaluation are
-# formed here, with exactly the expressions the equations use, so that the
-# fast kernels reproduce ``closed_loop_rhs`` bit for bit.
-Q_D_P, Q_A_BW, Q_B_BW, Q_G_BW, Q_A, Q_B = 0, 1, 2, 3, 4, 5          # plant (1a)-(1b)
-Q_M_D_P, Q_M_A_BW, Q_M_B_BW, Q_M_G_BW, Q_M_A, Q_M_B = 6, 7, 8, 9, 10, 11  # model
-Q_K_1, Q_K_2, Q_KAPPA_1, Q_THETA, Q_KAPPA_I, Q_LAMBDA = 12, 13, 14, 15, 16, 17
-Q_B_MIN, Q_H_SAT, Q_THETA2_B, Q_TWO_THETA = 18, 19, 20, 21
-Q_R_OFF, Q_R_AMP, Q_R_W, Q_R_PHASE, Q_R_AW, Q_R_NAWW = 22, 23, 24, 25, 26, 27
-Q_U_AMP, Q_U_W, Q_U_AW = 28, 29, 30
-Q_DITHER_AMP, Q_DITHER_W, Q_B_WARN, Q_DITHER_LO, Q_DITHER_HI, Q_B_WARN_INV = 31, 32, 33, 34, 35, 36
-Q_DIST = 37  # the N_DIST disturbance slots follow, in D_* order
-N_Q = Q_DIST + N_DIST
-
-
-@njit(**JIT)
-def prepare(plant, ctrl, dist, ref, q):
-    """Fill the prepared pack ``q`` (length ``N_Q``) from the four packs.
-
-    Every derived constant is formed with the expression the equations use
-    (``A = -1/tau``, ``B = 1/tau``, ``theta^2 / B``, ``2 pi f``), so kernels
-    reading ``q`` give the same bits as kernels reading the packs.
-    """
-    # (0) the true plant (1a)-(1b)
-    q[Q_D_P] = plant[P_D_P]
-    q[Q_A_BW] = plant[P_A_BW]
-    q[Q_B_BW] = plant[P_B_BW]
-    q[Q_G_BW] = plant[P_G_BW]
-    q[Q_A] = -1.0 / plant[P_TAU]
-    q[Q_B] = 1.0 / plant[P_TAU]
-    # (1) the controller's model, used by the observer (4) and the laws
-    q[Q_M_D_P] = ctrl[C_D_P]
-    q[Q_M_A_BW] = ctrl[C_A_BW]
-    q[Q_M_B_BW] = ctrl[C_B_BW]
-    q[Q_M_G_BW] = ctrl[C_G_BW]
-    q[Q_M_A] = -1.0 / ctrl[C_TAU]
-    q[Q_M_B] = 1.0 / ctrl[C_TAU]
-    # (2) gains; S^-1 C^T = [2 theta, -theta^2/B] of eq. (3)
-    theta = ctrl[C_THETA]
-    q[Q_K_1] = ctrl[C_K_1]
-    q[Q_K_2] = ctrl[C_K_2]
-    q[Q_KAPPA_1] = ctrl[C_KAPPA_1]
-    q[Q_THETA] = theta
-    q[Q_KAPPA_I] = ctrl[C_KAPPA_I]
-    q[Q_LAMBDA] = ctrl[C_LAMBDA]
-    q[Q_B_MIN] = ctrl[C_B_MIN]
-    q[Q_H_SAT] = ctrl[C_H_SAT]
-    q[Q_THETA2_B] = theta * theta / q[Q_M_B]
-    q[Q_TWO_THETA] = 2.0 * theta
-    # (3) reference x_d = off + a sin(w t + phase) and its derivatives' factors
-    w = 2.0 * math.pi * ref[R_FREQ]
-    q[Q_R_OFF] = ref[R_OFF]
-    q[Q_R_AMP] = ref[R_AMP]
-    q[Q_R_W] = w
-    q[Q_R_PHASE] = ref[R_PHASE]
-    q[Q_R_AW] = ref[R_AMP] * w
-    q[Q_R_NAWW] = -ref[R_AMP] * w * w
-    # (4) open-loop voltage u = U sin(w_u t)
-    w_u = 2.0 * math.pi * ctrl[C_U_FREQ]
-    q[Q_U_AMP] = ctrl[C_U_AMP]
-    q[Q_U_W] = w_u
-    q[Q_U_AW] = ctrl[C_U_AMP] * w_u
-    # (5) the corrected law's dither, eq. (C7): u_dot gets U_d f_d wave(f_d t)
-    q[Q_DITHER_AMP] = ctrl[C_DITHER_AMP] * ctrl[C_DITHER_FREQ]
-    q[Q_DITHER_W] = ctrl[C_DITHER_FREQ]
-    q[Q_B_WARN] = ctrl[C_B_WARN]
-    q[Q_DITHER_LO], q[Q_DITHER_HI] = _dither_band(q)
-    q[Q_B_WARN_INV] = 1.0 / ctrl[C_B_WARN] if ctrl[C_B_WARN] > 0.0 else 0.0
-    # (6) disturbances, verbatim
-    for i in range(N_DIST):
-        q[Q_DIST + i] = dist[i]
-
-
 DITHER_ASYMMETRY = 0.5
 """|b(+) - b(-)| (µm/V) below which minor loops move h too little to dither."""
 
 
-@njit(**JIT)
-def _dither_band(q):
-    """The band lo < |h_hat| < hi where the dither of eq. (C7) may act.
+def _dither_band(m, dither_amp, b_warn):
+    """The band lo < |h_hat| < hi where the dither of eq. (C7) may act (Python, once per run).
 
     Its conditions are B_bw > 0, |2 B_bw h_hat| > ``DITHER_ASYMMETRY`` and
     b_low < b_warn with b_low = min(b(+), b(-)) = (d_p - A_bw) + (G_bw - B_bw)|h_hat|,
     affine in |h_hat|: so they reduce to a band, found once per run, and the
     law pays one comparison per evaluation where the dither never acts.
+    ``m`` is the controller's model (:class:`LawModel`).
     """
     never = (math.inf, math.inf)
-    B_bw = q[Q_M_B_BW]
-    b_warn = q[Q_B_WARN]
-    if q[Q_DITHER_AMP] == 0.0 or b_warn <= 0.0 or B_bw <= 0.0:
+    B_bw = m.B_bw
+    if dither_amp == 0.0 or b_warn <= 0.0 or B_bw <= 0.0:
         return never
     lo = DITHER_ASYMMETRY / (2.0 * B_bw)
     hi = math.inf
-    c0 = q[Q_M_D_P] - q[Q_M_A_BW]
-    c1 = q[Q_M_G_BW] - B_bw
+    c0 = m.d_p - m.A_bw
+    c1 = m.G_bw - B_bw
     if c1 < 0.0:
         lo = max(lo, (b_warn - c0) / c1)
     elif c1 > 0.0:
@@ -265,14 +173,14 @@ def _dither_band(q):
 
 
 @njit(**INLINE)
-def dither_weight_partials(h_hat, q):
+def dither_weight_partials(h_hat, m, g):
     """Weight in [0, 1] of the dither of eq. (C7) (docs/corrected-law.md 3.5), and dw/dh_hat.
 
-    See :func:`_dither_weight_partials` (the same on the pack's scalars).
+    ``m, g`` are the controller's model and gains (:class:`LawModel`, :class:`LawGains`);
+    see :func:`_dither_weight_partials` (the same on scalars).
     """
-    return _dither_weight_partials(h_hat, q[Q_DITHER_LO], q[Q_DITHER_HI],
-                                   q[Q_M_D_P] - q[Q_M_A_BW], q[Q_M_G_BW] - q[Q_M_B_BW],
-                                   q[Q_B_WARN], q[Q_B_WARN_INV])
+    return _dither_weight_partials(h_hat, g.dither_lo, g.dither_hi, m.d_p - m.A_bw,
+                                   m.G_bw - m.B_bw, g.b_warn, g.b_warn_inv)
 
 
 @njit(**INLINE)
@@ -303,9 +211,9 @@ def _dither_weight_partials(h_hat, lo, hi, c0, c1, b_warn, b_warn_inv):
 
 
 @njit(**INLINE)
-def dither_weight(h_hat, q):
+def dither_weight(h_hat, m, g):
     """Weight in [0, 1] of the dither of eq. (C7) (:func:`dither_weight_partials`)."""
-    return dither_weight_partials(h_hat, q)[0]
+    return dither_weight_partials(h_hat, m, g)[0]
 
 
 @njit(**INLINE)
@@ -330,7 +238,7 @@ def dither_wave(cycles):
 
 # --- the laws: one unit each, composed by one assembler (_closed_loop) --------
 # A law unit is a pure function of the controller's inputs (y, its own states,
-# the reference) and the prepared pack; it returns u_dot (V/s) and h_d (µm).
+# the reference) and the loop's records; it returns u_dot (V/s) and h_d (µm).
 # Its Python side (gain type, validation, TOML keys, how it fills the pack) is
 # piezoloop/laws/<name>.py; the ids below are the kernels' ``law`` argument.
 
@@ -349,9 +257,9 @@ def _h_seen(h_hat, h_sat):
 
 # The units take the controller's model and their gains as two records
 # (NamedTuples of floats: numba passes them by value, as tuples, and reads their
-# fields by name), formed once per run from the prepared pack by ``_model_of``
-# and ``_gains_of``, and by the sampled loop and the hand from theirs. The pack
-# array passed into a unit inside the law's branch cost reference counts at every
+# fields by name), fields of the continuous loop's record (:class:`Loop`, built once
+# per run by ``loop_record``), and formed by the sampled loop and the hand from theirs.
+# An array passed into a unit inside the law's branch cost reference counts at every
 # evaluation (ode5 about 1.7x slower). One unit serves every loop: the continuous
 # loop, the sampled-data step (_digital_kernels) and the hand (_hand_kernels).
 
@@ -400,27 +308,150 @@ class LawGains(NamedTuple):
     u_aw: float
 
 
-@njit(**INLINE)
-def _model_of(q):
-    """The controller's model (:class:`LawModel`) from the prepared pack."""
-    return LawModel(q[Q_M_D_P], q[Q_M_A_BW], q[Q_M_B_BW], q[Q_M_G_BW], q[Q_M_A], q[Q_M_B])
+class BoucWenPlant(NamedTuple):
+    """The true plant (1a)-(1b) of the continuous loop's fast path.
+
+    d_p (µm/V), A_bw (µm/V), B_bw (1/V), G_bw (1/V); A = -1/tau and B = 1/tau (1/s).
+    """
+
+    d_p: float
+    A_bw: float
+    B_bw: float
+    G_bw: float
+    A: float
+    B: float
+
+
+class SineReference(NamedTuple):
+    """x_d = off + amp sin(w t + phase) (µm), with w = 2 pi f (rad/s), aw = amp w
+    (µm/s) and naww = -amp w^2 (µm/s^2), the factors of its derivatives."""
+
+    off: float
+    amp: float
+    w: float
+    phase: float
+    aw: float
+    naww: float
+
+
+class DisturbanceSines(NamedTuple):
+    """delta_x and delta_h (µm/s), each off + amp sin(omega t + phase) (omega in rad/s)."""
+
+    x_off: float
+    x_amp: float
+    x_omega: float
+    x_phase: float
+    h_off: float
+    h_amp: float
+    h_omega: float
+    h_phase: float
+
+
+class Loop(NamedTuple):
+    """The continuous loop's record: every parameter the drivers read, formed once.
+
+    plant (:class:`BoucWenPlant`, the true plant; on the general path the plant is
+    in ``sysargs`` and this field is unused), model (:class:`LawModel`, the
+    controller's and observer's), gains (:class:`LawGains`), the observer's gain
+    S^-1 C^T = [two_theta, -theta2_B] of eq. (3) (two_theta = 2 theta in 1/s,
+    theta2_B = theta^2 / B), ref (:class:`SineReference`) and dist
+    (:class:`DisturbanceSines`). Built by :func:`loop_record`.
+    """
+
+    plant: BoucWenPlant
+    model: LawModel
+    gains: LawGains
+    two_theta: float
+    theta2_B: float
+    ref: SineReference
+    dist: DisturbanceSines
+
+
+class LawParams(NamedTuple):
+    """A law's parameters as its user gives them (``laws/*.py``, ``Law.params``); the
+    ones a law does not use stay 0. k_1 (µm^0.5/s), k_2, kappa_1 (1/s), theta (1/s),
+    kappa_I (1/s^2), lambda_ (1/s), b_min (µm/V), h_sat (µm), the open loop's
+    voltage sine u_amp (V) and u_freq (Hz), the dither (C7) dither_amp (V) and
+    dither_freq (Hz), b_warn (µm/V)."""
+
+    k_1: float = 0.0
+    k_2: float = 0.0
+    kappa_1: float = 0.0
+    theta: float = 0.0
+    kappa_I: float = 0.0
+    lambda_: float = 0.0
+    b_min: float = 0.0
+    h_sat: float = 0.0
+    u_amp: float = 0.0
+    u_freq: float = 0.0
+    dither_amp: float = 0.0
+    dither_freq: float = 0.0
+    b_warn: float = 0.0
+
+
+def bouc_wen_record(d_p, A_bw, B_bw, G_bw, tau, cls=BoucWenPlant):
+    """(1a)-(1b) as a record ``cls`` (:class:`BoucWenPlant` or :class:`LawModel`), with
+    ``A = -1/tau`` and ``B = 1/tau`` (1/s) formed here once."""
+    tau = float(tau)
+    return cls(float(d_p), float(A_bw), float(B_bw), float(G_bw), -1.0 / tau, 1.0 / tau)
+
+
+def loop_record(plant, model, p, dist, ref):
+    """The continuous loop's :class:`Loop`, every derived constant formed once.
+
+    Parameters
+    ----------
+    plant, model : PlantParams
+        The true plant and the controller's model: ``d_p, A_bw, B_bw, G_bw, tau``.
+    p : LawParams
+        The law's parameters (``Law.params``).
+    dist : sequence of 8 floats
+        ``params.Disturbance`` (DisturbanceSines order, µm/s and rad/s).
+    ref : params.Reference
+        ``amplitude`` (µm), ``frequency`` (Hz), ``offset`` (µm), ``phase`` (rad).
+
+    Notes
+    -----
+    Plain Python arithmetic is IEEE double like numba's (no ``fastmath``), so
+    ``A = -1/tau``, ``theta^2 / B``, ``2 pi f``, ``a w`` and ``-a w^2`` here are the
+    bits the kernels used to form themselves at every run's start.
+    """
+    pl = bouc_wen_record(plant.d_p, plant.A_bw, plant.B_bw, plant.G_bw, plant.tau)
+    m = bouc_wen_record(model.d_p, model.A_bw, model.B_bw, model.G_bw, model.tau, LawModel)
+    p = LawParams(*map(float, p))
+    # (1) observer gain S^-1 C^T = [2 theta, -theta^2/B] of eq. (3)
+    theta = p.theta
+    theta2_B = theta * theta / m.B
+    # (2) the open loop's voltage u = U sin(w_u t), and the dither (C7): U_d f_d
+    w_u = 2.0 * math.pi * p.u_freq
+    dither_amp = p.dither_amp * p.dither_freq
+    lo, hi = _dither_band(m, dither_amp, p.b_warn)
+    b_warn_inv = 1.0 / p.b_warn if p.b_warn > 0.0 else 0.0
+    g = LawGains(p.kappa_1, p.k_1, p.k_2, p.h_sat, p.kappa_I, p.lambda_, theta2_B, p.b_min,
+                 lo, hi, dither_amp, p.dither_freq, p.b_warn, b_warn_inv, p.u_amp, w_u,
+                 p.u_amp * w_u)
+    # (3) reference x_d = off + a sin(w t + phase) and its derivatives' factors
+    amp = float(ref.amplitude)
+    w = 2.0 * math.pi * float(ref.frequency)
+    r = SineReference(float(ref.offset), amp, w, float(ref.phase), amp * w, -amp * w * w)
+    return Loop(pl, m, g, 2.0 * theta, theta2_B, r, DisturbanceSines(*map(float, dist)))
 
 
 @njit(**INLINE)
-def _gains_of(q):
-    """Every law's gains (:class:`LawGains`) from the prepared pack."""
-    return LawGains(q[Q_KAPPA_1], q[Q_K_1], q[Q_K_2], q[Q_H_SAT], q[Q_KAPPA_I], q[Q_LAMBDA],
-                    q[Q_THETA2_B], q[Q_B_MIN], q[Q_DITHER_LO], q[Q_DITHER_HI],
-                    q[Q_DITHER_AMP], q[Q_DITHER_W], q[Q_B_WARN], q[Q_B_WARN_INV],
-                    q[Q_U_AMP], q[Q_U_W], q[Q_U_AW])
+def _with_plant(P, row):
+    """``P`` with the true plant of ``row`` = [d_p, A_bw, B_bw, G_bw, tau] (``monte_carlo``'s
+    draws), ``A = -1/tau`` and ``B = 1/tau`` formed as :func:`bouc_wen_record` does."""
+    tau = row[4]
+    return Loop(BoucWenPlant(row[0], row[1], row[2], row[3], -1.0 / tau, 1.0 / tau), P.model,
+                P.gains, P.two_theta, P.theta2_B, P.ref, P.dist)
 
 
 @njit(**ASSEMBLER)
 def open_loop_law(t, g):
     """Open loop: the voltage u = U sin(w_u t) (V) and its rate u_dot (V/s), in closed form.
 
-    ``g`` is :func:`_gains_of`. The fast path's voltage sine (``Q_U_*``); the
-    general path evaluates any voltage signal pack instead (``_rhs_row_gen``).
+    ``g`` is the loop's :class:`LawGains`. The fast path's voltage sine (``u_amp, u_w,
+    u_aw``); the general path evaluates any voltage signal pack instead (``_rhs_row_gen``).
     """
     w_u = g.u_w
     return g.u_amp * math.sin(w_u * t), g.u_aw * math.cos(w_u * t)
@@ -432,7 +463,7 @@ def published_law(y, h_hat, u, x_d, x_d_dot, m, g):
 
     ``y`` (µm) is the measurement, ``h_hat`` the observer's estimate (µm),
     ``u`` the controller's integrator (V), ``x_d, x_d_dot`` the reference (µm, µm/s);
-    ``m`` the model (:func:`_model_of`), ``g`` the gains (:func:`_gains_of`).
+    ``m`` the model (:class:`LawModel`), ``g`` the gains (:class:`LawGains`).
     """
     # (0) unpack: the controller's model of the plant and its gains
     d_p, A_bw, _, _, A, B = m
@@ -463,8 +494,8 @@ def corrected_law(t, y, x_hat, h_hat, u, xi, x_d, x_d_dot, x_d_ddot, x_d_dddot, 
         Reference and its first three derivatives (µm, µm/s, ...); ``x_d_dddot``
         enters only the gradient.
     m, g : LawModel, LawGains
-        The controller's model and the gains (:func:`_model_of`, :func:`_gains_of`
-        in the continuous loop; the sampled-data step and the hand form their own).
+        The controller's model and the gains (``P.model``, ``P.gains`` of the
+        continuous loop's :class:`Loop`; the sampled-data step and the hand form their own).
 
     Returns
     -------
@@ -546,40 +577,39 @@ def corrected_law(t, y, x_hat, h_hat, u, xi, x_d, x_d_dot, x_d_ddot, x_d_dddot, 
 
 
 @njit(**INLINE)
-def _reference(t, s_phi, c_phi, q):
-    """The fast path's sine reference: x_d and three derivatives (µm, µm/s, ...).
+def _reference(t, s_phi, c_phi, r):
+    """The fast path's sine reference ``r`` (:class:`SineReference`): x_d and three
+    derivatives (µm, µm/s, ...).
 
     ``s_phi, c_phi`` are sin and cos of the phase ``w t + phase``.
     """
-    return (q[Q_R_OFF] + q[Q_R_AMP] * s_phi, q[Q_R_AW] * c_phi, q[Q_R_NAWW] * s_phi,
-            q[Q_R_NAWW] * q[Q_R_W] * c_phi)
+    return r.off + r.amp * s_phi, r.aw * c_phi, r.naww * s_phi, r.naww * r.w * c_phi
 
 
 @njit(**ASSEMBLER)
-def _law(t, y, x_hat, h_hat, u, xi, s_phi, c_phi, q, law):
+def _law(t, y, x_hat, h_hat, u, xi, s_phi, c_phi, P, law):
     """The controller of ``control_law`` on scalars: (y_d, u, u_dot, h_d).
 
     ``s_phi, c_phi`` are sin and cos of the reference phase ``w t + phase``;
     drivers on a uniform grid can supply them by rotation instead of calls.
-    The single-sine reference of the prepared pack (the fast path).
+    The single-sine reference of the record ``P`` (:class:`Loop`; the fast path).
     """
     # (1) reference x_d, x_d_dot, x_d_ddot (y_d = x_d since C = 1)
-    x_d, x_d_dot, x_d_ddot, _ = _reference(t, s_phi, c_phi, q)
-    g = _gains_of(q)
+    x_d, x_d_dot, x_d_ddot, _ = _reference(t, s_phi, c_phi, P.ref)
     if law == LAW_OPEN_LOOP:
-        u_ol, u_dot = open_loop_law(t, g)
+        u_ol, u_dot = open_loop_law(t, P.gains)
         return x_d, u_ol, u_dot, math.nan
-    return _law_xd(t, y, x_hat, h_hat, u, xi, x_d, x_d_dot, x_d_ddot, q, law)
+    return _law_xd(t, y, x_hat, h_hat, u, xi, x_d, x_d_dot, x_d_ddot, P, law)
 
 
 @njit(**ASSEMBLER)
-def _law_xd(t, y, x_hat, h_hat, u, xi, x_d, x_d_dot, x_d_ddot, q, law):
+def _law_xd(t, y, x_hat, h_hat, u, xi, x_d, x_d_dot, x_d_ddot, P, law):
     """The closed-loop law ``law`` on a given reference: (y_d, u, u_dot, h_d).
 
     ``x_d, x_d_dot, x_d_ddot`` (µm, µm/s, µm/s^2) from any reference signal.
     """
-    m = _model_of(q)
-    g = _gains_of(q)
+    m = P.model
+    g = P.gains
     if law == LAW_PUBLISHED:
         u_dot, h_d = published_law(y, h_hat, u, x_d, x_d_dot, m, g)
         return x_d, u, u_dot, h_d
@@ -600,12 +630,11 @@ def _offset_sine(t, offset, amplitude, omega, phase):
 
 
 @njit(**INLINE)
-def _disturbances(t, q):
-    """(delta_x, delta_h) of the prepared pack, µm/s, and their time derivatives."""
-    delta_x, ddx_t = _offset_sine(t, q[Q_DIST + D_X_OFF], q[Q_DIST + D_X_AMP],
-                                  q[Q_DIST + D_X_OMEGA], q[Q_DIST + D_X_PHASE])
-    delta_h, ddh_t = _offset_sine(t, q[Q_DIST + D_H_OFF], q[Q_DIST + D_H_AMP],
-                                  q[Q_DIST + D_H_OMEGA], q[Q_DIST + D_H_PHASE])
+def _disturbances(t, d):
+    """(delta_x, delta_h) of the sines ``d`` (:class:`DisturbanceSines`), µm/s, and their
+    time derivatives."""
+    delta_x, ddx_t = _offset_sine(t, d.x_off, d.x_amp, d.x_omega, d.x_phase)
+    delta_h, ddh_t = _offset_sine(t, d.h_off, d.h_amp, d.h_omega, d.h_phase)
     return delta_x, delta_h, ddx_t, ddh_t
 
 
@@ -614,7 +643,7 @@ def _observer(x_hat, h_hat, y, u, u_dot, m, two_theta, theta2_B):
     """Observer eq. (4), g of eq. (2), gain S^-1 C^T = [2 theta, -theta^2/B] (S of eq. (3)
     in closed form), on the controller's model: (x_hat_dot, h_hat_dot) in µm/s.
 
-    ``m`` is the model (:func:`_model_of`). Also returns d h_hat_dot / d h_hat
+    ``m`` is the model (:class:`LawModel`). Also returns d h_hat_dot / d h_hat
     and d h_hat_dot / d u_dot (1/s, µm/V); the first row and the innovation
     term are linear (``_jacobian_corrected``).
     """
@@ -626,30 +655,31 @@ def _observer(x_hat, h_hat, y, u, u_dot, m, two_theta, theta2_B):
 
 
 @njit(**ASSEMBLER)
-def _closed_loop(t, x, h, x_hat, h_hat, u_state, xi, s_phi, c_phi, q, law):
-    """The assembler: plant, observer and law on the prepared pack, returning scalars.
+def _closed_loop(t, x, h, x_hat, h_hat, u_state, xi, s_phi, c_phi, P, law):
+    """The assembler: plant, observer and law on the loop's record, returning scalars.
 
     Takes the state as scalars (``z`` in ``Z_*`` order: ``x, h, x_hat, h_hat``
-    in µm, the integrator ``u_state`` in V, ``xi`` in µm s) and the pack as
-    the tuple of ``_fast_pack``: nothing reference-counted crosses the call,
+    in µm, the integrator ``u_state`` in V, ``xi`` in µm s) and the record ``P``
+    (:class:`Loop`, by value): nothing reference-counted crosses the call,
     which LLVM inlines (``ASSEMBLER``).
 
     Returns ``(x_dot, h_dot, x_hat_dot, h_hat_dot, u_dot_state, xi_dot, y_d,
     u, u_dot, h_d)``: the six entries of ``dz`` in ``Z_*`` order, then the
-    law's outputs (``closed_loop_rhs`` on a pack prepared once).
+    law's outputs (``closed_loop_rhs``).
     """
+    # (0) unpack: the true plant and the disturbance sines
+    d_p, A_bw, B_bw, G_bw, A, B = P.plant
+    d = P.dist
     # (1) the controller sets u_dot from y and its own states
-    y_d, u, u_dot, h_d = _law(t, x, x_hat, h_hat, u_state, xi, s_phi, c_phi, q, law)
-    delta_x, _ = _offset_sine(t, q[Q_DIST + D_X_OFF], q[Q_DIST + D_X_AMP],
-                              q[Q_DIST + D_X_OMEGA], q[Q_DIST + D_X_PHASE])
-    delta_h, _ = _offset_sine(t, q[Q_DIST + D_H_OFF], q[Q_DIST + D_H_AMP],
-                              q[Q_DIST + D_H_OMEGA], q[Q_DIST + D_H_PHASE])
+    y_d, u, u_dot, h_d = _law(t, x, x_hat, h_hat, u_state, xi, s_phi, c_phi, P, law)
+    delta_x, _ = _offset_sine(t, d.x_off, d.x_amp, d.x_omega, d.x_phase)
+    delta_h, _ = _offset_sine(t, d.h_off, d.h_amp, d.h_omega, d.h_phase)
     # (2) plant: eq. (1a) hysteresis, eq. (1b) linear dynamics
-    h_dot = bouc_wen_rate(h, u_dot, q[Q_A_BW], q[Q_B_BW], q[Q_G_BW]) + delta_h
-    x_dot = q[Q_A] * x + q[Q_B] * (q[Q_D_P] * u - h) + delta_x
+    h_dot = bouc_wen_rate(h, u_dot, A_bw, B_bw, G_bw) + delta_h
+    x_dot = A * x + B * (d_p * u - h) + delta_x
     # (3) observer, eq. (4)
-    x_hat_dot, h_hat_dot, _, _ = _observer(x_hat, h_hat, x, u, u_dot, _model_of(q),
-                                           q[Q_TWO_THETA], q[Q_THETA2_B])
+    x_hat_dot, h_hat_dot, _, _ = _observer(x_hat, h_hat, x, u, u_dot, P.model, P.two_theta,
+                                           P.theta2_B)
     # (4) controller states: u is the integral of u_dot (Remark 2), xi of x_tilde
     u_state_dot = u_dot if law != LAW_OPEN_LOOP else 0.0
     xi_dot = (x - y_d) if law == LAW_CORRECTED else 0.0
@@ -657,19 +687,19 @@ def _closed_loop(t, x, h, x_hat, h_hat, u_state, xi, s_phi, c_phi, q, law):
 
 
 @njit(**ASSEMBLER)
-def _rhs_row(t, z, q, law, K, s):
+def _rhs_row(t, z, P, law, K, s):
     """f(t, z) into ``K[s]``; returns (y_d, u, u_dot, h_d)."""
-    s_phi, c_phi = sincos(q[Q_R_W] * t + q[Q_R_PHASE])
+    s_phi, c_phi = sincos(P.ref.w * t + P.ref.phase)
     (K[s, Z_X], K[s, Z_H], K[s, Z_X_HAT], K[s, Z_H_HAT], K[s, Z_U], K[s, Z_XI],
      y_d, u, u_dot, h_d) = _closed_loop(
-         t, z[Z_X], z[Z_H], z[Z_X_HAT], z[Z_H_HAT], z[Z_U], z[Z_XI], s_phi, c_phi, q, law)
+         t, z[Z_X], z[Z_H], z[Z_X_HAT], z[Z_H_HAT], z[Z_U], z[Z_XI], s_phi, c_phi, P, law)
     return y_d, u, u_dot, h_d
 
 
 # --- the general path: any plant model, any reference and disturbance signal --
 # The drivers take an optional last argument ``sysargs``. ``None`` (or left
 # out) selects the fast path above: a Bouc-Wen plant, the single-sine
-# reference and the sine disturbances of the prepared pack, exactly the code
+# reference and the sine disturbances of the record ``P``, exactly the code
 # (and bits) of Section V. A tuple selects the general path; the choice is
 # made by numba's typing (``@overload`` on the argument's type), so the fast
 # path's machine code does not contain the general one and pays nothing:
@@ -921,7 +951,7 @@ def _plant_rates(z, u, u_dot, delta_x, delta_h, kind, pk, lay, dz):
 
 
 @njit(**ASSEMBLER)
-def _rhs_row_gen(t, z, q, law, K, s, sysargs):
+def _rhs_row_gen(t, z, P, law, K, s, sysargs):
     """f(t, z) of the general path into ``K[s]``; returns (y_d, u, u_dot, h_d).
 
     The steps of ``_closed_loop`` with the plant, reference and disturbances
@@ -939,14 +969,14 @@ def _rhs_row_gen(t, z, q, law, K, s, sysargs):
         y_d, h_d = x_d, math.nan
     else:
         y_d, u, u_dot, h_d = _law_xd(t, y, x_hat, h_hat, z[lay[L_U]], z[lay[L_XI]],
-                                     x_d, x_d_dot, x_d_ddot, q, law)
+                                     x_d, x_d_dot, x_d_ddot, P, law)
     delta_x = signal_eval(d_x, t)[0]
     delta_h = signal_eval(d_h, t)[0]
     # (2) plant: its hysteresis model and (1b)
     _plant_rates(z, u, u_dot, delta_x, delta_h, kind, pk, lay, dz)
     # (3) observer, eq. (4), on the controller's Bouc-Wen model
-    dz[lay[L_X_HAT]], dz[lay[L_H_HAT]], _, _ = _observer(x_hat, h_hat, y, u, u_dot, _model_of(q),
-                                                         q[Q_TWO_THETA], q[Q_THETA2_B])
+    dz[lay[L_X_HAT]], dz[lay[L_H_HAT]], _, _ = _observer(x_hat, h_hat, y, u, u_dot, P.model,
+                                                         P.two_theta, P.theta2_B)
     # (4) controller states: u (Remark 2) and xi
     dz[lay[L_U]] = u_dot if law != LAW_OPEN_LOOP else 0.0
     dz[lay[L_XI]] = (y - y_d) if law == LAW_CORRECTED else 0.0
@@ -964,61 +994,43 @@ def _is_fast_overload(sysargs):
     return lambda sysargs: fast
 
 
-def _rhs(t, z, q, law, K, s, sysargs):
+def _rhs(t, z, P, law, K, s, sysargs):
     """f(t, z) into ``K[s]`` on the fast or the general path; returns (y_d, u, u_dot, h_d)."""
     if sysargs is None:
-        return _rhs_row(t, z, q, law, K, s)
-    return _rhs_row_gen(t, z, q, law, K, s, sysargs)
+        return _rhs_row(t, z, P, law, K, s)
+    return _rhs_row_gen(t, z, P, law, K, s, sysargs)
 
 
 @overload(_rhs, inline="always")
-def _rhs_overload(t, z, q, law, K, s, sysargs):
+def _rhs_overload(t, z, P, law, K, s, sysargs):
     if isinstance(sysargs, (types.NoneType, types.Omitted)):
-        return lambda t, z, q, law, K, s, sysargs: _rhs_row(t, z, q, law, K, s)
-    return lambda t, z, q, law, K, s, sysargs: _rhs_row_gen(t, z, q, law, K, s, sysargs)
+        return lambda t, z, P, law, K, s, sysargs: _rhs_row(t, z, P, law, K, s)
+    return lambda t, z, P, law, K, s, sysargs: _rhs_row_gen(t, z, P, law, K, s, sysargs)
 
 
-def _outputs(t, z, s_phi, c_phi, q, law, row, sysargs):
+def _outputs(t, z, s_phi, c_phi, P, law, row, sysargs):
     """(y, y_d, u, u_dot, h_d) of the law at a state; the general path evaluates f into ``row``."""
     if sysargs is None:
         y_d, u, u_dot, h_d = _law(t, z[Z_X], z[Z_X_HAT], z[Z_H_HAT], z[Z_U], z[Z_XI],
-                                  s_phi, c_phi, q, law)
+                                  s_phi, c_phi, P, law)
         return z[Z_X], y_d, u, u_dot, h_d
-    y_d, u, u_dot, h_d = _rhs_row_gen(t, z, q, law, row, 0, sysargs)
+    y_d, u, u_dot, h_d = _rhs_row_gen(t, z, P, law, row, 0, sysargs)
     return z[sysargs[2][L_X]], y_d, u, u_dot, h_d
 
 
 @overload(_outputs, inline="always")
-def _outputs_overload(t, z, s_phi, c_phi, q, law, row, sysargs):
+def _outputs_overload(t, z, s_phi, c_phi, P, law, row, sysargs):
     if isinstance(sysargs, (types.NoneType, types.Omitted)):
-        def fast(t, z, s_phi, c_phi, q, law, row, sysargs):
+        def fast(t, z, s_phi, c_phi, P, law, row, sysargs):
             y_d, u, u_dot, h_d = _law(t, z[Z_X], z[Z_X_HAT], z[Z_H_HAT], z[Z_U], z[Z_XI],
-                                      s_phi, c_phi, q, law)
+                                      s_phi, c_phi, P, law)
             return z[Z_X], y_d, u, u_dot, h_d
         return fast
 
-    def general(t, z, s_phi, c_phi, q, law, row, sysargs):
-        y_d, u, u_dot, h_d = _rhs_row_gen(t, z, q, law, row, 0, sysargs)
+    def general(t, z, s_phi, c_phi, P, law, row, sysargs):
+        y_d, u, u_dot, h_d = _rhs_row_gen(t, z, P, law, row, 0, sysargs)
         return z[sysargs[2][L_X]], y_d, u, u_dot, h_d
     return general
-
-
-def _fast_pack(q, sysargs):
-    """The prepared pack as the stage loop reads it: a tuple on the fast path, else ``q`` itself.
-
-    A tuple is passed by value, so the inlined units that read it count no
-    references; the array ``q`` read inside the laws' branches cost
-    ``NRT_incref`` calls next to every stage's ``sincos`` (ode5 1.4x slower,
-    docs/performance.md). The general path keeps the array.
-    """
-    return q
-
-
-@overload(_fast_pack, inline="always")
-def _fast_pack_overload(q, sysargs):
-    if isinstance(sysargs, (types.NoneType, types.Omitted)):
-        return lambda q, sysargs: to_fixed_tuple(q, N_Q)
-    return lambda q, sysargs: q
 
 
 def _tableau_entry(a, s, j):
@@ -1047,19 +1059,17 @@ def _h_hat_index_overload(sysargs):
 
 
 @njit(**JIT)
-def control_law(t, z, ctrl, ref, law, out):
+def control_law(t, z, P, law, out):
     """Controller output ``u_dot`` (V/s) and the desired ``h_d`` (µm).
 
     Writes ``out[O_Y], out[O_Y_D], out[O_U], out[O_U_DOT], out[O_H_D]``. Uses only the
     measurement ``y = z[Z_X]`` (1c) and the controller's own states
-    (observer estimates, ``u``, ``xi``): never the plant's hidden ``h``.
-    The equations are in ``_law``; this entry point builds its prepared pack.
+    (observer estimates, ``u``, ``xi``) and record fields (``P.model``, ``P.gains``,
+    ``P.ref``): never the plant's hidden ``h``. The equations are in ``_law``.
     """
-    q = np.zeros(N_Q)
-    prepare(ctrl[:N_PLANT], ctrl, np.zeros(N_DIST), ref, q)
-    phi = q[Q_R_W] * t + q[Q_R_PHASE]
+    phi = P.ref.w * t + P.ref.phase
     y_d, u, u_dot, h_d = _law(t, z[Z_X], z[Z_X_HAT], z[Z_H_HAT], z[Z_U], z[Z_XI],
-                              math.sin(phi), math.cos(phi), q, law)
+                              math.sin(phi), math.cos(phi), P, law)
     out[O_Y] = z[Z_X]
     out[O_Y_D] = y_d
     out[O_U] = u
@@ -1068,20 +1078,18 @@ def control_law(t, z, ctrl, ref, law, out):
 
 
 @njit(**JIT)
-def closed_loop_rhs(t, z, plant, ctrl, dist, ref, law, dz, out):
+def closed_loop_rhs(t, z, P, law, dz, out):
     """Time derivative of the closed-loop state ``z`` into ``dz``.
 
-    ``out`` (length ``N_OUT``) receives the outputs of ``control_law``.
-    The equations are in ``_closed_loop``; the drivers call that directly
-    with a pack prepared once per run.
+    ``P`` is the loop's record (:class:`Loop`); ``out`` (length ``N_OUT``) receives
+    the outputs of ``control_law``. The equations are in ``_closed_loop``, which the
+    drivers call directly.
     """
-    q = np.empty(N_Q)
-    prepare(plant, ctrl, dist, ref, q)
-    phi = q[Q_R_W] * t + q[Q_R_PHASE]
+    phi = P.ref.w * t + P.ref.phase
     (dz[Z_X], dz[Z_H], dz[Z_X_HAT], dz[Z_H_HAT], dz[Z_U], dz[Z_XI],
      y_d, u, u_dot, h_d) = _closed_loop(
          t, z[Z_X], z[Z_H], z[Z_X_HAT], z[Z_H_HAT], z[Z_U], z[Z_XI], math.sin(phi),
-         math.cos(phi), q, law)
+         math.cos(phi), P, law)
     out[O_Y] = z[Z_X]
     out[O_Y_D] = y_d
     out[O_U] = u
@@ -1110,7 +1118,7 @@ def _check(z, bound):
 
 
 @njit(**JIT)
-def rk_step(t, z, dt, a, b, c, plant, ctrl, dist, ref, law, K, z_stage, z_new, out):
+def rk_step(t, z, dt, a, b, c, P, law, K, z_stage, z_new, out):
     """One explicit Runge-Kutta step (scipy's ``rk_step`` in tableau notation).
 
     ``K[0]`` must hold f(t, z) on entry (first-same-as-last reuse); on exit
@@ -1124,7 +1132,7 @@ def rk_step(t, z, dt, a, b, c, plant, ctrl, dist, ref, law, K, z_stage, z_new, o
             for j in range(s):
                 acc += a[s, j] * K[j, i]
             z_stage[i] = z[i] + dt * acc
-        closed_loop_rhs(t + c[s] * dt, z_stage, plant, ctrl, dist, ref, law, K[s], out)
+        closed_loop_rhs(t + c[s] * dt, z_stage, P, law, K[s], out)
     for i in range(n):
         acc = 0.0
         for j in range(n_stages):
@@ -1146,7 +1154,7 @@ def _store(k, t, z, y_d, u, u_dot, h_d, rec_t, rec_z, rec_o):
 
 
 @njit(**ASSEMBLER)
-def _rk_stages(t, z, dt, a, c, q, law, K, z_stage, sysargs):
+def _rk_stages(t, z, dt, a, c, P, law, K, z_stage, sysargs):
     """Stages 2..s of an explicit RK step into ``K[1:]`` (``K[0]`` = f(t, z)).
 
     ``a`` and ``c`` are ``ButcherTableau.stages``: tuples, whose lengths are
@@ -1159,12 +1167,12 @@ def _rk_stages(t, z, dt, a, c, q, law, K, z_stage, sysargs):
             for j in range(s):
                 acc += _tableau_entry(a, s, j) * K[j, i]
             z_stage[i] = z[i] + dt * acc
-        _rhs(t + c[s] * dt, z_stage, q, law, K, s, sysargs)
+        _rhs(t + c[s] * dt, z_stage, P, law, K, s, sysargs)
 
 
 @njit(**JIT)
 def integrate_fixed(z0, t0, dt, n_steps, record_every, a, b, c,
-                    plant, ctrl, dist, ref, law, bound, rec_t, rec_z, rec_o, z_end, step0=0,
+                    P, law, bound, rec_t, rec_z, rec_o, z_end, step0=0,
                     sysargs=None):
     """Fixed-step explicit RK (ode5 with the Dormand-Prince tableau).
 
@@ -1189,7 +1197,7 @@ def integrate_fixed(z0, t0, dt, n_steps, record_every, a, b, c,
     Notes
     -----
     Gives the bits of ``rk_step`` with ``closed_loop_rhs`` (the slow entry
-    points) at a fraction of the cost: the packs are prepared once, the
+    points) at a fraction of the cost: the record is formed once, the
     stages call ``_closed_loop`` on scalars, and a recorded f(t, z) is reused
     as the next step's first stage instead of being evaluated twice.
     """
@@ -1198,9 +1206,6 @@ def integrate_fixed(z0, t0, dt, n_steps, record_every, a, b, c,
     if (record_every < 1 or rec_t.shape[0] < n_need or rec_z.shape[0] < n_need
             or rec_o.shape[0] < n_need):
         raise ValueError("integrate_fixed: record arrays need n_steps // record_every + 1 rows")
-    q_arr = np.empty(N_Q)
-    prepare(plant, ctrl, dist, ref, q_arr)
-    q = _fast_pack(q_arr, sysargs)
     n = z0.shape[0]
     n_stages = len(b)
     K = np.empty((n_stages, n))
@@ -1208,7 +1213,7 @@ def integrate_fixed(z0, t0, dt, n_steps, record_every, a, b, c,
     z_stage = np.empty(n)
     t = t0 + step0 * dt
     # (1) f(t0, z0): the first record and the first stage of step 1
-    y_d, u, u_dot, h_d = _rhs(t, z, q, law, K, 0, sysargs)
+    y_d, u, u_dot, h_d = _rhs(t, z, P, law, K, 0, sysargs)
     _store(0, t, z, y_d, u, u_dot, h_d, rec_t, rec_z, rec_o)
     have_f = True
     n_rec = 1
@@ -1218,7 +1223,7 @@ def integrate_fixed(z0, t0, dt, n_steps, record_every, a, b, c,
             break
         # (2) one step of the tableau
         if not have_f:
-            _rhs(t, z, q, law, K, 0, sysargs)
+            _rhs(t, z, P, law, K, 0, sysargs)
         # the stages of _rk_stages, written out here: a call taking K, z and z_stage
         # counted three references a step (six atomic operations), even inlined
         for s in range(1, len(a)):
@@ -1227,7 +1232,7 @@ def integrate_fixed(z0, t0, dt, n_steps, record_every, a, b, c,
                 for j in range(s):
                     acc += _tableau_entry(a, s, j) * K[j, i]
                 z_stage[i] = z[i] + dt * acc
-            _rhs(t + c[s] * dt, z_stage, q, law, K, s, sysargs)
+            _rhs(t + c[s] * dt, z_stage, P, law, K, s, sysargs)
         for i in range(n):
             acc = 0.0
             for j in range(n_stages):
@@ -1238,7 +1243,7 @@ def integrate_fixed(z0, t0, dt, n_steps, record_every, a, b, c,
         status = _check(z, bound)
         # (3) record; f(t, z) doubles as the next step's first stage
         if status == STATUS_OK and step % record_every == 0:
-            y_d, u, u_dot, h_d = _rhs(t, z, q, law, K, 0, sysargs)
+            y_d, u, u_dot, h_d = _rhs(t, z, P, law, K, 0, sysargs)
             have_f = True
             _store(n_rec, t, z, y_d, u, u_dot, h_d, rec_t, rec_z, rec_o)
             n_rec += 1
@@ -1258,16 +1263,17 @@ def _error_norm(err, z, z_new, rtol, atol):
 
 
 @njit(**JIT)
-def integrate_adaptive(z0, t0, t_end, dt_record, a, b, c, e, P, rtol, atol,
-                       dt_first, dt_max, max_steps, plant, ctrl, dist, ref, law,
+def integrate_adaptive(z0, t0, t_end, dt_record, a, b, c, e, P_dense, rtol, atol,
+                       dt_first, dt_max, max_steps, P, law,
                        bound, rec_t, rec_z, rec_o, z_end, counters, sysargs=None):
     """Error-controlled Dormand-Prince 5(4) with dense output on a fixed grid.
 
-    ``a, b, c, e, P`` is the tableau as tuples (``ButcherTableau.adaptive_stages``).
+    ``a, b, c, e, P_dense`` is the tableau as tuples (``ButcherTableau.adaptive_stages``,
+    ``P_dense`` its ``P``); ``P`` is the loop's record (:class:`Loop`).
 
     Step control is scipy's RK45 (``SAFETY``, ``MIN_FACTOR``, ``MAX_FACTOR``
     from ``integrate.py`` arrive through ``counters[2:5]``); the 4th-order
-    continuous extension ``P`` of Dormand & Prince samples the solution at
+    continuous extension ``P_dense`` of Dormand & Prince samples the solution at
     ``t0 + k dt_record`` without shortening steps.
 
     ``counters`` on exit: [accepted steps, rhs evaluations, ...].
@@ -1276,9 +1282,6 @@ def integrate_adaptive(z0, t0, t_end, dt_record, a, b, c, e, P, rtol, atol,
     safety = counters[2]
     min_factor = counters[3]
     max_factor = counters[4]
-    q_arr = np.empty(N_Q)
-    prepare(plant, ctrl, dist, ref, q_arr)
-    q = _fast_pack(q_arr, sysargs)
     n = z0.shape[0]
     n_stages = len(b)
     order_err = 4.0  # error estimator order: step factor err^(-1/(order_err+1))
@@ -1290,7 +1293,7 @@ def integrate_adaptive(z0, t0, t_end, dt_record, a, b, c, e, P, rtol, atol,
     dz = np.empty((1, n))
     n_rec_max = rec_t.shape[0]
     t = t0
-    y_d, u, u_dot, h_d = _rhs(t, z, q, law, K, 0, sysargs)
+    y_d, u, u_dot, h_d = _rhs(t, z, P, law, K, 0, sysargs)
     _store(0, t, z, y_d, u, u_dot, h_d, rec_t, rec_z, rec_o)
     n_rec = 1
     n_eval = 2  # the first record and f(t0, z0) were two calls before reuse
@@ -1306,13 +1309,13 @@ def integrate_adaptive(z0, t0, t_end, dt_record, a, b, c, e, P, rtol, atol,
             status = STATUS_STEP_COLLAPSE
             break
         # (1) one Dormand-Prince step; stage 7 is f(t + dt, z_new) (FSAL)
-        _rk_stages(t, z, dt, a, c, q, law, K, z_stage, sysargs)
+        _rk_stages(t, z, dt, a, c, P, law, K, z_stage, sysargs)
         for i in range(n):
             acc = 0.0
             for j in range(n_stages):
                 acc += b[j] * K[j, i]
             z_new[i] = z[i] + dt * acc
-        _rhs(t + dt, z_new, q, law, K, n_stages, sysargs)
+        _rhs(t + dt, z_new, P, law, K, n_stages, sysargs)
         n_eval += n_stages
         # (2) embedded error estimate, weights e over all n_stages + 1 stages
         for i in range(n):
@@ -1336,14 +1339,14 @@ def integrate_adaptive(z0, t0, t_end, dt_record, a, b, c, e, P, rtol, atol,
             for i in range(n):
                 q_i = 0.0
                 s_pow = sigma
-                for m in range(len(P[0])):
+                for m in range(len(P_dense[0])):
                     acc = 0.0
                     for j in range(n_stages + 1):
-                        acc += K[j, i] * P[j][m]
+                        acc += K[j, i] * P_dense[j][m]
                     q_i += acc * s_pow
                     s_pow *= sigma
                 z_stage[i] = z[i] + dt * q_i
-            y_d, u, u_dot, h_d = _rhs(t_k, z_stage, q, law, dz, 0, sysargs)
+            y_d, u, u_dot, h_d = _rhs(t_k, z_stage, P, law, dz, 0, sysargs)
             _store(n_rec, t_k, z_stage, y_d, u, u_dot, h_d, rec_t, rec_z, rec_o)
             n_eval += 1
             n_rec += 1
@@ -1373,17 +1376,14 @@ def plant_response(t, u, plant, x0, h0, substeps, out_x, out_h):
     interval; each interval is split into ``substeps`` classical RK4 steps.
     No disturbance. Writes ``x`` (= y) and ``h`` at every sample time.
 
+    ``plant`` is the record :class:`BoucWenPlant` (``PlantParams.record()``,
+    ``bouc_wen_record``).
+
     Returns the number of samples written (less than ``len(t)`` when the
     state became non-finite, which the caller reports as divergence).
     """
     # (0) unpack the plant (1a)-(1b)
-    d_p = plant[P_D_P]
-    A_bw = plant[P_A_BW]
-    B_bw = plant[P_B_BW]
-    G_bw = plant[P_G_BW]
-    tau = plant[P_TAU]
-    A = -1.0 / tau
-    B = 1.0 / tau
+    d_p, A_bw, B_bw, G_bw, A, B = plant
     x = x0
     h = h0
     out_x[0] = x
@@ -1522,7 +1522,7 @@ def _lu_solve(M, piv, x):
 
 
 @njit(**JIT)
-def _jacobian(t, z, f0, q, law, J, f_t, z_pert, row, sysargs=None):
+def _jacobian(t, z, f0, P, law, J, f_t, z_pert, row, sysargs=None):
     """Forward-difference Jacobian df/dz (into ``J``) and df/dt (into ``f_t``)."""
     n = z.shape[0]
     for j in range(n):
@@ -1531,19 +1531,19 @@ def _jacobian(t, z, f0, q, law, J, f_t, z_pert, row, sysargs=None):
         delta = FD_REL * max(1.0, abs(z[j]))
         z_pert[j] = z[j] + delta
         delta = z_pert[j] - z[j]  # the step actually taken, in floating point
-        _rhs(t, z_pert, q, law, row, 0, sysargs)
+        _rhs(t, z_pert, P, law, row, 0, sysargs)
         for i in range(n):
             J[i, j] = (row[0, i] - f0[i]) / delta
         z_pert[j] = z[j]
     t_pert = t + FD_REL * max(1.0, abs(t))
     delta_t = t_pert - t
-    _rhs(t_pert, z, q, law, row, 0, sysargs)
+    _rhs(t_pert, z, P, law, row, 0, sysargs)
     for i in range(n):
         f_t[i] = (row[0, i] - f0[i]) / delta_t
 
 
 @njit(**ASSEMBLER)
-def _jacobian_corrected(t, z, q, J, f_t):
+def _jacobian_corrected(t, z, P, J, f_t):
     """Exact df/dz and df/dt of ``_closed_loop`` under the corrected law.
 
     Assembled from the partials that the units return with their values:
@@ -1559,18 +1559,19 @@ def _jacobian_corrected(t, z, q, J, f_t):
     h = z[Z_H]
     x_hat = z[Z_X_HAT]
     h_hat = z[Z_H_HAT]
-    s_phi, c_phi = sincos(q[Q_R_W] * t + q[Q_R_PHASE])
-    x_d, x_d_dot, x_d_ddot, x_d_dddot = _reference(t, s_phi, c_phi, q)
+    m = P.model
+    s_phi, c_phi = sincos(P.ref.w * t + P.ref.phase)
+    x_d, x_d_dot, x_d_ddot, x_d_dddot = _reference(t, s_phi, c_phi, P.ref)
     # (1) the law and its gradient
     u_dot, _, g = corrected_law(t, x, x_hat, h_hat, z[Z_U], z[Z_XI], x_d, x_d_dot, x_d_ddot,
-                                x_d_dddot, _model_of(q), _gains_of(q))
+                                x_d_dddot, m, P.gains)
     ud = (g[0], 0.0, g[1], g[2], g[3], g[4])   # d u_dot / dz in Z_* order (h unseen)
     ud_t = g[5]
     # (2) the hysteresis rates' partials: plant (1a) and the observer's model (4)
-    _, p_h, p_ud = bouc_wen_partials(h, u_dot, q[Q_A_BW], q[Q_B_BW], q[Q_G_BW])
-    _, _, m_h, m_ud = _observer(x_hat, h_hat, x, z[Z_U], u_dot, _model_of(q), q[Q_TWO_THETA],
-                                q[Q_THETA2_B])
-    _, _, ddx_t, ddh_t = _disturbances(t, q)
+    pl = P.plant
+    _, p_h, p_ud = bouc_wen_partials(h, u_dot, pl.A_bw, pl.B_bw, pl.G_bw)
+    _, _, m_h, m_ud = _observer(x_hat, h_hat, x, z[Z_U], u_dot, m, P.two_theta, P.theta2_B)
+    _, _, ddx_t, ddh_t = _disturbances(t, P.dist)
     # (3) rows: u_dot enters h (1a), h_hat (4) and u (Remark 2) through the chain rule
     for j in range(N_STATE):
         J[Z_X, j] = 0.0
@@ -1582,15 +1583,15 @@ def _jacobian_corrected(t, z, q, J, f_t):
     J[Z_H, Z_H] += p_h
     J[Z_H_HAT, Z_H_HAT] += m_h
     # (1b), eq. (4) first row and the innovation term, xi_dot = x - x_d: linear
-    J[Z_X, Z_X] = q[Q_A]
-    J[Z_X, Z_H] = -q[Q_B]
-    J[Z_X, Z_U] = q[Q_B] * q[Q_D_P]
-    J[Z_X_HAT, Z_X] = q[Q_TWO_THETA]
-    J[Z_X_HAT, Z_X_HAT] = q[Q_M_A] - q[Q_TWO_THETA]
-    J[Z_X_HAT, Z_H_HAT] = -q[Q_M_B]
-    J[Z_X_HAT, Z_U] = q[Q_M_B] * q[Q_M_D_P]
-    J[Z_H_HAT, Z_X] += -q[Q_THETA2_B]
-    J[Z_H_HAT, Z_X_HAT] += q[Q_THETA2_B]
+    J[Z_X, Z_X] = pl.A
+    J[Z_X, Z_H] = -pl.B
+    J[Z_X, Z_U] = pl.B * pl.d_p
+    J[Z_X_HAT, Z_X] = P.two_theta
+    J[Z_X_HAT, Z_X_HAT] = m.A - P.two_theta
+    J[Z_X_HAT, Z_H_HAT] = -m.B
+    J[Z_X_HAT, Z_U] = m.B * m.d_p
+    J[Z_H_HAT, Z_X] += -P.theta2_B
+    J[Z_H_HAT, Z_X_HAT] += P.theta2_B
     J[Z_XI, Z_X] = 1.0
     # (4) df/dt: the law (reference, dither) and the disturbance sines
     f_t[Z_X] = ddx_t
@@ -1659,7 +1660,7 @@ dense output's rate of ``u`` reaches the largest ``|u_dot|`` scored so far
 
 @njit(**JIT)
 def _sample_step(n_done, n_grid, t, t_new, dt, z, z_new, Dk, t0, dt_record, rot_c, rot_s,
-                 q, law, metrics_from, rec_t, rec_z, rec_o, z_k, err_max, err_sq, err_count,
+                 P, law, metrics_from, rec_t, rec_z, rec_o, z_k, err_max, err_sq, err_count,
                  u_max, u_dot_max, row, sysargs):
     """Grid points ``t0 + k dt_record`` in (t, t_new]: interpolate, record, score.
 
@@ -1689,7 +1690,7 @@ def _sample_step(n_done, n_grid, t, t_new, dt, z, z_new, Dk, t0, dt_record, rot_
         if t_k > t_new + 1e-12 * dt_record:
             break
         if first:
-            s_phi, c_phi = sincos(q[Q_R_W] * t_k + q[Q_R_PHASE])
+            s_phi, c_phi = sincos(P.ref.w * t_k + P.ref.phase)
             first = False
         else:
             s_phi, c_phi = s_phi * rot_c + c_phi * rot_s, c_phi * rot_c - s_phi * rot_s
@@ -1703,13 +1704,13 @@ def _sample_step(n_done, n_grid, t, t_new, dt, z, z_new, Dk, t0, dt_record, rot_
                              Dk[2, Z_X])
             u = _dense_value(theta, th1, z[Z_U], z_new[Z_U], Dk[0, Z_U], Dk[1, Z_U],
                              Dk[2, Z_U])
-            y_d = _reference(t_k, s_phi, c_phi, q)[0]
+            y_d = _reference(t_k, s_phi, c_phi, P.ref)[0]
             u_dot = 0.0
         else:
             # (1) the state there, from the step's dense output
             _rosenbrock_dense(theta, z, z_new, Dk, z_k)
             # (2) the law's outputs
-            y, y_d, u, u_dot, h_d = _outputs(t_k, z_k, s_phi, c_phi, q, law, row, sysargs)
+            y, y_d, u, u_dot, h_d = _outputs(t_k, z_k, s_phi, c_phi, P, law, row, sysargs)
             if n_done < rec_t.shape[0]:
                 _store(n_done, t_k, z_k, y_d, u, u_dot, h_d, rec_t, rec_z, rec_o)
         # (3) the metrics of the core contract
@@ -1726,7 +1727,7 @@ def _sample_step(n_done, n_grid, t, t_new, dt, z, z_new, Dk, t0, dt_record, rot_
 
 @njit(**JIT)
 def _integrate_rosenbrock(gamma, A, CC, C, D, H, order_err, z0, t0, t_end, dt_record, n_grid,
-                          rtol, atol, dt_first, dt_max, max_steps, plant, ctrl, dist, ref, law,
+                          rtol, atol, dt_first, dt_max, max_steps, P, law,
                           bound, metrics_from, rec_t, rec_z, rec_o, z_end, counters, metrics,
                           sysargs):
     """The error-controlled Rosenbrock driver of ``integrate_stiff``, for any tableau.
@@ -1735,9 +1736,6 @@ def _integrate_rosenbrock(gamma, A, CC, C, D, H, order_err, z0, t0, t_end, dt_re
     ``gamma, a, C, c, d, H, order_embedded``); the other arguments are those of
     ``integrate_stiff``.
     """
-    q_arr = np.empty(N_Q)
-    prepare(plant, ctrl, dist, ref, q_arr)
-    q = _fast_pack(q_arr, sysargs)
     n = z0.shape[0]
     n_stages = C.shape[0]
     z = z0.copy()
@@ -1752,11 +1750,11 @@ def _integrate_rosenbrock(gamma, A, CC, C, D, H, order_err, z0, t0, t_end, dt_re
     W = np.empty((n, n))
     f_t = np.empty(n)
     piv = np.empty(n, dtype=np.int64)
-    w_r = q[Q_R_W]
+    w_r = P.ref.w
     rot_c, rot_s = math.cos(w_r * dt_record), math.sin(w_r * dt_record)
     expo = 1.0 / (order_err + 1.0)
     t = t0
-    _rhs(t, z, q, law, f, 0, sysargs)
+    _rhs(t, z, P, law, f, 0, sysargs)
     for i in range(n):
         f[1, i] = f[0, i]
         z_new[i] = z[i]
@@ -1774,7 +1772,7 @@ def _integrate_rosenbrock(gamma, A, CC, C, D, H, order_err, z0, t0, t_end, dt_re
     n_jac = 0
     # (0) the first grid point is the initial state (a step of length 0)
     n_done, err_max, err_sq, err_count, u_max, u_dot_max = _sample_step(
-        n_done, n_grid, t, t, 1.0, z, z_new, Dk, t0, dt_record, rot_c, rot_s, q, law,
+        n_done, n_grid, t, t, 1.0, z, z_new, Dk, t0, dt_record, rot_c, rot_s, P, law,
         metrics_from, rec_t, rec_z, rec_o, z_k, err_max, err_sq, err_count, u_max, u_dot_max,
         row, sysargs)
     n_eval = 1
@@ -1797,14 +1795,15 @@ def _integrate_rosenbrock(gamma, A, CC, C, D, H, order_err, z0, t0, t_end, dt_re
             # the exact Jacobian leaves out the dither (C7): where it may act,
             # fall back to differences (h_hat as the law sees it, Remark 1)
             h_seen = z[_h_hat_index(sysargs)]
-            if q[Q_H_SAT] > 0.0:
-                h_seen = min(max(h_seen, -q[Q_H_SAT]), q[Q_H_SAT])
+            h_sat = P.gains.h_sat
+            if h_sat > 0.0:
+                h_seen = min(max(h_seen, -h_sat), h_sat)
             # the general path (any plant, any signal) always takes differences
             if (_is_fast(sysargs) and law == LAW_CORRECTED and STIFF_EXACT_JACOBIAN
-                    and dither_weight(h_seen, q) == 0.0):
-                _jacobian_corrected(t, z, q, J, f_t)
+                    and dither_weight(h_seen, P.model, P.gains) == 0.0):
+                _jacobian_corrected(t, z, P, J, f_t)
             else:
-                _jacobian(t, z, f[0], q, law, J, f_t, z_stage, row, sysargs)
+                _jacobian(t, z, f[0], P, law, J, f_t, z_stage, row, sysargs)
                 n_eval += n + 1
             n_jac += 1
             need_jac = False
@@ -1828,7 +1827,7 @@ def _integrate_rosenbrock(gamma, A, CC, C, D, H, order_err, z0, t0, t_end, dt_re
                     for j in range(s):
                         acc += A[s, j] * kk[j, i]
                     z_stage[i] = z[i] + acc
-                _rhs(t + C[s] * dt, z_stage, q, law, kk, s, sysargs)
+                _rhs(t + C[s] * dt, z_stage, P, law, kk, s, sysargs)
                 n_eval += 1
             for i in range(n):
                 acc = 0.0
@@ -1854,7 +1853,7 @@ def _integrate_rosenbrock(gamma, A, CC, C, D, H, order_err, z0, t0, t_end, dt_re
         t_new = t + dt
         if t_end - t_new < 1e-12 * max(1.0, abs(t_end)):
             t_new = t_end
-        _rhs(t_new, z_new, q, law, f, 1, sysargs)
+        _rhs(t_new, z_new, P, law, f, 1, sysargs)
         n_eval += 1
         if n_done < n_grid and t0 + n_done * dt_record <= t_new + 1e-12 * dt_record:
             if H.shape[0] == 0:
@@ -1867,7 +1866,7 @@ def _integrate_rosenbrock(gamma, A, CC, C, D, H, order_err, z0, t0, t_end, dt_re
                             acc += H[m, j] * kk[j, i]
                         Dk[m, i] = acc
             n_done, err_max, err_sq, err_count, u_max, u_dot_max = _sample_step(
-                n_done, n_grid, t, t_new, dt, z, z_new, Dk, t0, dt_record, rot_c, rot_s, q,
+                n_done, n_grid, t, t_new, dt, z, z_new, Dk, t0, dt_record, rot_c, rot_s, P,
                 law, metrics_from, rec_t, rec_z, rec_o, z_k, err_max, err_sq, err_count, u_max,
                 u_dot_max, row, sysargs)
         t = t_new
@@ -1909,7 +1908,7 @@ def _integrate_rosenbrock(gamma, A, CC, C, D, H, order_err, z0, t0, t_end, dt_re
 
 @njit(**JIT)
 def integrate_rodas5p(z0, t0, t_end, dt_record, n_grid, rtol, atol, dt_first, dt_max,
-                      max_steps, plant, ctrl, dist, ref, law, bound, metrics_from,
+                      max_steps, P, law, bound, metrics_from,
                      rec_t, rec_z, rec_o, z_end, counters, metrics, sysargs=None):
     """Error-controlled Rodas5P (order 5(4), L-stable) with on-the-fly metrics.
 
@@ -1920,14 +1919,14 @@ def integrate_rodas5p(z0, t0, t_end, dt_record, n_grid, rtol, atol, dt_first, dt
     """
     return _integrate_rosenbrock(
         RODAS5P_GAMMA, RODAS5P_A, RODAS5P_CC, RODAS5P_C, RODAS5P_D, RODAS5P_H, RODAS5P_ORDER_ERR,
-        z0, t0, t_end, dt_record, n_grid, rtol, atol, dt_first, dt_max, max_steps, plant, ctrl,
-        dist, ref, law, bound, metrics_from, rec_t, rec_z, rec_o, z_end, counters, metrics,
+        z0, t0, t_end, dt_record, n_grid, rtol, atol, dt_first, dt_max, max_steps, P, law,
+        bound, metrics_from, rec_t, rec_z, rec_o, z_end, counters, metrics,
         sysargs)
 
 
 @njit(**JIT)
 def integrate_rodas5(z0, t0, t_end, dt_record, n_grid, rtol, atol, dt_first, dt_max,
-                     max_steps, plant, ctrl, dist, ref, law, bound, metrics_from,
+                     max_steps, P, law, bound, metrics_from,
                      rec_t, rec_z, rec_o, z_end, counters, metrics, sysargs=None):
     """Error-controlled Rodas5 (order 5(4), L-stable) with on-the-fly metrics.
 
@@ -1937,14 +1936,14 @@ def integrate_rodas5(z0, t0, t_end, dt_record, n_grid, rtol, atol, dt_first, dt_
     """
     return _integrate_rosenbrock(
         RODAS5_GAMMA, RODAS5_A, RODAS5_CC, RODAS5_C, RODAS5_D, RODAS5_H, RODAS5_ORDER_ERR,
-        z0, t0, t_end, dt_record, n_grid, rtol, atol, dt_first, dt_max, max_steps, plant, ctrl,
-        dist, ref, law, bound, metrics_from, rec_t, rec_z, rec_o, z_end, counters, metrics,
+        z0, t0, t_end, dt_record, n_grid, rtol, atol, dt_first, dt_max, max_steps, P, law,
+        bound, metrics_from, rec_t, rec_z, rec_o, z_end, counters, metrics,
         sysargs)
 
 
 @njit(**JIT)
 def integrate_rodas4(z0, t0, t_end, dt_record, n_grid, rtol, atol, dt_first, dt_max,
-                     max_steps, plant, ctrl, dist, ref, law, bound, metrics_from,
+                     max_steps, P, law, bound, metrics_from,
                      rec_t, rec_z, rec_o, z_end, counters, metrics, sysargs=None):
     """Error-controlled Rodas4 (linearly implicit, L-stable) with on-the-fly metrics.
 
@@ -1972,8 +1971,8 @@ def integrate_rodas4(z0, t0, t_end, dt_record, n_grid, rtol, atol, dt_first, dt_
     """
     return _integrate_rosenbrock(
         RODAS4_GAMMA, RODAS4_A, RODAS4_CC, RODAS4_C, RODAS4_D, RODAS4_H, RODAS4_ORDER_ERR,
-        z0, t0, t_end, dt_record, n_grid, rtol, atol, dt_first, dt_max, max_steps, plant, ctrl,
-        dist, ref, law, bound, metrics_from, rec_t, rec_z, rec_o, z_end, counters, metrics,
+        z0, t0, t_end, dt_record, n_grid, rtol, atol, dt_first, dt_max, max_steps, P, law,
+        bound, metrics_from, rec_t, rec_z, rec_o, z_end, counters, metrics,
         sysargs)
 
 
@@ -1986,10 +1985,14 @@ STIFF_KERNELS = {"rodas5p": integrate_rodas5p, "rodas5": integrate_rodas5,
 
 
 @njit(**JIT)
-def integrate_stiff_rows(plants, ctrl, dist, ref, law, z0, t_end, dt_record, n_grid, rtol,
+def integrate_stiff_rows(plants, P, law, z0, t_end, dt_record, n_grid, rtol,
                          atol, dt_first, dt_max, max_steps, bound, metrics_from, scores,
                          status, t_stop, counters):
-    """``integrate_stiff`` for every row of ``plants`` (n, N_PLANT), metrics only.
+    """``integrate_stiff`` for every row of ``plants`` (n, 5), metrics only.
+
+    Row ``k`` = [d_p, A_bw, B_bw, G_bw, tau] is the true plant of run ``k``; the record
+    ``P`` (:class:`Loop`) gives the rest, its plant replaced per row inside the kernel
+    (``_with_plant``: ``A = -1/tau``, ``B = 1/tau`` formed as ``loop_record`` does).
 
     Row ``k`` writes ``scores[k]`` (see ``integrate_stiff``), ``status[k]``,
     ``t_stop[k]`` and ``counters[k]``. Rows are independent, so any split of
@@ -2004,7 +2007,7 @@ def integrate_stiff_rows(plants, ctrl, dist, ref, law, z0, t_end, dt_record, n_g
             scores[k, i] = 0.0
         n_pts, st, t_reached = integrate_stiff(
             z0, 0.0, t_end, dt_record, n_grid, rtol, atol, dt_first, dt_max, max_steps,
-            plants[k], ctrl, dist, ref, law, bound, metrics_from, rec_t, rec_z, rec_o,
+            _with_plant(P, plants[k]), law, bound, metrics_from, rec_t, rec_z, rec_o,
             z_end, counters[k], scores[k])
         status[k] = st
         t_stop[k] = t_reached

@@ -1,6 +1,6 @@
 """Closed-loop assembly, the Result object, metrics and divergence reporting.
 
-A :class:`Scenario` holds everything a run needs as parameter packs; the
+A :class:`Scenario` holds everything a run needs (``Scenario.loop()``: the kernels' record); the
 drivers in ``_kernels.py`` integrate it; :func:`run` wraps the output in a
 frozen :class:`Result` with the metrics of the core contract.
 
@@ -224,15 +224,17 @@ class Scenario:
         return (M.KERNEL_KIND[self.plant.kind], self.plant.kernel_pack(),
                 self.layout.kernel_array(), ref, d_x, d_h, volt)
 
-    def packs(self):
-        """(plant, ctrl, dist, ref) float64 arrays for the kernels."""
-        ctrl = np.zeros(K.N_CTRL)
-        ctrl[:K.N_PLANT] = self.model.to_array()
-        LAWS[self.controller].fill(ctrl, self.law_gains)
-        # a non-Bouc-Wen plant lives in sysargs(); the fast pack gets the model
+    def loop(self):
+        """The continuous loop's record for the kernels (``_kernels.Loop``), formed once.
+
+        The true plant, the controller's model, the law's gains (``Law.params``), the
+        observer's gain, the sine reference and the disturbance sines, every derived
+        constant computed by ``_kernels.loop_record``.
+        """
+        # a non-Bouc-Wen plant lives in sysargs(); the record's plant field gets the model
         plant = self.plant if type(self.plant) is PlantParams else self.model
-        return (plant.to_array(), ctrl, self.disturbance.to_array(),
-                self.reference.to_array())
+        return K.loop_record(plant, self.model, LAWS[self.controller].params(self.law_gains),
+                             self.disturbance, self.reference)
 
 
 def make_scenario(set=1, controller="corrected", disturbance="none", *, params=None,
@@ -483,7 +485,7 @@ def run(scenario, t_end=10.0, dt=1e-4, solver="ode5", *, record_dt=None, rtol=1e
     """
     rtol, atol = _check_run_options(t_end, dt, solver, record_dt, rtol, atol, dt_max, bound,
                                     max_steps, memory_limit, metrics_from)
-    plant, ctrl, dist, ref = scenario.packs()
+    P = scenario.loop()
     z0 = scenario.initial_state()
     n_z = z0.shape[0]
     z_end = np.empty(n_z)
@@ -498,7 +500,7 @@ def run(scenario, t_end=10.0, dt=1e-4, solver="ode5", *, record_dt=None, rtol=1e
         n, status, t_stop = guard.call_interruptibly(
             K.STIFF_KERNELS.get(solver, K.integrate_stiff), z0, 0.0,
             float(t_end), float(dt_rec), n_rec, float(rtol), float(atol), 1e-6,
-            float(dt_max or t_end), int(max_steps), plant, ctrl, dist, ref, scenario.law,
+            float(dt_max or t_end), int(max_steps), P, scenario.law,
             float(bound), float(metrics_from), rec_t, rec_z, rec_o, z_end, counters, scores,
             *extra)
         stats.update(steps=int(counters[0]), rhs_evaluations=int(counters[1]),
@@ -512,7 +514,7 @@ def run(scenario, t_end=10.0, dt=1e-4, solver="ode5", *, record_dt=None, rtol=1e
         n, status, t_stop = guard.call_interruptibly(
             K.integrate_adaptive, z0, 0.0, float(t_end), float(dt_rec), *tab.adaptive_stages,
             float(rtol), float(atol), 1e-6, float(dt_max or t_end), int(max_steps),
-            plant, ctrl, dist, ref, scenario.law, float(bound), rec_t, rec_z, rec_o,
+            P, scenario.law, float(bound), rec_t, rec_z, rec_o,
             z_end, counters, *extra)
         stats.update(steps=int(counters[0]), rhs_evaluations=int(counters[1]),
                      rtol=rtol, atol=atol)
@@ -530,7 +532,7 @@ def run(scenario, t_end=10.0, dt=1e-4, solver="ode5", *, record_dt=None, rtol=1e
         rec_t, rec_z, rec_o = np.empty(n_rec), np.empty((n_rec, n_z)), np.empty((n_rec, K.N_OUT))
         n, status, t_stop, _ = guard.integrate_fixed_chunked(
             z0, 0.0, float(dt), n_steps, every, *tab.stages,
-            plant, ctrl, dist, ref, scenario.law, float(bound), rec_t, rec_z, rec_o, z_end,
+            P, scenario.law, float(bound), rec_t, rec_z, rec_o, z_end,
             **({} if scenario.fast else {"sysargs": extra[0]}))
         stats.update(steps=n_steps if status == K.STATUS_OK else int(round(t_stop / dt)),
                      rhs_evaluations=(tab.b.shape[0]) * int(round(t_stop / dt)), dt=dt)

@@ -191,9 +191,8 @@ def monte_carlo(n_runs=1000, set=1, controller="corrected", spread=0.2, seed=0, 
     _require_fast(scenario, "monte_carlo")
     plants = _plants(scenario.plant, n_runs, spread, seed, draw)
     n_runs = plants.shape[0]
-    _, ctrl, dist, ref = scenario.packs()
     n_grid = int(math.floor(t_end / record_dt + 1e-9)) + 1
-    job = (ctrl, dist, ref, scenario.law, scenario.initial.to_state(), float(t_end),
+    job = (scenario.loop(), scenario.law, scenario.initial.to_state(), float(t_end),
            float(record_dt), n_grid, float(rtol), float(atol), 1e-6, float(dt_max or t_end),
            int(max_steps), float(bound), float(metrics_from))
     workers = guard.usable_cores() if workers is None else workers
@@ -432,7 +431,7 @@ def run_long(set=1, controller="corrected", disturbance="none", t_end=3600.0, dt
     tab = FIXED_SOLVERS.get(solver)
     if tab is not None and check_stability:
         guard.check_fixed_step(scenario, solver, dt, t_end, bound)
-    plant, ctrl, dist, ref = scenario.packs()
+    P = scenario.loop()
     z = scenario.initial.to_state()
     z_end = np.empty(K.N_STATE)
     per_chunk = max(every, int(round(chunk_s / unit)) // every * every)
@@ -448,7 +447,7 @@ def run_long(set=1, controller="corrected", disturbance="none", t_end=3600.0, dt
                     bar[0].update(bar[1], completed=min(steps_done * dt, t_end))
             chunk_steps = min(per_chunk, max(1, guard.FIXED_CHUNK_EVALUATIONS // tab.b.shape[0]))
             n_done, status, t_reached, calls = guard.integrate_fixed_chunked(
-                z, 0.0, float(dt), n_units, every, *tab.stages, plant, ctrl, dist, ref,
+                z, 0.0, float(dt), n_units, every, *tab.stages, P,
                 scenario.law, float(bound), rec_t, rec_z, rec_o, z_end, chunk_steps=chunk_steps,
                 on_chunk=advance)
             steps = n_units if status == K.STATUS_OK else int(round(t_reached / dt))
@@ -463,7 +462,7 @@ def run_long(set=1, controller="corrected", disturbance="none", t_end=3600.0, dt
             counters, scores = np.zeros(4), np.zeros(5)
             n, status, t_reached = guard.call_interruptibly(
                 K.integrate_stiff, z, t0, t0 + m * unit, float(record_dt), m + 1, float(rtol),
-                float(atol), 1e-6, float(chunk_s), 10**9, plant, ctrl, dist, ref, scenario.law,
+                float(atol), 1e-6, float(chunk_s), 10**9, P, scenario.law,
                 float(bound), float(metrics_from), c_t, c_z, c_o, z_end, counters, scores)
             stats["steps"] += int(counters[0])
             stats["rhs_evaluations"] += int(counters[1])

@@ -138,7 +138,7 @@ def simulate_response(t, u, plant, noise_um=0.0, seed=None, h0=0.0, x0=0.0,
     u = np.ascontiguousarray(u, dtype=float)
     x = np.empty_like(t)
     h = np.empty_like(t)
-    n = K.plant_response(t, u, plant.to_array(), float(x0), float(h0), int(substeps), x, h)
+    n = K.plant_response(t, u, plant.record(), float(x0), float(h0), int(substeps), x, h)
     if n < t.size:
         raise PiezoloopError(f"the plant diverged at t = {t[n]:.6g} s: its Bouc-Wen set is "
                              "outside the bounded class for this input")

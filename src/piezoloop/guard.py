@@ -220,7 +220,7 @@ def check_record_memory(rows, dt_record, limit=None, suggest_run_long=True):
 
 # --- fixed-step stability ---------------------------------------------------------------------
 
-def closed_loop_jacobian(t, z, packs, law):
+def closed_loop_jacobian(t, z, P, law):
     """Forward-difference Jacobian (1/s) of ``closed_loop_rhs`` at ``(t, z)``.
 
     One-sided like the stiff kernel's, so a kink of the law (``|u_dot|``,
@@ -228,13 +228,13 @@ def closed_loop_jacobian(t, z, packs, law):
     """
     n = z.shape[0]
     f0, f, out = np.empty(n), np.empty(n), np.empty(K.N_OUT)
-    K.closed_loop_rhs(t, z, *packs, law, f0, out)
+    K.closed_loop_rhs(t, z, P, law, f0, out)
     J = np.empty((n, n))
     for j in range(n):
         h = JACOBIAN_REL_STEP * max(1.0, abs(z[j]))
         zp = z.copy()
         zp[j] += h
-        K.closed_loop_rhs(t, zp, *packs, law, f, out)
+        K.closed_loop_rhs(t, zp, P, law, f, out)
         # a degenerate plant (tau = 1e-300) gives f = inf: J holds NaN then,
         # which the stability check reads as "no limit known", without a warning
         with np.errstate(invalid="ignore", over="ignore"):
@@ -243,7 +243,7 @@ def closed_loop_jacobian(t, z, packs, law):
 
 
 def probe_states(scenario, t_end, bound, stiff=False):
-    """``(t, z, packs, dt)``: ``STABILITY_PROBE_POINTS`` states over ``STABILITY_PROBE_S`` s.
+    """``(t, z, P, dt)``: ``STABILITY_PROBE_POINTS`` states over ``STABILITY_PROBE_S`` s.
 
     From ode5 at a step ``dt`` of at most ``STABILITY_PROBE_STEP``, whatever the step
     being checked: the run's own compiled kernel, so the check compiles nothing more
@@ -252,7 +252,7 @@ def probe_states(scenario, t_end, bound, stiff=False):
     for that step (:func:`fixed_step_limit` decides). Stops early where the loop
     diverges.
     """
-    packs = scenario.packs()
+    P = scenario.loop()
     t_p = min(t_end, STABILITY_PROBE_S)
     n = STABILITY_PROBE_POINTS
     rec_t, rec_z, rec_o = np.empty(n), np.empty((n, K.N_STATE)), np.empty((n, K.N_OUT))
@@ -260,24 +260,24 @@ def probe_states(scenario, t_end, bound, stiff=False):
     if stiff:
         dt = math.nan
         n_done, _, _ = K.integrate_stiff(
-            z0, 0.0, t_p, t_p / (n - 1), n, 1e-6, 1e-6, 1e-6, t_p, 100_000, *packs,
+            z0, 0.0, t_p, t_p / (n - 1), n, 1e-6, 1e-6, 1e-6, t_p, 100_000, P,
             scenario.law, float(bound), 0.0, rec_t, rec_z, rec_o, z_end, np.zeros(4),
             np.zeros(5))
     else:
         every = max(1, int(math.ceil(t_p / (n - 1) / STABILITY_PROBE_STEP)))
         dt = t_p / ((n - 1) * every)
         n_done, status, _ = K.integrate_fixed(
-            z0, 0.0, dt, (n - 1) * every, every, *DORMAND_PRINCE.stages, *packs,
+            z0, 0.0, dt, (n - 1) * every, every, *DORMAND_PRINCE.stages, P,
             scenario.law, float(bound), rec_t, rec_z, rec_o, z_end, 0)
         if status != K.STATUS_OK:
             dt = math.inf   # the probe's own step failed, or the loop diverges: ask stiff
-    return rec_t[:max(n_done, 1)], rec_z[:max(n_done, 1)], packs, dt
+    return rec_t[:max(n_done, 1)], rec_z[:max(n_done, 1)], P, dt
 
 
 def _probe_eigenvalues(scenario, t_end, bound, stiff):
     """Eigenvalues (1/s) of the loop linearised at each probed state (rows); the probe's step."""
-    ts, zs, packs, dt = probe_states(scenario, t_end, bound, stiff)
-    jacobians = [closed_loop_jacobian(t, z, packs, scenario.law) for t, z in zip(ts, zs)]
+    ts, zs, P, dt = probe_states(scenario, t_end, bound, stiff)
+    jacobians = [closed_loop_jacobian(t, z, P, scenario.law) for t, z in zip(ts, zs)]
     # a parameter at the edge of float64 (tau = 1e-300) gives an infinite slope:
     # no eigenvalue to judge the step by there, and the run reports what follows
     jacobians = [J for J in jacobians if np.isfinite(J).all()]
@@ -291,17 +291,29 @@ _STEP_LIMITS = {}
 _STEP_LIMITS_LOCK = threading.Lock()
 
 
+def _floats(record):
+    """The floats of a nested record (``_kernels.Loop``), depth first."""
+    out = []
+    for v in record:
+        if isinstance(v, tuple):
+            out.extend(_floats(v))
+        else:
+            out.append(v)
+    return out
+
+
 def _step_limit_key(scenario, solver, t_end, bound):
     """Everything :func:`fixed_step_limit` reads, as a hashable key.
 
-    The probe integrates ``scenario.packs()`` with ``scenario.law`` from
+    The probe integrates ``scenario.loop()`` with ``scenario.law`` from
     ``scenario.initial`` over ``min(t_end, STABILITY_PROBE_S)`` within ``bound``, and
-    linearises ``closed_loop_rhs`` on the same packs: the limit is a function of these
-    numbers (their bytes) and of the module's probe constants, nothing else.
+    linearises ``closed_loop_rhs`` on the same record: the limit is a function of these
+    numbers (their bytes: 0.0 and -0.0 differ) and of the module's probe constants,
+    nothing else.
     """
-    packs = tuple(np.ascontiguousarray(p, dtype=float).tobytes() for p in scenario.packs())
+    record = np.array(_floats(scenario.loop()), dtype=float).tobytes()
     z0 = np.ascontiguousarray(scenario.initial.to_state(), dtype=float).tobytes()
-    return (solver, int(scenario.law), packs, z0, float(min(t_end, STABILITY_PROBE_S)),
+    return (solver, int(scenario.law), record, z0, float(min(t_end, STABILITY_PROBE_S)),
             float(bound), STABILITY_PROBE_S, STABILITY_PROBE_POINTS, STABILITY_PROBE_STEP,
             JACOBIAN_REL_STEP)
 
@@ -309,7 +321,7 @@ def _step_limit_key(scenario, solver, t_end, bound):
 def fixed_step_limit(scenario, solver, t_end=math.inf, bound=1e6):
     """Stability limit of a fixed-step ``solver`` on this loop, s, and the eigenvalue setting it.
 
-    The answer is kept per loop (:func:`_step_limit_key`: the packs, the law, the initial
+    The answer is kept per loop (:func:`_step_limit_key`: the loop record, the law, the initial
     state, the probed horizon and the bound, at most ``STEP_LIMIT_CACHE_SIZE`` loops), so
     the repeated runs of one loop (a study, a benchmark, ``dt`` changed) probe it once:
     the probe, eleven Jacobians and their eigenvalues cost about 3.6 ms of a 10 s ode5
@@ -411,10 +423,9 @@ def classify_divergence(scenario, status, t_stop, t_end, solver, dt, bound, reas
     if solver not in FIXED_SOLVERS:
         return "loop", reason
     t_ref = min(t_end, 2.0 * t_stop + 1.0)
-    plant, ctrl, dist, ref = scenario.packs()
     _, ref_status, _ = call_interruptibly(
         K.integrate_stiff, scenario.initial.to_state(), 0.0, t_ref, t_ref, 2, 1e-6, 1e-6, 1e-6,
-        t_ref, 10_000_000, plant, ctrl, dist, ref, scenario.law, float(bound), 0.0,
+        t_ref, 10_000_000, scenario.loop(), scenario.law, float(bound), 0.0,
         np.empty(0), np.empty((0, K.N_STATE)), np.empty((0, K.N_OUT)), np.empty(K.N_STATE),
         np.zeros(4), np.zeros(5))
     if ref_status != K.STATUS_OK:
@@ -461,7 +472,7 @@ def call_interruptibly(kernel, *args):
     return box["out"]
 
 
-def integrate_fixed_chunked(z0, t0, dt, n_steps, every, a, b, c, plant, ctrl, dist, ref, law,
+def integrate_fixed_chunked(z0, t0, dt, n_steps, every, a, b, c, P, law,
                             bound, rec_t, rec_z, rec_o, z_end, chunk_steps=None, on_chunk=None,
                             **kernel_kw):
     """``K.integrate_fixed`` in calls of at most ``chunk_steps`` steps, same arguments and bits.
@@ -493,9 +504,8 @@ def integrate_fixed_chunked(z0, t0, dt, n_steps, every, a, b, c, plant, ctrl, di
     chunk_steps = max(1, int(chunk_steps))
     if n_steps <= chunk_steps:
         # step0 always passed (an int): an omitted one would compile the driver once more
-        n, status, t = K.integrate_fixed(z0, t0, dt, n_steps, every, a, b, c, plant, ctrl, dist,
-                                         ref, law, bound, rec_t, rec_z, rec_o, z_end, 0,
-                                         **kernel_kw)
+        n, status, t = K.integrate_fixed(z0, t0, dt, n_steps, every, a, b, c, P, law, bound,
+                                         rec_t, rec_z, rec_o, z_end, 0, **kernel_kw)
         if on_chunk is not None:
             on_chunk(n_steps)
         return n, status, t, 1
@@ -510,14 +520,14 @@ def integrate_fixed_chunked(z0, t0, dt, n_steps, every, a, b, c, plant, ctrl, di
             # (a) whole recording intervals, straight into the record from row `row`
             m = min(chunk_steps // every, left // every) * every
             n, status, t = K.integrate_fixed(
-                z, t0, dt, m, every, a, b, c, plant, ctrl, dist, ref, law, bound,
+                z, t0, dt, m, every, a, b, c, P, law, bound,
                 rec_t[row:], rec_z[row:], rec_o[row:], z_end, step0=done, **kernel_kw)
             n_rec = row + n
         else:
             # (b) part of one interval: record only the call's ends, keep the end if recorded
             m = min(chunk_steps, (row + 1) * every - done, left)
             n, status, t = K.integrate_fixed(
-                z, t0, dt, m, m, a, b, c, plant, ctrl, dist, ref, law, bound,
+                z, t0, dt, m, m, a, b, c, P, law, bound,
                 s_t, s_z, s_o, z_end, step0=done, **kernel_kw)
             if done == 0:
                 rec_t[0], rec_z[0], rec_o[0] = s_t[0], s_z[0], s_o[0]

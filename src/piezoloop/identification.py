@@ -192,8 +192,7 @@ def simulate_model(t, u, params, h0=0.0, y_offset=0.0, x0=None, substeps=SUBSTEP
     x0 = 0.0 if x0 is None else float(x0)
     params = to_pack("params", params, PlantParams) if isinstance(params, (PlantParams, Mapping)) \
         else PlantParams(*params)
-    n = K.plant_response(t, u, params.to_array(), x0, float(h0), int(substeps),
-                         x, h)
+    n = K.plant_response(t, u, params.record(), x0, float(h0), int(substeps), x, h)
     x[n:] = np.nan
     return x + y_offset
 

@@ -57,7 +57,13 @@ class PlantParams(NamedTuple):
         return 1.0 / self.tau
 
     def to_array(self):
+        """``[d_p, A_bw, B_bw, G_bw, tau]``: the parameter vector (``monte_carlo``'s draws)."""
         return np.array([self.d_p, self.A_bw, self.B_bw, self.G_bw, self.tau], dtype=float)
+
+    def record(self):
+        """The kernels' plant record (``_kernels.BoucWenPlant``: ``A = -1/tau``, ``B = 1/tau``
+        formed once), for ``plant_response``."""
+        return K.bouc_wen_record(self.d_p, self.A_bw, self.B_bw, self.G_bw, self.tau)
 
     # --- the hysteresis-model interface (``piezoloop.models``) ---------------
     kind = "bouc-wen"
@@ -208,9 +214,6 @@ class Reference(NamedTuple):
     frequency: float = 0.1
     offset: float = 0.0
     phase: float = 0.0
-
-    def to_array(self):
-        return np.array([self.amplitude, self.frequency, self.offset, self.phase], dtype=float)
 
 
 class Disturbance(NamedTuple):

@@ -47,10 +47,10 @@ def cases():
 def evaluate(kw, t, z):
     """dz and out of ``closed_loop_rhs`` at every (t, z)."""
     sc = make_scenario(warn=False, **kw)
-    plant, ctrl, dist, ref = sc.packs()
+    P = sc.loop()
     dz, out = np.empty((t.size, 6)), np.empty((t.size, K.N_OUT))
     for i in range(t.size):
-        K.closed_loop_rhs(t[i], z[i], plant, ctrl, dist, ref, sc.law, dz[i], out[i])
+        K.closed_loop_rhs(t[i], z[i], P, sc.law, dz[i], out[i])
     return dz, out
 
 

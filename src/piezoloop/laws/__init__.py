@@ -2,7 +2,7 @@
 
 Each law is one module holding its gain type (a frozen NamedTuple with only
 the gains it uses, units in its docstring, field names = TOML keys), its
-checks, how it fills the controller pack and its kernel unit in
+checks, its parameters of the loop record (``Law.params``) and its kernel unit in
 ``_kernels`` (the one assembler ``_kernels._closed_loop`` composes plant,
 observer and law). :data:`LAWS` is the registry from which
 ``simulate.CONTROLLERS``, the CLI's ``--controller`` choices and gain flags

@@ -13,7 +13,7 @@ def gain_key(name):
 
 @dataclass(frozen=True)
 class Law:
-    """A control law as a unit: its gains, their checks, its kernel and its pack.
+    """A control law as a unit: its gains, their checks, its kernel and its parameters.
 
     Attributes
     ----------
@@ -27,9 +27,10 @@ class Law:
     check : callable
         ``check(gains) -> gains``: fields as floats, ranges checked;
         PiezoloopError naming the gain.
-    fill : callable
-        ``fill(ctrl, gains)``: the law's slots of the controller pack
-        (``_kernels.C_*``); the other slots stay as they are (0).
+    params : callable
+        ``params(gains) -> _kernels.LawParams``: the law's parameters of the
+        continuous loop's record (``_kernels.loop_record`` forms the derived
+        constants); the ones the law does not use stay 0.
     kernel : callable
         The numba law unit in ``_kernels`` (``corrected_law``, ...), for the
         docs and the tests; the assembler ``_closed_loop`` calls it by ``law_id``.
@@ -41,7 +42,7 @@ class Law:
     law_id: int
     gains: type
     check: Callable
-    fill: Callable
+    params: Callable
     kernel: Callable
     summary: str
 

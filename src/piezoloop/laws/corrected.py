@@ -68,16 +68,14 @@ def check(g):
     return CorrectedGains(**vals)
 
 
-def fill(ctrl, g):
-    """The corrected law's slots of the controller pack."""
-    ctrl[K.C_KAPPA_1], ctrl[K.C_THETA] = g.kappa_1, g.theta
-    ctrl[K.C_KAPPA_I], ctrl[K.C_LAMBDA] = g.kappa_I, g.lambda_
-    ctrl[K.C_B_MIN], ctrl[K.C_H_SAT] = g.b_min, g.h_sat
-    ctrl[K.C_DITHER_AMP], ctrl[K.C_DITHER_FREQ] = g.dither_V, g.dither_hz
-    ctrl[K.C_B_WARN] = g.b_warn
+def params(g):
+    """The corrected law's parameters of the loop record (``_kernels.LawParams``)."""
+    return K.LawParams(kappa_1=g.kappa_1, theta=g.theta, kappa_I=g.kappa_I, lambda_=g.lambda_,
+                       b_min=g.b_min, h_sat=g.h_sat, dither_amp=g.dither_V,
+                       dither_freq=g.dither_hz, b_warn=g.b_warn)
 
 
 CORRECTED = Law(name="corrected", law_id=K.LAW_CORRECTED, gains=CorrectedGains, check=check,
-                fill=fill, kernel=K.corrected_law,
+                params=params, kernel=K.corrected_law,
                 summary="PI tracking of v = d_p u - h with an inner loop on v_hat "
                         "(docs/corrected-law.md)")

@@ -44,12 +44,12 @@ def check(g):
     return OpenLoopGains(**vals)
 
 
-def fill(ctrl, g):
-    """The open loop's slots of the controller pack: the voltage sine and theta."""
-    ctrl[K.C_U_AMP], ctrl[K.C_U_FREQ] = g.u_amplitude, g.u_frequency
-    ctrl[K.C_THETA] = g.theta
+def params(g):
+    """The open loop's parameters of the loop record (``_kernels.LawParams``): the voltage
+    sine and theta."""
+    return K.LawParams(u_amp=g.u_amplitude, u_freq=g.u_frequency, theta=g.theta)
 
 
 OPEN_LOOP = Law(name="open-loop", law_id=K.LAW_OPEN_LOOP, gains=OpenLoopGains, check=check,
-                fill=fill, kernel=K.open_loop_law,
+                params=params, kernel=K.open_loop_law,
                 summary="a voltage signal, no feedback (the observer still runs)")

@@ -47,13 +47,11 @@ def check(g):
     return PublishedGains(**vals)
 
 
-def fill(ctrl, g):
-    """The published law's slots of the controller pack."""
-    ctrl[K.C_K_1], ctrl[K.C_K_2] = g.k_1, g.k_2
-    ctrl[K.C_KAPPA_1], ctrl[K.C_THETA] = g.kappa_1, g.theta
-    ctrl[K.C_H_SAT] = g.h_sat
+def params(g):
+    """The published law's parameters of the loop record (``_kernels.LawParams``)."""
+    return K.LawParams(k_1=g.k_1, k_2=g.k_2, kappa_1=g.kappa_1, theta=g.theta, h_sat=g.h_sat)
 
 
 PUBLISHED = Law(name="published", law_id=K.LAW_PUBLISHED, gains=PublishedGains, check=check,
-                fill=fill, kernel=K.published_law,
+                params=params, kernel=K.published_law,
                 summary="virtual control (8) and the output-feedback law (21), as printed")

@@ -19,7 +19,7 @@ The coded sign turns out to be the one that stabilises the loop for Table I
 (``docs/corrected-law.md``, section 4).
 
 The law runs on the printed law's kernel unit ``_kernels.published_law``:
-:func:`fill` writes ``-kappa_1`` into its ``kappa_1`` slot, so
+:func:`params` puts ``-kappa_1`` into its ``kappa_1``, so
 ``published-as-coded`` with ``kappa_1 = k`` is ``published`` with
 ``kappa_1 = -k``, bit for bit.
 
@@ -78,12 +78,12 @@ def check(g):
     return PublishedAsCodedGains(*published.check(g))
 
 
-def fill(ctrl, g):
-    """The printed law's slots of the controller pack, with ``-kappa_1`` in its kappa_1 slot."""
-    published.fill(ctrl, g._replace(kappa_1=printed_kappa_1(g.kappa_1)))
+def params(g):
+    """The printed law's parameters of the loop record, with ``-kappa_1`` as its kappa_1."""
+    return published.params(g._replace(kappa_1=printed_kappa_1(g.kappa_1)))
 
 
 PUBLISHED_AS_CODED = Law(
     name="published-as-coded", law_id=K.LAW_PUBLISHED, gains=PublishedAsCodedGains,
-    check=check, fill=fill, kernel=K.published_law,
+    check=check, params=params, kernel=K.published_law,
     summary="the published law with (A - kappa_1) in (8), as its authors coded it")

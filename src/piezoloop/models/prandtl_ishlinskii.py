@@ -252,7 +252,7 @@ def bouc_wen_loop(params, amplitude, frequency=0.1, samples_per_period=2000, per
     t = np.linspace(0.0, periods / frequency, n + 1)
     u = amplitude * np.sin(2.0 * np.pi * frequency * t)
     out_x, out_h = np.empty(n + 1), np.empty(n + 1)
-    K.plant_response(t, u, params.to_array(), 0.0, 0.0, 4, out_x, out_h)
+    K.plant_response(t, u, params.record(), 0.0, 0.0, 4, out_x, out_h)
     return u, params.d_p * u - out_h
 
 
