@@ -29,7 +29,7 @@ inlining for the laws and the assemblers (typed once, see below).
 ``fastmath`` stays off: it would let LLVM drop the NaN checks that
 divergence detection relies on.
 
-The drivers take the record ``P`` and call ``_closed_loop``/``_law`` on scalars;
+The drivers take the record ``P`` and call the one assembler ``_rhs_row``;
 ``closed_loop_rhs`` and ``control_law`` are the same equations behind one call each.
 """
 
@@ -236,7 +236,7 @@ def dither_wave(cycles):
     return dither_wave_partials(cycles)[0]
 
 
-# --- the laws: one unit each, composed by one assembler (_closed_loop) --------
+# --- the laws: one unit each, composed by one assembler (_rhs_row) --------
 # A law unit is a pure function of the controller's inputs (y, its own states,
 # the reference) and the loop's records; it returns u_dot (V/s) and h_d (µm).
 # Its Python side (gain type, validation, TOML keys, how it fills the pack) is
@@ -350,12 +350,14 @@ class DisturbanceSines(NamedTuple):
 class Loop(NamedTuple):
     """The continuous loop's record: every parameter the drivers read, formed once.
 
-    plant (:class:`BoucWenPlant`, the true plant; on the general path the plant is
-    in ``sysargs`` and this field is unused), model (:class:`LawModel`, the
+    plant (:class:`BoucWenPlant`, the true plant, or :class:`GeneralPlant`, any model of
+    ``models.KINDS``), model (:class:`LawModel`, the
     controller's and observer's), gains (:class:`LawGains`), the observer's gain
     S^-1 C^T = [two_theta, -theta2_B] of eq. (3) (two_theta = 2 theta in 1/s,
-    theta2_B = theta^2 / B), ref (:class:`SineReference`) and dist
-    (:class:`DisturbanceSines`). Built by :func:`loop_record`.
+    theta2_B = theta^2 / B), ref (:class:`SineReference`, or :class:`SignalReference`) and
+    dist (:class:`DisturbanceSines`, or :class:`SignalDisturbances`). Built by
+    :func:`loop_record` (``api.Scenario.loop``); the field types choose the blocks the
+    assembler ``_rhs_row`` calls, at compile time.
     """
 
     plant: BoucWenPlant
@@ -451,7 +453,7 @@ def open_loop_law(t, g):
     """Open loop: the voltage u = U sin(w_u t) (V) and its rate u_dot (V/s), in closed form.
 
     ``g`` is the loop's :class:`LawGains`. The fast path's voltage sine (``u_amp, u_w,
-    u_aw``); the general path evaluates any voltage signal pack instead (``_rhs_row_gen``).
+    u_aw``); with a :class:`SignalReference` the voltage pack is evaluated instead (``_voltage``).
     """
     w_u = g.u_w
     return g.u_amp * math.sin(w_u * t), g.u_aw * math.cos(w_u * t)
@@ -590,14 +592,14 @@ def _reference(t, s_phi, c_phi, r):
 def _law(t, y, x_hat, h_hat, u, xi, s_phi, c_phi, P, law):
     """The controller of ``control_law`` on scalars: (y_d, u, u_dot, h_d).
 
-    ``s_phi, c_phi`` are sin and cos of the reference phase ``w t + phase``;
-    drivers on a uniform grid can supply them by rotation instead of calls.
-    The single-sine reference of the record ``P`` (:class:`Loop`; the fast path).
+    ``s_phi, c_phi`` are sin and cos of the reference phase ``w t + phase`` of a
+    :class:`SineReference` (``_ref_phase``; drivers on a uniform grid can supply them by
+    rotation instead of calls); a reference given as signal packs ignores them.
     """
     # (1) reference x_d, x_d_dot, x_d_ddot (y_d = x_d since C = 1)
-    x_d, x_d_dot, x_d_ddot, _ = _reference(t, s_phi, c_phi, P.ref)
+    x_d, x_d_dot, x_d_ddot, _ = _ref_eval(P.ref, t, s_phi, c_phi)
     if law == LAW_OPEN_LOOP:
-        u_ol, u_dot = open_loop_law(t, P.gains)
+        u_ol, u_dot = _voltage(P, t)
         return x_d, u_ol, u_dot, math.nan
     return _law_xd(t, y, x_hat, h_hat, u, xi, x_d, x_d_dot, x_d_ddot, P, law)
 
@@ -654,63 +656,13 @@ def _observer(x_hat, h_hat, y, u, u_dot, m, two_theta, theta2_B):
     return x_hat_dot, g + theta2_B * innovation, g_h, g_ud
 
 
-@njit(**ASSEMBLER)
-def _closed_loop(t, x, h, x_hat, h_hat, u_state, xi, s_phi, c_phi, P, law):
-    """The assembler: plant, observer and law on the loop's record, returning scalars.
-
-    Takes the state as scalars (``z`` in ``Z_*`` order: ``x, h, x_hat, h_hat``
-    in µm, the integrator ``u_state`` in V, ``xi`` in µm s) and the record ``P``
-    (:class:`Loop`, by value): nothing reference-counted crosses the call,
-    which LLVM inlines (``ASSEMBLER``).
-
-    Returns ``(x_dot, h_dot, x_hat_dot, h_hat_dot, u_dot_state, xi_dot, y_d,
-    u, u_dot, h_d)``: the six entries of ``dz`` in ``Z_*`` order, then the
-    law's outputs (``closed_loop_rhs``).
-    """
-    # (0) unpack: the true plant and the disturbance sines
-    d_p, A_bw, B_bw, G_bw, A, B = P.plant
-    d = P.dist
-    # (1) the controller sets u_dot from y and its own states
-    y_d, u, u_dot, h_d = _law(t, x, x_hat, h_hat, u_state, xi, s_phi, c_phi, P, law)
-    delta_x, _ = _offset_sine(t, d.x_off, d.x_amp, d.x_omega, d.x_phase)
-    delta_h, _ = _offset_sine(t, d.h_off, d.h_amp, d.h_omega, d.h_phase)
-    # (2) plant: eq. (1a) hysteresis, eq. (1b) linear dynamics
-    h_dot = bouc_wen_rate(h, u_dot, A_bw, B_bw, G_bw) + delta_h
-    x_dot = A * x + B * (d_p * u - h) + delta_x
-    # (3) observer, eq. (4)
-    x_hat_dot, h_hat_dot, _, _ = _observer(x_hat, h_hat, x, u, u_dot, P.model, P.two_theta,
-                                           P.theta2_B)
-    # (4) controller states: u is the integral of u_dot (Remark 2), xi of x_tilde
-    u_state_dot = u_dot if law != LAW_OPEN_LOOP else 0.0
-    xi_dot = (x - y_d) if law == LAW_CORRECTED else 0.0
-    return x_dot, h_dot, x_hat_dot, h_hat_dot, u_state_dot, xi_dot, y_d, u, u_dot, h_d
-
-
-@njit(**ASSEMBLER)
-def _rhs_row(t, z, P, law, K, s):
-    """f(t, z) into ``K[s]``; returns (y_d, u, u_dot, h_d)."""
-    s_phi, c_phi = sincos(P.ref.w * t + P.ref.phase)
-    (K[s, Z_X], K[s, Z_H], K[s, Z_X_HAT], K[s, Z_H_HAT], K[s, Z_U], K[s, Z_XI],
-     y_d, u, u_dot, h_d) = _closed_loop(
-         t, z[Z_X], z[Z_H], z[Z_X_HAT], z[Z_H_HAT], z[Z_U], z[Z_XI], s_phi, c_phi, P, law)
-    return y_d, u, u_dot, h_d
-
-
-# --- the general path: any plant model, any reference and disturbance signal --
-# The drivers take an optional last argument ``sysargs``. ``None`` (or left
-# out) selects the fast path above: a Bouc-Wen plant, the single-sine
-# reference and the sine disturbances of the record ``P``, exactly the code
-# (and bits) of Section V. A tuple selects the general path; the choice is
-# made by numba's typing (``@overload`` on the argument's type), so the fast
-# path's machine code does not contain the general one and pays nothing:
-#
-#   sysargs = (kind, pk, lay, ref, d_x, d_h, volt)
-#     kind  plant model, KIND_* below
-#     pk    the model's kernel pack (PK_* layouts below)
-#     lay   int64 state layout [x, first model state, end of plant block,
-#           x_hat, h_hat, u, xi] (``simulate.Layout``)
-#     ref, d_x, d_h, volt   signal packs (SIG_* layouts) of x_d (µm),
-#           delta_x, delta_h (µm/s) and the open-loop voltage u (V)
+# --- the general path's blocks: any plant model, any reference and disturbance signal --
+# One assembler (``_rhs_row`` below) serves both: the blocks it calls are chosen by
+# numba's typing from the record's field types (``@overload`` on the type), so the
+# paper's configuration -- a ``BoucWenPlant``, a ``SineReference`` and
+# ``DisturbanceSines`` -- is one specialisation whose machine code holds nothing of
+# the other, and any model of ``models.KINDS`` (``GeneralPlant``) with signal packs
+# (``SignalReference``, ``SignalDisturbances``; SIG_* layouts) the other.
 KIND_BOUC_WEN, KIND_GENERALIZED_BOUC_WEN, KIND_PRANDTL_ISHLINSKII = 0, 1, 2
 # plant packs: every kind starts with the linear stage (1b), A = -1/tau, B = 1/tau
 PK_A, PK_B = 0, 1
@@ -950,89 +902,6 @@ def _plant_rates(z, u, u_dot, delta_x, delta_h, kind, pk, lay, dz):
     return plant_rate(kind, z, u, u_dot, delta_x, delta_h, pk, lay, dz)
 
 
-@njit(**ASSEMBLER)
-def _rhs_row_gen(t, z, P, law, K, s, sysargs):
-    """f(t, z) of the general path into ``K[s]``; returns (y_d, u, u_dot, h_d).
-
-    The steps of ``_closed_loop`` with the plant, reference and disturbances
-    of ``sysargs`` and the state layout ``lay``.
-    """
-    kind, pk, lay, ref, d_x, d_h, volt = sysargs
-    dz = K[s]
-    y = z[lay[L_X]]
-    x_hat = z[lay[L_X_HAT]]
-    h_hat = z[lay[L_H_HAT]]
-    # (1) the controller sets u_dot from y and its own states
-    x_d, x_d_dot, x_d_ddot = signal_eval(ref, t)
-    if law == LAW_OPEN_LOOP:
-        u, u_dot, _ = signal_eval(volt, t)
-        y_d, h_d = x_d, math.nan
-    else:
-        y_d, u, u_dot, h_d = _law_xd(t, y, x_hat, h_hat, z[lay[L_U]], z[lay[L_XI]],
-                                     x_d, x_d_dot, x_d_ddot, P, law)
-    delta_x = signal_eval(d_x, t)[0]
-    delta_h = signal_eval(d_h, t)[0]
-    # (2) plant: its hysteresis model and (1b)
-    _plant_rates(z, u, u_dot, delta_x, delta_h, kind, pk, lay, dz)
-    # (3) observer, eq. (4), on the controller's Bouc-Wen model
-    dz[lay[L_X_HAT]], dz[lay[L_H_HAT]], _, _ = _observer(x_hat, h_hat, y, u, u_dot, P.model,
-                                                         P.two_theta, P.theta2_B)
-    # (4) controller states: u (Remark 2) and xi
-    dz[lay[L_U]] = u_dot if law != LAW_OPEN_LOOP else 0.0
-    dz[lay[L_XI]] = (y - y_d) if law == LAW_CORRECTED else 0.0
-    return y_d, u, u_dot, h_d
-
-
-def _is_fast(sysargs):
-    """True when ``sysargs`` selects the fast path (a compile-time constant in numba)."""
-    return sysargs is None
-
-
-@overload(_is_fast, inline="always")
-def _is_fast_overload(sysargs):
-    fast = isinstance(sysargs, (types.NoneType, types.Omitted))
-    return lambda sysargs: fast
-
-
-def _rhs(t, z, P, law, K, s, sysargs):
-    """f(t, z) into ``K[s]`` on the fast or the general path; returns (y_d, u, u_dot, h_d)."""
-    if sysargs is None:
-        return _rhs_row(t, z, P, law, K, s)
-    return _rhs_row_gen(t, z, P, law, K, s, sysargs)
-
-
-@overload(_rhs, inline="always")
-def _rhs_overload(t, z, P, law, K, s, sysargs):
-    if isinstance(sysargs, (types.NoneType, types.Omitted)):
-        return lambda t, z, P, law, K, s, sysargs: _rhs_row(t, z, P, law, K, s)
-    return lambda t, z, P, law, K, s, sysargs: _rhs_row_gen(t, z, P, law, K, s, sysargs)
-
-
-def _outputs(t, z, s_phi, c_phi, P, law, row, sysargs):
-    """(y, y_d, u, u_dot, h_d) of the law at a state; the general path evaluates f into ``row``."""
-    if sysargs is None:
-        y_d, u, u_dot, h_d = _law(t, z[Z_X], z[Z_X_HAT], z[Z_H_HAT], z[Z_U], z[Z_XI],
-                                  s_phi, c_phi, P, law)
-        return z[Z_X], y_d, u, u_dot, h_d
-    y_d, u, u_dot, h_d = _rhs_row_gen(t, z, P, law, row, 0, sysargs)
-    return z[sysargs[2][L_X]], y_d, u, u_dot, h_d
-
-
-@overload(_outputs, inline="always")
-def _outputs_overload(t, z, s_phi, c_phi, P, law, row, sysargs):
-    if isinstance(sysargs, (types.NoneType, types.Omitted)):
-        def fast(t, z, s_phi, c_phi, P, law, row, sysargs):
-            y_d, u, u_dot, h_d = _law(t, z[Z_X], z[Z_X_HAT], z[Z_H_HAT], z[Z_U], z[Z_XI],
-                                      s_phi, c_phi, P, law)
-            return z[Z_X], y_d, u, u_dot, h_d
-        return fast
-
-    def general(t, z, s_phi, c_phi, P, law, row, sysargs):
-        y_d, u, u_dot, h_d = _rhs_row_gen(t, z, P, law, row, 0, sysargs)
-        return z[sysargs[2][L_X]], y_d, u, u_dot, h_d
-    return general
-
-
 def _tableau_entry(a, s, j):
     """``a[s, j]`` of a tableau given as an array or as a tuple of tuples."""
     return a[s][j]
@@ -1045,17 +914,209 @@ def _tableau_entry_overload(a, s, j):
     return lambda a, s, j: a[s][j]
 
 
-def _h_hat_index(sysargs):
-    """Index of h_hat in the state vector."""
-    return Z_H_HAT if sysargs is None else sysargs[2][L_H_HAT]
+class GeneralPlant(NamedTuple):
+    """A plant model of ``models.KINDS`` on the general path, through its registered rate.
+
+    kind (its kernel code, ``models.KERNEL_KIND``), pk (its ``kernel_pack()``), lay (the
+    int64 state layout [x, first model state, end of plant block, x_hat, h_hat, u, xi],
+    ``api.Layout.kernel_array()``).
+    """
+
+    kind: int
+    pk: object
+    lay: object
 
 
-@overload(_h_hat_index, inline="always")
-def _h_hat_index_overload(sysargs):
-    if isinstance(sysargs, (types.NoneType, types.Omitted)):
-        return lambda sysargs: Z_H_HAT
-    return lambda sysargs: sysargs[2][L_H_HAT]
+class SignalReference(NamedTuple):
+    """The reference x_d (µm) and the open loop's voltage u (V) as signal packs (SIG_*)."""
 
+    ref: object
+    volt: object
+
+
+class SignalDisturbances(NamedTuple):
+    """delta_x and delta_h (µm/s) as signal packs (SIG_*)."""
+
+    d_x: object
+    d_h: object
+
+
+def _is(ty, cls):
+    """Whether the numba type ``ty`` is the NamedTuple class ``cls``."""
+    return getattr(ty, "instance_class", None) is cls
+
+
+def _field(P, name):
+    """The numba type of field ``name`` of the record type ``P``."""
+    return P.types[P.fields.index(name)]
+
+
+def _is_fast(P):
+    """True for the paper's configuration (a compile-time constant in numba)."""
+    return isinstance(P.plant, BoucWenPlant) and isinstance(P.ref, SineReference)
+
+
+@overload(_is_fast, inline="always")
+def _is_fast_overload(P):
+    fast = _is(_field(P, "plant"), BoucWenPlant) and _is(_field(P, "ref"), SineReference)
+    return lambda P: fast
+
+
+def _state_index(plant):
+    """Indices of (x, x_hat, h_hat, u, xi) in the state vector (compiled code only)."""
+    raise NotImplementedError("_state_index runs only in compiled code")
+
+
+@overload(_state_index, inline="always")
+def _state_index_overload(plant):
+    if _is(plant, BoucWenPlant):
+        return lambda plant: (Z_X, Z_X_HAT, Z_H_HAT, Z_U, Z_XI)
+    return lambda plant: (plant.lay[L_X], plant.lay[L_X_HAT], plant.lay[L_H_HAT],
+                          plant.lay[L_U], plant.lay[L_XI])
+
+
+def _ref_phase(ref, t):
+    """(sin, cos) of a sine reference's phase ``w t + phase``; (0, 1) for signal packs."""
+    raise NotImplementedError("_ref_phase runs only in compiled code")
+
+
+@overload(_ref_phase, inline="always")
+def _ref_phase_overload(ref, t):
+    if _is(ref, SineReference):
+        return lambda ref, t: sincos(ref.w * t + ref.phase)
+    return lambda ref, t: (0.0, 1.0)
+
+
+def _ref_w(ref):
+    """A sine reference's ``w`` (rad/s; the grid's phase rotation), 0 for signal packs."""
+    raise NotImplementedError("_ref_w runs only in compiled code")
+
+
+@overload(_ref_w, inline="always")
+def _ref_w_overload(ref):
+    if _is(ref, SineReference):
+        return lambda ref: ref.w
+    return lambda ref: 0.0
+
+
+def _ref_eval(ref, t, s_phi, c_phi):
+    """x_d and three derivatives (µm, µm/s, ...): :func:`_reference` on a sine's phase, or
+    ``signal_eval`` of the pack (its third derivative 0: only the fast path's exact
+    Jacobian reads it)."""
+    raise NotImplementedError("_ref_eval runs only in compiled code")
+
+
+@overload(_ref_eval, inline="always")
+def _ref_eval_overload(ref, t, s_phi, c_phi):
+    if _is(ref, SineReference):
+        return lambda ref, t, s_phi, c_phi: _reference(t, s_phi, c_phi, ref)
+
+    def packs(ref, t, s_phi, c_phi):
+        x_d, x_d_dot, x_d_ddot = signal_eval(ref.ref, t)
+        return x_d, x_d_dot, x_d_ddot, 0.0
+    return packs
+
+
+def _voltage(P, t):
+    """The open loop's (u, u_dot) in V, V/s: the gains' sine, or the voltage pack."""
+    raise NotImplementedError("_voltage runs only in compiled code")
+
+
+@overload(_voltage, inline="always")
+def _voltage_overload(P, t):
+    if _is(_field(P, "ref"), SineReference):
+        return lambda P, t: open_loop_law(t, P.gains)
+
+    def packs(P, t):
+        u, u_dot, _ = signal_eval(P.ref.volt, t)
+        return u, u_dot
+    return packs
+
+
+def _dist_eval(dist, t):
+    """(delta_x, delta_h) in µm/s: the sines, or the packs."""
+    raise NotImplementedError("_dist_eval runs only in compiled code")
+
+
+@overload(_dist_eval, inline="always")
+def _dist_eval_overload(dist, t):
+    if _is(dist, DisturbanceSines):
+        def sines(dist, t):
+            delta_x, _ = _offset_sine(t, dist.x_off, dist.x_amp, dist.x_omega, dist.x_phase)
+            delta_h, _ = _offset_sine(t, dist.h_off, dist.h_amp, dist.h_omega, dist.h_phase)
+            return delta_x, delta_h
+        return sines
+    return lambda dist, t: (signal_eval(dist.d_x, t)[0], signal_eval(dist.d_h, t)[0])
+
+
+def _plant_block(plant, z, u, u_dot, delta_x, delta_h, K, s):
+    """The plant's rates into ``K[s]``: (1a)-(1b), or the registered model's rate."""
+    raise NotImplementedError("_plant_block runs only in compiled code")
+
+
+@overload(_plant_block, inline="always")
+def _plant_block_overload(plant, z, u, u_dot, delta_x, delta_h, K, s):
+    if _is(plant, BoucWenPlant):
+        def bouc_wen(plant, z, u, u_dot, delta_x, delta_h, K, s):
+            d_p, A_bw, B_bw, G_bw, A, B = plant
+            h = z[Z_H]
+            # eq. (1a) hysteresis, eq. (1b) linear dynamics
+            K[s, Z_H] = bouc_wen_rate(h, u_dot, A_bw, B_bw, G_bw) + delta_h
+            K[s, Z_X] = A * z[Z_X] + B * (d_p * u - h) + delta_x
+        return bouc_wen
+
+    def registered(plant, z, u, u_dot, delta_x, delta_h, K, s):
+        _plant_rates(z, u, u_dot, delta_x, delta_h, plant.kind, plant.pk, plant.lay, K[s])
+    return registered
+
+
+def _exact_jacobian(t, z, P, J, f_t):
+    """``_jacobian_corrected`` for the paper's configuration (compiled code only; the other
+    specialisation is never called: the drivers test ``_is_fast`` first)."""
+    raise NotImplementedError("_exact_jacobian runs only in compiled code")
+
+
+@overload(_exact_jacobian, inline="always")
+def _exact_jacobian_overload(t, z, P, J, f_t):
+    if _is(_field(P, "plant"), BoucWenPlant) and _is(_field(P, "ref"), SineReference):
+        return lambda t, z, P, J, f_t: _jacobian_corrected(t, z, P, J, f_t)
+    return lambda t, z, P, J, f_t: None
+
+
+@njit(**ASSEMBLER)
+def _rhs_row(t, z, P, law, K, s):
+    """The assembler: f(t, z) of the closed loop into ``K[s]``; returns (y_d, u, u_dot, h_d).
+
+    Plant, observer and law on the loop's record ``P`` (:class:`Loop`, by value), the
+    blocks chosen by the record's field types (see above); ``z`` in the plant's layout
+    (``Z_*`` for a :class:`BoucWenPlant`: ``x, h, x_hat, h_hat`` in µm, ``u`` in V, ``xi``
+    in µm s). Inlined by LLVM into the drivers (``ASSEMBLER``).
+    """
+    i_x, i_xh, i_hh, i_u, i_xi = _state_index(P.plant)
+    y = z[i_x]
+    x_hat = z[i_xh]
+    h_hat = z[i_hh]
+    s_phi, c_phi = _ref_phase(P.ref, t)
+    # (1) the controller sets u_dot from y and its own states
+    y_d, u, u_dot, h_d = _law(t, y, x_hat, h_hat, z[i_u], z[i_xi], s_phi, c_phi, P, law)
+    delta_x, delta_h = _dist_eval(P.dist, t)
+    # (2) plant: its hysteresis model and (1b)
+    _plant_block(P.plant, z, u, u_dot, delta_x, delta_h, K, s)
+    # (3) observer, eq. (4), on the controller's Bouc-Wen model
+    K[s, i_xh], K[s, i_hh], _, _ = _observer(x_hat, h_hat, y, u, u_dot, P.model, P.two_theta,
+                                             P.theta2_B)
+    # (4) controller states: u is the integral of u_dot (Remark 2), xi of x_tilde
+    K[s, i_u] = u_dot if law != LAW_OPEN_LOOP else 0.0
+    K[s, i_xi] = (y - y_d) if law == LAW_CORRECTED else 0.0
+    return y_d, u, u_dot, h_d
+
+
+@njit(**ASSEMBLER)
+def _outputs(t, z, s_phi, c_phi, P, law):
+    """(y, y_d, u, u_dot, h_d) of the law at a state (the plant's rates not evaluated)."""
+    i_x, i_xh, i_hh, i_u, i_xi = _state_index(P.plant)
+    y_d, u, u_dot, h_d = _law(t, z[i_x], z[i_xh], z[i_hh], z[i_u], z[i_xi], s_phi, c_phi, P, law)
+    return z[i_x], y_d, u, u_dot, h_d
 
 
 @njit(**JIT)
@@ -1063,14 +1124,13 @@ def control_law(t, z, P, law, out):
     """Controller output ``u_dot`` (V/s) and the desired ``h_d`` (µm).
 
     Writes ``out[O_Y], out[O_Y_D], out[O_U], out[O_U_DOT], out[O_H_D]``. Uses only the
-    measurement ``y = z[Z_X]`` (1c) and the controller's own states
-    (observer estimates, ``u``, ``xi``) and record fields (``P.model``, ``P.gains``,
-    ``P.ref``): never the plant's hidden ``h``. The equations are in ``_law``.
+    measurement ``y`` (1c) and the controller's own states (observer estimates, ``u``,
+    ``xi``) and record fields (``P.model``, ``P.gains``, ``P.ref``): never the plant's
+    hidden ``h``. The equations are in ``_law``.
     """
-    phi = P.ref.w * t + P.ref.phase
-    y_d, u, u_dot, h_d = _law(t, z[Z_X], z[Z_X_HAT], z[Z_H_HAT], z[Z_U], z[Z_XI],
-                              math.sin(phi), math.cos(phi), P, law)
-    out[O_Y] = z[Z_X]
+    s_phi, c_phi = _ref_phase(P.ref, t)
+    y, y_d, u, u_dot, h_d = _outputs(t, z, s_phi, c_phi, P, law)
+    out[O_Y] = y
     out[O_Y_D] = y_d
     out[O_U] = u
     out[O_U_DOT] = u_dot
@@ -1082,15 +1142,11 @@ def closed_loop_rhs(t, z, P, law, dz, out):
     """Time derivative of the closed-loop state ``z`` into ``dz``.
 
     ``P`` is the loop's record (:class:`Loop`); ``out`` (length ``N_OUT``) receives
-    the outputs of ``control_law``. The equations are in ``_closed_loop``, which the
-    drivers call directly.
+    the outputs of ``control_law``. The equations are in the assembler ``_rhs_row``,
+    which the drivers call directly.
     """
-    phi = P.ref.w * t + P.ref.phase
-    (dz[Z_X], dz[Z_H], dz[Z_X_HAT], dz[Z_H_HAT], dz[Z_U], dz[Z_XI],
-     y_d, u, u_dot, h_d) = _closed_loop(
-         t, z[Z_X], z[Z_H], z[Z_X_HAT], z[Z_H_HAT], z[Z_U], z[Z_XI], math.sin(phi),
-         math.cos(phi), P, law)
-    out[O_Y] = z[Z_X]
+    y_d, u, u_dot, h_d = _rhs_row(t, z, P, law, dz.reshape((1, dz.shape[0])), 0)
+    out[O_Y] = z[_state_index(P.plant)[0]]
     out[O_Y_D] = y_d
     out[O_U] = u
     out[O_U_DOT] = u_dot
@@ -1154,7 +1210,7 @@ def _store(k, t, z, y_d, u, u_dot, h_d, rec_t, rec_z, rec_o):
 
 
 @njit(**ASSEMBLER)
-def _rk_stages(t, z, dt, a, c, P, law, K, z_stage, sysargs):
+def _rk_stages(t, z, dt, a, c, P, law, K, z_stage):
     """Stages 2..s of an explicit RK step into ``K[1:]`` (``K[0]`` = f(t, z)).
 
     ``a`` and ``c`` are ``ButcherTableau.stages``: tuples, whose lengths are
@@ -1167,13 +1223,12 @@ def _rk_stages(t, z, dt, a, c, P, law, K, z_stage, sysargs):
             for j in range(s):
                 acc += _tableau_entry(a, s, j) * K[j, i]
             z_stage[i] = z[i] + dt * acc
-        _rhs(t + c[s] * dt, z_stage, P, law, K, s, sysargs)
+        _rhs_row(t + c[s] * dt, z_stage, P, law, K, s)
 
 
 @njit(**JIT)
 def integrate_fixed(z0, t0, dt, n_steps, record_every, a, b, c,
-                    P, law, bound, rec_t, rec_z, rec_o, z_end, step0=0,
-                    sysargs=None):
+                    P, law, bound, rec_t, rec_z, rec_o, z_end, step0=0):
     """Fixed-step explicit RK (ode5 with the Dormand-Prince tableau).
 
     ``a, b, c`` is the tableau (``ButcherTableau.stages``: tuples for ode5, arrays
@@ -1198,7 +1253,7 @@ def integrate_fixed(z0, t0, dt, n_steps, record_every, a, b, c,
     -----
     Gives the bits of ``rk_step`` with ``closed_loop_rhs`` (the slow entry
     points) at a fraction of the cost: the record is formed once, the
-    stages call ``_closed_loop`` on scalars, and a recorded f(t, z) is reused
+    stages call the assembler ``_rhs_row``, and a recorded f(t, z) is reused
     as the next step's first stage instead of being evaluated twice.
     """
     # numba does not check bounds: a record too short would write past it
@@ -1213,7 +1268,7 @@ def integrate_fixed(z0, t0, dt, n_steps, record_every, a, b, c,
     z_stage = np.empty(n)
     t = t0 + step0 * dt
     # (1) f(t0, z0): the first record and the first stage of step 1
-    y_d, u, u_dot, h_d = _rhs(t, z, P, law, K, 0, sysargs)
+    y_d, u, u_dot, h_d = _rhs_row(t, z, P, law, K, 0)
     _store(0, t, z, y_d, u, u_dot, h_d, rec_t, rec_z, rec_o)
     have_f = True
     n_rec = 1
@@ -1223,7 +1278,7 @@ def integrate_fixed(z0, t0, dt, n_steps, record_every, a, b, c,
             break
         # (2) one step of the tableau
         if not have_f:
-            _rhs(t, z, P, law, K, 0, sysargs)
+            _rhs_row(t, z, P, law, K, 0)
         # the stages of _rk_stages, written out here: a call taking K, z and z_stage
         # counted three references a step (six atomic operations), even inlined
         for s in range(1, len(a)):
@@ -1232,7 +1287,7 @@ def integrate_fixed(z0, t0, dt, n_steps, record_every, a, b, c,
                 for j in range(s):
                     acc += _tableau_entry(a, s, j) * K[j, i]
                 z_stage[i] = z[i] + dt * acc
-            _rhs(t + c[s] * dt, z_stage, P, law, K, s, sysargs)
+            _rhs_row(t + c[s] * dt, z_stage, P, law, K, s)
         for i in range(n):
             acc = 0.0
             for j in range(n_stages):
@@ -1243,7 +1298,7 @@ def integrate_fixed(z0, t0, dt, n_steps, record_every, a, b, c,
         status = _check(z, bound)
         # (3) record; f(t, z) doubles as the next step's first stage
         if status == STATUS_OK and step % record_every == 0:
-            y_d, u, u_dot, h_d = _rhs(t, z, P, law, K, 0, sysargs)
+            y_d, u, u_dot, h_d = _rhs_row(t, z, P, law, K, 0)
             have_f = True
             _store(n_rec, t, z, y_d, u, u_dot, h_d, rec_t, rec_z, rec_o)
             n_rec += 1
@@ -1265,7 +1320,7 @@ def _error_norm(err, z, z_new, rtol, atol):
 @njit(**JIT)
 def integrate_adaptive(z0, t0, t_end, dt_record, a, b, c, e, P_dense, rtol, atol,
                        dt_first, dt_max, max_steps, P, law,
-                       bound, rec_t, rec_z, rec_o, z_end, counters, sysargs=None):
+                       bound, rec_t, rec_z, rec_o, z_end, counters):
     """Error-controlled Dormand-Prince 5(4) with dense output on a fixed grid.
 
     ``a, b, c, e, P_dense`` is the tableau as tuples (``ButcherTableau.adaptive_stages``,
@@ -1293,7 +1348,7 @@ def integrate_adaptive(z0, t0, t_end, dt_record, a, b, c, e, P_dense, rtol, atol
     dz = np.empty((1, n))
     n_rec_max = rec_t.shape[0]
     t = t0
-    y_d, u, u_dot, h_d = _rhs(t, z, P, law, K, 0, sysargs)
+    y_d, u, u_dot, h_d = _rhs_row(t, z, P, law, K, 0)
     _store(0, t, z, y_d, u, u_dot, h_d, rec_t, rec_z, rec_o)
     n_rec = 1
     n_eval = 2  # the first record and f(t0, z0) were two calls before reuse
@@ -1309,13 +1364,13 @@ def integrate_adaptive(z0, t0, t_end, dt_record, a, b, c, e, P_dense, rtol, atol
             status = STATUS_STEP_COLLAPSE
             break
         # (1) one Dormand-Prince step; stage 7 is f(t + dt, z_new) (FSAL)
-        _rk_stages(t, z, dt, a, c, P, law, K, z_stage, sysargs)
+        _rk_stages(t, z, dt, a, c, P, law, K, z_stage)
         for i in range(n):
             acc = 0.0
             for j in range(n_stages):
                 acc += b[j] * K[j, i]
             z_new[i] = z[i] + dt * acc
-        _rhs(t + dt, z_new, P, law, K, n_stages, sysargs)
+        _rhs_row(t + dt, z_new, P, law, K, n_stages)
         n_eval += n_stages
         # (2) embedded error estimate, weights e over all n_stages + 1 stages
         for i in range(n):
@@ -1346,7 +1401,7 @@ def integrate_adaptive(z0, t0, t_end, dt_record, a, b, c, e, P_dense, rtol, atol
                     q_i += acc * s_pow
                     s_pow *= sigma
                 z_stage[i] = z[i] + dt * q_i
-            y_d, u, u_dot, h_d = _rhs(t_k, z_stage, P, law, dz, 0, sysargs)
+            y_d, u, u_dot, h_d = _rhs_row(t_k, z_stage, P, law, dz, 0)
             _store(n_rec, t_k, z_stage, y_d, u, u_dot, h_d, rec_t, rec_z, rec_o)
             n_eval += 1
             n_rec += 1
@@ -1522,7 +1577,7 @@ def _lu_solve(M, piv, x):
 
 
 @njit(**JIT)
-def _jacobian(t, z, f0, P, law, J, f_t, z_pert, row, sysargs=None):
+def _jacobian(t, z, f0, P, law, J, f_t, z_pert, row):
     """Forward-difference Jacobian df/dz (into ``J``) and df/dt (into ``f_t``)."""
     n = z.shape[0]
     for j in range(n):
@@ -1531,20 +1586,20 @@ def _jacobian(t, z, f0, P, law, J, f_t, z_pert, row, sysargs=None):
         delta = FD_REL * max(1.0, abs(z[j]))
         z_pert[j] = z[j] + delta
         delta = z_pert[j] - z[j]  # the step actually taken, in floating point
-        _rhs(t, z_pert, P, law, row, 0, sysargs)
+        _rhs_row(t, z_pert, P, law, row, 0)
         for i in range(n):
             J[i, j] = (row[0, i] - f0[i]) / delta
         z_pert[j] = z[j]
     t_pert = t + FD_REL * max(1.0, abs(t))
     delta_t = t_pert - t
-    _rhs(t_pert, z, P, law, row, 0, sysargs)
+    _rhs_row(t_pert, z, P, law, row, 0)
     for i in range(n):
         f_t[i] = (row[0, i] - f0[i]) / delta_t
 
 
 @njit(**ASSEMBLER)
 def _jacobian_corrected(t, z, P, J, f_t):
-    """Exact df/dz and df/dt of ``_closed_loop`` under the corrected law.
+    """Exact df/dz and df/dt of ``_rhs_row`` (the paper's configuration) under the corrected law.
 
     Assembled from the partials that the units return with their values:
     ``corrected_law`` (d u_dot / d(y, x_hat, h_hat, u, xi, t), the dither
@@ -1661,7 +1716,7 @@ dense output's rate of ``u`` reaches the largest ``|u_dot|`` scored so far
 @njit(**JIT)
 def _sample_step(n_done, n_grid, t, t_new, dt, z, z_new, Dk, t0, dt_record, rot_c, rot_s,
                  P, law, metrics_from, rec_t, rec_z, rec_o, z_k, err_max, err_sq, err_count,
-                 u_max, u_dot_max, row, sysargs):
+                 u_max, u_dot_max):
     """Grid points ``t0 + k dt_record`` in (t, t_new]: interpolate, record, score.
 
     The state at a point comes from the step's dense output ``Dk``
@@ -1684,33 +1739,34 @@ def _sample_step(n_done, n_grid, t, t_new, dt, z, z_new, Dk, t0, dt_record, rot_
     s_phi = 0.0
     c_phi = 1.0
     inv_dt = 1.0 / dt
-    skim = rec_t.shape[0] == 0 and law != LAW_OPEN_LOOP and _is_fast(sysargs)
+    skim = rec_t.shape[0] == 0 and law != LAW_OPEN_LOOP and _is_fast(P)
+    i_x, _, _, i_u, _ = _state_index(P.plant)
     while n_done < n_grid:
         t_k = t0 + n_done * dt_record
         if t_k > t_new + 1e-12 * dt_record:
             break
         if first:
-            s_phi, c_phi = sincos(P.ref.w * t_k + P.ref.phase)
+            s_phi, c_phi = _ref_phase(P.ref, t_k)
             first = False
         else:
             s_phi, c_phi = s_phi * rot_c + c_phi * rot_s, c_phi * rot_c - s_phi * rot_s
         theta = (t_k - t) * inv_dt
         if skim and GRID_RATE_MARGIN * abs(_dense_rate(
-                theta, z[Z_U], z_new[Z_U], Dk[0, Z_U], Dk[1, Z_U], Dk[2, Z_U],
+                theta, z[i_u], z_new[i_u], Dk[0, i_u], Dk[1, i_u], Dk[2, i_u],
                 inv_dt)) < u_dot_max:
             # (1'-2') y = x and u from the dense output, y_d = x_d: no law needed
             th1 = 1.0 - theta
-            y = _dense_value(theta, th1, z[Z_X], z_new[Z_X], Dk[0, Z_X], Dk[1, Z_X],
-                             Dk[2, Z_X])
-            u = _dense_value(theta, th1, z[Z_U], z_new[Z_U], Dk[0, Z_U], Dk[1, Z_U],
-                             Dk[2, Z_U])
-            y_d = _reference(t_k, s_phi, c_phi, P.ref)[0]
+            y = _dense_value(theta, th1, z[i_x], z_new[i_x], Dk[0, i_x], Dk[1, i_x],
+                             Dk[2, i_x])
+            u = _dense_value(theta, th1, z[i_u], z_new[i_u], Dk[0, i_u], Dk[1, i_u],
+                             Dk[2, i_u])
+            y_d = _ref_eval(P.ref, t_k, s_phi, c_phi)[0]
             u_dot = 0.0
         else:
             # (1) the state there, from the step's dense output
             _rosenbrock_dense(theta, z, z_new, Dk, z_k)
             # (2) the law's outputs
-            y, y_d, u, u_dot, h_d = _outputs(t_k, z_k, s_phi, c_phi, P, law, row, sysargs)
+            y, y_d, u, u_dot, h_d = _outputs(t_k, z_k, s_phi, c_phi, P, law)
             if n_done < rec_t.shape[0]:
                 _store(n_done, t_k, z_k, y_d, u, u_dot, h_d, rec_t, rec_z, rec_o)
         # (3) the metrics of the core contract
@@ -1728,8 +1784,7 @@ def _sample_step(n_done, n_grid, t, t_new, dt, z, z_new, Dk, t0, dt_record, rot_
 @njit(**JIT)
 def _integrate_rosenbrock(gamma, A, CC, C, D, H, order_err, z0, t0, t_end, dt_record, n_grid,
                           rtol, atol, dt_first, dt_max, max_steps, P, law,
-                          bound, metrics_from, rec_t, rec_z, rec_o, z_end, counters, metrics,
-                          sysargs):
+                          bound, metrics_from, rec_t, rec_z, rec_o, z_end, counters, metrics):
     """The error-controlled Rosenbrock driver of ``integrate_stiff``, for any tableau.
 
     ``gamma, A, CC, C, D, H, order_err``: the method (``integrate.RosenbrockTableau``
@@ -1750,11 +1805,11 @@ def _integrate_rosenbrock(gamma, A, CC, C, D, H, order_err, z0, t0, t_end, dt_re
     W = np.empty((n, n))
     f_t = np.empty(n)
     piv = np.empty(n, dtype=np.int64)
-    w_r = P.ref.w
+    w_r = _ref_w(P.ref)
     rot_c, rot_s = math.cos(w_r * dt_record), math.sin(w_r * dt_record)
     expo = 1.0 / (order_err + 1.0)
     t = t0
-    _rhs(t, z, P, law, f, 0, sysargs)
+    _rhs_row(t, z, P, law, f, 0)
     for i in range(n):
         f[1, i] = f[0, i]
         z_new[i] = z[i]
@@ -1774,7 +1829,7 @@ def _integrate_rosenbrock(gamma, A, CC, C, D, H, order_err, z0, t0, t_end, dt_re
     n_done, err_max, err_sq, err_count, u_max, u_dot_max = _sample_step(
         n_done, n_grid, t, t, 1.0, z, z_new, Dk, t0, dt_record, rot_c, rot_s, P, law,
         metrics_from, rec_t, rec_z, rec_o, z_k, err_max, err_sq, err_count, u_max, u_dot_max,
-        row, sysargs)
+        )
     n_eval = 1
     status = _check(z, bound)
     dt = dt_first
@@ -1794,16 +1849,16 @@ def _integrate_rosenbrock(gamma, A, CC, C, D, H, order_err, z0, t0, t_end, dt_re
         if need_jac:
             # the exact Jacobian leaves out the dither (C7): where it may act,
             # fall back to differences (h_hat as the law sees it, Remark 1)
-            h_seen = z[_h_hat_index(sysargs)]
+            h_seen = z[_state_index(P.plant)[2]]
             h_sat = P.gains.h_sat
             if h_sat > 0.0:
                 h_seen = min(max(h_seen, -h_sat), h_sat)
             # the general path (any plant, any signal) always takes differences
-            if (_is_fast(sysargs) and law == LAW_CORRECTED and STIFF_EXACT_JACOBIAN
+            if (_is_fast(P) and law == LAW_CORRECTED and STIFF_EXACT_JACOBIAN
                     and dither_weight(h_seen, P.model, P.gains) == 0.0):
-                _jacobian_corrected(t, z, P, J, f_t)
+                _exact_jacobian(t, z, P, J, f_t)
             else:
-                _jacobian(t, z, f[0], P, law, J, f_t, z_stage, row, sysargs)
+                _jacobian(t, z, f[0], P, law, J, f_t, z_stage, row)
                 n_eval += n + 1
             n_jac += 1
             need_jac = False
@@ -1827,7 +1882,7 @@ def _integrate_rosenbrock(gamma, A, CC, C, D, H, order_err, z0, t0, t_end, dt_re
                     for j in range(s):
                         acc += A[s, j] * kk[j, i]
                     z_stage[i] = z[i] + acc
-                _rhs(t + C[s] * dt, z_stage, P, law, kk, s, sysargs)
+                _rhs_row(t + C[s] * dt, z_stage, P, law, kk, s)
                 n_eval += 1
             for i in range(n):
                 acc = 0.0
@@ -1853,7 +1908,7 @@ def _integrate_rosenbrock(gamma, A, CC, C, D, H, order_err, z0, t0, t_end, dt_re
         t_new = t + dt
         if t_end - t_new < 1e-12 * max(1.0, abs(t_end)):
             t_new = t_end
-        _rhs(t_new, z_new, P, law, f, 1, sysargs)
+        _rhs_row(t_new, z_new, P, law, f, 1)
         n_eval += 1
         if n_done < n_grid and t0 + n_done * dt_record <= t_new + 1e-12 * dt_record:
             if H.shape[0] == 0:
@@ -1868,7 +1923,7 @@ def _integrate_rosenbrock(gamma, A, CC, C, D, H, order_err, z0, t0, t_end, dt_re
             n_done, err_max, err_sq, err_count, u_max, u_dot_max = _sample_step(
                 n_done, n_grid, t, t_new, dt, z, z_new, Dk, t0, dt_record, rot_c, rot_s, P,
                 law, metrics_from, rec_t, rec_z, rec_o, z_k, err_max, err_sq, err_count, u_max,
-                u_dot_max, row, sysargs)
+                u_dot_max)
         t = t_new
         for i in range(n):
             z[i] = z_new[i]
@@ -1909,7 +1964,7 @@ def _integrate_rosenbrock(gamma, A, CC, C, D, H, order_err, z0, t0, t_end, dt_re
 @njit(**JIT)
 def integrate_rodas5p(z0, t0, t_end, dt_record, n_grid, rtol, atol, dt_first, dt_max,
                       max_steps, P, law, bound, metrics_from,
-                     rec_t, rec_z, rec_o, z_end, counters, metrics, sysargs=None):
+                     rec_t, rec_z, rec_o, z_end, counters, metrics):
     """Error-controlled Rodas5P (order 5(4), L-stable) with on-the-fly metrics.
 
     ``solver="stiff"`` (``integrate_stiff`` is this kernel). Eight stages per
@@ -1920,14 +1975,13 @@ def integrate_rodas5p(z0, t0, t_end, dt_record, n_grid, rtol, atol, dt_first, dt
     return _integrate_rosenbrock(
         RODAS5P_GAMMA, RODAS5P_A, RODAS5P_CC, RODAS5P_C, RODAS5P_D, RODAS5P_H, RODAS5P_ORDER_ERR,
         z0, t0, t_end, dt_record, n_grid, rtol, atol, dt_first, dt_max, max_steps, P, law,
-        bound, metrics_from, rec_t, rec_z, rec_o, z_end, counters, metrics,
-        sysargs)
+        bound, metrics_from, rec_t, rec_z, rec_o, z_end, counters, metrics)
 
 
 @njit(**JIT)
 def integrate_rodas5(z0, t0, t_end, dt_record, n_grid, rtol, atol, dt_first, dt_max,
                      max_steps, P, law, bound, metrics_from,
-                     rec_t, rec_z, rec_o, z_end, counters, metrics, sysargs=None):
+                     rec_t, rec_z, rec_o, z_end, counters, metrics):
     """Error-controlled Rodas5 (order 5(4), L-stable) with on-the-fly metrics.
 
     ``solver="rodas5"``: Di Marzo's coefficients, whose error estimate misses
@@ -1937,14 +1991,13 @@ def integrate_rodas5(z0, t0, t_end, dt_record, n_grid, rtol, atol, dt_first, dt_
     return _integrate_rosenbrock(
         RODAS5_GAMMA, RODAS5_A, RODAS5_CC, RODAS5_C, RODAS5_D, RODAS5_H, RODAS5_ORDER_ERR,
         z0, t0, t_end, dt_record, n_grid, rtol, atol, dt_first, dt_max, max_steps, P, law,
-        bound, metrics_from, rec_t, rec_z, rec_o, z_end, counters, metrics,
-        sysargs)
+        bound, metrics_from, rec_t, rec_z, rec_o, z_end, counters, metrics)
 
 
 @njit(**JIT)
 def integrate_rodas4(z0, t0, t_end, dt_record, n_grid, rtol, atol, dt_first, dt_max,
                      max_steps, P, law, bound, metrics_from,
-                     rec_t, rec_z, rec_o, z_end, counters, metrics, sysargs=None):
+                     rec_t, rec_z, rec_o, z_end, counters, metrics):
     """Error-controlled Rodas4 (linearly implicit, L-stable) with on-the-fly metrics.
 
     ``solver="rodas4"``. Samples ``n_grid`` points ``t0 + k dt_record`` by
@@ -1972,8 +2025,7 @@ def integrate_rodas4(z0, t0, t_end, dt_record, n_grid, rtol, atol, dt_first, dt_
     return _integrate_rosenbrock(
         RODAS4_GAMMA, RODAS4_A, RODAS4_CC, RODAS4_C, RODAS4_D, RODAS4_H, RODAS4_ORDER_ERR,
         z0, t0, t_end, dt_record, n_grid, rtol, atol, dt_first, dt_max, max_steps, P, law,
-        bound, metrics_from, rec_t, rec_z, rec_o, z_end, counters, metrics,
-        sysargs)
+        bound, metrics_from, rec_t, rec_z, rec_o, z_end, counters, metrics)
 
 
 integrate_stiff = integrate_rodas5p

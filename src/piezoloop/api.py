@@ -202,10 +202,20 @@ class Scenario:
         z[lay.index("x_hat")], z[lay.index("h_hat")], z[lay.index("u")] = ic.x_hat, ic.h_hat, ic.u
         return z
 
-    def sysargs(self):
-        """The kernels' general-path argument, or None for the fast path."""
+    def loop(self):
+        """The continuous loop's record for the kernels (``_kernels.Loop``), formed once.
+
+        The true plant, the controller's model, the law's gains (``Law.params``), the
+        observer's gain, the reference and the disturbances, every derived constant
+        computed by ``_kernels.loop_record``. On the fast path (:attr:`fast`) the plant is
+        a ``BoucWenPlant`` and the signals the paper's sines; otherwise the plant is a
+        ``GeneralPlant`` (the model's kernel code, ``kernel_pack()`` and the state layout)
+        and the signals are packs (``SignalReference``, ``SignalDisturbances``): the
+        kernels' assembler specialises on these types.
+        """
+        P = self.model_loop()
         if self.fast:
-            return None
+            return P
         d = self.disturbance
         sig = dict(self.signals or {})
         ref = sig.get("reference")
@@ -221,17 +231,17 @@ class Scenario:
         volt = sig.get("voltage")
         if volt is None:
             volt = _sines_pack(0.0, self.u_amplitude, 2.0 * math.pi * self.u_frequency, 0.0)
-        return (M.KERNEL_KIND[self.plant.kind], self.plant.kernel_pack(),
-                self.layout.kernel_array(), ref, d_x, d_h, volt)
+        plant = K.GeneralPlant(int(M.KERNEL_KIND[self.plant.kind]),
+                               np.ascontiguousarray(self.plant.kernel_pack(), dtype=float),
+                               np.ascontiguousarray(self.layout.kernel_array(), dtype=np.int64))
+        f = lambda a: np.ascontiguousarray(a, dtype=float)  # noqa: E731
+        return P._replace(plant=plant, ref=K.SignalReference(f(ref), f(volt)),
+                          dist=K.SignalDisturbances(f(d_x), f(d_h)))
 
-    def loop(self):
-        """The continuous loop's record for the kernels (``_kernels.Loop``), formed once.
-
-        The true plant, the controller's model, the law's gains (``Law.params``), the
-        observer's gain, the sine reference and the disturbance sines, every derived
-        constant computed by ``_kernels.loop_record``.
-        """
-        # a non-Bouc-Wen plant lives in sysargs(); the record's plant field gets the model
+    def model_loop(self):
+        """The fast path's record of this loop (``_kernels.Loop``): a non-Bouc-Wen plant
+        replaced by the controller's model, the paper's sine reference and disturbances.
+        What the fixed-step stability probe linearises (``guard.fixed_step_limit``)."""
         plant = self.plant if type(self.plant) is PlantParams else self.model
         return K.loop_record(plant, self.model, LAWS[self.controller].params(self.law_gains),
                              self.disturbance, self.reference)
@@ -489,8 +499,6 @@ def run(scenario, t_end=10.0, dt=1e-4, solver="ode5", *, record_dt=None, rtol=1e
     z0 = scenario.initial_state()
     n_z = z0.shape[0]
     z_end = np.empty(n_z)
-    # the fast path is called exactly as before the blocks (no extra argument)
-    extra = () if scenario.fast else (scenario.sysargs(),)
     stats = {"solver": solver}
     if solver in ("stiff", "rodas4", "rodas5"):
         dt_rec = dt if record_dt is None else record_dt
@@ -501,8 +509,7 @@ def run(scenario, t_end=10.0, dt=1e-4, solver="ode5", *, record_dt=None, rtol=1e
             K.STIFF_KERNELS.get(solver, K.integrate_stiff), z0, 0.0,
             float(t_end), float(dt_rec), n_rec, float(rtol), float(atol), 1e-6,
             float(dt_max or t_end), int(max_steps), P, scenario.law,
-            float(bound), float(metrics_from), rec_t, rec_z, rec_o, z_end, counters, scores,
-            *extra)
+            float(bound), float(metrics_from), rec_t, rec_z, rec_o, z_end, counters, scores)
         stats.update(steps=int(counters[0]), rhs_evaluations=int(counters[1]),
                      rejected=int(counters[2]), jacobians=int(counters[3]), rtol=rtol, atol=atol)
     elif solver == "adaptive":
@@ -515,7 +522,7 @@ def run(scenario, t_end=10.0, dt=1e-4, solver="ode5", *, record_dt=None, rtol=1e
             K.integrate_adaptive, z0, 0.0, float(t_end), float(dt_rec), *tab.adaptive_stages,
             float(rtol), float(atol), 1e-6, float(dt_max or t_end), int(max_steps),
             P, scenario.law, float(bound), rec_t, rec_z, rec_o,
-            z_end, counters, *extra)
+            z_end, counters)
         stats.update(steps=int(counters[0]), rhs_evaluations=int(counters[1]),
                      rtol=rtol, atol=atol)
     else:
@@ -532,8 +539,7 @@ def run(scenario, t_end=10.0, dt=1e-4, solver="ode5", *, record_dt=None, rtol=1e
         rec_t, rec_z, rec_o = np.empty(n_rec), np.empty((n_rec, n_z)), np.empty((n_rec, K.N_OUT))
         n, status, t_stop, _ = guard.integrate_fixed_chunked(
             z0, 0.0, float(dt), n_steps, every, *tab.stages,
-            P, scenario.law, float(bound), rec_t, rec_z, rec_o, z_end,
-            **({} if scenario.fast else {"sysargs": extra[0]}))
+            P, scenario.law, float(bound), rec_t, rec_z, rec_o, z_end)
         stats.update(steps=n_steps if status == K.STATUS_OK else int(round(t_stop / dt)),
                      rhs_evaluations=(tab.b.shape[0]) * int(round(t_stop / dt)), dt=dt)
     kind = None if status == K.STATUS_OK else guard.classify_divergence(

@@ -252,7 +252,7 @@ def probe_states(scenario, t_end, bound, stiff=False):
     for that step (:func:`fixed_step_limit` decides). Stops early where the loop
     diverges.
     """
-    P = scenario.loop()
+    P = scenario.model_loop()
     t_p = min(t_end, STABILITY_PROBE_S)
     n = STABILITY_PROBE_POINTS
     rec_t, rec_z, rec_o = np.empty(n), np.empty((n, K.N_STATE)), np.empty((n, K.N_OUT))
@@ -305,13 +305,13 @@ def _floats(record):
 def _step_limit_key(scenario, solver, t_end, bound):
     """Everything :func:`fixed_step_limit` reads, as a hashable key.
 
-    The probe integrates ``scenario.loop()`` with ``scenario.law`` from
+    The probe integrates ``scenario.model_loop()`` with ``scenario.law`` from
     ``scenario.initial`` over ``min(t_end, STABILITY_PROBE_S)`` within ``bound``, and
     linearises ``closed_loop_rhs`` on the same record: the limit is a function of these
     numbers (their bytes: 0.0 and -0.0 differ) and of the module's probe constants,
     nothing else.
     """
-    record = np.array(_floats(scenario.loop()), dtype=float).tobytes()
+    record = np.array(_floats(scenario.model_loop()), dtype=float).tobytes()
     z0 = np.ascontiguousarray(scenario.initial.to_state(), dtype=float).tobytes()
     return (solver, int(scenario.law), record, z0, float(min(t_end, STABILITY_PROBE_S)),
             float(bound), STABILITY_PROBE_S, STABILITY_PROBE_POINTS, STABILITY_PROBE_STEP,
@@ -425,7 +425,7 @@ def classify_divergence(scenario, status, t_stop, t_end, solver, dt, bound, reas
     t_ref = min(t_end, 2.0 * t_stop + 1.0)
     _, ref_status, _ = call_interruptibly(
         K.integrate_stiff, scenario.initial.to_state(), 0.0, t_ref, t_ref, 2, 1e-6, 1e-6, 1e-6,
-        t_ref, 10_000_000, scenario.loop(), scenario.law, float(bound), 0.0,
+        t_ref, 10_000_000, scenario.model_loop(), scenario.law, float(bound), 0.0,
         np.empty(0), np.empty((0, K.N_STATE)), np.empty((0, K.N_OUT)), np.empty(K.N_STATE),
         np.zeros(4), np.zeros(5))
     if ref_status != K.STATUS_OK:
