@@ -1,6 +1,6 @@
 """The fast paths of ``_kernels.py`` against the slow entry points and references.
 
-* ``_closed_loop`` on the loop record is ``closed_loop_rhs`` (compiled and
+* the assembler ``_rhs_row`` on the loop record is ``closed_loop_rhs`` (compiled and
   ``.py_func``) and ``tests/reference.py``;
 * ``integrate_fixed`` gives the bits of a loop of ``rk_step`` +
   ``closed_loop_rhs`` (the pre-optimisation driver), compiled and ``.py_func``;
@@ -53,18 +53,17 @@ def test_sincos_matches_math():
 
 
 @pytest.mark.parametrize("controller", LAWS)
-def test_closed_loop_on_the_record_is_closed_loop_rhs(controller, kernel, rng):
+def test_assembler_on_the_record_is_closed_loop_rhs(controller, kernel, rng):
     sc, P = _loop(controller)
-    dz, out = np.empty(6), np.empty(K.N_OUT)
+    dz, out, row = np.empty(6), np.empty(K.N_OUT), np.empty((1, 6))
     for z in _random_states(rng, 50):
         t = float(rng.uniform(0.0, 10.0))
-        phi = P.ref.w * t + P.ref.phase
-        fast = kernel(K._closed_loop)(t, *z, math.sin(phi), math.cos(phi), P, sc.law)
+        outs = kernel(K._rhs_row)(t, z, P, sc.law, row, 0)
         K.closed_loop_rhs(t, z, P, sc.law, dz, out)
-        np.testing.assert_array_equal(np.array(fast[:6]), dz)
-        np.testing.assert_array_equal(np.array(fast[6:]), out[[K.O_Y_D, K.O_U, K.O_U_DOT, K.O_H_D]])
+        np.testing.assert_array_equal(row[0], dz)
+        np.testing.assert_array_equal(np.array(outs), out[[K.O_Y_D, K.O_U, K.O_U_DOT, K.O_H_D]])
         kernel(K.closed_loop_rhs)(t, z, P, sc.law, dz, out)
-        np.testing.assert_array_equal(np.array(fast[:6]), dz)
+        np.testing.assert_array_equal(row[0], dz)
 
 
 @pytest.mark.parametrize("controller", LAWS)

@@ -963,8 +963,15 @@ def _is_fast_overload(P):
 
 
 def _state_index(plant):
-    """Indices of (x, x_hat, h_hat, u, xi) in the state vector (compiled code only)."""
-    raise NotImplementedError("_state_index runs only in compiled code")
+    """Indices of (x, x_hat, h_hat, u, xi) in the state vector.
+
+    The Python body is what ``.py_func`` and ``NUMBA_DISABLE_JIT`` run; compiled code takes
+    the overload below, which decides on the type once (so do the other dispatchers).
+    """
+    if isinstance(plant, BoucWenPlant):
+        return Z_X, Z_X_HAT, Z_H_HAT, Z_U, Z_XI
+    lay = plant.lay
+    return lay[L_X], lay[L_X_HAT], lay[L_H_HAT], lay[L_U], lay[L_XI]
 
 
 @overload(_state_index, inline="always")
@@ -977,7 +984,9 @@ def _state_index_overload(plant):
 
 def _ref_phase(ref, t):
     """(sin, cos) of a sine reference's phase ``w t + phase``; (0, 1) for signal packs."""
-    raise NotImplementedError("_ref_phase runs only in compiled code")
+    if isinstance(ref, SineReference):
+        return sincos(ref.w * t + ref.phase)
+    return 0.0, 1.0
 
 
 @overload(_ref_phase, inline="always")
@@ -989,7 +998,7 @@ def _ref_phase_overload(ref, t):
 
 def _ref_w(ref):
     """A sine reference's ``w`` (rad/s; the grid's phase rotation), 0 for signal packs."""
-    raise NotImplementedError("_ref_w runs only in compiled code")
+    return ref.w if isinstance(ref, SineReference) else 0.0
 
 
 @overload(_ref_w, inline="always")
@@ -1003,7 +1012,10 @@ def _ref_eval(ref, t, s_phi, c_phi):
     """x_d and three derivatives (µm, µm/s, ...): :func:`_reference` on a sine's phase, or
     ``signal_eval`` of the pack (its third derivative 0: only the fast path's exact
     Jacobian reads it)."""
-    raise NotImplementedError("_ref_eval runs only in compiled code")
+    if isinstance(ref, SineReference):
+        return _reference(t, s_phi, c_phi, ref)
+    x_d, x_d_dot, x_d_ddot = signal_eval(ref.ref, t)
+    return x_d, x_d_dot, x_d_ddot, 0.0
 
 
 @overload(_ref_eval, inline="always")
@@ -1019,7 +1031,10 @@ def _ref_eval_overload(ref, t, s_phi, c_phi):
 
 def _voltage(P, t):
     """The open loop's (u, u_dot) in V, V/s: the gains' sine, or the voltage pack."""
-    raise NotImplementedError("_voltage runs only in compiled code")
+    if isinstance(P.ref, SineReference):
+        return open_loop_law(t, P.gains)
+    u, u_dot, _ = signal_eval(P.ref.volt, t)
+    return u, u_dot
 
 
 @overload(_voltage, inline="always")
@@ -1035,7 +1050,10 @@ def _voltage_overload(P, t):
 
 def _dist_eval(dist, t):
     """(delta_x, delta_h) in µm/s: the sines, or the packs."""
-    raise NotImplementedError("_dist_eval runs only in compiled code")
+    if isinstance(dist, DisturbanceSines):
+        return (_offset_sine(t, dist.x_off, dist.x_amp, dist.x_omega, dist.x_phase)[0],
+                _offset_sine(t, dist.h_off, dist.h_amp, dist.h_omega, dist.h_phase)[0])
+    return signal_eval(dist.d_x, t)[0], signal_eval(dist.d_h, t)[0]
 
 
 @overload(_dist_eval, inline="always")
@@ -1051,7 +1069,13 @@ def _dist_eval_overload(dist, t):
 
 def _plant_block(plant, z, u, u_dot, delta_x, delta_h, K, s):
     """The plant's rates into ``K[s]``: (1a)-(1b), or the registered model's rate."""
-    raise NotImplementedError("_plant_block runs only in compiled code")
+    if isinstance(plant, BoucWenPlant):
+        d_p, A_bw, B_bw, G_bw, A, B = plant
+        h = z[Z_H]
+        K[s, Z_H] = bouc_wen_rate(h, u_dot, A_bw, B_bw, G_bw) + delta_h
+        K[s, Z_X] = A * z[Z_X] + B * (d_p * u - h) + delta_x
+    else:
+        _plant_rates(z, u, u_dot, delta_x, delta_h, plant.kind, plant.pk, plant.lay, K[s])
 
 
 @overload(_plant_block, inline="always")
@@ -1059,10 +1083,13 @@ def _plant_block_overload(plant, z, u, u_dot, delta_x, delta_h, K, s):
     if _is(plant, BoucWenPlant):
         def bouc_wen(plant, z, u, u_dot, delta_x, delta_h, K, s):
             d_p, A_bw, B_bw, G_bw, A, B = plant
+            x = z[Z_X]   # both loads before the stores (z and K may alias)
             h = z[Z_H]
             # eq. (1a) hysteresis, eq. (1b) linear dynamics
-            K[s, Z_H] = bouc_wen_rate(h, u_dot, A_bw, B_bw, G_bw) + delta_h
-            K[s, Z_X] = A * z[Z_X] + B * (d_p * u - h) + delta_x
+            h_dot = bouc_wen_rate(h, u_dot, A_bw, B_bw, G_bw) + delta_h
+            x_dot = A * x + B * (d_p * u - h) + delta_x
+            K[s, Z_X] = x_dot
+            K[s, Z_H] = h_dot
         return bouc_wen
 
     def registered(plant, z, u, u_dot, delta_x, delta_h, K, s):
@@ -1073,7 +1100,7 @@ def _plant_block_overload(plant, z, u, u_dot, delta_x, delta_h, K, s):
 def _exact_jacobian(t, z, P, J, f_t):
     """``_jacobian_corrected`` for the paper's configuration (compiled code only; the other
     specialisation is never called: the drivers test ``_is_fast`` first)."""
-    raise NotImplementedError("_exact_jacobian runs only in compiled code")
+    _jacobian_corrected(t, z, P, J, f_t)
 
 
 @overload(_exact_jacobian, inline="always")
