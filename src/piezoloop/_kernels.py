@@ -974,7 +974,7 @@ def _state_index(plant):
     return lay[L_X], lay[L_X_HAT], lay[L_H_HAT], lay[L_U], lay[L_XI]
 
 
-@overload(_state_index, inline="always")
+@overload(_state_index, jit_options=_CHAIN)
 def _state_index_overload(plant):
     if _is(plant, BoucWenPlant):
         return lambda plant: (Z_X, Z_X_HAT, Z_H_HAT, Z_U, Z_XI)
@@ -989,7 +989,7 @@ def _ref_phase(ref, t):
     return 0.0, 1.0
 
 
-@overload(_ref_phase, inline="always")
+@overload(_ref_phase, jit_options=_CHAIN)
 def _ref_phase_overload(ref, t):
     if _is(ref, SineReference):
         return lambda ref, t: sincos(ref.w * t + ref.phase)
@@ -1001,7 +1001,7 @@ def _ref_w(ref):
     return ref.w if isinstance(ref, SineReference) else 0.0
 
 
-@overload(_ref_w, inline="always")
+@overload(_ref_w, jit_options=_CHAIN)
 def _ref_w_overload(ref):
     if _is(ref, SineReference):
         return lambda ref: ref.w
@@ -1018,7 +1018,7 @@ def _ref_eval(ref, t, s_phi, c_phi):
     return x_d, x_d_dot, x_d_ddot, 0.0
 
 
-@overload(_ref_eval, inline="always")
+@overload(_ref_eval, jit_options=_CHAIN)
 def _ref_eval_overload(ref, t, s_phi, c_phi):
     if _is(ref, SineReference):
         return lambda ref, t, s_phi, c_phi: _reference(t, s_phi, c_phi, ref)
@@ -1037,7 +1037,7 @@ def _voltage(P, t):
     return u, u_dot
 
 
-@overload(_voltage, inline="always")
+@overload(_voltage, jit_options=_CHAIN)
 def _voltage_overload(P, t):
     if _is(_field(P, "ref"), SineReference):
         return lambda P, t: open_loop_law(t, P.gains)
@@ -1056,7 +1056,7 @@ def _dist_eval(dist, t):
     return signal_eval(dist.d_x, t)[0], signal_eval(dist.d_h, t)[0]
 
 
-@overload(_dist_eval, inline="always")
+@overload(_dist_eval, jit_options=_CHAIN)
 def _dist_eval_overload(dist, t):
     if _is(dist, DisturbanceSines):
         def sines(dist, t):
@@ -1078,7 +1078,7 @@ def _plant_block(plant, z, u, u_dot, delta_x, delta_h, K, s):
         _plant_rates(z, u, u_dot, delta_x, delta_h, plant.kind, plant.pk, plant.lay, K[s])
 
 
-@overload(_plant_block, inline="always")
+@overload(_plant_block, jit_options=_CHAIN)
 def _plant_block_overload(plant, z, u, u_dot, delta_x, delta_h, K, s):
     if _is(plant, BoucWenPlant):
         def bouc_wen(plant, z, u, u_dot, delta_x, delta_h, K, s):
@@ -1103,7 +1103,7 @@ def _exact_jacobian(t, z, P, J, f_t):
     _jacobian_corrected(t, z, P, J, f_t)
 
 
-@overload(_exact_jacobian, inline="always")
+@overload(_exact_jacobian, jit_options=_CHAIN)
 def _exact_jacobian_overload(t, z, P, J, f_t):
     if _is(_field(P, "plant"), BoucWenPlant) and _is(_field(P, "ref"), SineReference):
         return lambda t, z, P, J, f_t: _jacobian_corrected(t, z, P, J, f_t)
