@@ -233,8 +233,9 @@ def _kernel_job(pkg, kind, kw, t_end):
     set1 = pkg.TABLE_I[1]
     tuning = B.tune(kind, set1, sample_time=Ts, modes=opts["modes"] or B.DESIGN_CONDITION["modes"])
     n = int(round(t_end / Ts)) + 1
-    pp, ps = D.plant_pack(set1, Ts, d, amp, sens, D._modes(opts["modes"]),
-                          D._creep(opts["creep"]), pkg.Disturbance(), pkg.InitialConditions())
+    plant = getattr(D, "plant_record", None) or D.plant_pack   # an older tree: the flat pack
+    pp, ps = plant(set1, Ts, d, amp, sens, D._modes(opts["modes"]), D._creep(opts["creep"]),
+                   pkg.Disturbance(), pkg.InitialConditions())
     cp = B.controller_pack(tuning, set1, d, None if amp is D.IDEAL_AMPLIFIER else amp, None)
     args = (n, B.controller_state(), cp, ps, pp, sens.noise(n), 1e6, np.empty((n, DK.N_REC)))
     return pkg._baseline_kernels.simulate_baseline, args

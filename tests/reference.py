@@ -494,7 +494,7 @@ class StageReference:
     ``solve_ivp`` (DOP853, rtol 1e-13 in u, 1e-12 in t): the fine reference the ZOH form is
     checked against.
     The modes start at rest at the initial position, the creep branches at 0, the amplifier
-    and the delay line at the initial voltage (``digital.plant_pack``'s documented start).
+    and the delay line at the initial voltage (``digital.plant_record``'s documented start).
     """
 
     def __init__(self, p, Ts, delay, amplifier, sensor, modes, creep, x0, h0, u0,

@@ -174,7 +174,7 @@ def test_one_sample_of_the_stage_is_exact_zoh():
     """No delta_h, no bandwidth: one substep per sample; x follows the exact (1b) solution."""
     p = SET1
     stage = digital.SampledPlant(p, 1e-4, delay_samples=0, n_samples=10)
-    assert stage.pp[DK.PP_N_SUB] == 1
+    assert stage.pp.n_sub == 1
     x0, h0 = stage.position, stage.h
     stage.apply(7.0)
     h1 = DK.bw_jump(h0, 7.0, p.A_bw, p.B_bw, p.G_bw)
@@ -659,7 +659,7 @@ def test_target_single_mode_does_not_oscillate(f):
 
 @pytest.mark.parametrize("func", [sampled.simulate_sampled, sampled.corners,
                                   sampled.make_sampled_scenario, digital.controller_pack,
-                                  digital.linear_plant, digital.plant_pack, analysis.loop,
+                                  digital.linear_plant, digital.plant_record, analysis.loop,
                                   pl.Controller, digital.LawController, pl.Sensor, pl.Amplifier,
                                   digital.SampledPlant],
                          ids=lambda f: f.__name__)

@@ -353,7 +353,7 @@ def test_digital_grasp_reuses_the_digital_loop_bit_for_bit():
         y, u = np.empty(n), np.empty(n)
         for k in range(n):
             x = DK.plant_position(plant.ps, plant.pp)
-            y[k] = DK.quantise.py_func(x + noise[k, i], *plant.pp[DK.PP_LO:DK.PP_ADC_Q + 1])
+            y[k] = DK.quantise.py_func(x + noise[k, i], *plant.pp.adc)
             r_ddot = w_v * (v_a - rr_dot)
             o = DK.CP_REF
             ctrl.pack[o + 4] = ctrl.state[DK.CS_K] * Ts

@@ -14,23 +14,29 @@ staircase (optionally lagged by a first-order amplifier bandwidth); across a
 staircase jump ``h`` is advanced exactly by :func:`bw_jump`, between jumps
 the linear part (stage (1b), creep branches, structural modes, sensor
 filter) by its exact ZOH matrices. The true plant may instead be a
-Prandtl-Ishlinskii hysteresis (``PP_KIND``, ``docs/models.md`` (P1)-(P2))::
+Prandtl-Ishlinskii hysteresis (``Plant.kind``, ``docs/models.md`` (P1)-(P2))::
 
     p_i <- max(u - r_i, min(u + r_i, p_i)),  v = sum_i w_i p_i     exact along a monotone u
 
 moved along the same staircase (:func:`_plant_advance_pi`); the controllers
 keep their Bouc-Wen model. Units: µm, V, s.
 
-Packs are flat float64 arrays; the ``CP_*`` (controller pack), ``CS_*``
-(controller state), ``PP_*`` (plant pack: true Bouc-Wen, amplifier, sensor,
-disturbance, ZOH matrices) and ``PS_*`` (plant state) constants name their
-slots. Two arrays per block, not one per parameter group: every array a
+The plant's parameters are one record, :class:`Plant` (a NamedTuple passed by
+value: the true model's constants, :class:`Amp`, :class:`Adc`, the disturbance
+:class:`Sine` s, the ZOH matrices as array fields), built once by
+``digital.plant_record``; its state is a flat float64 array, ``ps[PS_*]``, written
+every sample. The controller's pack and state stay flat arrays, ``cp[CP_*]`` and
+``cs[CS_*]``: ``Controller.step`` passes them from Python at every call, and a record
+of ~80 floats costs microseconds to unbox where an array costs a fraction of one
+(docs/digital.md). Two arrays per block, not one per parameter group: every array a
 kernel passes costs a reference count per call (measured: a plant step with
 six array arguments 60-110 ns, with two 20-30 ns).
 """
 
 import math
+from typing import NamedTuple
 
+import numpy as np
 from numba import njit
 
 from ._kernels import (INLINE, JIT, LawGains, LawModel, bouc_wen_rate,  # noqa: F401
@@ -84,19 +90,76 @@ CS_IM = 22           # (3i): IM_MAX x 2 slots, each line's phasor (p, q), c = p
 CS_BUF = CS_IM + 2 * IM_MAX   # delay_samples slots: commands not yet applied, oldest first
 N_CS_FIXED = CS_BUF
 
-# --- plant pack: true Bouc-Wen, amplifier, sensor, disturbance, linear part ---------
-PP_D_P, PP_A_BW, PP_B_BW, PP_G_BW = 0, 1, 2, 3                  # (1a), d_p of (1b)
-PP_U_MIN, PP_U_MAX, PP_SLEW, PP_DAC_Q, PP_WC = 4, 5, 6, 7, 8    # amplifier (V, V/s, V, rad/s)
-PP_LO, PP_HI, PP_ADC_Q = 9, 10, 11                              # sensor ADC (µm)
-PP_TS, PP_N_SUB, PP_N, PP_DELAY = 12, 13, 14, 15
-PP_DIST = 16         # 8 slots: params.Disturbance (offset, amplitude, omega, phase) x (x, h)
-PP_KIND, PP_N_OP = 24, 25   # the true plant's kernel kind (models.KERNEL_KIND), PI plays
-PP_MAT = 26          # Phi (n x n), Gam (n x 2), c_pos (n), c_sens (n), row-major; then the
-                     # model's own part (its sampled_pack: a Prandtl-Ishlinskii plant's
-                     # thresholds r (n_op, V) and weights w (n_op, µm/V))
-N_PP_FIXED = PP_MAT
+# --- the plant record: true hysteresis, amplifier, sensor, disturbance, linear part --
+class Amp(NamedTuple):
+    """The amplifier the plant sees (``digital.Amplifier.pack``): limits ``u_min``,
+    ``u_max`` (V), ``slew`` (V/s), DAC quantum ``dac_q`` (V), bandwidth ``wc`` (rad/s; 0:
+    none)."""
 
-# --- the true plant's hysteresis (PP_KIND; the codes of _kernels.KIND_*) ---------------
+    u_min: float
+    u_max: float
+    slew: float
+    dac_q: float
+    wc: float
+
+
+class Adc(NamedTuple):
+    """The sensor's converter (``digital.Sensor.pack``): range ``lo``, ``hi`` and quantum
+    ``q`` (µm)."""
+
+    lo: float
+    hi: float
+    q: float
+
+
+class Sine(NamedTuple):
+    """One disturbance input ``offset + amplitude sin(omega t + phase)`` (µm/s, rad/s,
+    rad): ``delta_x`` or ``delta_h`` of ``params.Disturbance``."""
+
+    offset: float
+    amplitude: float
+    omega: float
+    phase: float
+
+
+class Plant(NamedTuple):
+    """The sampled plant's parameters, passed by value (``digital.plant_record``).
+
+    ``d_p, A_bw, B_bw, G_bw`` of (1a)-(1b) (a Prandtl-Ishlinskii plant: the controller
+    model's ``d_p``; a model without them: 0); the amplifier ``amp`` and converter ``adc``;
+    ``Ts`` (s), ``n_sub`` substeps a sample, ``dts = Ts / n_sub`` (s), ``n`` linear states,
+    ``delay`` samples; ``delta_x``, ``delta_h`` the disturbance; ``kind`` the model's
+    kernel code (``models.KERNEL_KIND``), ``n_op`` its plays (Prandtl-Ishlinskii, else 0);
+    the ZOH matrices of a substep ``Phi`` (n x n), ``Gam`` (n x 2, inputs v and delta_x),
+    the output rows ``c_pos`` (true position) and ``c_sens`` (sensed); ``own`` the model's
+    own part (its ``sampled_part``: a Prandtl-Ishlinskii plant's thresholds r (n_op, V)
+    then weights w (n_op, µm/V); the generalized Bouc-Wen's ``GP_*``; Dahl's ``DP_*``).
+    The plant's state stays an array ``ps[PS_*]`` (it is written every sample).
+    """
+
+    d_p: float
+    A_bw: float
+    B_bw: float
+    G_bw: float
+    amp: Amp
+    adc: Adc
+    Ts: float
+    n_sub: int
+    dts: float
+    n: int
+    delay: int
+    delta_x: Sine
+    delta_h: Sine
+    kind: int
+    n_op: int
+    Phi: np.ndarray
+    Gam: np.ndarray
+    c_pos: np.ndarray
+    c_sens: np.ndarray
+    own: np.ndarray
+
+
+# --- the true plant's hysteresis (Plant.kind; the codes of _kernels.KIND_*) ---------------
 PLANT_BOUC_WEN, PLANT_PRANDTL_ISHLINSKII = 0, 2
 
 # --- plant state -------------------------------------------------------------------------
@@ -311,15 +374,15 @@ def amp_lag(u_a, level, dt, wc, slew):
 
 
 @njit(**INLINE)
-def _dh_integral(pack, o, t0, t1):
+def _dh_integral(d, t0, t1):
     """Integral over [t0, t1] of delta_h = offset + amplitude sin(omega t + phase), µm.
 
-    ``pack[o:o + 8]`` is a params.Disturbance; closed form."""
-    acc = pack[o + 4] * (t1 - t0)
-    a = pack[o + 5]
+    ``d`` is the :class:`Sine` ``delta_h``; closed form."""
+    acc = d.offset * (t1 - t0)
+    a = d.amplitude
     if a != 0.0:
-        w = pack[o + 6]
-        ph = pack[o + 7]
+        w = d.omega
+        ph = d.phase
         if w == 0.0:
             acc += a * math.sin(ph) * (t1 - t0)
         else:
@@ -328,10 +391,17 @@ def _dh_integral(pack, o, t0, t1):
 
 
 @njit(**INLINE)
+def delta_x_at(d, t):
+    """delta_x(t) of the :class:`Sine` ``d`` (``params.Disturbance``), µm/s."""
+    return d.offset + d.amplitude * math.sin(d.omega * t + d.phase)
+
+
+@njit(**INLINE)
 def _bw_level_jump(h, u0, u1, pp):
     """(1a) exactly across the monotone voltage move ``u0 -> u1`` (:func:`bw_jump` with the
-    pack's Bouc-Wen parameters): the ``jump`` of :func:`advance_along` for the Bouc-Wen plant."""
-    return bw_jump(h, u1 - u0, pp[PP_A_BW], pp[PP_B_BW], pp[PP_G_BW])
+    record's Bouc-Wen parameters): the ``jump`` of :func:`advance_along` for the Bouc-Wen
+    plant."""
+    return bw_jump(h, u1 - u0, pp.A_bw, pp.B_bw, pp.G_bw)
 
 
 @njit(**INLINE)
@@ -345,12 +415,13 @@ def _plant_advance(ps, pp, level, t0):
 def advance_along(jump, ps, pp, level, t0):
     """Advance a plant whose hysteresis is a state ``h`` moved by the voltage alone
     (``h' = f(h, u, u_dot) u_dot`` plus ``delta_h``) over one sample [t0, t0 + Ts) under
-    ``level`` (V). ``jump(h, u0, u1, pp)`` is ``h`` after the monotone move ``u0 -> u1``
-    (Bouc-Wen: :func:`_bw_level_jump`; the generalized Bouc-Wen block passes its own).
+    ``level`` (V). ``pp`` is the :class:`Plant` record; ``jump(h, u0, u1, pp)`` is ``h``
+    after the monotone move ``u0 -> u1`` (Bouc-Wen: :func:`_bw_level_jump`; the
+    generalized Bouc-Wen block passes its own).
 
     Notes
     -----
-    Without amplifier bandwidth (``pp[PP_WC] == 0``) the output jumps to
+    Without amplifier bandwidth (``pp.amp.wc == 0``) the output jumps to
     ``level`` at t0 and (1a) is advanced exactly by :func:`bw_jump`; then on
     each substep ``v = d_p u - h`` is constant except for ``delta_h`` (whose
     integral is exact, and whose midpoint value enters ``v``), so with no
@@ -362,18 +433,19 @@ def advance_along(jump, ps, pp, level, t0):
     ``Phi``, ``Gam`` of the substep, for the inputs (v, delta_x).
     """
     # (0) unpack
-    d_p = pp[PP_D_P]
-    wc = pp[PP_WC]
-    slew = pp[PP_SLEW]
-    n_sub = int(pp[PP_N_SUB])
-    n = int(pp[PP_N])
-    dts = pp[PP_TS] / n_sub
-    o_phi = PP_MAT
-    o_gam = PP_MAT + n * n
+    d_p = pp.d_p
+    wc = pp.amp.wc
+    slew = pp.amp.slew
+    n_sub = pp.n_sub
+    n = pp.n
+    dts = pp.dts
+    Phi = pp.Phi
+    Gam = pp.Gam
     o_tmp = PS_S + n
-    dx = pp[PP_DIST]
-    x_sine = pp[PP_DIST + 1] != 0.0
-    h_dist = pp[PP_DIST + 4] != 0.0 or pp[PP_DIST + 5] != 0.0
+    dxs = pp.delta_x
+    dx = dxs.offset
+    x_sine = dxs.amplitude != 0.0
+    h_dist = pp.delta_h.offset != 0.0 or pp.delta_h.amplitude != 0.0
     h = ps[PS_H]
     u_a = ps[PS_U_A]
     # (1) ZOH amplifier: the staircase jump, (1a) exactly across it
@@ -393,19 +465,18 @@ def advance_along(jump, ps, pp, level, t0):
             u_a = u_e
         # (3) delta_h: its integral is exact, its midpoint value enters v
         if h_dist:
-            h_m += _dh_integral(pp, PP_DIST, ta, ta + 0.5 * dts)
-            h += _dh_integral(pp, PP_DIST, ta, ta + dts)
+            h_m += _dh_integral(pp.delta_h, ta, ta + 0.5 * dts)
+            h += _dh_integral(pp.delta_h, ta, ta + dts)
         if x_sine:
-            dx = pp[PP_DIST] + pp[PP_DIST + 1] * math.sin(pp[PP_DIST + 2] * (ta + 0.5 * dts)
-                                                          + pp[PP_DIST + 3])
+            dx = delta_x_at(dxs, ta + 0.5 * dts)
         v = d_p * u_m - h_m
         # (4) (1b) + creep + modes + sensor filter: exact ZOH of the substep
         #     (:func:`_linear_substep` written out: calling the inlined helper here
         #     made this loop 20-60 % slower, measured with benchmarks/digital.py --kernels)
         for i in range(n):
-            acc = pp[o_gam + 2 * i] * v + pp[o_gam + 2 * i + 1] * dx
+            acc = Gam[i, 0] * v + Gam[i, 1] * dx
             for m in range(n):
-                acc += pp[o_phi + n * i + m] * ps[PS_S + m]
+                acc += Phi[i, m] * ps[PS_S + m]
             ps[o_tmp + i] = acc
         for i in range(n):
             ps[PS_S + i] = ps[o_tmp + i]
@@ -418,35 +489,35 @@ def _linear_substep(ps, pp, v, dx, n):
     """The linear part (stage (1b), creep, modes, sensor filter) over one substep with
     the inputs (v µm, delta_x µm/s) held: ``s <- Phi s + Gam (v, delta_x)``.
 
-    The same arithmetic as step (4) of :func:`_plant_advance` (which writes it out
+    The same arithmetic as step (4) of :func:`advance_along` (which writes it out
     for speed); ``test_pi_plant_with_one_play_at_zero_threshold_is_the_linear_bouc_wen_plant``
     holds the two to the same trajectory."""
-    o_phi = PP_MAT
-    o_gam = PP_MAT + n * n
+    Phi = pp.Phi
+    Gam = pp.Gam
     o_tmp = PS_S + n
     for i in range(n):
-        acc = pp[o_gam + 2 * i] * v + pp[o_gam + 2 * i + 1] * dx
+        acc = Gam[i, 0] * v + Gam[i, 1] * dx
         for m in range(n):
-            acc += pp[o_phi + n * i + m] * ps[PS_S + m]
+            acc += Phi[i, m] * ps[PS_S + m]
         ps[o_tmp + i] = acc
     for i in range(n):
         ps[PS_S + i] = ps[o_tmp + i]
 
 
 @njit(**INLINE)
-def _plays(ps, o_p, pp, o_r, n_op, u):
+def _plays(ps, o_p, rw, n_op, u):
     """Every play operator moved to the voltage ``u`` (V) along a monotone path; returns
-    ``v = sum_i w_i p_i`` (µm), (P1)-(P2) exactly.
+    ``v = sum_i w_i p_i`` (µm), (P1)-(P2) exactly (``rw``: the thresholds, then the weights).
 
     ``p_i <- max(u - r_i, min(u + r_i, p_i))`` is the play's output after any
     monotone move to ``u`` (``models.play_exact``): a play only depends on the
     end point of a monotone segment, not on its speed."""
     v = 0.0
     for i in range(n_op):
-        r = pp[o_r + i]
+        r = rw[i]
         p = max(u - r, min(u + r, ps[o_p + i]))
         ps[o_p + i] = p
-        v += pp[o_r + n_op + i] * p
+        v += rw[n_op + i] * p
     return v
 
 
@@ -462,27 +533,28 @@ def _plant_advance_pi(ps, pp, level, t0):
     the sample); ``v = sum_i w_i p_i`` at the midpoint drives the linear
     part's ZOH matrices. ``delta_h`` does not exist for this plant (refused
     by the wrappers). ``ps[PS_H]`` reports ``d_p u - v`` with the ``d_p`` of
-    the pack (the controller model's): the quantity its observer's ``h_hat``
+    the record (the controller model's): the quantity its observer's ``h_hat``
     estimates, as the continuous path's ``Result.h``.
     """
     # (0) unpack
-    d_p = pp[PP_D_P]
-    wc = pp[PP_WC]
-    slew = pp[PP_SLEW]
-    n_sub = int(pp[PP_N_SUB])
-    n = int(pp[PP_N])
-    n_op = int(pp[PP_N_OP])
-    dts = pp[PP_TS] / n_sub
-    o_r = PP_MAT + n * (n + 4)
-    o_p = PS_S + 2 * n + int(pp[PP_DELAY])
-    dx = pp[PP_DIST]
-    x_sine = pp[PP_DIST + 1] != 0.0
+    d_p = pp.d_p
+    wc = pp.amp.wc
+    slew = pp.amp.slew
+    n_sub = pp.n_sub
+    n = pp.n
+    n_op = pp.n_op
+    dts = pp.dts
+    rw = pp.own
+    o_p = PS_S + 2 * n + pp.delay
+    dxs = pp.delta_x
+    dx = dxs.offset
+    x_sine = dxs.amplitude != 0.0
     u_a = ps[PS_U_A]
     # (1) ZOH amplifier: the staircase jump, (P1) exactly across it
     v_m = 0.0
     v_e = 0.0
     if wc == 0.0:
-        v_m = _plays(ps, o_p, pp, o_r, n_op, level)
+        v_m = _plays(ps, o_p, rw, n_op, level)
         v_e = v_m
         u_a = level
     for j in range(n_sub):
@@ -491,12 +563,11 @@ def _plant_advance_pi(ps, pp, level, t0):
         if wc != 0.0:
             u_m = amp_lag(u_a, level, 0.5 * dts, wc, slew)
             u_e = amp_lag(u_a, level, dts, wc, slew)
-            v_m = _plays(ps, o_p, pp, o_r, n_op, u_m)
-            v_e = _plays(ps, o_p, pp, o_r, n_op, u_e)
+            v_m = _plays(ps, o_p, rw, n_op, u_m)
+            v_e = _plays(ps, o_p, rw, n_op, u_e)
             u_a = u_e
         if x_sine:
-            dx = pp[PP_DIST] + pp[PP_DIST + 1] * math.sin(pp[PP_DIST + 2] * (ta + 0.5 * dts)
-                                                          + pp[PP_DIST + 3])
+            dx = delta_x_at(dxs, ta + 0.5 * dts)
         # (3) (1b) + creep + modes + sensor filter: exact ZOH of the substep
         _linear_substep(ps, pp, v_m, dx, n)
     ps[PS_H] = d_p * u_a - v_e
@@ -507,22 +578,21 @@ def _plant_advance_pi(ps, pp, level, t0):
 def _plant_apply(ps, pp, u_cmd):
     """Command ``u_cmd`` (V) into the delay line; the delayed one through the amplifier
     (:func:`amp_level`); then the plant over the sample. Returns the level applied."""
-    delay = int(pp[PP_DELAY])
-    n = int(pp[PP_N])
-    o_buf = PS_S + 2 * n
+    delay = pp.delay
+    o_buf = PS_S + 2 * pp.n
     out = u_cmd
     if delay > 0:
         out = ps[o_buf]
         for i in range(delay - 1):
             ps[o_buf + i] = ps[o_buf + i + 1]
         ps[o_buf + delay - 1] = u_cmd
-    ts = pp[PP_TS]
-    level = amp_level(out, ps[PS_LEVEL], pp[PP_U_MIN], pp[PP_U_MAX], pp[PP_DAC_Q],
-                      pp[PP_SLEW] * ts)
+    ts = pp.Ts
+    amp = pp.amp
+    level = amp_level(out, ps[PS_LEVEL], amp.u_min, amp.u_max, amp.dac_q, amp.slew * ts)
     ps[PS_LEVEL] = level
     # the model's registered advance (models/*.py): the kind is a constant of the run,
     # so the generated chain of kind tests is a branch the predictor always gets right
-    plant_advance(int(pp[PP_KIND]), ps, pp, level, ps[PS_K] * ts)
+    plant_advance(pp.kind, ps, pp, level, ps[PS_K] * ts)
     ps[PS_K] += 1.0
     return level
 
@@ -530,18 +600,17 @@ def _plant_apply(ps, pp, u_cmd):
 @njit(**INLINE)
 def _plant_output(ps, pp, row):
     """Row 0: the true position c_pos s; row 1: the sensed position c_sens s (µm)."""
-    n = int(pp[PP_N])
-    o = PP_MAT + n * n + 2 * n + row * n
+    c = pp.c_pos if row == 0 else pp.c_sens
     acc = 0.0
-    for i in range(n):
-        acc += pp[o + i] * ps[PS_S + i]
+    for i in range(pp.n):
+        acc += c[i] * ps[PS_S + i]
     return acc
 
 
 @njit(**INLINE)
 def _plant_measure(ps, pp, noise):
     """ADC reading (µm) of the sensed position plus ``noise`` (µm): clip and quantise."""
-    return quantise(_plant_output(ps, pp, 1) + noise, pp[PP_LO], pp[PP_HI], pp[PP_ADC_Q])
+    return quantise(_plant_output(ps, pp, 1) + noise, pp.adc.lo, pp.adc.hi, pp.adc.q)
 
 
 @njit(**JIT)

@@ -976,8 +976,10 @@ def integrate_hand_digital(z, n_samples, n_obj, hand, dsc, ps, pp, cs, cp, fm, n
         The hand's record (as :func:`integrate_hand`).
     dsc : ndarray
         The discrete state (as :func:`integrate_hand`).
-    ps, pp : ndarray (3, .)
-        Each finger's plant state and plant pack (``_digital_kernels.PS_*``, ``PP_*``).
+    ps : ndarray (3, .)
+        Each finger's plant state (``_digital_kernels.PS_*``).
+    pp : tuple of 3 Plant
+        Each finger's plant record (``_digital_kernels.Plant``, one type for the three).
     cs, cp : ndarray (3, .)
         Each finger's controller state and pack (``CS_*``, ``CP_*``); the pack's
         reference is one quadratic piece (``REF_LEN`` slots) rewritten every sample.
@@ -1021,7 +1023,7 @@ def integrate_hand_digital(z, n_samples, n_obj, hand, dsc, ps, pp, cs, cp, fm, n
     advance (exact for the quadratic the law saw); (7) the object and the
     indentations, RK4 with the free elongations linear over the sample.
     """
-    Ts = pp[0, DK.PP_TS]
+    Ts = pp[0].Ts
     o_ref = DK.CP_REF
     out = np.zeros((N_FINGERS, N_O))
     res = np.zeros(N_FINGERS)
@@ -1059,8 +1061,8 @@ def integrate_hand_digital(z, n_samples, n_obj, hand, dsc, ps, pp, cs, cp, fm, n
             ey = f.e_y
             F = contact_force(x, f.gap, z[Z_PX] * ex + z[Z_PY] * ey, z[o + S_DELTA],
                               hand.obj)[0]
-            y = DK.quantise(x_s - hand.obj.s_a * F + noise[k, i], pp[i, DK.PP_LO],
-                            pp[i, DK.PP_HI], pp[i, DK.PP_ADC_Q])
+            adc = pp[i].adc
+            y = DK.quantise(x_s - hand.obj.s_a * F + noise[k, i], adc.lo, adc.hi, adc.q)
             # (2) force estimate from position only
             F_hat = force_estimate(y, z[o + S_X_M], dsc, i, hand.est, z[o + S_H_M], z[o + S_U],
                                    f.model)

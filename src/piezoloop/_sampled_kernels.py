@@ -67,8 +67,9 @@ def sample_loop(step, slots, n_samples, cs, cp, ps, pp, noise, bound, rec):
     n_samples : int
     cs, cp : ndarray
         The controller's state (updated in place) and pack.
-    ps, pp : ndarray
-        The plant's state (updated in place) and pack (``_digital_kernels.PS_*``, ``PP_*``).
+    ps : ndarray; pp : Plant
+        The plant's state (updated in place, ``_digital_kernels.PS_*``) and record
+        (``_digital_kernels.Plant``).
     noise : ndarray
         Sensor noise per sample, µm.
     bound : float

@@ -1107,7 +1107,7 @@ class SampledPlant:
             None, params, model, disturbance or Disturbance(), sensor, amplifier)
         self.sample_time, self.delay = _check_sampling(sample_time, delay_samples)
         sensor = sensor or IDEAL_SENSOR
-        self.pp, self.ps = plant_pack(self.params, self.sample_time, self.delay,
+        self.pp, self.ps = plant_record(self.params, self.sample_time, self.delay,
                                       amplifier or IDEAL_AMPLIFIER, sensor, _modes(modes),
                                       _creep(creep), dist, initial or InitialConditions(),
                                       substeps, model=model)
@@ -1126,8 +1126,7 @@ class SampledPlant:
     @property
     def plays(self):
         """A Prandtl-Ishlinskii plant's play outputs p_i now, V (empty for Bouc-Wen)."""
-        n = int(self.pp[DK.PP_N])
-        return self.ps[DK.PS_S + 2 * n + self.delay:].copy()
+        return self.ps[DK.PS_S + 2 * self.pp.n + self.delay:].copy()
 
     @property
     def applied(self):
@@ -1148,9 +1147,10 @@ class SampledPlant:
         return DK.plant_apply(self.ps, self.pp, u_cmd)
 
 
-def plant_pack(params, Ts, delay, amplifier, sensor, modes, creep, dist, initial, substeps=None,
-               *, model=None):
-    """(pp, ps): the plant pack and the initial plant state (``_digital_kernels.PP_*``, ``PS_*``).
+def plant_record(params, Ts, delay, amplifier, sensor, modes, creep, dist, initial,
+                 substeps=None, *, model=None):
+    """(pp, ps): the plant's record (``_digital_kernels.Plant``) and its initial state
+    (``_digital_kernels.PS_*``).
 
     Parameters
     ----------
@@ -1179,12 +1179,13 @@ def plant_pack(params, Ts, delay, amplifier, sensor, modes, creep, dist, initial
     creep branches at zero, the amplifier at the initial voltage. A
     Prandtl-Ishlinskii plant's plays start at 0 (the demagnetised state, as in
     the continuous path), moved onto the initial voltage (``|u - p_i| <= r_i``);
-    ``initial.h`` does not apply to it.
+    ``initial.h`` does not apply to it. The record's arrays are C-contiguous float64
+    copies (one numba type for every plant: one compiled loop).
     """
     kind = M.KERNEL_KIND[params.kind]
     check_fast_dynamics(modes, sensor, Ts)
-    # a model that is its own stage (no (1b), no tau) writes the stage slot itself; its
-    # sampled_pack refuses a linear part beyond that slot
+    # a model that is its own stage (no (1b), no tau) writes the stage state itself; its
+    # sampled_part refuses a linear part beyond that state
     sys = linear_plant(getattr(params, "tau", 1.0), modes, creep, sensor.bandwidth_hz)
     dist_pack = np.asarray(dist.to_array(), dtype=float)
     exact = (amplifier.bandwidth_hz is None and dist_pack[4] == 0.0 and dist_pack[5] == 0.0
@@ -1195,20 +1196,25 @@ def plant_pack(params, Ts, delay, amplifier, sensor, modes, creep, dist, initial
     Phi, Gam = zoh(sys, Ts / n_sub)
     n = sys.nstates
     C = np.asarray(sys.C)
-    fixed = np.zeros(DK.N_PP_FIXED)
-    fixed[DK.PP_KIND] = kind
-    # the model's own part: its slots, its pack after the matrices, h(0), its states
-    slots, pp_extra, h0, ps_extra = params.sampled_pack(initial, model or plant_from_set(1), n)
-    for slot, value in slots.items():
-        fixed[slot] = value
-    ap = amplifier.pack()
-    fixed[DK.PP_U_MIN], fixed[DK.PP_U_MAX], fixed[DK.PP_SLEW] = ap[0], ap[1], ap[2]
-    fixed[DK.PP_DAC_Q], fixed[DK.PP_WC] = ap[3], ap[4]
-    fixed[DK.PP_LO:DK.PP_ADC_Q + 1] = sensor.pack()
-    fixed[DK.PP_TS], fixed[DK.PP_N_SUB], fixed[DK.PP_N], fixed[DK.PP_DELAY] = Ts, n_sub, n, delay
-    fixed[DK.PP_DIST:DK.PP_DIST + 8] = dist_pack
-    pp = np.concatenate([fixed, Phi.ravel(), Gam.ravel(), C[0], C[1],
-                         np.asarray(pp_extra, dtype=float)])
+    # the model's own part: its fields of the record, its array, h(0), its states
+    fields, own, h0, ps_extra = params.sampled_part(initial, model or plant_from_set(1), n)
+    own_fields = dict(d_p=0.0, A_bw=0.0, B_bw=0.0, G_bw=0.0, n_op=0)
+    if set(fields) - set(own_fields):
+        raise ValueError(f"sampled_part: unknown fields {sorted(set(fields) - set(own_fields))}")
+    own_fields.update(fields)
+    Ts = float(Ts)
+    vec = lambda a: np.array(a, dtype=np.float64, order="C")   # noqa: E731 (a copy, writable)
+    pp = DK.Plant(
+        d_p=float(own_fields["d_p"]), A_bw=float(own_fields["A_bw"]),
+        B_bw=float(own_fields["B_bw"]), G_bw=float(own_fields["G_bw"]),
+        amp=DK.Amp(*(float(a) for a in amplifier.pack())),
+        adc=DK.Adc(*(float(a) for a in sensor.pack())),
+        Ts=Ts, n_sub=n_sub, dts=Ts / n_sub, n=int(n), delay=int(delay),
+        delta_x=DK.Sine(*(float(a) for a in dist_pack[:4])),
+        delta_h=DK.Sine(*(float(a) for a in dist_pack[4:8])),
+        kind=int(kind), n_op=int(own_fields["n_op"]),
+        Phi=vec(Phi).reshape(n, n), Gam=vec(Gam).reshape(n, 2), c_pos=vec(C[0]),
+        c_sens=vec(C[1]), own=vec(own).reshape(-1))
     ps = np.zeros(DK.N_PS_FIXED + 2 * n + delay + len(ps_extra))
     ps[DK.PS_H], ps[DK.PS_U_A], ps[DK.PS_LEVEL] = h0, initial.u, initial.u
     ps[DK.PS_S + 2 * n + delay:] = ps_extra
@@ -1277,7 +1283,7 @@ def limit_cycle(t, err, metrics_from=2.0, f_min=LIMIT_CYCLE_HZ, exclude_hz=None,
 
 SAMPLED_PLANT_KINDS = {cls: M.KERNEL_KIND[cls.kind] for cls in M.KINDS.values()
                        if K.PLANT_BLOCKS[cls].advance is not None}
-"""True plant models the sampled-data loop steps (``PP_KIND`` codes): those whose module
+"""True plant models the sampled-data loop steps (``Plant.kind`` codes): those whose module
 registered a sampled ``advance`` (``_kernels.register_plant``)."""
 
 

@@ -915,7 +915,7 @@ def _lag_elongation(u, md, dt):
 class _DigitalStageFamily:
     """The digital loop's stage family for :func:`force_interval` (docs/hand.md 8.3).
 
-    The plant of ``digital.plant_pack`` without amplifier bandwidth advances one sample
+    The plant of ``digital.plant_record`` without amplifier bandwidth advances one sample
     by (1) the exact jump of (1a) to the new level (``bw_jump``), (2) the exact ZOH of
     the linear part (``digital.linear_plant(tau, modes, creep)``) under
     ``v = d_p level - h`` held over the sample. The hand records at sample ``k`` the
@@ -1101,8 +1101,8 @@ def _run_digital(hand, noise, n_steps, scenarios, settings, sigs):
     rest = InitialConditions(0.0, 0.0, 0.0, 0.0, 0.0)
     pps, pss, cps, css, fms = [], [], [], [], []
     for sc in scenarios:
-        pp, ps = DG.plant_pack(sc.plant, sc.sample_time, sc.delay_samples, sc.amplifier,
-                               sc.sensor, sc.modes, sc.creep, sc.disturbance, rest)
+        pp, ps = DG.plant_record(sc.plant, sc.sample_time, sc.delay_samples, sc.amplifier,
+                                 sc.sensor, sc.modes, sc.creep, sc.disturbance, rest)
         amp = None if sc.amplifier is DG.IDEAL_AMPLIFIER else sc.amplifier
         cp = DG.controller_pack(sc.model, sc.gains, sc.sample_time, sc.delay_samples, amp,
                                 _QuadraticPiece())
@@ -1117,7 +1117,7 @@ def _run_digital(hand, noise, n_steps, scenarios, settings, sigs):
     z, info = np.zeros(HK.N_Z), np.zeros(1)
     n_done, status = call_interruptibly(
         HK.integrate_hand_digital, z, n, OBJECT_SUBSTEPS, hand, dsc, np.array(pss),
-        np.array(pps), np.array(css), np.array(cps), np.array(fms), noise, 1e6, rec_t, rec_z,
+        tuple(pps), np.array(css), np.array(cps), np.array(fms), noise, 1e6, rec_t, rec_z,
         rec_o, info, *sigs)
     return _wrap(n_done, status, float(info[0]), dsc, rec_t[:n_done], rec_z[:n_done],
                  rec_o[:n_done], settings, sigs[1], hand)

@@ -93,13 +93,11 @@ class PlantParams(NamedTuple):
         """The model's state with ``h = h0`` (µm)."""
         return np.array([float(h0)])
 
-    def sampled_pack(self, initial, model, n_linear):
-        """The sampled plant's part of this model (``digital.plant_pack``): ``(slots,
-        pp_extra, h, ps_extra)``: (1a)'s parameters and d_p in their pack slots, h(0)."""
-        from . import _digital_kernels as DK
-
-        return ({DK.PP_D_P: self.d_p, DK.PP_A_BW: self.A_bw, DK.PP_B_BW: self.B_bw,
-                 DK.PP_G_BW: self.G_bw}, np.zeros(0), float(initial.h), np.zeros(0))
+    def sampled_part(self, initial, model, n_linear):
+        """The sampled plant's part of this model (``digital.plant_record``): ``(fields,
+        own, h, ps_extra)``: (1a)'s parameters and d_p as fields of the record, h(0)."""
+        return ({"d_p": self.d_p, "A_bw": self.A_bw, "B_bw": self.B_bw, "G_bw": self.G_bw},
+                np.zeros(0), float(initial.h), np.zeros(0))
 
 
 TABLE_I = {

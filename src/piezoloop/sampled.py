@@ -8,7 +8,7 @@
 2. :func:`controller_for`: the controller object, built exactly as
    ``pl.Controller(kind, ...)`` builds it (:func:`Controller`), so the simulation runs
    the state and pack a user's loop would;
-3. ``digital.plant_pack``: the plant's pack and state;
+3. ``digital.plant_record``: the plant's record and state;
 4. the controller's entry of the one compiled driver ``_sampled_kernels.sample_loop``
    (:data:`LOOP_ENTRY`: the step function is the only difference between the kinds);
 5. :func:`_wrap`: one :class:`piezoloop.result.Result`, the continuous loop's, with the
@@ -36,7 +36,7 @@ from .digital import (
     BASELINE_KINDS, CORNER_FIELDS, IDEAL_AMPLIFIER, IDEAL_SENSOR, LAW_KINDS, PRINTED_LAW_KINDS,
     LIMIT_CYCLE_UM, Amplifier, LawController, Sensor, _check_sampling, _creep, _digital_gains,
     _dither_band, _modes, _sampled_blocks, check_sampled_run, corner_plants, limit_cycle,
-    notch_of, plant_pack, warn_if_unbounded,
+    notch_of, plant_record, warn_if_unbounded,
 )
 from .params import (
     Disturbance, Gains, InitialConditions, PiezoloopError, PlantParams, check_law_divisors,
@@ -287,8 +287,8 @@ def _kernel_job(sc, reference, t_end, substeps, bound):
     """(the driver's entry, its arguments, the controller) for ``t_end`` (a whole number
     of samples, :func:`~piezoloop.digital.check_sampled_run`)."""
     n = int(round(t_end / sc.sample_time)) + 1
-    pp, ps = plant_pack(sc.plant, sc.sample_time, sc.delay_samples, sc.amplifier, sc.sensor,
-                        sc.modes, sc.creep, sc.disturbance, sc.initial, substeps, model=sc.model)
+    pp, ps = plant_record(sc.plant, sc.sample_time, sc.delay_samples, sc.amplifier, sc.sensor,
+                          sc.modes, sc.creep, sc.disturbance, sc.initial, substeps, model=sc.model)
     ctrl = controller_for(sc, reference)
     rec = np.empty((n, DK.N_REC))
     args = (n, ctrl.state, ctrl.pack, ps, pp, sc.sensor.noise(n), float(bound), rec)

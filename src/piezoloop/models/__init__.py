@@ -16,7 +16,7 @@ inherit):
 and, compiled in its own module and registered there with
 ``_kernels.register_plant(cls, rate, advance)``, its plant block ``rate`` (the
 continuous loop) and, where the sampled-data loop runs it, ``advance`` over a held
-voltage, with ``sampled_pack`` (the model's part of ``digital.plant_pack``). A model
+voltage, with ``sampled_part`` (the model's part of ``digital.plant_record``). A model
 whose recorded states hold no ``h`` gives ``recorded_h(states, u, model)`` for
 ``Result.h``. Adding a model is its module and one line of :data:`KINDS`.
 

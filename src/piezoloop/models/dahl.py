@@ -249,9 +249,10 @@ class Dahl(NamedTuple):
         """``Result.h``: the Dahl state z (``states``: x2, z per record)."""
         return np.asarray(states)[:, 1]
 
-    def sampled_pack(self, initial, model, n_linear):
-        """The sampled plant's part (``digital.plant_pack``): the rates' constants after the
-        matrices, ``(x2, z) = (0, initial.h)`` after the delay line; ``h`` reports z.
+    def sampled_part(self, initial, model, n_linear):
+        """The sampled plant's part (``digital.plant_record``): the rates' constants as the
+        record's ``own`` array (``DP_*``), ``(x2, z) = (0, initial.h)`` after the delay line
+        of the state; ``h`` reports z.
 
         The stage is the model itself: the linear part is its bare position slot (no
         structural modes, creep or sensor filter; refused otherwise)."""
@@ -292,13 +293,6 @@ def dahl_plant(z, u, u_dot, delta_x, delta_h, pk, lay, dz):
     return (pk[DP_D] * u - g * sgn(x2) * zz) / k
 
 
-@njit(**INLINE)
-def _delta_x(pp, t):
-    """delta_x(t) of the sampled plant's disturbance (``params.Disturbance``), µm/s."""
-    return pp[DK.PP_DIST] + pp[DK.PP_DIST + 1] * math.sin(pp[DK.PP_DIST + 2] * t
-                                                        + pp[DK.PP_DIST + 3])
-
-
 @njit(**JIT)
 def dahl_advance(ps, pp, level, t0):
     """The sampled Dahl plant over one sample [t0, t0 + Ts) under the held ``level`` (V).
@@ -313,19 +307,20 @@ def dahl_advance(ps, pp, level, t0):
     line; ``ps[PS_H]`` reports z.
     """
     # (0) unpack
-    n = int(pp[DK.PP_N])
-    o = DK.PP_MAT + n * (n + 4)
-    k = pp[o + DP_K]
-    c = pp[o + DP_C]
-    d = pp[o + DP_D]
-    g = pp[o + DP_G]
-    alpha = pp[o + DP_ALPHA]
-    beta = pp[o + DP_BETA]
-    o_s = DK.PS_S + 2 * n + int(pp[DK.PP_DELAY])
-    wc = pp[DK.PP_WC]
-    slew = pp[DK.PP_SLEW]
-    n_sub = int(pp[DK.PP_N_SUB])
-    h = pp[DK.PP_TS] / n_sub
+    n = pp.n
+    own = pp.own
+    k = own[DP_K]
+    c = own[DP_C]
+    d = own[DP_D]
+    g = own[DP_G]
+    alpha = own[DP_ALPHA]
+    beta = own[DP_BETA]
+    o_s = DK.PS_S + 2 * n + pp.delay
+    wc = pp.amp.wc
+    slew = pp.amp.slew
+    n_sub = pp.n_sub
+    h = pp.dts
+    dxs = pp.delta_x
     x1 = ps[DK.PS_S]
     x2 = ps[o_s]
     zz = ps[o_s + 1]
@@ -341,9 +336,9 @@ def dahl_advance(ps, pp, level, t0):
         if wc != 0.0:
             u_m = amp_lag(u_a, level, 0.5 * h, wc, slew)
             u_e = amp_lag(u_a, level, h, wc, slew)
-        dx_a = _delta_x(pp, ta)
-        dx_m = _delta_x(pp, ta + 0.5 * h)
-        dx_e = _delta_x(pp, ta + h)
+        dx_a = DK.delta_x_at(dxs, ta)
+        dx_m = DK.delta_x_at(dxs, ta + 0.5 * h)
+        dx_e = DK.delta_x_at(dxs, ta + h)
         # (3) one RK4 step of the block's ODE
         a1, b1, c1 = _block_rates(k, c, d, g, alpha, beta, x1, x2, zz, u_a, dx_a, 0.0)
         a2, b2, c2 = _block_rates(k, c, d, g, alpha, beta, x1 + 0.5 * h * a1,

@@ -175,13 +175,12 @@ class GeneralizedBoucWen(NamedTuple):
     def initial_state(self, h0=0.0):
         return np.array([float(h0)])
 
-    def sampled_pack(self, initial, model, n_linear):
-        """The sampled plant's part (``digital.plant_pack``): ``(slots, pp_extra, h,
-        ps_extra)``: d_p, A_bw, B_bw, G_bw in the Bouc-Wen block's pack slots, then
-        ``beta_2..beta_6, n_bw`` after the matrices (``GP_*``), h(0); no states of its own
+    def sampled_part(self, initial, model, n_linear):
+        """The sampled plant's part (``digital.plant_record``): ``(fields, own, h,
+        ps_extra)``: d_p, A_bw, B_bw, G_bw in the Bouc-Wen block's fields of the record,
+        ``beta_2..beta_6, n_bw`` its ``own`` array (``GP_*``), h(0); no states of its own
         (h is ``ps[PS_H]``, as the Bouc-Wen block's)."""
-        return ({DK.PP_D_P: self.d_p, DK.PP_A_BW: self.A_bw, DK.PP_B_BW: self.B_bw,
-                 DK.PP_G_BW: self.G_bw},
+        return ({"d_p": self.d_p, "A_bw": self.A_bw, "B_bw": self.B_bw, "G_bw": self.G_bw},
                 np.array([self.beta_2, self.beta_3, self.beta_4, self.beta_5, self.beta_6,
                           self.n_bw], dtype=float), float(initial.h), np.zeros(0))
 
@@ -210,7 +209,7 @@ def generalized_bouc_wen_plant(z, u, u_dot, delta_x, delta_h, pk, lay, dz):
 
 # --- the sampled plant (docs/models.md, "Generalized Bouc-Wen", "The sampled plant") -------
 
-# slots of GeneralizedBoucWen.sampled_pack's pp_extra, after the ZOH matrices
+# slots of GeneralizedBoucWen.sampled_part's own array (the record's ``own``)
 GP_BETA_2, GP_BETA_3, GP_BETA_4, GP_BETA_5, GP_BETA_6, GP_N_BW = 0, 1, 2, 3, 4, 5
 
 JUMP_STEP_COUPLING = 0.005
@@ -370,12 +369,11 @@ def gbw_jump(h, u0, u1, A_bw, B_bw, G_bw, b2, b3, b4, b5, b6, n_bw):
 
 @njit(**INLINE)
 def _gbw_level_jump(h, u0, u1, pp):
-    """(G1) across the monotone move ``u0 -> u1`` (:func:`gbw_jump`) with the pack's
-    parameters: the ``jump`` of :func:`~piezoloop._digital_kernels.advance_along`."""
-    o = DK.PP_MAT + int(pp[DK.PP_N]) * (int(pp[DK.PP_N]) + 4)
-    return gbw_jump(h, u0, u1, pp[DK.PP_A_BW], pp[DK.PP_B_BW], pp[DK.PP_G_BW],
-                    pp[o + GP_BETA_2], pp[o + GP_BETA_3], pp[o + GP_BETA_4],
-                    pp[o + GP_BETA_5], pp[o + GP_BETA_6], pp[o + GP_N_BW])
+    """(G1) across the monotone move ``u0 -> u1`` (:func:`gbw_jump`) with the plant
+    record's parameters: the ``jump`` of :func:`~piezoloop._digital_kernels.advance_along`."""
+    b = pp.own
+    return gbw_jump(h, u0, u1, pp.A_bw, pp.B_bw, pp.G_bw, b[GP_BETA_2], b[GP_BETA_3],
+                    b[GP_BETA_4], b[GP_BETA_5], b[GP_BETA_6], b[GP_N_BW])
 
 
 @njit(**JIT)   # a call, not inlined: Dahl's note below register_plant (models/dahl.py)

@@ -124,15 +124,16 @@ class PrandtlIshlinskii(NamedTuple):
         estimates (``states``: the plays, one row per record)."""
         return model.d_p * u - self.output(states)
 
-    def sampled_pack(self, initial, model, n_linear):
-        """The sampled plant's part of this model (``digital.plant_pack``): ``(slots, pp_extra,
-        h, ps_extra)``: pack slots to set, the thresholds and weights appended to the pack,
+    def sampled_part(self, initial, model, n_linear):
+        """The sampled plant's part of this model (``digital.plant_record``): ``(fields, own,
+        h, ps_extra)``: fields of the record to set, the thresholds and weights (the record's
+        ``own`` array),
         the reported ``h`` (``d_p u - v``) and the plays' initial outputs, moved from 0 onto
         the initial voltage (``|u - p_i| <= r_i``)."""
         r = np.asarray(self.thresholds, dtype=float)
         w = np.asarray(self.weights, dtype=float)
         plays = np.clip(0.0, initial.u - r, initial.u + r)
-        return ({DK.PP_D_P: model.d_p, DK.PP_N_OP: r.size}, np.concatenate([r, w]),
+        return ({"d_p": model.d_p, "n_op": r.size}, np.concatenate([r, w]),
                 model.d_p * initial.u - float(plays @ w), plays)
 
     @classmethod
