@@ -352,7 +352,7 @@ def test_digital_grasp_reuses_the_digital_loop_bit_for_bit():
         rr = rr_dot = 0.0
         y, u = np.empty(n), np.empty(n)
         for k in range(n):
-            x = DK.plant_position(plant.ps, plant.pp)
+            x = plant.position
             y[k] = DK.quantise.py_func(x + noise[k, i], *plant.pp.adc)
             r_ddot = w_v * (v_a - rr_dot)
             o = DK.CP_REF

@@ -170,3 +170,41 @@ def test_modes_and_creep_as_records_or_pairs_give_the_same_run():
     assert (a.y == b.y).all()
     c = pl.simulate(**kw)
     assert not (a.y == c.y).all()    # the mode and the creep do act
+
+
+# --- the plant's record (digital.plant_record, _digital_kernels.Plant) ---------------------
+
+@pytest.mark.parametrize("name", ["bouc-wen", "prandtl-ishlinskii", "generalized", "dahl"])
+def test_the_plant_record_is_rebuilt_exactly_from_its_scalars(name):
+    """The Python-facing entries form the record from ``plant_scalars`` in compiled code:
+    that path gives back every field, with its type, and the one array."""
+    from piezoloop.models import Dahl
+    from piezoloop.models.generalized_bouc_wen import GeneralizedBoucWen
+
+    params = {"bouc-wen": SET1, "prandtl-ishlinskii": PrandtlIshlinskii.approximating(SET1),
+              "generalized": GeneralizedBoucWen.from_bouc_wen(SET1),
+              "dahl": Dahl(m_p=1e-2, c_p=40.0, d_p=1e4, k_p=1e4, gamma=2e3, alpha=1.0,
+                           beta=0.1)}[name]
+    kw = {} if name == "dahl" else dict(modes=((1000.0, 0.02),), creep=((0.03, 10.0),))
+    plant = digital.SampledPlant(params, 1e-4, 2, amplifier=digital.Amplifier(
+        -150.0, 150.0, 10.0, 16, bandwidth_hz=3000.0), disturbance=pl.Disturbance(
+        x_offset=0.5, x_amplitude=1.0, x_omega=300.0), n_samples=10, **kw)
+    pp = plant.pp
+    back = DK._plant_of.py_func(DK.plant_scalars(pp), pp.mat)
+    assert back.mat is pp.mat
+    for (path, typ) in DK.PLANT_SCALARS:
+        a, b = pp, back
+        for f in path.split("."):
+            a, b = getattr(a, f), getattr(b, f)
+        assert type(a) is typ and isinstance(b, typ) and a == b, path
+    # the array's parts where the record says: the ZOH of the linear part, its outputs
+    n = pp.n
+    sys = digital.linear_plant(getattr(params, "tau", 1.0), digital._modes(kw.get("modes")),
+                               digital._creep(kw.get("creep")), None)
+    Phi, Gam = digital.zoh(sys, pp.dts)
+    assert n == sys.nstates
+    np.testing.assert_array_equal(pp.mat[:n * n].reshape(n, n), Phi)
+    np.testing.assert_array_equal(pp.mat[pp.o_gam:pp.o_pos].reshape(n, 2), Gam)
+    np.testing.assert_array_equal(pp.mat[pp.o_pos:pp.o_sens], np.asarray(sys.C)[0])
+    assert pp.mat.size - pp.o_own == {"bouc-wen": 0, "prandtl-ishlinskii": 2 * pp.n_op,
+                                      "generalized": 6, "dahl": 6}[name]

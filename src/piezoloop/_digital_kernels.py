@@ -129,12 +129,17 @@ class Plant(NamedTuple):
     model's ``d_p``; a model without them: 0); the amplifier ``amp`` and converter ``adc``;
     ``Ts`` (s), ``n_sub`` substeps a sample, ``dts = Ts / n_sub`` (s), ``n`` linear states,
     ``delay`` samples; ``delta_x``, ``delta_h`` the disturbance; ``kind`` the model's
-    kernel code (``models.KERNEL_KIND``), ``n_op`` its plays (Prandtl-Ishlinskii, else 0);
-    the ZOH matrices of a substep ``Phi`` (n x n), ``Gam`` (n x 2, inputs v and delta_x),
-    the output rows ``c_pos`` (true position) and ``c_sens`` (sensed); ``own`` the model's
-    own part (its ``sampled_part``: a Prandtl-Ishlinskii plant's thresholds r (n_op, V)
-    then weights w (n_op, µm/V); the generalized Bouc-Wen's ``GP_*``; Dahl's ``DP_*``).
-    The plant's state stays an array ``ps[PS_*]`` (it is written every sample).
+    kernel code (``models.KERNEL_KIND``), ``n_op`` its plays (Prandtl-Ishlinskii, else 0).
+    ``mat`` holds the arrays, one after the other: the ZOH matrices of a substep ``Phi``
+    (n x n, row-major, at 0), ``Gam`` (n x 2, inputs v and delta_x, at ``o_gam``), the
+    output rows ``c_pos`` (true position, at ``o_pos``) and ``c_sens`` (sensed, at
+    ``o_sens``), the model's own part at ``o_own`` (its ``sampled_part``: a
+    Prandtl-Ishlinskii plant's thresholds r (n_op, V) then weights w (n_op, µm/V); the
+    generalized Bouc-Wen's ``GP_*``; Dahl's ``DP_*``). One array, not five: with five
+    array fields the sampled loop ran 1.18-1.42x slower (each array a record carries is
+    reference counted where a kernel reads it; ``benchmarks/digital.py --kernels``,
+    docs/digital.md section 12). The plant's state stays an array ``ps[PS_*]`` (it is
+    written every sample).
     """
 
     d_p: float
@@ -152,11 +157,11 @@ class Plant(NamedTuple):
     delta_h: Sine
     kind: int
     n_op: int
-    Phi: np.ndarray
-    Gam: np.ndarray
-    c_pos: np.ndarray
-    c_sens: np.ndarray
-    own: np.ndarray
+    mat: np.ndarray
+    o_gam: int
+    o_pos: int
+    o_sens: int
+    o_own: int
 
 
 # --- the true plant's hysteresis (Plant.kind; the codes of _kernels.KIND_*) ---------------
@@ -439,8 +444,8 @@ def advance_along(jump, ps, pp, level, t0):
     n_sub = pp.n_sub
     n = pp.n
     dts = pp.dts
-    Phi = pp.Phi
-    Gam = pp.Gam
+    mat = pp.mat
+    o_gam = pp.o_gam
     o_tmp = PS_S + n
     dxs = pp.delta_x
     dx = dxs.offset
@@ -474,9 +479,9 @@ def advance_along(jump, ps, pp, level, t0):
         #     (:func:`_linear_substep` written out: calling the inlined helper here
         #     made this loop 20-60 % slower, measured with benchmarks/digital.py --kernels)
         for i in range(n):
-            acc = Gam[i, 0] * v + Gam[i, 1] * dx
+            acc = mat[o_gam + 2 * i] * v + mat[o_gam + 2 * i + 1] * dx
             for m in range(n):
-                acc += Phi[i, m] * ps[PS_S + m]
+                acc += mat[n * i + m] * ps[PS_S + m]
             ps[o_tmp + i] = acc
         for i in range(n):
             ps[PS_S + i] = ps[o_tmp + i]
@@ -492,32 +497,33 @@ def _linear_substep(ps, pp, v, dx, n):
     The same arithmetic as step (4) of :func:`advance_along` (which writes it out
     for speed); ``test_pi_plant_with_one_play_at_zero_threshold_is_the_linear_bouc_wen_plant``
     holds the two to the same trajectory."""
-    Phi = pp.Phi
-    Gam = pp.Gam
+    mat = pp.mat
+    o_gam = pp.o_gam
     o_tmp = PS_S + n
     for i in range(n):
-        acc = Gam[i, 0] * v + Gam[i, 1] * dx
+        acc = mat[o_gam + 2 * i] * v + mat[o_gam + 2 * i + 1] * dx
         for m in range(n):
-            acc += Phi[i, m] * ps[PS_S + m]
+            acc += mat[n * i + m] * ps[PS_S + m]
         ps[o_tmp + i] = acc
     for i in range(n):
         ps[PS_S + i] = ps[o_tmp + i]
 
 
 @njit(**INLINE)
-def _plays(ps, o_p, rw, n_op, u):
+def _plays(ps, o_p, mat, o_r, n_op, u):
     """Every play operator moved to the voltage ``u`` (V) along a monotone path; returns
-    ``v = sum_i w_i p_i`` (µm), (P1)-(P2) exactly (``rw``: the thresholds, then the weights).
+    ``v = sum_i w_i p_i`` (µm), (P1)-(P2) exactly (``mat[o_r:]``: the thresholds, then the
+    weights).
 
     ``p_i <- max(u - r_i, min(u + r_i, p_i))`` is the play's output after any
     monotone move to ``u`` (``models.play_exact``): a play only depends on the
     end point of a monotone segment, not on its speed."""
     v = 0.0
     for i in range(n_op):
-        r = rw[i]
+        r = mat[o_r + i]
         p = max(u - r, min(u + r, ps[o_p + i]))
         ps[o_p + i] = p
-        v += rw[n_op + i] * p
+        v += mat[o_r + n_op + i] * p
     return v
 
 
@@ -544,7 +550,8 @@ def _plant_advance_pi(ps, pp, level, t0):
     n = pp.n
     n_op = pp.n_op
     dts = pp.dts
-    rw = pp.own
+    mat = pp.mat
+    o_r = pp.o_own
     o_p = PS_S + 2 * n + pp.delay
     dxs = pp.delta_x
     dx = dxs.offset
@@ -554,7 +561,7 @@ def _plant_advance_pi(ps, pp, level, t0):
     v_m = 0.0
     v_e = 0.0
     if wc == 0.0:
-        v_m = _plays(ps, o_p, rw, n_op, level)
+        v_m = _plays(ps, o_p, mat, o_r, n_op, level)
         v_e = v_m
         u_a = level
     for j in range(n_sub):
@@ -563,8 +570,8 @@ def _plant_advance_pi(ps, pp, level, t0):
         if wc != 0.0:
             u_m = amp_lag(u_a, level, 0.5 * dts, wc, slew)
             u_e = amp_lag(u_a, level, dts, wc, slew)
-            v_m = _plays(ps, o_p, rw, n_op, u_m)
-            v_e = _plays(ps, o_p, rw, n_op, u_e)
+            v_m = _plays(ps, o_p, mat, o_r, n_op, u_m)
+            v_e = _plays(ps, o_p, mat, o_r, n_op, u_e)
             u_a = u_e
         if x_sine:
             dx = delta_x_at(dxs, ta + 0.5 * dts)
@@ -574,7 +581,13 @@ def _plant_advance_pi(ps, pp, level, t0):
     ps[PS_U_A] = u_a
 
 
-@njit(**JIT)
+_PLANT_STEP = dict(JIT, forceinline=True)
+"""``_plant_apply``'s options: LLVM's ``alwaysinline``, as ``ASSEMBLER`` but with the Python
+error model. A call of it passes the :class:`Plant` record as about 40 machine words where
+the flat pack was one array (docs/digital.md section 12)."""
+
+
+@njit(**_PLANT_STEP)
 def _plant_apply(ps, pp, u_cmd):
     """Command ``u_cmd`` (V) into the delay line; the delayed one through the amplifier
     (:func:`amp_level`); then the plant over the sample. Returns the level applied."""
@@ -600,10 +613,11 @@ def _plant_apply(ps, pp, u_cmd):
 @njit(**INLINE)
 def _plant_output(ps, pp, row):
     """Row 0: the true position c_pos s; row 1: the sensed position c_sens s (µm)."""
-    c = pp.c_pos if row == 0 else pp.c_sens
+    mat = pp.mat
+    o = pp.o_pos if row == 0 else pp.o_sens
     acc = 0.0
     for i in range(pp.n):
-        acc += c[i] * ps[PS_S + i]
+        acc += mat[o + i] * ps[PS_S + i]
     return acc
 
 
@@ -613,22 +627,90 @@ def _plant_measure(ps, pp, noise):
     return quantise(_plant_output(ps, pp, 1) + noise, pp.adc.lo, pp.adc.hi, pp.adc.q)
 
 
-@njit(**JIT)
-def plant_apply(ps, pp, u_cmd):
-    """:func:`_plant_apply` as a separately compiled entry point (Python callers)."""
-    return _plant_apply(ps, pp, u_cmd)
+# --- the Python-facing entries ----------------------------------------------------------
+# numba unboxes a Plant record at every call from Python: about 5 µs (its ~30 fields and
+# sub-records are typed and read one by one) where an array costs about 0.5 µs, ten times
+# the per-sample cost of the old flat pack for ``digital.SampledPlant``
+# (benchmarks/sampled_plant_calls.py). So the Python-facing entries take the record's
+# scalars as one float64 array (:func:`plant_scalars`, in the order of the record's fields)
+# and its array, and form the record in compiled code (:func:`_plant_of`, generated from
+# the fields: no slot is written by hand). Compiled callers pass the record itself.
+
+def _scalar_fields(cls, prefix=""):
+    """``(path, type)`` of every scalar field of the record class ``cls``, depth first."""
+    out = []
+    for name in cls._fields:
+        t = cls.__annotations__[name]
+        if isinstance(t, type) and issubclass(t, tuple) and hasattr(t, "_fields"):
+            out += _scalar_fields(t, prefix + name + ".")
+        elif t is not np.ndarray:
+            out.append((prefix + name, t))
+    return out
+
+
+PLANT_SCALARS = tuple(_scalar_fields(Plant))
+"""The :class:`Plant` record's scalar fields (dotted paths, type), in the order of
+:func:`plant_scalars`."""
+
+
+def plant_scalars(pp):
+    """The scalar fields of the :class:`Plant` record ``pp`` as one float64 array (the
+    order of :data:`PLANT_SCALARS`; the integers are exact in float64)."""
+    out = np.empty(len(PLANT_SCALARS))
+    for i, (path, _) in enumerate(PLANT_SCALARS):
+        v = pp
+        for name in path.split("."):
+            v = getattr(v, name)
+        out[i] = v
+    return out
+
+
+def _record_source(cls, counter, names):
+    """The expression that forms a ``cls`` record from ``v`` (scalars) and ``mat``."""
+    names[cls.__name__] = cls
+    args = []
+    for name in cls._fields:
+        t = cls.__annotations__[name]
+        if isinstance(t, type) and issubclass(t, tuple) and hasattr(t, "_fields"):
+            args.append(_record_source(t, counter, names))
+        elif t is np.ndarray:
+            args.append("mat")
+        else:
+            args.append(f"int(v[{counter[0]}])" if t is int else f"v[{counter[0]}]")
+            counter[0] += 1
+    return f"{cls.__name__}({', '.join(args)})"
+
+
+def _make_plant_of():
+    names = {}
+    src = f"def _plant_of(v, mat):\n    return {_record_source(Plant, [0], names)}\n"
+    exec(src, names)   # numba cannot loop over a record's fields: the source is generated
+    fn = names["_plant_of"]
+    fn.__doc__ = ("The :class:`Plant` record of the scalars ``v`` (:func:`plant_scalars`) "
+                  "and its array ``mat``.")
+    return njit(**dict(INLINE, cache=False))(fn)   # no source file to cache against
+
+
+_plant_of = _make_plant_of()
 
 
 @njit(**JIT)
-def plant_measure(ps, pp, noise):
-    """:func:`_plant_measure` as a separately compiled entry point."""
-    return _plant_measure(ps, pp, noise)
+def plant_apply(ps, v, mat, u_cmd):
+    """:func:`_plant_apply` as a separately compiled entry point (Python callers; ``v``
+    the record's :func:`plant_scalars`, ``mat`` its array)."""
+    return _plant_apply(ps, _plant_of(v, mat), u_cmd)
 
 
 @njit(**JIT)
-def plant_position(ps, pp):
-    """True position now, µm."""
-    return _plant_output(ps, pp, 0)
+def plant_measure(ps, v, mat, noise):
+    """:func:`_plant_measure` as a separately compiled entry point (as :func:`plant_apply`)."""
+    return _plant_measure(ps, _plant_of(v, mat), noise)
+
+
+@njit(**JIT)
+def plant_position(ps, v, mat):
+    """True position now, µm (as :func:`plant_apply`)."""
+    return _plant_output(ps, _plant_of(v, mat), 0)
 
 
 # ======================================================================================

@@ -1111,6 +1111,9 @@ class SampledPlant:
                                       amplifier or IDEAL_AMPLIFIER, sensor, _modes(modes),
                                       _creep(creep), dist, initial or InitialConditions(),
                                       substeps, model=model)
+        # the record's scalars as one array: the compiled entries' cheap argument (the
+        # record itself costs about 5 µs to unbox a call, _digital_kernels.plant_apply)
+        self._v = DK.plant_scalars(self.pp)
         self.noise = sensor.noise(n_samples)
 
     @property
@@ -1136,15 +1139,15 @@ class SampledPlant:
     @property
     def position(self):
         """True position now, µm."""
-        return DK.plant_position(self.ps, self.pp)
+        return DK.plant_position(self.ps, self._v, self.pp.mat)
 
     def measure(self):
         """ADC reading at the current sample, µm."""
-        return DK.plant_measure(self.ps, self.pp, self.noise[self.k])
+        return DK.plant_measure(self.ps, self._v, self.pp.mat, self.noise[self.k])
 
     def apply(self, u_cmd):
         """Send a command (V) and advance the stage by one sample; returns the level applied."""
-        return DK.plant_apply(self.ps, self.pp, u_cmd)
+        return DK.plant_apply(self.ps, self._v, self.pp.mat, u_cmd)
 
 
 def plant_record(params, Ts, delay, amplifier, sensor, modes, creep, dist, initial,
@@ -1179,8 +1182,8 @@ def plant_record(params, Ts, delay, amplifier, sensor, modes, creep, dist, initi
     creep branches at zero, the amplifier at the initial voltage. A
     Prandtl-Ishlinskii plant's plays start at 0 (the demagnetised state, as in
     the continuous path), moved onto the initial voltage (``|u - p_i| <= r_i``);
-    ``initial.h`` does not apply to it. The record's arrays are C-contiguous float64
-    copies (one numba type for every plant: one compiled loop).
+    ``initial.h`` does not apply to it. The record's one array is a new, writable,
+    C-contiguous float64 array (one numba type for every plant: one compiled loop).
     """
     kind = M.KERNEL_KIND[params.kind]
     check_fast_dynamics(modes, sensor, Ts)
@@ -1203,7 +1206,7 @@ def plant_record(params, Ts, delay, amplifier, sensor, modes, creep, dist, initi
         raise ValueError(f"sampled_part: unknown fields {sorted(set(fields) - set(own_fields))}")
     own_fields.update(fields)
     Ts = float(Ts)
-    vec = lambda a: np.array(a, dtype=np.float64, order="C")   # noqa: E731 (a copy, writable)
+    vec = lambda a: np.asarray(a, dtype=np.float64)   # noqa: E731
     pp = DK.Plant(
         d_p=float(own_fields["d_p"]), A_bw=float(own_fields["A_bw"]),
         B_bw=float(own_fields["B_bw"]), G_bw=float(own_fields["G_bw"]),
@@ -1213,8 +1216,10 @@ def plant_record(params, Ts, delay, amplifier, sensor, modes, creep, dist, initi
         delta_x=DK.Sine(*(float(a) for a in dist_pack[:4])),
         delta_h=DK.Sine(*(float(a) for a in dist_pack[4:8])),
         kind=int(kind), n_op=int(own_fields["n_op"]),
-        Phi=vec(Phi).reshape(n, n), Gam=vec(Gam).reshape(n, 2), c_pos=vec(C[0]),
-        c_sens=vec(C[1]), own=vec(own).reshape(-1))
+        mat=np.concatenate([vec(Phi).ravel(), vec(Gam).ravel(), vec(C[0]), vec(C[1]),
+                            vec(own).ravel()]),
+        o_gam=int(n * n), o_pos=int(n * n + 2 * n), o_sens=int(n * n + 3 * n),
+        o_own=int(n * (n + 4)))
     ps = np.zeros(DK.N_PS_FIXED + 2 * n + delay + len(ps_extra))
     ps[DK.PS_H], ps[DK.PS_U_A], ps[DK.PS_LEVEL] = h0, initial.u, initial.u
     ps[DK.PS_S + 2 * n + delay:] = ps_extra

@@ -251,8 +251,8 @@ class Dahl(NamedTuple):
 
     def sampled_part(self, initial, model, n_linear):
         """The sampled plant's part (``digital.plant_record``): the rates' constants as the
-        record's ``own`` array (``DP_*``), ``(x2, z) = (0, initial.h)`` after the delay line
-        of the state; ``h`` reports z.
+        record's own part (``mat[o_own:]``, ``DP_*``), ``(x2, z) = (0, initial.h)`` after
+        the delay line of the state; ``h`` reports z.
 
         The stage is the model itself: the linear part is its bare position slot (no
         structural modes, creep or sensor filter; refused otherwise)."""
@@ -308,13 +308,14 @@ def dahl_advance(ps, pp, level, t0):
     """
     # (0) unpack
     n = pp.n
-    own = pp.own
-    k = own[DP_K]
-    c = own[DP_C]
-    d = own[DP_D]
-    g = own[DP_G]
-    alpha = own[DP_ALPHA]
-    beta = own[DP_BETA]
+    own = pp.mat
+    o = pp.o_own
+    k = own[o + DP_K]
+    c = own[o + DP_C]
+    d = own[o + DP_D]
+    g = own[o + DP_G]
+    alpha = own[o + DP_ALPHA]
+    beta = own[o + DP_BETA]
     o_s = DK.PS_S + 2 * n + pp.delay
     wc = pp.amp.wc
     slew = pp.amp.slew

@@ -178,7 +178,7 @@ class GeneralizedBoucWen(NamedTuple):
     def sampled_part(self, initial, model, n_linear):
         """The sampled plant's part (``digital.plant_record``): ``(fields, own, h,
         ps_extra)``: d_p, A_bw, B_bw, G_bw in the Bouc-Wen block's fields of the record,
-        ``beta_2..beta_6, n_bw`` its ``own`` array (``GP_*``), h(0); no states of its own
+        ``beta_2..beta_6, n_bw`` its own part (``mat[o_own:]``, ``GP_*``), h(0); no states of its own
         (h is ``ps[PS_H]``, as the Bouc-Wen block's)."""
         return ({"d_p": self.d_p, "A_bw": self.A_bw, "B_bw": self.B_bw, "G_bw": self.G_bw},
                 np.array([self.beta_2, self.beta_3, self.beta_4, self.beta_5, self.beta_6,
@@ -209,7 +209,7 @@ def generalized_bouc_wen_plant(z, u, u_dot, delta_x, delta_h, pk, lay, dz):
 
 # --- the sampled plant (docs/models.md, "Generalized Bouc-Wen", "The sampled plant") -------
 
-# slots of GeneralizedBoucWen.sampled_part's own array (the record's ``own``)
+# slots of GeneralizedBoucWen.sampled_part's own part (the record's ``mat[o_own:]``)
 GP_BETA_2, GP_BETA_3, GP_BETA_4, GP_BETA_5, GP_BETA_6, GP_N_BW = 0, 1, 2, 3, 4, 5
 
 JUMP_STEP_COUPLING = 0.005
@@ -371,9 +371,10 @@ def gbw_jump(h, u0, u1, A_bw, B_bw, G_bw, b2, b3, b4, b5, b6, n_bw):
 def _gbw_level_jump(h, u0, u1, pp):
     """(G1) across the monotone move ``u0 -> u1`` (:func:`gbw_jump`) with the plant
     record's parameters: the ``jump`` of :func:`~piezoloop._digital_kernels.advance_along`."""
-    b = pp.own
-    return gbw_jump(h, u0, u1, pp.A_bw, pp.B_bw, pp.G_bw, b[GP_BETA_2], b[GP_BETA_3],
-                    b[GP_BETA_4], b[GP_BETA_5], b[GP_BETA_6], b[GP_N_BW])
+    b = pp.mat
+    o = pp.o_own
+    return gbw_jump(h, u0, u1, pp.A_bw, pp.B_bw, pp.G_bw, b[o + GP_BETA_2], b[o + GP_BETA_3],
+                    b[o + GP_BETA_4], b[o + GP_BETA_5], b[o + GP_BETA_6], b[o + GP_N_BW])
 
 
 @njit(**JIT)   # a call, not inlined: Dahl's note below register_plant (models/dahl.py)

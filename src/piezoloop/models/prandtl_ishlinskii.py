@@ -127,7 +127,7 @@ class PrandtlIshlinskii(NamedTuple):
     def sampled_part(self, initial, model, n_linear):
         """The sampled plant's part of this model (``digital.plant_record``): ``(fields, own,
         h, ps_extra)``: fields of the record to set, the thresholds and weights (the record's
-        ``own`` array),
+        own part, ``mat[o_own:]``),
         the reported ``h`` (``d_p u - v``) and the plays' initial outputs, moved from 0 onto
         the initial voltage (``|u - p_i| <= r_i``)."""
         r = np.asarray(self.thresholds, dtype=float)
