@@ -39,7 +39,6 @@ github.com/gfloresc/Dahl_control; volume, pages and DOI not verified), and its
 supplementary material (Table I, Table IV).
 """
 
-import math
 from typing import NamedTuple
 
 import numpy as np

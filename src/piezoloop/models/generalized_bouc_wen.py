@@ -178,8 +178,8 @@ class GeneralizedBoucWen(NamedTuple):
     def sampled_part(self, initial, model, n_linear):
         """The sampled plant's part (``digital.plant_record``): ``(fields, own, h,
         ps_extra)``: d_p, A_bw, B_bw, G_bw in the Bouc-Wen block's fields of the record,
-        ``beta_2..beta_6, n_bw`` its own part (``mat[o_own:]``, ``GP_*``), h(0); no states of its own
-        (h is ``ps[PS_H]``, as the Bouc-Wen block's)."""
+        ``beta_2..beta_6, n_bw`` its own part (``mat[o_own:]``, ``GP_*``), h(0); no states
+        of its own (h is ``ps[PS_H]``, as the Bouc-Wen block's)."""
         return ({"d_p": self.d_p, "A_bw": self.A_bw, "B_bw": self.B_bw, "G_bw": self.G_bw},
                 np.array([self.beta_2, self.beta_3, self.beta_4, self.beta_5, self.beta_6,
                           self.n_bw], dtype=float), float(initial.h), np.zeros(0))
