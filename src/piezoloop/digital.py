@@ -420,7 +420,7 @@ def _hashable(pairs):
 
 @functools.lru_cache(maxsize=256)
 def _linear_matrices(tau, modes, creep, sensor_bandwidth_hz):
-    """(A, B, C) of :func:`linear_plant`, read-only; memoised: :func:`plant_pack` needs
+    """(A, B, C) of :func:`linear_plant`, read-only; memoised: :func:`plant_record` needs
     only the matrices, and building a python-control system for every run cost 6 ms of
     each of the benchmark's runs (about as much as a short run's kernel)."""
     A_st, B_st = -1.0 / tau, 1.0 / tau
@@ -1163,10 +1163,13 @@ class SampledPlant:
             None, params, model, disturbance or Disturbance(), sensor, amplifier)
         self.sample_time, self.delay = _check_sampling(sample_time, delay_samples)
         sensor = sensor or IDEAL_SENSOR
-        self.pp, self.ps = plant_pack(self.params, self.sample_time, self.delay,
+        self.pp, self.ps = plant_record(self.params, self.sample_time, self.delay,
                                       amplifier or IDEAL_AMPLIFIER, sensor, _modes(modes),
                                       _creep(creep), dist, initial or InitialConditions(),
                                       substeps, model=model)
+        # the record's scalars as one array: the compiled entries' cheap argument (the
+        # record itself costs about 5 µs to unbox a call, _digital_kernels.plant_apply)
+        self._v = DK.plant_scalars(self.pp)
         self.noise = sensor.noise(n_samples)
 
     @property
@@ -1182,8 +1185,7 @@ class SampledPlant:
     @property
     def plays(self):
         """A Prandtl-Ishlinskii plant's play outputs p_i now, V (empty for Bouc-Wen)."""
-        n = int(self.pp[DK.PP_N])
-        return self.ps[DK.PS_S + 2 * n + self.delay:].copy()
+        return self.ps[DK.PS_S + 2 * self.pp.n + self.delay:].copy()
 
     @property
     def applied(self):
@@ -1193,20 +1195,21 @@ class SampledPlant:
     @property
     def position(self):
         """True position now, µm."""
-        return DK.plant_position(self.ps, self.pp)
+        return DK.plant_position(self.ps, self._v, self.pp.mat)
 
     def measure(self):
         """ADC reading at the current sample, µm."""
-        return DK.plant_measure(self.ps, self.pp, self.noise[self.k])
+        return DK.plant_measure(self.ps, self._v, self.pp.mat, self.noise[self.k])
 
     def apply(self, u_cmd):
         """Send a command (V) and advance the stage by one sample; returns the level applied."""
-        return DK.plant_apply(self.ps, self.pp, u_cmd)
+        return DK.plant_apply(self.ps, self._v, self.pp.mat, u_cmd)
 
 
-def plant_pack(params, Ts, delay, amplifier, sensor, modes, creep, dist, initial, substeps=None,
-               *, model=None):
-    """(pp, ps): the plant pack and the initial plant state (``_digital_kernels.PP_*``, ``PS_*``).
+def plant_record(params, Ts, delay, amplifier, sensor, modes, creep, dist, initial,
+                 substeps=None, *, model=None):
+    """(pp, ps): the plant's record (``_digital_kernels.Plant``) and its initial state
+    (``_digital_kernels.PS_*``).
 
     Parameters
     ----------
@@ -1235,12 +1238,13 @@ def plant_pack(params, Ts, delay, amplifier, sensor, modes, creep, dist, initial
     creep branches at zero, the amplifier at the initial voltage. A
     Prandtl-Ishlinskii plant's plays start at 0 (the demagnetised state, as in
     the continuous path), moved onto the initial voltage (``|u - p_i| <= r_i``);
-    ``initial.h`` does not apply to it.
+    ``initial.h`` does not apply to it. The record's one array is a new, writable,
+    C-contiguous float64 array (one numba type for every plant: one compiled loop).
     """
     kind = M.KERNEL_KIND[params.kind]
     check_fast_dynamics(modes, sensor, Ts)
-    # a model that is its own stage (no (1b), no tau) writes the stage slot itself; its
-    # sampled_pack refuses a linear part beyond that slot
+    # a model that is its own stage (no (1b), no tau) writes the stage state itself; its
+    # sampled_part refuses a linear part beyond that state
     A, B, C = _linear_matrices(float(getattr(params, "tau", 1.0)), _hashable(modes),
                                _hashable(creep),
                                float(sensor.bandwidth_hz) if sensor.bandwidth_hz else None)
@@ -1251,22 +1255,28 @@ def plant_pack(params, Ts, delay, amplifier, sensor, modes, creep, dist, initial
     if n_sub < 1:
         raise PiezoloopError(f"substeps must be >= 1, got {substeps!r}")
     Phi, Gam = _zoh_cached(A.tobytes(), B.tobytes(), A.shape[0], B.shape[1], float(Ts / n_sub))
-    Phi, Gam = Phi.copy(), Gam.copy()
     n = A.shape[0]
-    fixed = np.zeros(DK.N_PP_FIXED)
-    fixed[DK.PP_KIND] = kind
-    # the model's own part: its slots, its pack after the matrices, h(0), its states
-    slots, pp_extra, h0, ps_extra = params.sampled_pack(initial, model or plant_from_set(1), n)
-    for slot, value in slots.items():
-        fixed[slot] = value
-    ap = amplifier.pack()
-    fixed[DK.PP_U_MIN], fixed[DK.PP_U_MAX], fixed[DK.PP_SLEW] = ap[0], ap[1], ap[2]
-    fixed[DK.PP_DAC_Q], fixed[DK.PP_WC] = ap[3], ap[4]
-    fixed[DK.PP_LO:DK.PP_ADC_Q + 1] = sensor.pack()
-    fixed[DK.PP_TS], fixed[DK.PP_N_SUB], fixed[DK.PP_N], fixed[DK.PP_DELAY] = Ts, n_sub, n, delay
-    fixed[DK.PP_DIST:DK.PP_DIST + 8] = dist_pack
-    pp = np.concatenate([fixed, Phi.ravel(), Gam.ravel(), C[0], C[1],
-                         np.asarray(pp_extra, dtype=float)])
+    # the model's own part: its fields of the record, its array, h(0), its states
+    fields, own, h0, ps_extra = params.sampled_part(initial, model or plant_from_set(1), n)
+    own_fields = dict(d_p=0.0, A_bw=0.0, B_bw=0.0, G_bw=0.0, n_op=0)
+    if set(fields) - set(own_fields):
+        raise ValueError(f"sampled_part: unknown fields {sorted(set(fields) - set(own_fields))}")
+    own_fields.update(fields)
+    Ts = float(Ts)
+    vec = lambda a: np.asarray(a, dtype=np.float64)   # noqa: E731
+    pp = DK.Plant(
+        d_p=float(own_fields["d_p"]), A_bw=float(own_fields["A_bw"]),
+        B_bw=float(own_fields["B_bw"]), G_bw=float(own_fields["G_bw"]),
+        amp=DK.Amp(*(float(a) for a in amplifier.pack())),
+        adc=DK.Adc(*(float(a) for a in sensor.pack())),
+        Ts=Ts, n_sub=n_sub, dts=Ts / n_sub, n=int(n), delay=int(delay),
+        delta_x=DK.Sine(*(float(a) for a in dist_pack[:4])),
+        delta_h=DK.Sine(*(float(a) for a in dist_pack[4:8])),
+        kind=int(kind), n_op=int(own_fields["n_op"]),
+        mat=np.concatenate([vec(Phi).ravel(), vec(Gam).ravel(), vec(C[0]), vec(C[1]),
+                            vec(own).ravel()]),
+        o_gam=int(n * n), o_pos=int(n * n + 2 * n), o_sens=int(n * n + 3 * n),
+        o_own=int(n * (n + 4)))
     ps = np.zeros(DK.N_PS_FIXED + 2 * n + delay + len(ps_extra))
     ps[DK.PS_H], ps[DK.PS_U_A], ps[DK.PS_LEVEL] = h0, initial.u, initial.u
     ps[DK.PS_S + 2 * n + delay:] = ps_extra
@@ -1335,7 +1345,7 @@ def limit_cycle(t, err, metrics_from=2.0, f_min=LIMIT_CYCLE_HZ, exclude_hz=None,
 
 SAMPLED_PLANT_KINDS = {cls: M.KERNEL_KIND[cls.kind] for cls in M.KINDS.values()
                        if K.PLANT_BLOCKS[cls].advance is not None}
-"""True plant models the sampled-data loop steps (``PP_KIND`` codes): those whose module
+"""True plant models the sampled-data loop steps (``Plant.kind`` codes): those whose module
 registered a sampled ``advance`` (``_kernels.register_plant``)."""
 
 
