@@ -188,18 +188,15 @@ def test_bandwidth_with_delta_h_converges_to_the_reference():
     # the amplifier's lag and delta_h together on the realistic stage: within 5e-4 µm at the
     # default 10 substeps (measured 2.2e-4 / 5.3e-5 / 2.4e-5 µm at 10 / 20 / 40) and
     # converging, but the second halving gains only 2.16x (the first 4.11x, while the lag's
-    # second-order term still dominates): a first-order term, see the next test
+    # second-order term still dominates): a first-order term before (3s), see the next test
     g = _substep_gaps(AMP, DELTA_H, MODES, CREEP)
     assert g[None] <= 5e-4
     assert g[None] / g[20] > 1.8 and g[20] / g[40] > 1.8
 
 
-@pytest.mark.xfail(strict=True, reason=(
-    "advance_along jumps h along the amplifier's output with (1a) and then adds the integral "
-    "of delta_h (a Lie splitting): with both acting the substep error is first order, not "
-    "the second order docs/digital.md section 1 states (measured 4.11x, then 2.16x per "
-    "halving; 2.27x, 2.17x without modes and creep)"))
 def test_bandwidth_with_delta_h_converges_at_second_order():
+    # advance_along's Strang splitting of (1a) along the output and delta_h's integral,
+    # (3s); its Lie splitting before gave 4.11x, then 2.16x per halving (first order)
     g = _substep_gaps(AMP, DELTA_H, MODES, CREEP)
     assert 3.6 < g[None] / g[20] < 4.4 and 3.6 < g[20] / g[40] < 4.4
 

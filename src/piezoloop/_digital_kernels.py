@@ -465,11 +465,23 @@ def advance_along(jump, ps, pp, level, t0):
         if wc != 0.0:
             u_m = amp_lag(u_a, level, 0.5 * dts, wc, slew)
             u_e = amp_lag(u_a, level, dts, wc, slew)
-            h_m = jump(h, u_a, u_m, pp)
-            h = jump(h_m, u_m, u_e, pp)
+            if h_dist:
+                # (3s) delta_h too: each half-substep is a Strang splitting, a quarter of
+                #      delta_h's exact integral, the jump along the output, another
+                #      quarter; a jump then the whole integral (a Lie splitting) was first
+                #      order in the substep (tests/test_amplifier_reference.py)
+                q = 0.25 * dts
+                h += _dh_integral(pp.delta_h, ta, ta + q)
+                h_m = jump(h, u_a, u_m, pp) + _dh_integral(pp.delta_h, ta + q, ta + 2.0 * q)
+                h = jump(h_m + _dh_integral(pp.delta_h, ta + 2.0 * q, ta + 3.0 * q),
+                         u_m, u_e, pp) + _dh_integral(pp.delta_h, ta + 3.0 * q, ta + dts)
+            else:
+                h_m = jump(h, u_a, u_m, pp)
+                h = jump(h_m, u_m, u_e, pp)
             u_a = u_e
-        # (3) delta_h: its integral is exact, its midpoint value enters v
-        if h_dist:
+        elif h_dist:
+            # (3) delta_h alone between jumps: its integral is exact, its midpoint value
+            #     enters v
             h_m += _dh_integral(pp.delta_h, ta, ta + 0.5 * dts)
             h += _dh_integral(pp.delta_h, ta, ta + dts)
         if x_sine:
