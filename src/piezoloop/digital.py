@@ -564,19 +564,9 @@ def internal_model_lines(ref, f0_hz=0.0, f_max_hz=None, f_min_hz=None):
 
 
 def _dither_band(model, g):
-    """The band lo < |h_hat| < hi where the dither (C7) may act (as _kernels._dither_band)."""
-    never = (math.inf, math.inf)
-    if g.dither_V == 0.0 or g.b_warn <= 0.0 or model.B_bw <= 0.0:
-        return never
-    lo, hi = 0.5 / (2.0 * model.B_bw), math.inf
-    c0, c1 = model.d_p - model.A_bw, model.G_bw - model.B_bw
-    if c1 < 0.0:
-        lo = max(lo, (g.b_warn - c0) / c1)
-    elif c1 > 0.0:
-        hi = (g.b_warn - c0) / c1
-    elif c0 >= g.b_warn:
-        return never
-    return lo, hi
+    """The band lo < |h_hat| < hi where the dither (C7) may act: the continuous loop's
+    :func:`_kernels._dither_band` (one home), on the digital gains' amplitude."""
+    return K._dither_band(model, g.dither_V, g.b_warn)
 
 
 def observer_zoh(model, theta, Ts):
