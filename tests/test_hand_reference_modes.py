@@ -34,9 +34,9 @@ from piezoloop.integrate import DORMAND_PRINCE
 from piezoloop.signals import Steps
 
 import reference as R
+from test_hand_reference import assert_same_grasp as assert_same_default_grasp
 
 TABLEAU = (DORMAND_PRINCE.a, DORMAND_PRINCE.b, DORMAND_PRINCE.c)
-TRAJECTORIES = ("y", "force", "force_hat", "force_cmd", "object_xy")
 # a short run that holds every phase: the three detections (43-83 ms), the ramp from
 # t_all, a hold window, the release at 0.33 s and the retraction
 SHORT = dict(t_end=0.48, release_s=0.33, settle_window_s=0.05)
@@ -57,12 +57,9 @@ def modes_against_reference(profile=None, push=None, push_dir_deg=0.0, substeps=
 
 
 def assert_same_grasp(r, rec, ref, atol=1e-9):
-    np.testing.assert_array_equal(r.t, rec["t"])
-    np.testing.assert_array_equal(r.mode, rec["mode"])
-    assert r.metrics["contact_detected_s"] == [d["t_det"] for d in ref.d]
-    assert r.metrics["grasp_start_s"] == ref.t_all
-    for key in TRAJECTORIES:
-        np.testing.assert_allclose(getattr(r, key), rec[key], rtol=0, atol=atol, err_msg=key)
+    """The default grasp's check (trajectories, every decision on the same sample), and the
+    grasp's stiffness snapshot."""
+    assert_same_default_grasp(r, rec, ref, atol)
     k = r.metrics["stiffness_estimate_mN_per_um"]
     assert (k is None and ref.k_est == 0.0) or k == pytest.approx(ref.k_est, rel=1e-9)
 
@@ -74,6 +71,28 @@ def assert_same_metrics(r, rec, ref, rtol=1e-6, atol=1e-9):
                                      s["ramp_s"], s["release_s"], s["settle_window_s"])
     for key in ("contact_time_s", "detection_delay_s", "peak_force_mN",
                 "object_displacement_um", "contact_detected_s", "grasp_start_s"):
+        np.testing.assert_allclose(r.metrics[key], mine[key], rtol=rtol, atol=atol,
+                                   err_msg=key)
+    return mine
+
+
+def assert_push_metrics(r, rec, ref, push=None, direction=(1.0, 0.0), keys=None,
+                        profile=False, rtol=1e-6, atol=1e-9):
+    """Section 9's push and profile metrics of the library against
+    ``reference.push_metrics_reference`` on its records: ``push`` the push's value (mN)
+    as a function of t along the unit vector ``direction``, none for a profile alone;
+    ``keys`` the metrics compared (all the reference's by default). Returns the
+    reference's metrics."""
+    s = r.settings
+    if push is None:
+        push_xy = np.zeros((rec["t"].size, 2))
+    else:
+        push_xy = np.outer(np.array([push(t) for t in rec["t"]]), direction)
+    target = dict(profile=True) if profile else dict(F_d=s["force_mN"])
+    mine = R.push_metrics_reference(rec["t"], rec["force"], rec["force_cmd"], push_xy,
+                                    ref.t_all, s["ramp_s"], s["release_s"],
+                                    s["settle_window_s"], **target)
+    for key in mine if keys is None else keys:
         np.testing.assert_allclose(r.metrics[key], mine[key], rtol=rtol, atol=atol,
                                    err_msg=key)
     return mine
@@ -116,15 +135,9 @@ def test_grasp_regulation_under_a_push_equals_the_reference():
     assert_same_grasp(r, rec, ref)
     assert_same_metrics(r, rec, ref)
     _phases(rec, ref)
-    s = r.settings
     a = math.radians(30.0)
-    P = np.array([R.quintic_steps(times, levels, rise)(t)[0] for t in rec["t"]])
-    mine = R.push_metrics_reference(rec["t"], rec["force"], rec["force_cmd"],
-                                    np.outer(P, [math.cos(a), math.sin(a)]), ref.t_all,
-                                    s["ramp_s"], s["release_s"], s["settle_window_s"],
-                                    F_d=s["force_mN"])
-    for key, value in mine.items():
-        np.testing.assert_allclose(r.metrics[key], value, rtol=1e-6, atol=1e-9, err_msg=key)
+    mine = assert_push_metrics(r, rec, ref, lambda t: R.quintic_steps(times, levels, rise)(t)[0],
+                               direction=(math.cos(a), math.sin(a)))
     # the push acted within the hold, and the forces moved by (P1)'s share
     assert mine["push_required_change_pct"] > 20.0
 
@@ -141,13 +154,9 @@ def test_force_profile_equals_the_reference():
     assert_same_grasp(r, rec, ref)
     assert_same_metrics(r, rec, ref)
     _phases(rec, ref)
+    assert_push_metrics(r, rec, ref, keys=("force_error_pct", "squeeze_force_error_pct"),
+                        profile=True)
     s = r.settings
-    mine = R.push_metrics_reference(rec["t"], rec["force"], rec["force_cmd"],
-                                    np.zeros((rec["t"].size, 2)), ref.t_all, s["ramp_s"],
-                                    s["release_s"], s["settle_window_s"], profile=True)
-    for key in ("force_error_pct", "squeeze_force_error_pct"):
-        np.testing.assert_allclose(r.metrics[key], mine[key], rtol=1e-6, atol=1e-9,
-                                   err_msg=key)
     # the command followed the profile (8 mN held after the ramp, before the release)
     held = (rec["t"] > 0.3) & (rec["t"] < s["release_s"])
     np.testing.assert_allclose(rec["force_cmd"][held], 8.0, rtol=0, atol=1e-12)
@@ -165,14 +174,9 @@ def test_step_push_under_finger_regulation_equals_the_reference():
     assert_same_grasp(r, rec, ref)
     assert_same_metrics(r, rec, ref)
     # along -y the finger at 90 deg must carry (2/3) P less, the two others (1/3) P more
-    s = r.settings
-    P_t = np.array([R.quintic_steps((start, start + duration), (P, 0.0), 1e-3)(t)[0]
-                    for t in rec["t"]])
-    mine = R.push_metrics_reference(rec["t"], rec["force"], rec["force_cmd"],
-                                    np.outer(P_t, [0.0, -1.0]), ref.t_all, s["ramp_s"],
-                                    s["release_s"], s["settle_window_s"], F_d=s["force_mN"])
-    for key, value in mine.items():
-        np.testing.assert_allclose(r.metrics[key], value, rtol=1e-6, atol=1e-9, err_msg=key)
+    mine = assert_push_metrics(
+        r, rec, ref, lambda t: R.quintic_steps((start, start + duration), (P, 0.0), 1e-3)(t)[0],
+        direction=(0.0, -1.0))
     assert mine["push_required_change_pct"] == pytest.approx(100 * 2 / 3 * P / 5.0, rel=1e-9)
 
 
@@ -199,12 +203,7 @@ def test_section_9_profile_over_the_whole_grasp_equals_the_reference():
         profile=R.quintic_steps(times, levels, rise, initial))
     assert_same_grasp(r, rec, ref)
     assert_same_metrics(r, rec, ref)
-    s = r.settings
-    mine = R.push_metrics_reference(rec["t"], rec["force"], rec["force_cmd"],
-                                    np.zeros((rec["t"].size, 2)), ref.t_all, s["ramp_s"],
-                                    s["release_s"], s["settle_window_s"], profile=True)
-    np.testing.assert_allclose(r.metrics["force_error_pct"], mine["force_error_pct"],
-                               rtol=1e-6, atol=1e-9)
+    assert_push_metrics(r, rec, ref, keys=("force_error_pct",), profile=True)
 
 
 @pytest.mark.slow
@@ -217,13 +216,7 @@ def test_section_9_grasp_regulated_push_over_the_whole_grasp_equals_the_referenc
         push=lambda t: R.quintic_steps(times, levels, rise)(t)[0])
     assert_same_grasp(r, rec, ref)
     assert_same_metrics(r, rec, ref)
-    s = r.settings
-    P = np.array([R.quintic_steps(times, levels, rise)(t)[0] for t in rec["t"]])
-    mine = R.push_metrics_reference(rec["t"], rec["force"], rec["force_cmd"],
-                                    np.outer(P, [1.0, 0.0]), ref.t_all, s["ramp_s"],
-                                    s["release_s"], s["settle_window_s"], F_d=s["force_mN"])
-    for key, value in mine.items():
-        np.testing.assert_allclose(r.metrics[key], value, rtol=1e-6, atol=1e-9, err_msg=key)
+    assert_push_metrics(r, rec, ref, lambda t: R.quintic_steps(times, levels, rise)(t)[0])
 
 
 @pytest.mark.slow
@@ -304,10 +297,4 @@ def test_section_9_realistic_grasp_regulated_push_equals_the_reference():
         push=lambda t: R.quintic_steps(times, levels, rise)(t)[0])
     assert_same_grasp(r, rec, ref)
     assert_same_metrics(r, rec, ref)
-    s = r.settings
-    P = np.array([R.quintic_steps(times, levels, rise)(t)[0] for t in rec["t"]])
-    mine = R.push_metrics_reference(rec["t"], rec["force"], rec["force_cmd"],
-                                    np.outer(P, [1.0, 0.0]), ref.t_all, s["ramp_s"],
-                                    s["release_s"], s["settle_window_s"], F_d=s["force_mN"])
-    for key, value in mine.items():
-        np.testing.assert_allclose(r.metrics[key], value, rtol=1e-6, atol=1e-9, err_msg=key)
+    assert_push_metrics(r, rec, ref, lambda t: R.quintic_steps(times, levels, rise)(t)[0])

@@ -45,7 +45,7 @@ from numba import njit
 
 from . import _digital_kernels as DK
 from ._kernels import (INLINE, JIT, LawGains, LawModel, _observer, bouc_wen_rate,
-                       corrected_law, signal_eval)
+                       bouc_wen_record, corrected_law, signal_eval)
 
 # --- per-finger state slots (offset N_FS * i) --------------------------------
 S_X, S_H, S_X_HAT, S_H_HAT, S_U, S_XI = 0, 1, 2, 3, 4, 5
@@ -112,8 +112,7 @@ STATUS_OK, STATUS_NONFINITE, STATUS_BOUND = 0, 1, 2
 def law_model(stage):
     """The :class:`LawModel` of a Bouc-Wen stage (``d_p, A_bw, B_bw, G_bw, tau``):
     ``A = -1/tau``, ``B = 1/tau`` (1/s) of (1b)."""
-    return LawModel(float(stage.d_p), float(stage.A_bw), float(stage.B_bw), float(stage.G_bw),
-                    -1.0 / float(stage.tau), 1.0 / float(stage.tau))
+    return bouc_wen_record(stage.d_p, stage.A_bw, stage.B_bw, stage.G_bw, stage.tau, LawModel)
 
 
 class HandGains(NamedTuple):
