@@ -110,6 +110,13 @@ class _CompileTimes:
                 else repr(dispatcher))
         self.own[name] = self.own.get(name, 0.0) + spent - nested
         self.count[name] = self.count.get(name, 0) + 1
+        log = os.environ.get("PIEZOLOOP_COMPILE_LOG")
+        if log:
+            # one line per compilation: own seconds, function, argument types; read by
+            # benchmarks/cold_start.py --signatures to find one physics under two types
+            args = event.data.get("args")
+            with open(log, "a") as fh:
+                fh.write(f"{spent - nested:.3f}\t{name}\t{args!r}\n")
 
 
 SLOW_TESTS = {

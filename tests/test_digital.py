@@ -258,7 +258,8 @@ def test_the_controller_with_rotation_commands_what_it_did_with_libm_every_sampl
     """Switching (3r) off in the pack gives the exact sin, cos every sample: the realistic
     10 s replay's commands agree to 1e-9 V (the DAC step is 4.6e-3 V)."""
     res = realistic(t_end=10.0)
-    y, ua = res.y_meas, np.concatenate([[0.0], res.u[:-1]])
+    # contiguous, as Controller.steps hands it: a strided column is a signature of its own
+    y, ua = np.ascontiguousarray(res.y_meas), np.concatenate([[0.0], res.u[:-1]])
     out = []
     for rot in (1.0, 0.0):
         ctrl = pl.Controller("corrected", model=SET1, sample_time=1e-4, delay_samples=1,

@@ -110,7 +110,7 @@ def test_integrate_fixed_gives_the_bits_of_rk_step(controller, solver, kernel):
     z0 = sc.initial.to_state()
     rec_t, rec_z, rec_o = np.empty(n_steps + 1), np.empty((n_steps + 1, 6)), np.empty((n_steps + 1, 5))
     n, status, _ = kernel(K.integrate_fixed)(z0, 0.0, dt, n_steps, 1, *tab.stages, P,
-                                             sc.law, 1e6, rec_t, rec_z, rec_o, np.empty(6))
+                                             sc.law, 1e6, rec_t, rec_z, rec_o, np.empty(6), 0)
     assert n == n_steps + 1 and status == K.STATUS_OK
     slow = _slow_fixed(z0, dt, n_steps, tab, P, sc.law)
     np.testing.assert_array_equal(np.column_stack([rec_z, rec_o]), slow)

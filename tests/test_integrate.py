@@ -55,7 +55,7 @@ def fixed_final_x(integrate, tab, t_end, n_steps):
     z_end = np.empty(K.N_STATE)
     n_rec, status, t_stop = integrate(scen.initial.to_state(), 0.0, t_end / n_steps, n_steps,
                                   n_steps, *tab.stages, P,
-                                  scen.law, 1e6, rec_t, rec_z, rec_o, z_end)
+                                  scen.law, 1e6, rec_t, rec_z, rec_o, z_end, 0)
     assert status == K.STATUS_OK and n_rec == 2
     assert t_stop == pytest.approx(t_end, rel=1e-13)
     np.testing.assert_array_equal(rec_z[1], z_end)

@@ -176,7 +176,7 @@ def _fixed_run(integrate, scen, dt, n_steps, tab=DORMAND_PRINCE, every=1):
     z_end = np.empty(K.N_STATE)
     n, status, t_end = integrate(scen.initial.to_state(), 0.0, dt, n_steps, every, *tab.stages,
                                  P, scen.law, 1e6, rec_t, rec_z,
-                                 rec_o, z_end)
+                                 rec_o, z_end, 0)
     return n, status, t_end, rec_t[:n], rec_z[:n], rec_o[:n], z_end
 
 
@@ -321,7 +321,7 @@ def test_integrate_fixed_refuses_a_record_too_short(compiled):
     rec_t, rec_z, rec_o = np.empty(n_steps), np.empty((n_steps, K.N_STATE)), np.empty((n_steps, K.N_OUT))
     with pytest.raises(ValueError, match="record arrays"):
         f(sc.initial.to_state(), 0.0, 1e-4, n_steps, 1, *T.stages, P,
-          K.LAW_CORRECTED, 1e6, rec_t, rec_z, rec_o, np.empty(K.N_STATE))
+          K.LAW_CORRECTED, 1e6, rec_t, rec_z, rec_o, np.empty(K.N_STATE), 0)
 
 
 def test_a_zero_divisor_in_a_law_gives_a_non_finite_rate_not_an_exception():

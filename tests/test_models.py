@@ -21,6 +21,8 @@ import piezoloop as pl
 from piezoloop import _kernels as K
 from piezoloop import models as M
 from piezoloop.models.prandtl_ishlinskii import loop_error
+from piezoloop.models import generalized_bouc_wen as GBW
+from piezoloop.models import prandtl_ishlinskii as PI
 
 import reference as R
 
@@ -53,7 +55,7 @@ def test_generalized_rate_at_zero_betas_is_bouc_wen_bits(kernel, rng):
     for p in pl.TABLE_I.values():
         pk = M.GeneralizedBoucWen.from_bouc_wen(p).kernel_pack()
         for h, u, u_dot in rng.normal(0.0, [20.0, 60.0, 300.0], size=(200, 3)):
-            g = kernel(K.generalized_bouc_wen_rate)(h, u, u_dot, pk)
+            g = kernel(GBW.generalized_bouc_wen_rate)(h, u, u_dot, pk)
             b = K.bouc_wen_rate(h, u_dot, p.A_bw, p.B_bw, p.G_bw)
             assert g == b
 
@@ -77,7 +79,7 @@ def test_generalized_rate_matches_reference(kernel, rng):
         g = M.GeneralizedBoucWen(d_p=1.0, A_bw=0.4, B_bw=0.008, G_bw=0.004,
                                  n_bw=float(rng.choice([1.0, 0.7, 1.5, 2.0])), **betas)
         h, u, u_dot = rng.normal(0.0, [20.0, 60.0, 300.0])
-        got = kernel(K.generalized_bouc_wen_rate)(h, u, u_dot, g.kernel_pack())
+        got = kernel(GBW.generalized_bouc_wen_rate)(h, u, u_dot, g.kernel_pack())
         want = R.generalized_bouc_wen_f(h, u, u_dot, g)
         assert got == pytest.approx(want, rel=1e-12, abs=1e-12)
         assert float(g.rate(h, u, u_dot)) == pytest.approx(want, rel=1e-12, abs=1e-12)
@@ -129,9 +131,9 @@ def test_generalized_model_at_g_0_is_the_2022_letters_equation_1(kernel, rng):
                                      **dict(zip(("beta_2", "beta_3", "beta_4", "beta_5", "beta_6"),
                                                 betas[1:])))
         h, u, u_dot = rng.normal(0.0, [20.0, 60.0, 300.0])
-        got = kernel(K.generalized_bouc_wen_rate)(h, u, u_dot, model.kernel_pack())
+        got = kernel(GBW.generalized_bouc_wen_rate)(h, u, u_dot, model.kernel_pack())
         assert got == pytest.approx(_flores_2022_eq_1(h, u, u_dot, 0.4, m, betas), rel=1e-12, abs=1e-12)
-        got = kernel(K.generalized_bouc_wen_rate)(h, u, u_dot, g.kernel_pack())
+        got = kernel(GBW.generalized_bouc_wen_rate)(h, u, u_dot, g.kernel_pack())
         assert got == pytest.approx(_flores_2022_eq_1(h, u, u_dot, 0.9, 1.0, beta), rel=1e-12, abs=1e-12)
 
 
@@ -199,7 +201,7 @@ def test_published_generalized_set_is_outside_the_bounded_class_for_real():
 def test_play_rate_matches_reference(kernel, rng):
     for p, u, u_dot, r in rng.normal(0.0, [5.0, 5.0, 10.0, 3.0], size=(500, 4)):
         r = abs(r)
-        assert kernel(K.play_rate)(p, u, u_dot, r) == R.play_rate(p, u, u_dot, r)
+        assert kernel(PI.play_rate)(p, u, u_dot, r) == R.play_rate(p, u, u_dot, r)
 
 
 @pytest.mark.parametrize("solver", ["ode5", "adaptive"])

@@ -128,13 +128,15 @@ def test_a_stale_stamp_drops_that_modules_kernels_only(tmp_path):
     cache = tmp_path / "cache"
     # fill the cache with one small kernel of each of two modules
     _python("import piezoloop, piezoloop._kernels as K, piezoloop._digital_kernels as D;"
-            "K.sgn(-2.0); D.quantise(0.3, -1.0, 1.0, 0.25)", cache)
+            "K.dither_wave(0.25); D.quantise(0.3, -1.0, 1.0, 0.25)", cache)
     kernels, digital = _cached_of(cache, "_kernels"), _cached_of(cache, "_digital_kernels")
     assert kernels and digital, "the kernels were not cached"
     stamps = list(cache.rglob(C.STAMP))
     assert len(stamps) == 1
     digests = C.module_digests()
-    loaded = {m: digests[m] for m in ("_kernels.py", "_digital_kernels.py")}
+    # _kernels imports the options (_jit) and the Bouc-Wen leaf, which stamp themselves too
+    loaded = {m: digests[m] for m in ("_kernels.py", "_digital_kernels.py", "_jit.py",
+                                      "_bouc_wen_kernels.py")}
     assert json.loads(stamps[0].read_text()) == loaded   # each imported module stamps itself
     # same sources: a second import keeps every cached file
     _python("import piezoloop._digital_kernels", cache)
@@ -152,5 +154,5 @@ def test_a_stale_stamp_drops_that_modules_kernels_only(tmp_path):
     _python("import piezoloop._digital_kernels", cache)
     assert _cached(cache) == []
     # and the kernel compiles and caches again
-    assert _python("import piezoloop, piezoloop._kernels as K; print(K.sgn(-2.0))", cache) == "-1.0"
+    assert _python("import piezoloop, piezoloop._kernels as K; print(K.dither_wave(0.25))", cache) == "6.0"
     assert _cached_of(cache, "_kernels")

@@ -46,25 +46,19 @@ from llvmlite import ir
 
 from .integrate import RODAS4 as _RODAS4, RODAS5 as _RODAS5, RODAS5P as _RODAS5P
 
-JIT = dict(cache=True, nogil=True, forceinline=False)
+# The options (JIT, INLINE, ASSEMBLER: the two ways to inline) and sgn live in _jit.py,
+# and (1a) in the Bouc-Wen block's kernel module, which _kernels cannot import from
+# models/ (an import circle; docs/architecture.md, "A block, its record, its functions").
+# Both are re-exported here for the modules that take them from _kernels.
+from ._jit import ASSEMBLER, INLINE, JIT, sgn  # noqa: F401
+from ._bouc_wen_kernels import bouc_wen_partials, bouc_wen_rate  # noqa: F401
+
 # numba's SSA pass warns ("variable ... is not in scope") about the locals of
 # the fast/general dispatch overloads below, which are inlined at the IR level;
 # the results are checked bit for bit (tests/test_section_v_bits.py).
 warnings.filterwarnings("ignore", message=r"variable '_\w+_overload__locals",
                         category=NumbaIRAssumptionWarning)
-# Two ways to inline, chosen per function (docs/performance.md, "Compile cost"):
-# INLINE pastes a function's numba IR into each caller, where it is typed again
-# at every call site; only the small scalar leaves and the thin per-stage glue
-# use it. The assemblers and laws, large and called at every stage, are typed
-# and compiled once as functions of scalars and tuples and carry LLVM's
-# ``alwaysinline`` (ASSEMBLER, numba's ``forceinline``): LLVM pastes their
-# optimised code into the stage loop, so the unrolled ode5 pays no call, while
-# numba types them once. IR-inlining them made the cold compile of
-# ``integrate_fixed`` 87 s against 6 s now, for the same bits and speed.
-# ``forceinline`` is set explicitly everywhere: numba otherwise lets a callee
-# inherit it from whichever caller compiled it first.
-INLINE = dict(JIT, inline="always")
-ASSEMBLER = dict(JIT, forceinline=True, error_model="numpy")
+
 
 def sincos(x):
     """(sin x, cos x). Compiled code makes one call of the C library's ``sincos``
@@ -109,37 +103,6 @@ N_OUT = 5
 STATUS_OK, STATUS_NONFINITE, STATUS_BOUND, STATUS_STEP_COLLAPSE = 0, 1, 2, 3
 STATUS_MAX_STEPS = 4
 DBL_MAX = float(np.finfo(np.float64).max)
-
-
-@njit(**INLINE)
-def sgn(a):
-    """Signum with sgn(0) = 0, as in eqs. (12) and (21)."""
-    if a > 0.0:
-        return 1.0
-    if a < 0.0:
-        return -1.0
-    return 0.0
-
-
-@njit(**INLINE)
-def bouc_wen_partials(h, u_dot, A_bw, B_bw, G_bw):
-    """(1a) without disturbance and its partial derivatives.
-
-    Returns ``(h_dot, dh_dot/dh, dh_dot/du_dot)`` in µm/s, 1/s and µm/V.
-    ``sgn(h)`` and ``sgn(u_dot)`` are held at their values (one-sided
-    derivatives at the kinks |h| = 0, |u_dot| = 0). Callers that use only
-    ``h_dot`` pay nothing for the partials: after inlining they are dead
-    float arithmetic, which LLVM deletes.
-    """
-    return (A_bw * u_dot - B_bw * abs(u_dot) * h - G_bw * u_dot * abs(h),
-            -B_bw * abs(u_dot) - G_bw * u_dot * sgn(h),
-            A_bw - B_bw * sgn(u_dot) * h - G_bw * abs(h))
-
-
-@njit(**INLINE)
-def bouc_wen_rate(h, u_dot, A_bw, B_bw, G_bw):
-    """Right-hand side of (1a) without disturbance, in µm/s (:func:`bouc_wen_partials`)."""
-    return bouc_wen_partials(h, u_dot, A_bw, B_bw, G_bw)[0]
 
 
 DITHER_ASYMMETRY = 0.5
@@ -675,43 +638,6 @@ L_X, L_M0, L_M1, L_X_HAT, L_H_HAT, L_U, L_XI = 0, 1, 2, 3, 4, 5, 6
 SIG_SINES, SIG_PPOLY = 0, 1
 
 
-@njit(**ASSEMBLER)
-def generalized_bouc_wen_rate(h, u, u_dot, pk):
-    """h_dot of the generalized Bouc-Wen model (G1) of ``docs/models.md``, µm/s.
-
-    ``h_dot = u_dot (A_bw - |h|^n psi)`` with
-    ``psi = B_bw sgn(u_dot h) + G_bw + beta_2 sgn(u u_dot) + beta_3 sgn(u h)
-    + beta_4 sgn(u_dot) + beta_5 sgn(h) + beta_6 sgn(u)``. For ``n = 1`` the
-    first three terms are evaluated term for term as (1a), so the betas at 0
-    give the bits of :func:`bouc_wen_rate` (the added term is exactly 0).
-    """
-    A_bw = pk[PK_A_BW]
-    B_bw = pk[PK_B_BW]
-    G_bw = pk[PK_G_BW]
-    n_bw = pk[PK_N_BW]
-    extra = (pk[PK_BETA_2] * sgn(u * u_dot) + pk[PK_BETA_3] * sgn(u * h)
-             + pk[PK_BETA_4] * sgn(u_dot) + pk[PK_BETA_5] * sgn(h) + pk[PK_BETA_6] * sgn(u))
-    if n_bw == 1.0:
-        return A_bw * u_dot - B_bw * abs(u_dot) * h - G_bw * u_dot * abs(h) - u_dot * abs(h) * extra
-    h_n = abs(h) ** n_bw
-    return A_bw * u_dot - B_bw * abs(u_dot) * sgn(h) * h_n - G_bw * u_dot * h_n - u_dot * h_n * extra
-
-
-@njit(**INLINE)
-def play_rate(p, u, u_dot, r):
-    """Rate of one play operator of threshold ``r`` (V), V/s.
-
-    ``p_dot = u_dot`` while the play is dragged (``u_dot > 0`` and
-    ``u - p >= r``, or ``u_dot < 0`` and ``u - p <= -r``), else 0. The right-hand
-    side jumps where the play engages; see ``docs/models.md`` for what the
-    integrators make of it (an error of at most ``|u_dot| dt`` per switch).
-    """
-    d = u - p
-    if (u_dot > 0.0 and d >= r) or (u_dot < 0.0 and d <= -r):
-        return u_dot
-    return 0.0
-
-
 @njit(**INLINE)
 def _ppoly_horner(pack, i, dx, n, k):
     """Value, first and second derivative of piece ``i`` of a SIG_PPOLY pack at ``dx``."""
@@ -1172,7 +1098,8 @@ def closed_loop_rhs(t, z, P, law, dz, out):
     the outputs of ``control_law``. The equations are in the assembler ``_rhs_row``,
     which the drivers call directly.
     """
-    y_d, u, u_dot, h_d = _rhs_row(t, z, P, law, dz.reshape((1, dz.shape[0])), 0)
+    y_d, u, u_dot, h_d = _rhs_row(t, z, P, law, dz.reshape((1, dz.shape[0])),
+                                  np.int64(0))
     out[O_Y] = z[_state_index(P.plant)[0]]
     out[O_Y_D] = y_d
     out[O_U] = u
@@ -1255,7 +1182,7 @@ def _rk_stages(t, z, dt, a, c, P, law, K, z_stage):
 
 @njit(**JIT)
 def integrate_fixed(z0, t0, dt, n_steps, record_every, a, b, c,
-                    P, law, bound, rec_t, rec_z, rec_o, z_end, step0=0):
+                    P, law, bound, rec_t, rec_z, rec_o, z_end, step0):
     """Fixed-step explicit RK (ode5 with the Dormand-Prince tableau).
 
     ``a, b, c`` is the tableau (``ButcherTableau.stages``: tuples for ode5, arrays
@@ -1264,7 +1191,9 @@ def integrate_fixed(z0, t0, dt, n_steps, record_every, a, b, c,
     into ``rec_*`` (preallocated, ``n_steps // record_every + 1`` rows).
     Step ``k`` ends at ``t0 + (step0 + k) dt``: a run continued from step
     ``step0`` of another (``z0`` its state there, same ``t0``) lies on the
-    same time grid, bit for bit (``guard.integrate_fixed_chunked``).
+    same time grid, bit for bit (``guard.integrate_fixed_chunked``). ``step0`` has no
+    default: an omitted argument is a numba type of its own (``omitted(default=0)``),
+    which compiled the driver once more for the callers that left it out.
 
     Returns
     -------
@@ -1295,17 +1224,17 @@ def integrate_fixed(z0, t0, dt, n_steps, record_every, a, b, c,
     z_stage = np.empty(n)
     t = t0 + step0 * dt
     # (1) f(t0, z0): the first record and the first stage of step 1
-    y_d, u, u_dot, h_d = _rhs_row(t, z, P, law, K, 0)
-    _store(0, t, z, y_d, u, u_dot, h_d, rec_t, rec_z, rec_o)
+    y_d, u, u_dot, h_d = _rhs_row(t, z, P, law, K, np.int64(0))
+    _store(np.int64(0), t, z, y_d, u, u_dot, h_d, rec_t, rec_z, rec_o)
     have_f = True
-    n_rec = 1
+    n_rec = np.int64(1)   # not the literal 1: see _rhs_row's row argument
     status = _check(z, bound)
     for step in range(1, n_steps + 1):
         if status != STATUS_OK:
             break
         # (2) one step of the tableau
         if not have_f:
-            _rhs_row(t, z, P, law, K, 0)
+            _rhs_row(t, z, P, law, K, np.int64(0))
         # the stages of _rk_stages, written out here: a call taking K, z and z_stage
         # counted three references a step (six atomic operations), even inlined
         for s in range(1, len(a)):
@@ -1325,7 +1254,7 @@ def integrate_fixed(z0, t0, dt, n_steps, record_every, a, b, c,
         status = _check(z, bound)
         # (3) record; f(t, z) doubles as the next step's first stage
         if status == STATUS_OK and step % record_every == 0:
-            y_d, u, u_dot, h_d = _rhs_row(t, z, P, law, K, 0)
+            y_d, u, u_dot, h_d = _rhs_row(t, z, P, law, K, np.int64(0))
             have_f = True
             _store(n_rec, t, z, y_d, u, u_dot, h_d, rec_t, rec_z, rec_o)
             n_rec += 1
@@ -1375,9 +1304,9 @@ def integrate_adaptive(z0, t0, t_end, dt_record, a, b, c, e, P_dense, rtol, atol
     dz = np.empty((1, n))
     n_rec_max = rec_t.shape[0]
     t = t0
-    y_d, u, u_dot, h_d = _rhs_row(t, z, P, law, K, 0)
-    _store(0, t, z, y_d, u, u_dot, h_d, rec_t, rec_z, rec_o)
-    n_rec = 1
+    y_d, u, u_dot, h_d = _rhs_row(t, z, P, law, K, np.int64(0))
+    _store(np.int64(0), t, z, y_d, u, u_dot, h_d, rec_t, rec_z, rec_o)
+    n_rec = np.int64(1)   # not the literal 1: see _rhs_row's row argument
     n_eval = 2  # the first record and f(t0, z0) were two calls before reuse
     n_accept = 0
     status = _check(z, bound)
@@ -1397,7 +1326,7 @@ def integrate_adaptive(z0, t0, t_end, dt_record, a, b, c, e, P_dense, rtol, atol
             for j in range(n_stages):
                 acc += b[j] * K[j, i]
             z_new[i] = z[i] + dt * acc
-        _rhs_row(t + dt, z_new, P, law, K, n_stages)
+        _rhs_row(t + dt, z_new, P, law, K, np.int64(n_stages))
         n_eval += n_stages
         # (2) embedded error estimate, weights e over all n_stages + 1 stages
         for i in range(n):
@@ -1428,7 +1357,7 @@ def integrate_adaptive(z0, t0, t_end, dt_record, a, b, c, e, P_dense, rtol, atol
                     q_i += acc * s_pow
                     s_pow *= sigma
                 z_stage[i] = z[i] + dt * q_i
-            y_d, u, u_dot, h_d = _rhs_row(t_k, z_stage, P, law, dz, 0)
+            y_d, u, u_dot, h_d = _rhs_row(t_k, z_stage, P, law, dz, np.int64(0))
             _store(n_rec, t_k, z_stage, y_d, u, u_dot, h_d, rec_t, rec_z, rec_o)
             n_eval += 1
             n_rec += 1
@@ -1613,13 +1542,13 @@ def _jacobian(t, z, f0, P, law, J, f_t, z_pert, row):
         delta = FD_REL * max(1.0, abs(z[j]))
         z_pert[j] = z[j] + delta
         delta = z_pert[j] - z[j]  # the step actually taken, in floating point
-        _rhs_row(t, z_pert, P, law, row, 0)
+        _rhs_row(t, z_pert, P, law, row, np.int64(0))
         for i in range(n):
             J[i, j] = (row[0, i] - f0[i]) / delta
         z_pert[j] = z[j]
     t_pert = t + FD_REL * max(1.0, abs(t))
     delta_t = t_pert - t
-    _rhs_row(t_pert, z, P, law, row, 0)
+    _rhs_row(t_pert, z, P, law, row, np.int64(0))
     for i in range(n):
         f_t[i] = (row[0, i] - f0[i]) / delta_t
 
@@ -1836,7 +1765,7 @@ def _integrate_rosenbrock(gamma, A, CC, C, D, H, order_err, z0, t0, t_end, dt_re
     rot_c, rot_s = math.cos(w_r * dt_record), math.sin(w_r * dt_record)
     expo = 1.0 / (order_err + 1.0)
     t = t0
-    _rhs_row(t, z, P, law, f, 0)
+    _rhs_row(t, z, P, law, f, np.int64(0))
     for i in range(n):
         f[1, i] = f[0, i]
         z_new[i] = z[i]
@@ -1844,10 +1773,10 @@ def _integrate_rosenbrock(gamma, A, CC, C, D, H, order_err, z0, t0, t_end, dt_re
     # (y - y_d)^2 with its count over t >= metrics_from, max |u|, max |u_dot|
     err_max = 0.0
     err_sq = 0.0
-    err_count = 0
+    err_count = np.int64(0)
     u_max = 0.0
     u_dot_max = 0.0
-    n_done = 0
+    n_done = np.int64(0)
     t_new = t0
     n_accept = 0
     n_reject = 0
@@ -1935,7 +1864,7 @@ def _integrate_rosenbrock(gamma, A, CC, C, D, H, order_err, z0, t0, t_end, dt_re
         t_new = t + dt
         if t_end - t_new < 1e-12 * max(1.0, abs(t_end)):
             t_new = t_end
-        _rhs_row(t_new, z_new, P, law, f, 1)
+        _rhs_row(t_new, z_new, P, law, f, np.int64(1))
         n_eval += 1
         if n_done < n_grid and t0 + n_done * dt_record <= t_new + 1e-12 * dt_record:
             if H.shape[0] == 0:

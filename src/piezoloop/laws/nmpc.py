@@ -31,7 +31,7 @@ implicit trapezoidal rule" (MathWorks, *Specify prediction model for nonlinear M
 Both are here (``trapezoid``). For ``n_bw = 1`` the rate ``f`` is affine in ``h`` on each
 side of ``h = 0``, so the implicit step is solved exactly per side (the side whose solution
 has that side's sign; if neither does, the Euler predictor's side), with ``f`` read off
-the plant's own kernel (``_kernels.generalized_bouc_wen_rate``) at two points of the side:
+the plant's own kernel (``models.generalized_bouc_wen.generalized_bouc_wen_rate``) at two points of the side:
 no second copy of (G1).
 
 **The optimiser.** ``scipy.optimize.least_squares`` (Levenberg-Marquardt) on the
@@ -54,6 +54,7 @@ import numpy as np
 from numba import njit
 
 from .. import _kernels as K
+from ..models.generalized_bouc_wen import generalized_bouc_wen_rate
 
 
 class NMPC(NamedTuple):
@@ -122,8 +123,8 @@ def virtual_control(y, u, x_d, x_d_dot, lm, lg):
 @njit(**K.INLINE)
 def _side(u, v, sigma, pk):
     """(a, b) with f(h, u, v) = a + b h on the side sgn(h) = sigma (n_bw = 1)."""
-    f1 = K.generalized_bouc_wen_rate(sigma, u, v, pk)
-    f2 = K.generalized_bouc_wen_rate(2.0 * sigma, u, v, pk)
+    f1 = generalized_bouc_wen_rate(sigma, u, v, pk)
+    f2 = generalized_bouc_wen_rate(2.0 * sigma, u, v, pk)
     b = (f2 - f1) * sigma
     return f1 - b * sigma, b
 
@@ -136,7 +137,7 @@ def step(law, h, u, v, pk):
     solution lies on that side (n_bw = 1; the Euler predictor's side if neither does).
     """
     T = law.T_s
-    f0 = K.generalized_bouc_wen_rate(h, u, v, pk)
+    f0 = generalized_bouc_wen_rate(h, u, v, pk)
     h_euler = h + T * f0
     if not law.trapezoid:
         return h_euler

@@ -4,7 +4,7 @@ The closed loop of the authors' ``completo.slx`` (github.com/gfloresc/L-CSS-Bouc
 c12f11c), assembled from blocks:
 
 * plant: piezoloop's generalized Bouc-Wen model (``models.generalized_bouc_wen``; its rate
-  ``_kernels.generalized_bouc_wen_rate`` inside ``_kernels._plant_rates``, with (1b)), with
+  ``models.generalized_bouc_wen.generalized_bouc_wen_rate`` inside ``_kernels._plant_rates``, with (1b)), with
   the disturbances ``delta_x = -3 - 10 cos(0.2 t + 10)``, ``delta_h = 8 sin t`` (chart
   ``disturbances``) added to x_dot and h_dot;
 * law: ``laws.finite_time`` (virtual control h_d and u_dot), with h_d_dot from an

@@ -5,8 +5,8 @@
 
 :class:`BoucWen` *is* :class:`piezoloop.params.PlantParams` (the same class:
 Table I, validation and identification keep working on it). Its plant block is
-:func:`bouc_wen_plant` (on the leaf ``_kernels.bouc_wen_rate``, which the fast
-path and the observer share), its sampled plant ``_digital_kernels._plant_advance``
+:func:`bouc_wen_plant` (on the leaf ``_bouc_wen_kernels.bouc_wen_rate``, which the fast
+path, the observer, the sampled plant and the hand share), its sampled plant ``_digital_kernels._plant_advance``
 (exact across each voltage step, ``bw_jump``); its NumPy reference ``tests/reference.py``.
 """
 
@@ -14,6 +14,7 @@ from numba import njit
 
 from .. import _digital_kernels as DK
 from .. import _kernels as K
+from .._bouc_wen_kernels import bouc_wen_rate
 from .._kernels import ASSEMBLER, L_M0, L_X, PK_A_BW, PK_B_BW, PK_D_P, PK_G_BW
 from ..params import PlantParams as BoucWen
 from ..params import TABLE_I, boundedness_class
@@ -27,7 +28,7 @@ def bouc_wen_plant(z, u, u_dot, delta_x, delta_h, pk, lay, dz):
     m0 = lay[L_M0]
     h = z[m0]
     # (1) eq. (1a), with delta_h
-    dz[m0] = K.bouc_wen_rate(h, u_dot, pk[PK_A_BW], pk[PK_B_BW], pk[PK_G_BW]) + delta_h
+    dz[m0] = bouc_wen_rate(h, u_dot, pk[PK_A_BW], pk[PK_B_BW], pk[PK_G_BW]) + delta_h
     # (2) eq. (1b) on the lumped input v
     v = pk[PK_D_P] * u - h
     dz[lay[L_X]] = K.stage_1b(z[lay[L_X]], v, delta_x, pk)

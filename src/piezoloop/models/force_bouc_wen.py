@@ -20,7 +20,7 @@ which the authors' script divides through by ``e_2 = alpha_2 + p c_ob``::
     e_1 = alpha_1 + p k_ob
 
 (1a) is piezoloop's classical Bouc-Wen rate, reused as it is
-(``_kernels.bouc_wen_rate``); (F2) is new. ``h_dot`` in (F2) is an input of
+(``_bouc_wen_kernels.bouc_wen_rate``); (F2) is new. ``h_dot`` in (F2) is an input of
 :func:`force_rate`: the shipped model feeds it the previous step's clipped value
 (a Simulink Memory block), the letter the current one; the loop decides
 (``letters/force_barrier.py``).
@@ -41,7 +41,8 @@ import numpy as np
 from numba import njit
 
 from .. import _numba_cache
-from .._kernels import ASSEMBLER, bouc_wen_rate
+from .._bouc_wen_kernels import bouc_wen_rate
+from .._kernels import ASSEMBLER
 
 
 class ForceCoefficients(NamedTuple):

@@ -45,7 +45,9 @@ from numba import njit
 from .. import _digital_kernels as DK
 from .. import _kernels as K
 from .._digital_kernels import _bw_segment
-from .._kernels import ASSEMBLER, INLINE, JIT, L_M0, L_X, PK_D_P, sgn
+from .._kernels import (ASSEMBLER, INLINE, JIT, L_M0, L_X, PK_A_BW, PK_B_BW, PK_BETA_2,
+                        PK_BETA_3, PK_BETA_4, PK_BETA_5, PK_BETA_6, PK_D_P, PK_G_BW, PK_N_BW,
+                        sgn)
 
 
 PUBLISHED_BETAS = {"B_bw": 0.0032, "beta_2": 0.0035, "beta_3": -0.0010, "beta_4": -0.0003,
@@ -195,12 +197,34 @@ class GeneralizedBoucWen(NamedTuple):
 
 
 @njit(**ASSEMBLER)
+def generalized_bouc_wen_rate(h, u, u_dot, pk):
+    """h_dot of the generalized Bouc-Wen model (G1) of ``docs/models.md``, µm/s.
+
+    ``h_dot = u_dot (A_bw - |h|^n psi)`` with
+    ``psi = B_bw sgn(u_dot h) + G_bw + beta_2 sgn(u u_dot) + beta_3 sgn(u h)
+    + beta_4 sgn(u_dot) + beta_5 sgn(h) + beta_6 sgn(u)``. For ``n = 1`` the
+    first three terms are evaluated term for term as (1a), so the betas at 0
+    give the bits of :func:`~piezoloop._bouc_wen_kernels.bouc_wen_rate` (the added term is exactly 0).
+    """
+    A_bw = pk[PK_A_BW]
+    B_bw = pk[PK_B_BW]
+    G_bw = pk[PK_G_BW]
+    n_bw = pk[PK_N_BW]
+    extra = (pk[PK_BETA_2] * sgn(u * u_dot) + pk[PK_BETA_3] * sgn(u * h)
+             + pk[PK_BETA_4] * sgn(u_dot) + pk[PK_BETA_5] * sgn(h) + pk[PK_BETA_6] * sgn(u))
+    if n_bw == 1.0:
+        return A_bw * u_dot - B_bw * abs(u_dot) * h - G_bw * u_dot * abs(h) - u_dot * abs(h) * extra
+    h_n = abs(h) ** n_bw
+    return A_bw * u_dot - B_bw * abs(u_dot) * sgn(h) * h_n - G_bw * u_dot * h_n - u_dot * h_n * extra
+
+
+@njit(**ASSEMBLER)
 def generalized_bouc_wen_plant(z, u, u_dot, delta_x, delta_h, pk, lay, dz):
     """(G1) and (1b) of the state ``z`` into ``dz``; returns ``v = d_p u - h`` (µm)."""
     m0 = lay[L_M0]
     h = z[m0]
     # (1) eq. (G1), with delta_h
-    dz[m0] = K.generalized_bouc_wen_rate(h, u, u_dot, pk) + delta_h
+    dz[m0] = generalized_bouc_wen_rate(h, u, u_dot, pk) + delta_h
     # (2) eq. (1b) on the lumped input v
     v = pk[PK_D_P] * u - h
     dz[lay[L_X]] = K.stage_1b(z[lay[L_X]], v, delta_x, pk)

@@ -23,7 +23,7 @@ from numba import njit
 
 from .. import _digital_kernels as DK
 from .. import _kernels as K
-from .._kernels import ASSEMBLER, L_M0, L_X, PK_N_OP
+from .._kernels import ASSEMBLER, INLINE, L_M0, L_X, PK_N_OP
 
 
 def play_exact(u, r, p0=0.0):
@@ -223,6 +223,21 @@ FIT_AMPLITUDES = np.array([1 / 8, 1 / 4, 3 / 8, 1 / 2, 2 / 3, 5 / 6, 1.0])
 """Default loop amplitudes of :meth:`PrandtlIshlinskii.approximating`, as fractions of ``u_max``."""
 
 
+@njit(**INLINE)
+def play_rate(p, u, u_dot, r):
+    """Rate of one play operator of threshold ``r`` (V), V/s.
+
+    ``p_dot = u_dot`` while the play is dragged (``u_dot > 0`` and
+    ``u - p >= r``, or ``u_dot < 0`` and ``u - p <= -r``), else 0. The right-hand
+    side jumps where the play engages; see ``docs/models.md`` for what the
+    integrators make of it (an error of at most ``|u_dot| dt`` per switch).
+    """
+    d = u - p
+    if (u_dot > 0.0 and d >= r) or (u_dot < 0.0 and d <= -r):
+        return u_dot
+    return 0.0
+
+
 @njit(**ASSEMBLER)
 def prandtl_ishlinskii_plant(z, u, u_dot, delta_x, delta_h, pk, lay, dz):
     """(P1), (P2) and (1b) of the state ``z`` into ``dz``; returns ``v = sum w_i p_i`` (µm).
@@ -235,7 +250,7 @@ def prandtl_ishlinskii_plant(z, u, u_dot, delta_x, delta_h, pk, lay, dz):
     v = 0.0
     for i in range(n):
         p = z[m0 + i]
-        dz[m0 + i] = K.play_rate(p, u, u_dot, pk[3 + i])
+        dz[m0 + i] = play_rate(p, u, u_dot, pk[3 + i])
         v += pk[3 + n + i] * p
     # (2) eq. (1b)
     dz[lay[L_X]] = K.stage_1b(z[lay[L_X]], v, delta_x, pk)
