@@ -12,10 +12,16 @@ one, and the ratio new / old is printed: the baseline measured in the same run.
 
 Run: ``.venv/bin/python benchmarks/cold_start.py [--old-src /tmp/old/src] [--only ode5 hand]``
 (about 2 minutes for this tree; an old tree with IR-inlined kernels takes 20 minutes more).
+
+``--suite tests/test_a.py ...`` runs those test files instead, cold, in one pytest process
+per tree (each tree's own ``tests/``, beside its ``src``: ``git archive main src tests | tar
+-x -C /tmp/old``), and prints the compilations that the cache did not serve and their
+seconds (the table of ``tests/conftest.py``'s plugin), the wall time, and new / old.
 """
 
 import argparse
 import os
+import re
 import shutil
 import subprocess
 import sys
@@ -71,11 +77,71 @@ def run_child(src, stmt):
         shutil.rmtree(cache, ignore_errors=True)
 
 
+def run_suite(src, files):
+    """(compilations, their seconds, wall s, passed) of pytest on ``files`` of the tree of
+    ``src``, in one process and an empty numba cache."""
+    import time
+    root = Path(src).resolve().parent
+    cache = tempfile.mkdtemp(prefix="piezoloop-cold-")
+    log = Path(cache) / "compile-log.tsv"
+    try:
+        # the plugin of tests/conftest.py writes one line per compilation there (a tree
+        # whose conftest predates it writes nothing: only the totals are compared then)
+        env = dict(os.environ, PYTHONPATH=str(src), NUMBA_CACHE_DIR=cache,
+                   PIEZOLOOP_COMPILE_LOG=str(log))
+        env.pop("PIEZOLOOP_SLOW", None)
+        t0 = time.perf_counter()
+        out = subprocess.run([sys.executable, "-m", "pytest", "-q", "-p", "no:cacheprovider",
+                              *files], cwd=root, env=env, capture_output=True, text=True)
+        wall = time.perf_counter() - t0
+        text = out.stdout + out.stderr
+        m = re.search(r"(\d+) compilations, ([\d.]+) s in this process", text)
+        passed = re.search(r"(\d+) passed", text)
+        if m is None or out.returncode not in (0, 1):
+            raise RuntimeError(text[-2000:])
+        per = {}
+        if log.exists():
+            for line in log.read_text().splitlines():
+                sec, name, _ = line.split("\t", 2)
+                n, t = per.get(name, (0, 0.0))
+                per[name] = (n + 1, t + float(sec))
+        return (int(m.group(1)), float(m.group(2)), wall, int(passed.group(1)) if passed else 0,
+                per)
+    finally:
+        shutil.rmtree(cache, ignore_errors=True)
+
+
+def suite_main(files, old_src, old_first):
+    print(f"cold pytest of {' '.join(files)} (load average {os.getloadavg()[0]:.2f})")
+    print(f"{'tree':8s} {'compilations':>12s} {'compile s':>10s} {'wall s':>8s} {'passed':>7s}")
+    order = ["old", "this"] if old_src and old_first else ["this", "old"] if old_src else ["this"]
+    got = {}
+    for tree in order:
+        r = got[tree] = run_suite(SRC if tree == "this" else old_src, files)
+        print(f"{tree:8s} {r[0]:12d} {r[1]:10.1f} {r[2]:8.1f} {r[3]:7d}  "
+              f"(load average {os.getloadavg()[0]:.2f})", flush=True)
+    if old_src:
+        new, old = got["this"], got["old"]
+        print(f"{'new/old':8s} {new[0] / old[0]:12.3f} {new[1] / old[1]:10.3f} "
+              f"{new[2] / old[2]:8.3f}")
+        if new[4] and old[4]:
+            print("functions compiled a different number of times (this / old: count, own s)")
+            for name in sorted(set(new[4]) | set(old[4])):
+                a, b = new[4].get(name, (0, 0.0)), old[4].get(name, (0, 0.0))
+                if a[0] != b[0]:
+                    print(f"  {a[0]:3d} {a[1]:6.1f} s  / {b[0]:3d} {b[1]:6.1f} s  {name}")
+
+
 def main(argv=None):
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--old-src", type=Path, help="src folder of the tree to compare against")
     ap.add_argument("--only", nargs="+", choices=list(WORKLOADS), help="some workloads")
+    ap.add_argument("--suite", nargs="+", metavar="TEST_FILE",
+                    help="run these test files cold instead (paths relative to each tree)")
+    ap.add_argument("--old-first", action="store_true", help="with --suite: the old tree first")
     args = ap.parse_args(argv)
+    if args.suite:
+        return suite_main(args.suite, args.old_src, args.old_first)
     names = args.only or list(WORKLOADS)
     print(f"{'workload':12s} {'first call':>11s} {'warm':>10s} {'import':>8s}"
           + ("   old first call   old warm  old import   first new/old   warm new/old"

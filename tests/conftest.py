@@ -113,7 +113,7 @@ class _CompileTimes:
         log = os.environ.get("PIEZOLOOP_COMPILE_LOG")
         if log:
             # one line per compilation: own seconds, function, argument types; read by
-            # benchmarks/cold_start.py --signatures to find one physics under two types
+            # benchmarks/cold_start.py --suite; how one physics under two types is found
             args = event.data.get("args")
             with open(log, "a") as fh:
                 fh.write(f"{spent - nested:.3f}\t{name}\t{args!r}\n")

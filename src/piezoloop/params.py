@@ -165,6 +165,17 @@ class Gains(NamedTuple):
         The internal model's fundamental, Hz (its harmonics up to
         ``digital.INTERNAL_MODEL_MAX_HZ``); 0: the reference's own lines (a periodic
         reference's harmonics, a multi-sine's lines).
+
+    Notes
+    -----
+    A shim for user code, kept on purpose (issue 16: "keep a shim only where user code
+    needs it"). Each law owns its gains type (``laws.CorrectedGains``, ``PublishedGains``,
+    ``PublishedAsCodedGains``, ``OpenLoopGains``), and only that type reaches the kernels
+    (``Scenario.law_gains`` -> ``Law.params`` -> ``_kernels.LawGains``); this bag repeats
+    every law's fields so that ``pl.simulate(gains=pl.Gains(...))``, the flat keywords
+    (``simulate(kappa_1=...)``), ``Scenario.gains``, the CLI's gain flags and the examples
+    keep working. New code passes the law's own type (``pl.simulate(gains=CorrectedGains(
+    ...))``); removing this class would break the calls above, so it stays.
     """
 
     k_1: float = 20.0
