@@ -23,9 +23,9 @@ stage loop. Every kernel opens by unpacking the record into the paper's letters,
 then works in numbered steps tagged with equations. Kernels write into storage
 they are given, so batch drivers can reuse it.
 
-Numba options are set once, in ``JIT``; ``INLINE`` adds numba-level inlining
-for the small scalar leaves and the per-stage glue, ``ASSEMBLER`` LLVM-level
-inlining for the laws and the assemblers (typed once, see below).
+Numba options are set once, in ``JIT`` (``_jit.py``, re-exported here); ``INLINE``
+adds numba-level inlining for the small scalar leaves and the per-stage glue,
+``ASSEMBLER`` LLVM-level inlining for the laws and the assemblers (typed once).
 ``fastmath`` stays off: it would let LLVM drop the NaN checks that
 divergence detection relies on.
 
