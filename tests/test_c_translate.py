@@ -149,3 +149,62 @@ def test_a_tuple_assignment_reading_its_targets_is_simultaneous(tmp_path):
     lib.swap.restype = ctypes.c_double
     lib.swap.argtypes = [ctypes.c_double, ctypes.c_double]
     assert lib.swap(3.0, 1.0) == _swap(3.0, 1.0) == 12.0
+
+
+# --- quantise's product with 1/q is its division, bit for bit --------------------------------
+
+def _quantise_by_division(value, lo, hi, q):
+    """The DAC/ADC model as it was written before the product (the obvious form)."""
+    n_max = math.floor((hi - lo) / q + 0.5) - 1.0
+    n = math.floor((value - lo) / q + 0.5)
+    return lo + min(max(n, 0.0), n_max) * q
+
+
+def _values_at_code_boundaries(lo, hi, bits, rng, n_codes=3000):
+    """Commands within 8 ulps of the boundaries between codes (where a product with 1/q and
+    the division round differently), the range's ends and beyond, random commands (no NaN
+    and nothing beyond 2^63 codes: there math.floor raises in Python and its int64
+    overflows in numba and C alike; the steps keep commands finite and clipped)."""
+    q = (hi - lo) / 2.0 ** bits
+    mid = lo + (rng.integers(0, 2 ** bits, n_codes) + 0.5) * q
+    near = (mid[:, None] + np.arange(-8, 9) * np.spacing(mid)[:, None]).ravel()
+    return q, np.concatenate([near, rng.uniform(lo - 3.0, hi + 3.0, 20000),
+                              [lo, hi, lo - q, hi + q, -0.0]])
+
+
+CONVERTERS = [(-150.0, 150.0, 16), (-100.0, 100.0, 16), (-10.0, 10.0, 12), (-1.7, 2.9, 18)]
+
+
+@pytest.fixture(scope="module")
+def quantise_lib(tmp_path_factory):
+    d = tmp_path_factory.mktemp("quantise")
+    guard = f"#define PL_QUANT_GUARD ({DK.QUANT_GUARD.hex()})\n" \
+            f"#define PL_QUANT_R_MAX ({DK.QUANT_R_MAX.hex()})\n"
+    api = "double quantise(double v, double lo, double hi, double q) " \
+          "{ return pl_quantise(v, lo, hi, q); }\n"
+    (d / "q.c").write_text(PRELUDE + guard + translate([DK.quantise]) + "\n" + api)
+    subprocess.run(["cc", "-O2", "-std=c99", "-ffp-contract=off", "-Wall", "-Wextra",
+                    "-Werror", "-Wno-unused-function", "-fPIC", "-shared", "-o", str(d / "q.so"), str(d / "q.c"),
+                    "-lm"], check=True, capture_output=True)
+    lib = ctypes.CDLL(str(d / "q.so"))
+    lib.quantise.restype = ctypes.c_double
+    lib.quantise.argtypes = [ctypes.c_double] * 4
+    return lib
+
+
+@pytest.mark.parametrize("lo, hi, bits", CONVERTERS)
+def test_quantise_by_the_reciprocal_is_the_division_bit_for_bit(quantise_lib, lo, hi, bits):
+    """_digital_kernels.quantise rounds (value - lo) * (1/q) and takes the division only
+    within QUANT_GUARD of a code boundary: the same codes as the division, in Python and in
+    the translated C, on commands a few ulps from every sampled boundary; without the guard
+    the product alone differs there (so these values test the guard)."""
+    q, values = _values_at_code_boundaries(lo, hi, bits, np.random.default_rng(bits))
+    want = np.array([_quantise_by_division(float(v), lo, hi, q) for v in values])
+    got = np.array([DK.quantise.py_func(float(v), lo, hi, q) for v in values])
+    got_c = np.array([quantise_lib.quantise(float(v), lo, hi, q) for v in values])
+    np.testing.assert_array_equal(got.view(np.int64), want.view(np.int64))
+    np.testing.assert_array_equal(got_c.view(np.int64), want.view(np.int64))
+    product = np.array([lo + min(max(math.floor((float(v) - lo) * (1.0 / q) + 0.5), 0.0),
+                                 math.floor((hi - lo) / q + 0.5) - 1.0) * q for v in values])
+    if (lo, hi) != (-100.0, 100.0):       # q = 200 / 2^16: 1/q is exact there
+        assert np.any(product != want)
