@@ -13,6 +13,7 @@ leaves ``u_applied`` NaN on a third of the samples (the controller's own amplifi
 """
 
 import math
+import types
 import re
 import shutil
 from pathlib import Path
@@ -377,3 +378,63 @@ def test_every_sampled_example_scenario_exports_to_its_simulation(tmp_path, path
     lib = compile_c(tmp_path)
     u_applied = np.concatenate([[0.0], res.u[:-1]])
     np.testing.assert_array_equal(_bits(lib.steps(res.y_meas, u_applied)), _bits(res.u_cmd))
+
+
+# --- the feedforward's Newton: one evaluation a sample, the same equation solved ------------
+
+def _old_compensate(w, h_ff, u_prev, d_p, A_bw, B_bw, G_bw):
+    """The compensator's iteration before its second-order guess: Newton from du = 0,
+    stopped on the evaluated residual (the reference the new one is held to)."""
+    r = w - (d_p * u_prev - h_ff)
+    if r == 0.0:
+        return u_prev
+    s = 1.0 if r > 0.0 else -1.0
+    du = 0.0
+    for _ in range(BK.NEWTON_ITERATIONS):
+        h = DK.bw_jump.py_func(h_ff, du, A_bw, B_bw, G_bw)
+        g = d_p * (u_prev + du) - h - w
+        if abs(g) <= BK.NEWTON_TOL_UM * max(1.0, abs(w)):
+            break
+        slope = max(d_p - A_bw + s * B_bw * h + G_bw * abs(h), 1e-9)
+        du_new = du - g / slope
+        du = 0.5 * du if du_new * s < 0.0 else du_new
+    return u_prev + du
+
+
+def _counting_compensate():
+    """compensate's Python source with a model_jump that counts its calls."""
+    calls = [0]
+
+    def jump(*args):
+        calls[0] += 1
+        return DK.model_jump.py_func(*args)
+    f = BK.compensate.py_func
+    env = dict(f.__globals__, model_jump=jump, sgn=BK.sgn.py_func)
+    return types.FunctionType(f.__code__, env, f.__name__), calls
+
+
+@pytest.mark.parametrize("set_number", [1, 2, 3])
+def test_compensate_solves_its_equation_with_one_evaluation_a_sample(set_number):
+    """On moves of a sample's size (|w - v_prev| <= 0.01 µm: the realistic run's 99th
+    percentile is 0.0068 µm for the feedforward, 0.022 µm with the PI) from states across
+    the hysteresis loop, compensate evaluates the move once
+    and its u solves d_p u - bw_jump(h_ff, u - u_prev) = w within the tolerance (checked
+    with bw_jump's expm1, not the series it iterates on), as the old iteration from 0
+    does (which made 2-3 evaluations); on larger moves it still solves it."""
+    p = pl.TABLE_I[set_number]
+    comp, calls = _counting_compensate()
+    rng = np.random.default_rng(set_number)
+    h_max = p.A_bw / (p.B_bw + abs(p.G_bw))       # |h| stays below A / (B + |G|)
+    for size, max_calls in ((0.01, 1), (5.0, BK.NEWTON_ITERATIONS)):
+        for _ in range(400):
+            h_ff = float(rng.uniform(-0.9, 0.9) * min(h_max, 60.0))
+            u_prev = float(rng.uniform(-150.0, 150.0))
+            w = p.d_p * u_prev - h_ff + float(rng.uniform(-size, size))
+            calls[0] = 0
+            args = (w, h_ff, u_prev, p.d_p, p.A_bw, p.B_bw, p.G_bw)
+            u = comp(*args)
+            assert calls[0] <= max_calls, (args, calls[0])
+            g = p.d_p * u - DK.bw_jump.py_func(h_ff, u - u_prev, p.A_bw, p.B_bw, p.G_bw) - w
+            tol = BK.NEWTON_TOL_UM * max(1.0, abs(w))
+            assert abs(g) <= 2.0 * tol, (args, g)
+            assert abs(u - _old_compensate(*args)) <= 4.0 * tol / (p.d_p - p.A_bw) + 1e-13

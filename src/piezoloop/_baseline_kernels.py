@@ -42,7 +42,7 @@ from numba import njit
 
 from ._digital_kernels import (SIG_SINES, amp_level_q, bw_jump, model_jump,  # noqa: F401
                                signal_eval, sine_phase)
-from ._kernels import INLINE, JIT
+from ._kernels import INLINE, JIT, sgn
 
 # --- baseline controller pack ----------------------------------------------------------
 BP_USE_FF, BP_USE_PI, BP_USE_NOTCH, BP_ANTI_WINDUP = 0, 1, 2, 3   # flags (0/1)
@@ -68,6 +68,9 @@ N_BS = 17
 
 NEWTON_ITERATIONS = 30
 NEWTON_TOL_UM = 1e-12
+NEWTON_STOP_DU = 2.0 ** -20
+"""Largest Newton step (V) after which :func:`compensate` stops on the bound of its residual
+instead of evaluating it (for the sets of Table I h then moves by less than 1e-5 µm over it)."""
 
 
 @njit(**INLINE)
@@ -88,30 +91,66 @@ def compensate(w, h_ff, u_prev, d_p, A_bw, B_bw, G_bw):
 
     Notes
     -----
-    ``g(u) = d_p u - bw_jump(h_ff, u - u_prev) - w`` is increasing where the
-    branch slope ``dv/du = d_p - A_bw + B_bw sgn(du) h + G_bw |h|`` is > 0, so
-    the move has the sign of ``w - v_prev``; on that side ``g`` is smooth and
-    Newton's iteration with ``g' = dv/du`` at the end point converges.
-    Where the slope is not positive (set 4 at ``h = 0``) the iteration is
-    capped and the last iterate returned.
+    ``g(du) = d_p (u_prev + du) - h(du) - w`` with ``h(du) = bw_jump(h_ff, du)`` is
+    increasing where the branch slope ``g' = dv/du = d_p - A_bw + B_bw sgn(du) h + G_bw |h|``
+    is > 0, so the move has the sign ``s`` of ``w - v_prev``; on that side ``g`` is smooth
+    (``g'`` is continuous across h = 0) and Newton's iteration with ``g'`` at the iterate
+    converges. Where the slope is not positive (set 4 at ``h = 0``) the iteration is capped
+    and the last iterate returned.
+
+    (1) First guess: the move's Taylor polynomial to second order inverted, from
+    ``g(0) = -r``, ``g'(0)`` and ``g''(0) = s k (A_bw - s k h_ff)`` (``k = B_bw + s sgn(h_ff)
+    G_bw``, the region's rate of (1a)): ``du_1 = r / g'(0)``, ``du = du_1 - g''(0) du_1^2 /
+    (2 g'(0))``. Its residual is third order in the move (about 1e-11 µm for the 0.01 V of
+    a sample of the realistic run, against 3e-7 µm for ``du_1`` alone, which was the old
+    iteration's second iterate).
+    (2) Newton's steps until ``|g| <= NEWTON_TOL_UM max(1, |w|)``, or until a step ``d``
+    whose residual is bounded below that: ``|g(du - d)| <= max|g''| d^2 / 2`` (Taylor; ``g'``
+    is Lipschitz across h = 0 too) with ``|g''| = |k| |dh/du| <= K (|A_bw| + K (|h| + 1))``,
+    ``K = |B_bw| + |G_bw|``, for ``|d| <= NEWTON_STOP_DU`` (h stays within 1 µm of the
+    iterate's); the stop takes half the tolerance, the rounding of ``u_prev + du`` the
+    rest. On the realistic run this is one evaluation of the move a sample (the old
+    iteration from ``du = 0`` made 2-3, the last one only to check the residual;
+    docs/deploy.md).
     """
     v_prev = d_p * u_prev - h_ff
     r = w - v_prev
     if r == 0.0:
         return u_prev
     s = 1.0 if r > 0.0 else -1.0
+    tol = NEWTON_TOL_UM * max(1.0, abs(w))
+    # (1) the first guess, second order in the move
+    sigma = sgn(h_ff)
+    if sigma == 0.0:
+        sigma = sgn(s * A_bw)
+    k = B_bw + s * sigma * G_bw
+    dh_0 = A_bw - s * k * h_ff
+    slope_0 = d_p - dh_0
     du = 0.0
+    if slope_0 > 1e-9:
+        inv_0 = 1.0 / slope_0
+        du_1 = r * inv_0
+        du = du_1 - (0.5 * s * k * dh_0 * inv_0) * (du_1 * du_1)
+        if not du * s > 0.0:          # (a NaN, or the other side: from 0 as before)
+            du = 0.0
+    K = abs(B_bw) + abs(G_bw)
+    # (2) Newton's steps, stopped on the residual or on its bound
     for _ in range(NEWTON_ITERATIONS):
         h = model_jump(h_ff, du, A_bw, B_bw, G_bw)
         g = d_p * (u_prev + du) - h - w
-        if abs(g) <= NEWTON_TOL_UM * max(1.0, abs(w)):
+        if abs(g) <= tol:
             break
         slope = d_p - A_bw + s * B_bw * h + G_bw * abs(h)
         if slope <= 1e-9:
             slope = 1e-9
-        du_new = du - g / slope
+        d = g / slope
+        du_new = du - d
         if du_new * s < 0.0:          # stay on the side of the move
             du_new = 0.5 * du
+        elif abs(d) <= NEWTON_STOP_DU and slope > 1e-9:
+            curv = K * (abs(A_bw) + K * (abs(h) + 1.0))
+            if curv * (d * d) <= tol:
+                return u_prev + du_new
         du = du_new
     return u_prev + du
 
