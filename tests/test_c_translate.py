@@ -181,8 +181,8 @@ def quantise_lib(tmp_path_factory):
     guard = f"#define PL_QUANT_GUARD ({DK.QUANT_GUARD.hex()})\n" \
             f"#define PL_QUANT_R_MAX ({DK.QUANT_R_MAX.hex()})\n"
     api = "double quantise(double v, double lo, double hi, double q) " \
-          "{ return pl_quantise_q(v, lo, hi, q, 1.0 / q); }\n"
-    (d / "q.c").write_text(PRELUDE + guard + translate([DK.quantise_q]) + "\n" + api)
+          "{ return pl_quantise(v, lo, hi, q); }\n"
+    (d / "q.c").write_text(PRELUDE + guard + translate([DK.quantise]) + "\n" + api)
     subprocess.run(["cc", "-O2", "-std=c99", "-ffp-contract=off", "-Wall", "-Wextra",
                     "-Werror", "-Wno-unused-function", "-fPIC", "-shared", "-o", str(d / "q.so"), str(d / "q.c"),
                     "-lm"], check=True, capture_output=True)
@@ -194,13 +194,13 @@ def quantise_lib(tmp_path_factory):
 
 @pytest.mark.parametrize("lo, hi, bits", CONVERTERS)
 def test_quantise_by_the_reciprocal_is_the_division_bit_for_bit(quantise_lib, lo, hi, bits):
-    """_digital_kernels.quantise_q rounds (value - lo) * (1/q) and takes the division only
+    """_digital_kernels.quantise rounds (value - lo) * (1/q) and takes the division only
     within QUANT_GUARD of a code boundary: the same codes as the division, in Python and in
     the translated C, on commands a few ulps from every sampled boundary; without the guard
     the product alone differs there (so these values test the guard)."""
     q, values = _values_at_code_boundaries(lo, hi, bits, np.random.default_rng(bits))
     want = np.array([_quantise_by_division(float(v), lo, hi, q) for v in values])
-    got = np.array([DK.quantise_q.py_func(float(v), lo, hi, q, 1.0 / q) for v in values])
+    got = np.array([DK.quantise.py_func(float(v), lo, hi, q) for v in values])
     got_c = np.array([quantise_lib.quantise(float(v), lo, hi, q) for v in values])
     np.testing.assert_array_equal(got.view(np.int64), want.view(np.int64))
     np.testing.assert_array_equal(got_c.view(np.int64), want.view(np.int64))
