@@ -40,7 +40,7 @@ import math
 
 from numba import njit
 
-from ._digital_kernels import (SIG_SINES, amp_level_q, bw_jump, model_jump,  # noqa: F401
+from ._digital_kernels import (SIG_SINES, amp_level, bw_jump, model_jump,  # noqa: F401
                                signal_eval, sine_phase)
 from ._kernels import INLINE, JIT, sgn
 
@@ -55,8 +55,7 @@ BP_Y_MIN, BP_Y_MAX = 23, 24  # a measurement outside [y_min, y_max] (µm) is a f
 BP_ROT, BP_ROT_C, BP_ROT_S = 25, 26, 27   # 1: one sine reference, its phase by a rotation of
 #                                            (cos, sin)(w Ts) a sample (_digital_kernels (3r))
 BP_ROT_PC, BP_ROT_PS = 28, 29   # with the feedforward: (cos, sin)(w delay Ts), its preview
-BP_DAC_Q_INV = 30            # 1 / BP_DAC_Q (1/V; 0 without a DAC): _digital_kernels.quantise_q
-BP_REF = 31                  # the reference's signal pack follows
+BP_REF = 30                  # the reference's signal pack follows
 N_BP_FIXED = BP_REF
 
 # --- baseline controller state ---------------------------------------------------------
@@ -294,8 +293,7 @@ def _baseline_step(cs, cp, y, u_applied):
         w, c = cs[BS_W], cs[BS_C]
         cs[BS_FAULTS] += 1.0
     # the compensator's model follows the level its command will produce
-    level = amp_level_q(u, cs[BS_LEVEL], u_min, u_max, cp[BP_DAC_Q], cp[BP_DAC_Q_INV],
-                        cp[BP_STEP_CLAMP])
+    level = amp_level(u, cs[BS_LEVEL], u_min, u_max, cp[BP_DAC_Q], cp[BP_STEP_CLAMP])
     if use_ff:
         cs[BS_H_FF] = model_jump(cs[BS_H_FF], level - cs[BS_LEVEL], cp[BP_A_BW], cp[BP_B_BW],
                                  cp[BP_G_BW])

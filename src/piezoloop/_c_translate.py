@@ -44,8 +44,7 @@ STRUCTS = {"m": ("pl_law_model", LawModel._fields), "g": ("pl_law_gains", LawGai
 
 MATH = {"sqrt": "PL_SQRT", "expm1": "PL_EXPM1", "log": "PL_LOG", "sin": "PL_SIN",
         "cos": "PL_COS", "exp": "PL_EXP", "floor": "pl_floor", "isfinite": "isfinite"}
-OVERRIDES = {"NEWTON_TOL_UM": "PL_NEWTON_TOL", "QUANT_GUARD": "PL_QUANT_GUARD",
-             "QUANT_R_MAX": "PL_QUANT_R_MAX"}
+OVERRIDES = {"NEWTON_TOL_UM": "PL_NEWTON_TOL"}
 """Module constants written as a macro of the template (the float build changes them)."""
 C_WORDS = {"auto", "break", "case", "char", "const", "continue", "default", "do", "double",
            "else", "enum", "extern", "float", "for", "goto", "if", "inline", "int", "long",

@@ -70,8 +70,7 @@ CP_IM_N, CP_IM_G = 57, 58   # (3i) internal model: lines in use (0: off); input 
 CP_IM = 59           # IM_MAX x 3 slots: each line's (cos, sin) of w Ts and w (rad/s)
 IM_MAX = 8
 """Most lines of the internal model (3i): 2 state slots and 3 pack slots each."""
-CP_DAC_Q_INV = CP_IM + 3 * IM_MAX   # 1 / CP_DAC_Q (1/V; 0 without a DAC): quantise_q
-CP_REF = CP_DAC_Q_INV + 1     # the reference's signal pack follows
+CP_REF = CP_IM + 3 * IM_MAX   # the reference's signal pack follows
 
 # --- the law of the step (CP_LAW) ------------------------------------------------------
 LAW_CORRECTED, LAW_PUBLISHED = 0, 1
@@ -325,54 +324,16 @@ def model_jump(h, du, A_bw, B_bw, G_bw):
     return bw_jump(h, du, A_bw, B_bw, G_bw)
 
 
-QUANT_R_MAX = 2.0 ** 31
-"""|(value - lo) / q + 0.5| up to which :func:`quantise_q` takes the product with 1/q."""
-QUANT_GUARD = 2.0 ** -18
-"""Distance to an integer beyond which :func:`quantise_q`'s product and the division round
-alike. With ``d = value - lo`` (the same in both) and ``|d / q| < 2^31``: ``fl(1/q)`` is
-within 2^-53 of 1/q relatively, so ``fl(d fl(1/q))`` and ``fl(d / q)`` are within
-3 x 2^-53 |d / q| < 3 x 2^-22 of each other, and each ``+ 0.5`` rounds by at most 2^-53 x
-2^31 = 2^-22: the two sums are within 5 x 2^-22 < 2^-18. Where the product's sum ``r``
-has ``floor(r) + 2^-18 <= r <= floor(r) + 1 - 2^-18`` (its fraction ``r - floor(r)`` is
-exact), the division's sum has the same floor; elsewhere (about 2 x 2^-18 of the samples)
-the division itself is taken (``tests/test_c_translate.py::
-test_quantise_by_the_reciprocal_is_the_division_bit_for_bit``). The float build of the C
-export has its own pair (``PL_QUANT_*``: its 2^-24 takes a wider guard)."""
-
-
 @njit(**INLINE)
 def quantise(value, lo, hi, q):
     """Clip ``value`` to [lo, hi]; with ``q > 0`` round to the grid lo + n q (n < 2^bits).
 
     The codes are n = 0 ... (hi - lo)/q - 1 (a ``bits``-bit converter over
     [lo, hi] has q = (hi - lo) / 2^bits), so the top level is hi - q.
-    :func:`quantise_q` with ``1 / q`` computed here.
-    """
-    if q > 0.0:
-        return quantise_q(value, lo, hi, q, 1.0 / q)
-    return min(max(value, lo), hi)
-
-
-@njit(**INLINE)
-def quantise_q(value, lo, hi, q, q_inv):
-    """:func:`quantise` with ``q_inv = 1 / q`` given (the controllers' packs hold it:
-    ``CP_DAC_Q_INV``, ``BP_DAC_Q_INV``); the same bits.
-
-    Notes
-    -----
-    The code is ``floor((value - lo) / q + 0.5)``, found by the product with ``q_inv``
-    (where the exported C's step made a division after the command, on the loop-carried
-    chain of the preview and feedforward kinds: 3-4 ns of 57-60, docs/deploy.md); where
-    the product's ``r`` is within :data:`QUANT_GUARD` of an integer (or large, or NaN) the
-    division is taken, so the result is the division's, bit for bit (the bound there).
     """
     if q > 0.0:
         n_max = math.floor((hi - lo) / q + 0.5) - 1.0
-        r = (value - lo) * q_inv + 0.5
-        n = math.floor(r)
-        f = r - n
-        if not (f >= QUANT_GUARD and f <= 1.0 - QUANT_GUARD and abs(r) <= QUANT_R_MAX):
-            n = math.floor((value - lo) / q + 0.5)
+        n = math.floor((value - lo) / q + 0.5)
         n = min(max(n, 0.0), n_max)
         return lo + n * q
     return min(max(value, lo), hi)
@@ -380,21 +341,13 @@ def quantise_q(value, lo, hi, q, q_inv):
 
 @njit(**INLINE)
 def amp_level(u_cmd, level_prev, u_min, u_max, dac_q, slew_step):
-    """Staircase level the amplifier holds for one sample, V: :func:`amp_level_q` with
-    ``1 / dac_q`` computed here (the plant's)."""
-    return amp_level_q(u_cmd, level_prev, u_min, u_max, dac_q,
-                       1.0 / dac_q if dac_q > 0.0 else 0.0, slew_step)
-
-
-@njit(**INLINE)
-def amp_level_q(u_cmd, level_prev, u_min, u_max, dac_q, dac_q_inv, slew_step):
-    """Staircase level the amplifier holds for one sample, V (``dac_q_inv = 1 / dac_q``).
+    """Staircase level the amplifier holds for one sample, V.
 
     (1) DAC: quantise and clip the command to [u_min, u_max]; (2) slew: the
     step from the previous level is at most ``slew_step`` = slew rate * Ts
     (the staircase's average rate equals the amplifier's slew limit).
     """
-    level = quantise_q(u_cmd, u_min, u_max, dac_q, dac_q_inv)
+    level = quantise(u_cmd, u_min, u_max, dac_q)
     d = level - level_prev
     if d > slew_step:
         level = level_prev + slew_step
@@ -994,8 +947,8 @@ def _controller_step(cs, cp, y, u_applied):
         h_p = h_hat
         lvl_prev = cs[CS_U_APPLIED]
         for i in range(delay):
-            lvl = amp_level_q(cs[CS_BUF + i], lvl_prev, cp[CP_U_MIN], cp[CP_U_MAX],
-                              cp[CP_DAC_Q], cp[CP_DAC_Q_INV], cp[CP_STEP_CLAMP])
+            lvl = amp_level(cs[CS_BUF + i], lvl_prev, cp[CP_U_MIN], cp[CP_U_MAX], cp[CP_DAC_Q],
+                            cp[CP_STEP_CLAMP])
             h_0 = h_p
             h_p = model_jump(h_0, lvl - lvl_prev, A_bw, B_bw, G_bw)
             if i == 0:
@@ -1127,8 +1080,8 @@ def _controller_step(cs, cp, y, u_applied):
         # oldest in the line) from the same level, already computed
         cs[CS_U_NEXT] = lvl_0
     else:
-        cs[CS_U_NEXT] = amp_level_q(out, cs[CS_U_APPLIED], cp[CP_U_MIN], cp[CP_U_MAX],
-                                    cp[CP_DAC_Q], cp[CP_DAC_Q_INV], cp[CP_STEP_CLAMP])
+        cs[CS_U_NEXT] = amp_level(out, cs[CS_U_APPLIED], cp[CP_U_MIN], cp[CP_U_MAX],
+                                  cp[CP_DAC_Q], cp[CP_STEP_CLAMP])
     cs[CS_K] = k + 1.0
     return u_new
 

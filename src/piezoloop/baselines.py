@@ -494,7 +494,6 @@ def controller_pack(tuning, model, delay_samples, amplifier, reference,
     cp[BK.BP_LEAD] = float(tuning.lead)
     cp[BK.BP_U_MIN], cp[BK.BP_U_MAX] = amp.u_min, amp.u_max
     cp[BK.BP_DAC_Q] = amp.quantum_V
-    cp[BK.BP_DAC_Q_INV] = 1.0 / amp.quantum_V if amp.quantum_V > 0.0 else 0.0
     cp[BK.BP_STEP_CLAMP] = amp.slew_V_per_s * tuning.sample_time
     cp[BK.BP_Y_MIN], cp[BK.BP_Y_MAX] = check_measurement_range(measurement_range_um)
     ref = _signal_pack(reference)

@@ -59,7 +59,6 @@ DIGITAL_FIELDS = (
     ("u_max", DK.CP_U_MAX, 1, "amplifier model: upper limit, V"),
     ("slew", DK.CP_SLEW, 1, "slew clamp of u_dot, V/s"),
     ("dac_q", DK.CP_DAC_Q, 1, "DAC step, V (0: none)"),
-    ("dac_q_inv", DK.CP_DAC_Q_INV, 1, "1 / dac_q, 1/V (0: no DAC): the code by a product"),
     ("phi", DK.CP_PHI, 4, "observer (4): ZOH transition over Ts, row-major 2 x 2"),
     ("gam", DK.CP_GAM, 4, "observer (4): ZOH input matrix for (u, y), row-major 2 x 2"),
     ("dither_amp", DK.CP_DITHER_AMP, 1, "dither (C7): U_d f_d, V/s"),
@@ -124,7 +123,6 @@ BASELINE_FIELDS = (
     ("u_min", BK.BP_U_MIN, 1, "amplifier model: lower limit, V"),
     ("u_max", BK.BP_U_MAX, 1, "amplifier model: upper limit, V"),
     ("dac_q", BK.BP_DAC_Q, 1, "DAC step, V (0: none)"),
-    ("dac_q_inv", BK.BP_DAC_Q_INV, 1, "1 / dac_q, 1/V (0: no DAC): the code by a product"),
     ("step_clamp", BK.BP_STEP_CLAMP, 1, "amplifier model: largest level step per sample, V"),
     ("y_min", BK.BP_Y_MIN, 1, "a measurement below it is a fault, um"),
     ("y_max", BK.BP_Y_MAX, 1, "a measurement above it is a fault, um"),
@@ -179,8 +177,8 @@ def translated_functions(family):
     callees before callers: the law units and the exact hysteresis."""
     from . import _kernels as K
 
-    common = [K.sgn, DK._bw_segment, DK.bw_jump, DK.model_jump, DK.quantise_q,
-              DK.amp_level_q, DK.signal_eval, DK.sine_phase]
+    common = [K.sgn, DK._bw_segment, DK.bw_jump, DK.model_jump, DK.quantise, DK.amp_level,
+              DK.signal_eval, DK.sine_phase]
     if family == "digital":
         return [K.sgn, K._h_seen, K._dither_weight_partials, K.dither_wave_partials,
                 K.published_law, K.corrected_law] + common[1:]
@@ -276,8 +274,6 @@ def render(controller):
         "TRANSLATED": translate(translated_functions(family), [translated_step(family)]),
         "NEWTON_ITERATIONS": str(int(BK.NEWTON_ITERATIONS)),
         "NEWTON_TOL_UM": float(BK.NEWTON_TOL_UM).hex(),
-        "QUANT_GUARD": float(DK.QUANT_GUARD).hex(),
-        "QUANT_R_MAX": float(DK.QUANT_R_MAX).hex(),
     }
     out = {}
     for target in (HEADER, SOURCE):
