@@ -203,10 +203,11 @@ class Function:
 class Translator:
     """Translates a set of kernel functions (they may call one another)."""
 
-    def __init__(self, funcs, steps=()):
+    def __init__(self, funcs, steps=(), noinline=()):
         self.funcs = {}
         for f in funcs:
             fn = Function(f)
+            fn.noinline = fn.name in noinline
             self.funcs[fn.name] = fn
         self.steps = [Function(f, bindings, public) for f, bindings, public in steps]
 
@@ -599,7 +600,8 @@ class Translator:
         doc = ast.get_docstring(fn.tree) or ""
         first = doc.strip().splitlines()[0] if doc.strip() else ""
         lines.append(f"/* {fn.name} ({fn.py.__module__}): {_comment(first)} */")
-        storage = "" if fn.public else "PL_INLINE " if fn.inline else "static "
+        storage = ("" if fn.public else "PL_INLINE " if fn.inline else
+                   "PL_NOINLINE static " if getattr(fn, "noinline", False) else "static ")
         if fn.public:
             ret = fn.public[3]
         lines.append(f"{storage}{ret} {fn.cname}({', '.join(params) or 'void'})")
@@ -827,8 +829,10 @@ def _float_literal(v):
     return f"PL_C({text})"
 
 
-def translate(funcs, steps=()):
+def translate(funcs, steps=(), noinline=()):
     """C99 text of ``funcs`` (numba kernels or plain functions), in the order given, then of
     ``steps``: ``(kernel, {array argument: Binding}, (C name, leading C parameters, leading
-    C lines, C return type))``, public functions whose bound arrays are C structs."""
-    return Translator(funcs, steps).translate()
+    C lines, C return type))``, public functions whose bound arrays are C structs. The
+    functions named in ``noinline`` are ``PL_NOINLINE`` (GNU C's noinline): a kernel the
+    step never calls for this export, kept out of its registers."""
+    return Translator(funcs, steps, noinline).translate()

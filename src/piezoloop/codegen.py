@@ -231,6 +231,17 @@ def translated_step(family):
     return kernel, bindings, public
 
 
+def _not_called(family, pack):
+    """Kernels with a loop that this export's step never runs: the compensator's Newton
+    without the feedforward (``pi``, ``pi-notch``). gcc inlines it into the step (one call
+    site), where its registers slowed the PI's path by 6 ns of 42 (benchmarks/export_c.py,
+    docs/deploy.md); kept out of line, the PI step is as before. The feedforward kinds let
+    gcc inline it (3 ns faster than out of line)."""
+    if family == "baseline" and pack[BK.BP_USE_FF] == 0.0:
+        return ("compensate",)
+    return ()
+
+
 def render(controller):
     """``{file name: text}`` of the exported controller (:func:`export_c` writes them)."""
     from ._c_translate import translate
@@ -271,7 +282,8 @@ def render(controller):
         "DELAY": str(int(controller.delay_samples)), "N_REF": str(ref.size),
         "PARAM_FIELDS": "\n".join(decl), "PARAM_VALUES": "\n".join(vals),
         "REF_VALUES": "\n".join(ref_lines),
-        "TRANSLATED": translate(translated_functions(family), [translated_step(family)]),
+        "TRANSLATED": translate(translated_functions(family), [translated_step(family)],
+                                noinline=_not_called(family, pack)),
         "NEWTON_ITERATIONS": str(int(BK.NEWTON_ITERATIONS)),
         "NEWTON_TOL_UM": float(BK.NEWTON_TOL_UM).hex(),
     }
