@@ -25,7 +25,8 @@ Run: ``.venv/bin/python benchmarks/export_c.py [--repeat 20] [--kinds corrected,
 
 Against another version's C, in the same run: ``--export-only DIR`` writes each kind's
 export to ``DIR/<kind>`` and stops (run it with ``PYTHONPATH`` on the other version's
-``src``); ``--against DIR`` then compiles those at ``-O2`` too and times them in turn with
+``src``); ``--against DIR`` (repeatable; ``--also DIR`` for hand-edited copies, timed only)
+then compiles those at ``-O2`` too and times them in turn with
 the rest, on this version's sequence (a row "-O2, DIR"; the ratio column stays the numba
 kernel of this version).
 
@@ -115,20 +116,27 @@ def instructions_per_step(directory, flags, y, ua, work):
     return int(m.group(1).replace(",", "")) / y.size
 
 
+def _label(directory):
+    """A build's row name: the last two parts of its directory (``exports-x/v2``)."""
+    parts = os.path.normpath(directory).split(os.sep)
+    return "/".join(parts[-2:]) if len(parts) > 2 and parts[-2] != "tmp" else parts[-1]
+
+
 def icount(args):
     print(f"{'kind':<20} {'build':<26} {'instr/step':>10} {'vs against':>10}")
     for kind in args.kinds.split(","):
         y, ua = sequence(kind)
         with tempfile.TemporaryDirectory() as tmp:
             codegen.export_c(controller(kind), os.path.join(tmp, "this"))
-            name = os.path.basename(os.path.normpath(args.against or "-"))
-            other = os.path.join(args.against or "", kind)
+            first = args.against[0] if args.against else None
+            name = _label(first or "-")
+            other = os.path.join(first or "", kind)
             # (row, export, flags, the row it is compared with)
             builds = [("-O2 (bits)", os.path.join(tmp, "this"), codegen.STRICT_FLAGS,
                        f"-O2, {name}"),
                       ("-O2 const params", os.path.join(tmp, "this"), codegen.CONST_FLAGS,
                        f"-O2 const, {name}")]
-            if args.against:
+            if first:
                 builds += [(f"-O2, {name}", other, codegen.STRICT_FLAGS, None),
                            (f"-O2 const, {name}", other, codegen.CONST_FLAGS, None)]
             counts = {}
@@ -148,7 +156,12 @@ def main(argv=None):
     ap.add_argument("--repeat", type=int, default=40)
     ap.add_argument("--kinds", default=",".join(digital.LAW_KINDS + digital.BASELINE_KINDS))
     ap.add_argument("--export-only", metavar="DIR", help="write each kind's export to DIR/<kind>")
-    ap.add_argument("--against", metavar="DIR", help="also time the exports in DIR/<kind>")
+    ap.add_argument("--against", metavar="DIR", action="append", default=[],
+                    help="also time the exports in DIR/<kind> (repeatable; --icount "
+                         "compares with the first)")
+    ap.add_argument("--also", metavar="DIR", action="append", default=[],
+                    help="as --against, for timing only (e.g. hand-edited copies of an "
+                         "export in DIR/<kind>)")
     ap.add_argument("--block", type=int, default=2000,
                     help="time the replay in blocks of this many samples and sum each "
                          "block's best over the repeats (0: the whole replay's best)")
@@ -179,11 +192,11 @@ def main(argv=None):
                       for name, flags in (("-O2 (bits)", codegen.STRICT_FLAGS),
                                           ("-O3 -march=native", codegen.NATIVE_FLAGS),
                                           ("-O2 const params", codegen.CONST_FLAGS))}
-            if args.against:
-                other = os.path.join(args.against, kind)
-                own = os.path.join(tmp, "against")      # its own library path: not dlopen's
+            for j, directory in enumerate(args.against + args.also):
+                other = os.path.join(directory, kind)
+                own = os.path.join(tmp, f"against{j}")  # its own library path: not dlopen's
                 os.makedirs(own)                         # handle of this version's build
-                builds[f"-O2, {os.path.basename(os.path.normpath(args.against))}"] = \
+                builds[f"-O2, {_label(directory)}"] = \
                     codegen.compile_c(other, codegen.STRICT_FLAGS, build_dir=own)
             for lib in builds.values():
                 lib.steps(y[:1000], ua[:1000])        # warm-up: pages, caches
