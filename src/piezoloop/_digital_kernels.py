@@ -846,7 +846,9 @@ def _controller_step(cs, cp, y, u_applied):
     with ``u`` and ``y_{k-1}`` held (``Phi``, ``Gam`` of the pack).
     (2) Pending voltage: commands issued but not yet applied move ``h``
     before the next command acts; ``h_pred = model_jump(h_hat, u - u_applied)``
-    (skipped without delay, and with the preview (2p), which replaces it). The
+    (skipped without delay, and with the preview (2p), which replaces it). (2h)
+    ``corrected-notch`` (``cp[CP_NOTCH]``) takes ``h_pred`` at its voltage ``u``, not at
+    the last level, without delay and after the preview too. The
     preview's first jump (from ``h_hat`` across the modelled next level) is kept in
     ``CS_J_*``: when the next sample's observer (1) makes that same jump (the level
     applied is the modelled one) it takes the kept result, the same bits, no second
@@ -932,7 +934,8 @@ def _controller_step(cs, cp, y, u_applied):
     u = cs[CS_U]
     h_pred = h_hat
     preview = cp[CP_PREVIEW] != 0.0 and delay > 0
-    if delay > 0 and not preview:
+    if (delay > 0 and not preview) or (delay == 0 and cp[CP_NOTCH] != 0.0):
+        # without delay, ``corrected-notch`` too: (2h) below, from the level applied
         h_pred = model_jump(h_hat, u - cs[CS_U_APPLIED], A_bw, B_bw, G_bw)
     # (2p) preview (``corrected-preview``, docs/digital.md section 8): the command issued
     #      now acts at t_{k+d}; the law runs at that time on the state the model (1b)
@@ -960,6 +963,13 @@ def _controller_step(cs, cp, y, u_applied):
             x_p = cp[CP_PRED_A] * x_p + cp[CP_PRED_B] * (d_p * lvl - h_p)
             lvl_prev = lvl
         h_pred = h_p
+        if cp[CP_NOTCH] != 0.0:
+            # (2h) ``corrected-notch``: the law's v_hat = d_p u - h_pred is the model's input
+            #      at the law's voltage u, not at the last level: with the mid-sample hold
+            #      (4m) that level is u - Ts u_dot / 2, and without this jump v_hat is off
+            #      by (d_p - b) Ts u_dot / 2, a bias that steps at every reversal where the
+            #      slope b jumps (set 2: 0.12 -> 1.28 µm/V; docs/digital.md section 13)
+            h_pred = model_jump(h_p, u - lvl_prev, A_bw, B_bw, G_bw)
         y_law = y + (x_p - x_hat)
         x_law = x_p
         t_law = t + cp[CP_PREVIEW_T]

@@ -154,13 +154,16 @@ def design_slope(model):
     return math.sqrt(b_min * b_max)
 
 
-def slope_ratios(model, kind, spread=CORNER_SPREAD):
+def slope_ratios(model, kind, spread=CORNER_SPREAD, b_min=0.0):
     """(r_lo, r_hi): range of the true loop gain over its design value on the ±spread corners.
 
     For ``pi``/``pi-notch`` the ratio is ``b_true / b`` over each corner's own
     loop; behind the compensator (``feedforward-pi``), and for the corrected laws, which
     divide by their model's slope too (``tuning.notch_rule``), it is
-    ``b_true(h) / b_model(h)`` along the model's loop.
+    ``b_true(h) / b_model(h)`` along the model's loop. ``b_min`` (µm/V): the corrected
+    laws divide by ``max(b_model, b_min)`` (their gain ``b_min``, step (5) of
+    ``_kernels.corrected_law``), so their ratio is ``b_true(h) / max(b_model(h), b_min)``;
+    0 (the compensator, which divides by the model's slope itself) leaves it unclamped.
     """
     from .digital import corner_plants
 
@@ -186,7 +189,7 @@ def slope_ratios(model, kind, spread=CORNER_SPREAD):
                     f"{kind} tuning exists (give crossover_hz= to run one anyway)")
             for p in corner_plants(model, spread):
                 bp = p.d_p - p.A_bw + s * p.B_bw * h + p.G_bw * np.abs(h)
-                ratios += list(bp / bm)
+                ratios += list(bp / np.maximum(bm, b_min))
     return float(min(ratios)), float(max(ratios))
 
 

@@ -203,12 +203,20 @@ def notch_rule(model, gains, *, controller="corrected-notch", lines_hz=NOTCH_RUL
     With the internal model on (``gains.internal_model_rate > 0``) each line set of
     ``lines_hz`` is checked (``internal_model_hz``); without it, the loop once.
 
+    The law divides by ``max(b_model, b_min)`` (``gains.b_min``): where the model's slope
+    falls below ``b_min`` its loop gain falls by ``q = b_model / b_min`` on the nominal
+    plant, and its ratio on the corners is ``b_true / max(b_model, b_min)``
+    (``slope_ratios(..., b_min=)``). ``crossover_low_hz`` is the crossover of the nominal
+    loop scaled by the smallest ``q`` along the model's loop: the crossover where the loop
+    is slowest, the figure a design with ``b_min`` above the model's smallest slope is
+    compared by (it equals ``crossover_hz`` otherwise; docs/digital.md section 13).
+
     Returns
     -------
     dict
         ``slope_ratio`` (r_hi), ``crossover_hz`` (nominal, the first line set),
-        ``ms_nominal``, ``ms_high`` (the worst over the line sets; inf where unstable),
-        ``passed``.
+        ``slope_low`` (q), ``crossover_low_hz``, ``ms_nominal``, ``ms_high`` (the worst
+        over the line sets; inf where unstable), ``passed``.
     """
     import warnings
 
@@ -219,9 +227,10 @@ def notch_rule(model, gains, *, controller="corrected-notch", lines_hz=NOTCH_RUL
     modes = REALISTIC["modes"] if modes is None else modes
     creep = REALISTIC["creep"] if creep is None else creep
     gains = _digital_gains(gains, {}, controller)
-    r_hi = max(1.0, B.slope_ratios(model, controller)[1])
+    r_hi = max(1.0, B.slope_ratios(model, controller, b_min=gains.b_min)[1])
+    q = min(1.0, B.branch_slopes(model)[0] / gains.b_min)
     sets = lines_hz if gains.internal_model_rate > 0.0 else (gains.internal_model_hz,)
-    fc, ms = math.nan, {1.0: 0.0, r_hi: 0.0}
+    fc, fc_low, ms = math.nan, math.nan, {1.0: 0.0, r_hi: 0.0}
     for f0 in sets:
         g = gains._replace(internal_model_hz=float(f0))
         for r in ms:
@@ -233,8 +242,11 @@ def notch_rule(model, gains, *, controller="corrected-notch", lines_hz=NOTCH_RUL
             ms[r] = max(ms[r], value if math.isfinite(value) else math.inf)
             if r == 1.0 and math.isnan(fc):
                 fc = a.crossover_hz
-    return {"slope_ratio": r_hi, "crossover_hz": float(fc), "ms_nominal": ms[1.0],
-            "ms_high": ms[r_hi], "passed": bool(max(ms.values()) <= ms_max)}
+                fc_low = (fc if q == 1.0 else
+                          analysis.loop_margins(q * a.L, sample_time, a.poles)["crossover_hz"])
+    return {"slope_ratio": r_hi, "crossover_hz": float(fc), "slope_low": q,
+            "crossover_low_hz": float(fc_low), "ms_nominal": ms[1.0], "ms_high": ms[r_hi],
+            "passed": bool(max(ms.values()) <= ms_max)}
 
 
 def baseline_tunings(model, sample_time, delay_samples=1, modes=(), creep=()):
