@@ -122,3 +122,55 @@ def test_controller_step_is_the_loops_law():
                       initial=REST)
     u = [c.step(float(y)) for y in r.y_meas]
     np.testing.assert_array_equal(u, r.u_cmd)
+
+
+def test_the_rule_divides_by_the_laws_slope_floor():
+    """The law divides by max(b_model, b_min): the rule's highest corner ratio is
+    b_true / max(b_model, b_min) along the model's loop over the 32 corners (an obvious
+    NumPy version on a finer grid here), the feedforward-pi's 6.02 on set 2 with the
+    default floor, lower with a floor above the model's smallest slope (0.125 µm/V), and
+    the nominal loop slows by q = b_low / b_min where the model's slope is below it."""
+    from piezoloop import baselines as B
+
+    m = pl.TABLE_I[2]
+    b_low, _, h_max = B.branch_slopes(m)
+    h = np.linspace(-h_max, h_max, 41)
+
+    def r_hi(b_min):
+        out = 0.0
+        for s in (-1.0, 1.0):
+            bm = m.d_p - m.A_bw + s * m.B_bw * h + m.G_bw * np.abs(h)
+            for p in digital.corner_plants(m):
+                bp = p.d_p - p.A_bw + s * p.B_bw * h + p.G_bw * np.abs(h)
+                out = max(out, float(np.max(bp / np.maximum(bm, b_min))))
+        return out
+
+    assert B.slope_ratios(m, "corrected-notch")[1] == B.slope_ratios(m, "feedforward-pi")[1]
+    assert B.slope_ratios(m, "corrected-notch")[1] == pytest.approx(r_hi(0.0), rel=1e-12)
+    for b_min in (0.2, 0.5):
+        assert B.slope_ratios(m, "corrected-notch", b_min=b_min)[1] == pytest.approx(
+            r_hi(b_min), rel=1e-12)
+    assert r_hi(0.5) < r_hi(0.2) < 0.7 * r_hi(0.0)
+    g = digital.NOTCH_GAINS_BY_SET[2]
+    res = tuning.notch_rule(m, g._replace(b_min=0.5))
+    assert res["slope_ratio"] == pytest.approx(r_hi(0.5), rel=1e-12)
+    assert res["slope_low"] == pytest.approx(b_low / 0.5)
+    assert res["crossover_low_hz"] < res["crossover_hz"]
+    assert tuning.notch_rule(m, g)["slope_low"] == 1.0
+
+
+def test_the_law_sees_its_model_at_its_own_voltage_across_reversals():
+    """(2h): with the mid-sample hold the last level is u - Ts u_dot / 2, and a v_hat taken
+    there is off by (d_p - b) Ts u_dot / 2, which steps at every reversal where the model's
+    slope jumps (set 2: 0.12 -> 1.28 µm/V after a reversal, so 12 Ts |v_dot| / 2 in v).
+    Taken at u, set 2's realistic 1 Hz triangle (the suite's row) stays within 0.012 µm
+    (0.0426 µm before, first order in Ts: 0.043, 0.024, 0.014 µm at 100, 50, 25 µs) and
+    below the feedforward-pi's, which inverts the model exactly."""
+    from piezoloop import benchmark_suite as S
+
+    case = S.references()[4]
+    assert case.name == "triangle 1 Hz"
+    law = S.row_metrics(case, S.run_one("corrected-notch", case, "realistic", 2))
+    ff = S.row_metrics(case, S.run_one("feedforward-pi", case, "realistic", 2))
+    assert law["max_abs_error_um"] < 0.012
+    assert law["max_abs_error_um"] < ff["max_abs_error_um"]
