@@ -567,7 +567,8 @@ class CorrectedLawReference:
     ``y_law = y + (x_pred - x_hat)``, ``x_hat_law = x_pred``, ``h_hat_law = h_pred``,
     ``xi += Ts (y_law - x_d(t_k + d Ts))``; (4m) the DAC gets ``u_k + Ts u_dot / 2``
     (clipped); ``corrected-notch`` also (1n) ``y_f = x_hat + N(y - x_hat)`` for the law and
-    the observer, ``N`` the notch ``notch_ba`` (:func:`notch_tustin`).
+    the observer, ``N`` the notch ``notch_ba`` (:func:`notch_tustin`), and (2h) ``h_hat_law``
+    carried on by the (1a) jump from the last level (predicted or applied) to the law's ``u``.
     """
 
     def __init__(self, model, gains, Ts, delay, amplifier, ref, x_hat0, h_hat0, u0,
@@ -631,7 +632,9 @@ class CorrectedLawReference:
                 lvl_prev = lvl
             h_pred, x_law, y_law = h_p, x_p, y + (x_p - self.z[0])
             t_law = t + self.delay * Ts
-        elif self.delay:                                       # (2)
+            if self.notch_ba is not None:                      # (2h): h at the law's u
+                h_pred = bw_jump_closed_form(h_p, self.u - lvl_prev, m)
+        elif self.delay or self.notch_ba is not None:          # (2); (2h) without delay
             h_pred = bw_jump_closed_form(h_pred, self.u - self.u_applied, m)
         if self.h_sat > 0:
             h_pred = min(max(h_pred, -self.h_sat), self.h_sat)

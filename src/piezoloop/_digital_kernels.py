@@ -934,8 +934,11 @@ def _controller_step(cs, cp, y, u_applied):
     u = cs[CS_U]
     h_pred = h_hat
     preview = cp[CP_PREVIEW] != 0.0 and delay > 0
-    if (delay > 0 and not preview) or (delay == 0 and cp[CP_NOTCH] != 0.0):
+    pending = delay > 0 and not preview
+    if delay == 0 and cp[CP_NOTCH] != 0.0:
         # without delay, ``corrected-notch`` too: (2h) below, from the level applied
+        pending = True
+    if pending:
         h_pred = model_jump(h_hat, u - cs[CS_U_APPLIED], A_bw, B_bw, G_bw)
     # (2p) preview (``corrected-preview``, docs/digital.md section 8): the command issued
     #      now acts at t_{k+d}; the law runs at that time on the state the model (1b)
