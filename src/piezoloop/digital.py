@@ -85,7 +85,11 @@ section 10): set 1 59.0 Hz, Ms 1.21 / 1.35; set 2 12.5 Hz, 1.05 / 1.35 (no inter
 every rate g > 0 tried lowers the crossover, 9-10 Hz); set 3 77.0 Hz, 1.27 / 1.34.
 Before issue 20 step 4 the rule checked one corner (d_p +20 %, A_bw -20 %, B_bw +20 %,
 G_bw +20 %) at the operating point, slope ratio 1.30 / 1.49 / 1.22: set 1 had g = 4
-(57.7 Hz), set 2 p 1500, lambda 300, theta 200, g 2 (49.3 Hz; Ms 3.49 at set 2's r_hi)."""
+(57.7 Hz), set 2 p 1500, lambda 300, theta 200, g 2 (49.3 Hz; Ms 3.49 at set 2's r_hi).
+The kernel's step (2h) (the law's model at its own voltage, docs/digital.md section 13)
+left every set's figures within 0.002 and the choice the same; a slope floor ``b_min`` above
+set 2's smallest model slope, scanned too, lowers ``r_hi`` but not the crossover where
+the loop is slowest (``crossover_low_hz``), and is not chosen."""
 """Default gains of the digital law (``sample_time > 0``); derivation in docs/digital.md.
 
 The continuous-time mode keeps the paper's gains (:class:`~piezoloop.Gains`)."""
