@@ -884,13 +884,6 @@ def quintic(s):
     return s ** 3 * (10.0 - 15.0 * s + 6.0 * s * s)
 
 
-def grasp_force_command(t, t_all, F_d, F_touch, ramp, release):
-    """F_cmd of docs/hand.md 3.3-3.4: F_touch until all fingers touch (t_all), a quintic
-    ramp to F_d over ``ramp`` from t_all, the quintic release ramp to 0 from ``release``."""
-    up = quintic((t - t_all) / ramp) if t >= t_all else 0.0
-    return (F_touch + (F_d - F_touch) * up) * (1.0 - quintic((t - release) / ramp))
-
-
 def deficit_phi(x_m, h_m, u, model):
     """The regressors (D1): (1, u/100, h_m/10, (u/100)(h_m/10), 1e-3 x_m_dot), x_m_dot from
     the model's (1b)."""
@@ -907,31 +900,48 @@ def deficit_envelope_e1(u, h_m, x_m_dot_max, model, s):
 
 
 class HandGraspReference:
-    """The default continuous grasp (``estimator="observer"``, ``calibrate=True``, finger
-    regulation, no push, massless free object, ``F_c = 0``, constant F_d) of docs/hand.md:
+    """The continuous grasp of docs/hand.md, every mode it documents:
 
-        stages (1a)-(1b), observers (4), contact (H1), (H3)-(H4), object (H6)
+        stages (1a)-(1b), observers (4), contact (H1), (H3)-(H4)
+        the object (H5)-(H6): F_net = -sum_i F_i e_i + P e_P, dz(F) = F max(0, 1 - F_c / |F|);
+          massless p' = dz(F_net) / c_s, or with a mass m v' = dz(F_net) - c_s v, p' = v
         the free-motion model copy (1a)-(1b) open loop from rest (section 2)
         approach generator 3.1; detector 3.2: (D1)-(D2) by recursive least squares from the
           prior, gate FIT_GATE; Holt's level and trend with gains (1 - rho^2, (1 - rho)^2),
           the double pole rho = exp(-dt / tau_b) of its error recursion; (E1)-(E3); debounce
-        the switch 3.2-3.3: g_hat = y - jump / (s_a_hat k_hat), x_free0 = y + jump (jump = d
-          at an (E3)-only detection), gamma = x_free0 / x_m (1 µm of approach at least,
-          clipped to [0.5, 2]), eta = r - g_hat (bumpless)
-        force estimate section 2: F_hat = (x_free0 + gamma (x_m - x_m0) - y) / s_a_hat
-        force loop 3.3: y_T = g_hat + eta + c . e_i, eta' = K_F (F_cmd - F_hat) / k_use,
-          r'' = omega_f^2 (y_T - r) - 2 omega_f r', k_use = k_hat, then k_est of (K1)
+        the switch 3.2-3.3 (jump = the deficit d at an (E3)-only detection, and so is the
+          fit's innovation e then): the contact point g_hat = y (estimator ``stiffness``),
+          y - e / (s_a_hat k_hat) (``calibrate="fit"``), y - jump / (s_a_hat k_hat)
+          otherwise; x_free0 = y + jump, gamma = x_free0 / x_m where |x_m| > 1 µm with
+          ``calibrate=True`` (clipped to [0.5, 2]), 1 otherwise; eta = r - g_hat (bumpless)
+        force estimate section 2 (estimator ``observer``): F_hat = (x_free - y) / s_a_hat with
+          x_free = x_free0 + gamma (x_m - x_m0), or with ``calibrate="fit"`` the model less
+          the deficit fitted on the approach, x_free = x_m - phi(x_m, h_m, u) . theta;
+          ``stiffness`` and ``both``: F_hat = k_hat (y - g_hat)
+        force loop 3.3 and section 9: y_T = g_hat + eta + c . e_i,
+          eta' = K_F (F_cmd - F_reg) / k_use + F_ff / k_hat,
+          r'' = omega_f^2 (y_T - r) - 2 omega_f (r' - F_ff / k_hat); F_reg the finger's own
+          F_hat, or the mean of the three while all hold (``force_regulation="grasp"``);
+          k_use = k_hat, then k_est of (K1); with ``adapt_stiffness`` (estimator
+          ``observer``) the stiffness the finger feels, F_hat / (y - g_hat), clipped to
+          [k_use / 5, 5 k_use], where y - g_hat > 1 µm and F_hat > 0.2 mN
+        the set-point 3.3-3.4, section 9: F_cmd = (F_touch + (F_d(t) - F_touch) up)(1 - down)
+          with the quintic ramps ``up`` from t_all and ``down`` from release_s, its profile's
+          own rate F_ff = F_d'(t) up (1 - down)
         centring 3.5: c' = omega_c (2/3) sum_i (F_hat_i m / F - m_i) e_i (m = sum m_i,
-          F = sum F_hat_i, while all hold and F > 3 x 0.2 F_d)
+          F = sum F_hat_i, while all hold and F > 3 x 0.2 min F_d)
         release 3.4: F_cmd to 0, then retraction to 0 through the filter
         the corrected law (C3)-(C5) on y_i tracking (r, r', r'')
         ``sampled=True`` (3.6): the controller on y_k held over the step (quantised by
           adc_step_um), the stage on the law's rate u_dot_k held (one sample late with
           delay_samples = 1).
-    ``settings`` and ``gains``: those of the ``HandResult`` to compare with.
+    ``settings`` and ``gains``: those of the ``HandResult`` to compare with; ``profile``:
+    t -> (F_d, F_d') in mN, mN/s, the reference's own form of a signal ``force_mN`` (default
+    the constant ``settings["force_mN"]``); ``push``: t -> P in mN along ``push_dir_deg``
+    (default none).
     """
 
-    def __init__(self, settings, gains):
+    def __init__(self, settings, gains, profile=None, push=None, push_dir_deg=0.0):
         s = settings
         ns = lambda d: type("P", (), dict(d))    # noqa: E731
         self.fingers = [ns(f) for f in s["fingers"]]
@@ -942,6 +952,7 @@ class HandGraspReference:
         self.s_a = s["actuator_compliance_um_per_mN"]
         self.s_a_hat = s["assumed_compliance_um_per_mN"]
         self.k_hat, self.c_s = s["assumed_stiffness_mN_per_um"], s["support_damping"]
+        self.mass, self.F_c = s["object_mass"], s["friction_mN"]
         self.v_a = list(s["approach_speed_um_per_s"])
         self.F_d, self.F_touch = s["force_mN"], s["touch_force_mN"]
         self.ramp, self.release = s["ramp_s"], s["release_s"]
@@ -955,10 +966,22 @@ class HandGraspReference:
         self.normalise = s["normalise_force_gain"]
         self.e = [(math.cos(math.radians(a)), math.sin(math.radians(a)))
                   for a in HAND_ANGLES_DEG]
-        assert (s["estimator"] == "observer" and s["calibrate"] is True
-                and s["force_regulation"] == "finger" and s["object_mass"] == 0.0
-                and s["friction_mN"] == 0.0 and not s["adapt_stiffness"]
-                and not s["force_profile"] and s["push_mN"] == 0.0)
+        # the modes: estimator and calibration (section 2), regulation, set-point and push
+        self.estimator = s["estimator"]
+        assert self.estimator in ("observer", "stiffness", "both")
+        self.fit = s["calibrate"] == "fit" and self.estimator == "observer"
+        self.cal_min = 1.0 if s["calibrate"] is True else math.inf    # µm of approach
+        self.adapt = s["adapt_stiffness"] and self.estimator == "observer"
+        self.share = s["force_regulation"] == "grasp"
+        assert (profile is not None) == bool(s["force_profile"])
+        assert push is not None or s["push_mN"] == 0.0
+        F_d = self.F_d
+        self.profile = profile if profile is not None else (lambda t: (F_d, 0.0))
+        self.push = push if push is not None else (lambda t: 0.0)
+        a = math.radians(push_dir_deg)
+        self.push_e = (math.cos(a), math.sin(a))
+        # the centring loop's floor 3 x 0.2 F_d (3.5): with a profile, its smallest set-point
+        self.F_min = s.get("force_min_mN", F_d)
         # 3.6: the controller on the sample y_k held over the step, the stage on the law's
         # rate held over the step (one sample late with delay_samples = 1), y_k quantised
         self.sampled, self.delay = s["sampled"], s["delay_samples"]
@@ -973,63 +996,128 @@ class HandGraspReference:
         self.snap = None
 
     # z per finger [x, h, x_hat, h_hat, u, xi, r, r_dot, eta, x_m, h_m, delta], then
-    # the object [p_x, p_y] and the grip's translation [c_x, c_y]
-    N = 40
+    # the object [p_x, p_y], the grip's translation [c_x, c_y], the object's velocity
+    # [v_x, v_y] (with a mass)
+    N = 42
+    OBJECT = [11, 23, 35, 36, 37, 40, 41]     # [delta_0..2, p_x, p_y, v_x, v_y] in z
+
+    def force_command(self, t):
+        """(F_cmd, F_ff) of 3.3-3.4 and section 9, mN and mN/s."""
+        F_d, F_d_dot = self.profile(t)
+        up = quintic((t - self.t_all) / self.ramp) if t >= self.t_all else 0.0
+        down = quintic((t - self.release) / self.ramp)
+        return ((self.F_touch + (F_d - self.F_touch) * up) * (1.0 - down),
+                F_d_dot * up * (1.0 - down))
+
+    def contact(self, i, x, z):
+        """F_i of (H3) for the free elongation ``x`` and the object in ``z``, mN."""
+        o = 12 * i
+        q = x - self.gaps[i] + z[36] * self.e[i][0] + z[37] * self.e[i][1]         # q_i
+        return max(0.0, (q - z[o + 11]) / self.s_a)
 
     def outputs(self, t, z, noise):
         """(y, F, F_hat, F_cmd) of docs/hand.md (H1), (H3) and section 2 at the current modes."""
         ys, Fs, Fh = [0.0] * 3, [0.0] * 3, [0.0] * 3
         for i in range(3):
-            o = 12 * i
-            q = z[o] - self.gaps[i] + z[36] * self.e[i][0] + z[37] * self.e[i][1]    # q_i
-            Fs[i] = max(0.0, (q - z[o + 11]) / self.s_a)                           # (H3)
-            ys[i] = z[o] - self.s_a * Fs[i] + noise[i]                             # (H1)
+            Fs[i] = self.contact(i, z[12 * i], z)                                  # (H3)
+            ys[i] = z[12 * i] - self.s_a * Fs[i] + noise[i]                        # (H1)
             if self.q_y > 0.0:
                 ys[i] = self.q_y * math.floor(ys[i] / self.q_y + 0.5)               # ADC, 3.6
             if self.hold is not None:
                 ys[i] = self.hold[0][i]
-            Fh[i] = self.estimate(i, ys[i], z[o + 9])
-        F_cmd = grasp_force_command(t, self.t_all, self.F_d, self.F_touch, self.ramp,
-                                    self.release)
-        return ys, Fs, Fh, F_cmd
+            Fh[i] = self.estimate(i, ys[i], z)
+        return ys, Fs, Fh, self.force_command(t)[0]
 
-    def estimate(self, i, y, x_m):
-        """F_hat of section 2 for finger ``i`` in contact (0 otherwise), mN."""
-        d = self.d[i]
+    def estimate(self, i, y, z):
+        """F_hat of section 2 for finger ``i`` in contact (0 otherwise), mN; ``z`` holds its
+        free-motion model (x_m, h_m) and voltage u."""
+        d, o = self.d[i], 12 * i
         if d["mode"] != 1:
             return 0.0
-        return (d["x_free0"] + d["gamma"] * (x_m - d["x_m0"]) - y) / self.s_a_hat
+        if self.estimator != "observer":
+            return self.k_hat * (y - d["g_hat"])
+        x_m = z[o + 9]
+        if self.fit:
+            x_free = x_m - deficit_phi(x_m, z[o + 10], z[o + 4], self.models[i]) @ d["theta"]
+        else:
+            x_free = d["x_free0"] + d["gamma"] * (x_m - d["x_m0"])
+        return (x_free - y) / self.s_a_hat
+
+    def all_in(self, t):
+        return (self.t_all < math.inf and t < self.release + self.ramp
+                and all(d["mode"] == 1 for d in self.d))
+
+    def centring(self, ys, Fh, all_in):
+        """(c_x', c_y') of 3.5, µm/s."""
+        c_dot = [0.0, 0.0]
+        if all_in and self.omega_c > 0.0:
+            m = [ys[i] - self.d[i]["g_hat"] for i in range(3)]
+            sum_m, sum_F = sum(m), sum(Fh)
+            if sum_F > 3.0 * 0.2 * self.F_min and sum_m > 0.0:
+                for i in range(3):
+                    w = Fh[i] * sum_m / sum_F - m[i]
+                    c_dot[0] += 2.0 / 3.0 * self.omega_c * w * self.e[i][0]
+                    c_dot[1] += 2.0 / 3.0 * self.omega_c * w * self.e[i][1]
+        return c_dot
+
+    def generator(self, i, r, r_dot, eta, grip, y, F_hat, F_reg, F_cmd, F_ff):
+        """(r'', eta') of finger ``i``'s reference generator (3.1, 3.3-3.4, section 9)."""
+        d = self.d[i]
+        if d["mode"] == 0:                                                          # 3.1
+            return self.omega_v * (self.v_a[i] - r_dot), 0.0
+        ff, eta_dot = 0.0, 0.0
+        if d["mode"] == 1:                                                          # 3.3, 9
+            y_T = d["g_hat"] + eta + grip[0] * self.e[i][0] + grip[1] * self.e[i][1]
+            k_use = self.k_est if self.k_est > 0.0 else self.k_hat
+            press = y - d["g_hat"]
+            if self.adapt and press > 1.0 and F_hat > 0.2:                          # felt
+                k_use = min(max(F_hat / press, 0.2 * k_use), 5.0 * k_use)
+            ff = F_ff / self.k_hat
+            eta_dot = self.K_F * (F_cmd - F_reg) / k_use + ff
+        else:                                                                       # 3.4
+            y_T = 0.0
+        return self.omega_f ** 2 * (y_T - r) - 2.0 * self.omega_f * (r_dot - ff), eta_dot
+
+    def object_rates(self, xs, w, t):
+        """d/dt of ``w`` = [delta_0..2, p_x, p_y, v_x, v_y]: (H4) and (H5)-(H6), the free
+        elongations ``xs`` given."""
+        dw = np.zeros(7)
+        P = self.push(t)
+        fnet = [P * self.push_e[0], P * self.push_e[1]]                             # (H5)
+        for i in range(3):
+            q = xs[i] - self.gaps[i] + w[3] * self.e[i][0] + w[4] * self.e[i][1]
+            F = max(0.0, (q - w[i]) / self.s_a)                                     # (H3)
+            dw[i] = (F - self.k_ob * w[i]) / self.c_ob                              # (H4)
+            fnet[0] -= F * self.e[i][0]
+            fnet[1] -= F * self.e[i][1]
+        size = math.hypot(fnet[0], fnet[1])
+        if self.F_c > 0.0:                                        # dz(F): sticks below F_c
+            slide = max(0.0, 1.0 - self.F_c / size) if size > 0.0 else 0.0
+            fnet = [slide * fnet[0], slide * fnet[1]]
+        if self.mass > 0.0:                                                         # (H6)
+            dw[3], dw[4] = w[5], w[6]
+            dw[5] = (fnet[0] - self.c_s * w[5]) / self.mass
+            dw[6] = (fnet[1] - self.c_s * w[6]) / self.mass
+        else:
+            dw[3], dw[4] = fnet[0] / self.c_s, fnet[1] / self.c_s
+        return dw
 
     def rhs(self, t, z, noise):
         """dz/dt of the grasp with every discrete decision frozen."""
         ys, Fs, Fh, F_cmd = self.outputs(t, z, noise)
+        F_ff = self.force_command(t)[1]
         dz = np.zeros(self.N)
-        all_in = (self.t_all < math.inf and t < self.release + self.ramp
-                  and all(d["mode"] == 1 for d in self.d))
-        if all_in and self.omega_c > 0.0:                                           # 3.5
-            m = [ys[i] - self.d[i]["g_hat"] for i in range(3)]
-            sum_m, sum_F = sum(m), sum(Fh)
-            if sum_F > 3.0 * 0.2 * self.F_d and sum_m > 0.0:
-                for i in range(3):
-                    w = Fh[i] * sum_m / sum_F - m[i]
-                    dz[38] += 2.0 / 3.0 * self.omega_c * w * self.e[i][0]
-                    dz[39] += 2.0 / 3.0 * self.omega_c * w * self.e[i][1]
-        fnet = [0.0, 0.0]
+        all_in = self.all_in(t)
+        dz[38], dz[39] = self.centring(ys, Fh, all_in)                              # 3.5
+        F_mean = sum(Fh) / 3.0
         self.u_dot_law = [0.0] * 3
         for i in range(3):
             o = 12 * i
             x, h, x_hat, h_hat, u, xi, r, r_dot, eta, x_m, h_m, delta = z[o:o + 12]
-            d, y = self.d[i], ys[i]
-            if d["mode"] == 0:                                                      # 3.1
-                r_ddot, eta_dot = self.omega_v * (self.v_a[i] - r_dot), 0.0
-            else:
-                if d["mode"] == 1:                                                  # 3.3
-                    y_T = d["g_hat"] + eta + z[38] * self.e[i][0] + z[39] * self.e[i][1]
-                    k_use = self.k_est if self.k_est > 0.0 else self.k_hat
-                    eta_dot = self.K_F * (F_cmd - Fh[i]) / k_use
-                else:                                                               # 3.4
-                    y_T, eta_dot = 0.0, 0.0
-                r_ddot = self.omega_f ** 2 * (y_T - r) - 2.0 * self.omega_f * r_dot
+            y = ys[i]
+            F_reg = F_mean if (self.share and all_in) else Fh[i]
+            r_ddot, eta_dot = self.generator(i, r, r_dot, eta, z[38:40], y, Fh[i], F_reg,
+                                             F_cmd, F_ff)
             mdl, fg = self.models[i], self.fingers[i]
             u_dot = corrected_law_on(y, x_hat, h_hat, u, xi, r, r_dot, r_ddot, self.g, mdl)
             self.u_dot_law[i] = u_dot
@@ -1045,10 +1133,7 @@ class HandGraspReference:
                                                                      r_ddot, eta_dot)
             dz[o + 10] = bouc_wen_f(h_m, u_dot, mdl)                                # model copy
             dz[o + 9] = (mdl.d_p * u - h_m - x_m) / mdl.tau
-            dz[o + 11] = (Fs[i] - self.k_ob * delta) / self.c_ob                    # (H4)
-            fnet[0] -= Fs[i] * self.e[i][0]
-            fnet[1] -= Fs[i] * self.e[i][1]
-        dz[36], dz[37] = fnet[0] / self.c_s, fnet[1] / self.c_s                     # (H6)
+        dz[self.OBJECT] = self.object_rates([z[0], z[12], z[24]], z[self.OBJECT], t)
         return dz
 
     def decide(self, t, z, noise, ys=None):
@@ -1083,19 +1168,23 @@ class HandGraspReference:
                 d["count"] = d["count"] + 1 if by_fit or d["cusum"] > HAND_CUSUM_LIMIT else 0
                 if d["count"] >= self.debounce:
                     if not by_fit:
-                        jump = dd
+                        jump = d["e"] = dd
                     d["mode"], d["t_det"], d["by_fit"] = 1, t, bool(by_fit)
-                    d["g_hat"] = y - jump / (self.s_a_hat * self.k_hat)
+                    if self.estimator == "stiffness":
+                        d["g_hat"] = y
+                    else:
+                        d["g_hat"] = y - (d["e"] if self.fit else jump) / (self.s_a_hat
+                                                                           * self.k_hat)
                     z[o + 8] = z[o + 6] - d["g_hat"]                                 # bumpless
                     d["x_free0"], d["x_m0"] = y + jump, x_m
-                    d["gamma"] = (min(max(d["x_free0"] / x_m, 0.5), 2.0) if abs(x_m) > 1.0
-                                  else 1.0)
+                    d["gamma"] = (min(max(d["x_free0"] / x_m, 0.5), 2.0)
+                                  if abs(x_m) > self.cal_min else 1.0)
             if d["mode"] == 1 and t >= self.release + self.ramp:
                 d["mode"] = 2
             if d["mode"] == 0 and t >= self.release:
                 d["mode"] = 2
         if self.normalise and self.t_all < math.inf and self.k_est == 0.0:          # (K1)
-            now = (sum(self.estimate(i, ys[i], z[12 * i + 9]) for i in range(3)), sum(ys))
+            now = (sum(self.estimate(i, ys[i], z) for i in range(3)), sum(ys))
             if self.snap is None:
                 self.snap = now
             elif t >= self.t_all + self.ramp:
@@ -1177,40 +1266,47 @@ class HandDigitalLawReference(CorrectedLawReference):
 
 
 class HandDigitalReference(HandGraspReference):
-    """The grasp on the realistic digital condition (docs/hand.md 6.1), per sample t_k:
+    """The grasp on the realistic digital condition (docs/hand.md 6.1), per sample t_k, with
+    the modes of :class:`HandGraspReference` (its set-point, estimate, generator, centring
+    and object, the same methods):
 
         (1) each finger's free elongation x_k from :class:`StageReference` (ZOH of (1b) with
-            creep and modes, the (1a) jump, delay line, DAC, slew), the contact (H3) on it,
-            the ADC reading y_k = Q(x_k - s_a F + n_k)
-        (2) the force estimate, the centring rate and the generator's (r'', eta') on y_k
+            creep and modes, the (1a) jump, delay line, DAC, slew; with the amplifier's
+            bandwidth :class:`LaggedStageReference`, the lag integrated in time), the
+            contact (H3) on it, the ADC reading y_k = Q(x_k - s_a F + n_k)
+        (2) the force estimate (the free-motion model and the level applied until t_k),
+            the centring rate and the generator's (r'', eta') on y_k
         (3) the digital corrected law on y_k (:class:`HandDigitalLawReference`), the
             observer driven by the applied level; its residual x_hat - y_k
         (4) the decisions of 3.2-3.4 and (K1) on that residual (acting from t_{k+1}); at a
             detection the free-motion gain is refitted, gamma = sum y / sum x_m over the 10
-            samples ending 5 before it (clipped to [0.5, 2]), x_free = gamma x_m
+            samples ending 5 before it (clipped to [0.5, 2]; with ``calibrate=True`` and
+            |sum x_m| > 10 µm, 1 otherwise), x_free = gamma x_m
         (5) the command through the stage over the sample; the free-motion model follows the
             applied level: the (1a) jump, the ZOH of (1b) and the known creep
         (6) r, r', eta and the grip advance exactly for the r'' held over the sample
-        (7) the indentations (H4) and the object (H6) by RK4 in ``n_obj`` substeps, each
-            finger's x linear between x_k and x_{k+1}.
+        (7) the indentations (H4) and the object (H5)-(H6) by RK4 in ``n_obj`` substeps,
+            each finger's x linear between x_k and x_{k+1}, the push at each stage's time.
     """
 
-    def __init__(self, settings, n_obj=2):
+    def __init__(self, settings, profile=None, push=None, push_dir_deg=0.0, n_obj=2):
         import types
         s = settings
         sens, amp = types.SimpleNamespace(**s["sensor"]), types.SimpleNamespace(**s["amplifier"])
-        sens.range_um = tuple(sens.range_um)
+        sens.range_um = tuple(sens.range_um) if sens.range_um is not None else None
         gains = types.SimpleNamespace(**s["gains"])
-        super().__init__(s, gains)
-        lo, hi = sens.range_um
-        q = (hi - lo) / 2 ** sens.bits
+        super().__init__(s, gains, profile, push, push_dir_deg)
+        lo, hi = sens.range_um if sens.range_um is not None else (0.0, math.inf)
+        q = ((hi - lo) / 2 ** sens.bits
+             if sens.bits is not None and sens.range_um is not None else 0.0)
         self.sigma = max(math.sqrt(sens.noise_um ** 2 + q * q / 12.0), HAND_SIGMA_FLOOR)
         self.n_obj = n_obj
         modes = [tuple(m) for m in s["modes"]]
         creep = [tuple(c) for c in s["creep"]]
         Ts, delay = s["sample_time"], s["delay_samples"]
         self.Ts = Ts
-        self.stages = [StageReference(f, Ts, delay, amp, sens, modes, creep, 0.0, 0.0, 0.0)
+        Stage = StageReference if amp.bandwidth_hz is None else LaggedStageReference
+        self.stages = [Stage(f, Ts, delay, amp, sens, modes, creep, 0.0, 0.0, 0.0)
                        for f in self.fingers]
         self.laws = [HandDigitalLawReference(m, gains, Ts, delay, amp, None, 0.0, 0.0, 0.0)
                      for m in self.models]
@@ -1220,18 +1316,6 @@ class HandDigitalReference(HandGraspReference):
             Phi, Gam = zoh_matrices(F, G, Ts)
             self.free.append((Phi, Gam[:, 0], c, np.zeros(F.shape[0])))
 
-    def object_rates(self, xs, w):
-        """(delta_i' of (H4), p' of (H6)) for free elongations ``xs``; ``w`` = [delta_0..2,
-        p_x, p_y]."""
-        dw = np.zeros(5)
-        for i in range(3):
-            q = xs[i] - self.gaps[i] + w[3] * self.e[i][0] + w[4] * self.e[i][1]
-            F = max(0.0, (q - w[i]) / self.s_a)
-            dw[i] = (F - self.k_ob * w[i]) / self.c_ob
-            dw[3] -= F * self.e[i][0] / self.c_s
-            dw[4] -= F * self.e[i][1] / self.c_s
-        return dw
-
     def run_digital(self, noise, n):
         Ts = self.Ts
         z = np.zeros(self.N)          # the continuous layout, as the decisions read it
@@ -1239,45 +1323,29 @@ class HandDigitalReference(HandGraspReference):
         ring_y, ring_xm = [], []
         for k in range(n):
             t = k * Ts
-            F_cmd = grasp_force_command(t, self.t_all, self.F_d, self.F_touch, self.ramp,
-                                        self.release)
+            F_cmd, F_ff = self.force_command(t)
             x0, ys, Fs, Fh = [0.0] * 3, [0.0] * 3, [0.0] * 3, [0.0] * 3
             for i in range(3):                                                   # (1)
-                o = 12 * i
                 x0[i] = self.stages[i].position()
-                q = x0[i] - self.gaps[i] + z[36] * self.e[i][0] + z[37] * self.e[i][1]
-                Fs[i] = max(0.0, (q - z[o + 11]) / self.s_a)
+                z[12 * i + 4] = self.stages[i].level          # applied over [t_{k-1}, t_k)
+                Fs[i] = self.contact(i, x0[i], z)
                 ys[i] = converter(x0[i] - self.s_a * Fs[i] + noise[k, i], *self.stages[i].adc)
-                Fh[i] = self.estimate(i, ys[i], z[o + 9])                       # (2)
-            all_in = (self.t_all < math.inf and t < self.release + self.ramp
-                      and all(d["mode"] == 1 for d in self.d))
-            c_dot = [0.0, 0.0]
-            if all_in and self.omega_c > 0.0:                                    # 3.5
-                m = [ys[i] - self.d[i]["g_hat"] for i in range(3)]
-                if sum(Fh) > 3.0 * 0.2 * self.F_d and sum(m) > 0.0:
-                    for i in range(3):
-                        w = Fh[i] * sum(m) / sum(Fh) - m[i]
-                        c_dot[0] += 2.0 / 3.0 * self.omega_c * w * self.e[i][0]
-                        c_dot[1] += 2.0 / 3.0 * self.omega_c * w * self.e[i][1]
+                Fh[i] = self.estimate(i, ys[i], z)                               # (2)
+            all_in = self.all_in(t)
+            c_dot = self.centring(ys, Fh, all_in)                                # 3.5
+            F_mean = sum(Fh) / 3.0
             r_ddot, eta_dot, levels, x1 = [0.0] * 3, [0.0] * 3, [0.0] * 3, [0.0] * 3
             lvl_prev = [st.level for st in self.stages]
             u_cmds = [0.0] * 3
             for i in range(3):
-                o, d = 12 * i, self.d[i]
+                o = 12 * i
                 r, r_dot = z[o + 6], z[o + 7]
-                if d["mode"] == 0:
-                    r_ddot[i] = self.omega_v * (self.v_a[i] - r_dot)
-                else:
-                    if d["mode"] == 1:
-                        y_T = d["g_hat"] + z[o + 8] + z[38] * self.e[i][0] + z[39] * self.e[i][1]
-                        k_use = self.k_est if self.k_est > 0.0 else self.k_hat
-                        eta_dot[i] = self.K_F * (F_cmd - Fh[i]) / k_use
-                    else:
-                        y_T = 0.0
-                    r_ddot[i] = self.omega_f ** 2 * (y_T - r) - 2.0 * self.omega_f * r_dot
+                F_reg = F_mean if (self.share and all_in) else Fh[i]
+                r_ddot[i], eta_dot[i] = self.generator(i, r, r_dot, z[o + 8], z[38:40], ys[i],
+                                                       Fh[i], F_reg, F_cmd, F_ff)
                 law = self.laws[i]                                               # (3)
                 u_cmds[i] = law.step_on(ys[i], lvl_prev[i], r, r_dot, r_ddot[i])
-                z[o + 2], z[o + 3], z[o + 4] = law.z[0], law.z[1], lvl_prev[i]
+                z[o + 2], z[o + 3] = law.z[0], law.z[1]
             rec["t"].append(t)
             rec["y"].append(ys)
             rec["force"].append(Fs)
@@ -1297,7 +1365,8 @@ class HandDigitalReference(HandGraspReference):
                 if before[i] == 0 and d["mode"] == 1 and k >= 14:
                     sy = sum(ring_y[k - 5 - j][i] for j in range(10))
                     sx = sum(ring_xm[k - 5 - j][i] for j in range(10))
-                    d["gamma"] = min(max(sy / sx, 0.5), 2.0) if abs(sx) > 10.0 else 1.0
+                    d["gamma"] = (min(max(sy / sx, 0.5), 2.0) if abs(sx) > 10.0 * self.cal_min
+                                  else 1.0)
                     d["x_free0"], d["x_m0"] = 0.0, 0.0
                 mdl = self.models[i]                                             # (5) model
                 z[o + 10] = bw_jump_closed_form(z[o + 10], levels[i] - lvl_prev[i], mdl)
@@ -1309,16 +1378,19 @@ class HandDigitalReference(HandGraspReference):
                 z[o + 8] += Ts * eta_dot[i]
             z[38] += Ts * c_dot[0]
             z[39] += Ts * c_dot[1]
-            w = np.array([z[11], z[23], z[35], z[36], z[37]])                    # (7)
+            w = z[self.OBJECT]                                                   # (7)
             h = Ts / self.n_obj
             for j in range(self.n_obj):
                 xs = lambda f: [x0[i] + f * (x1[i] - x0[i]) for i in range(3)]  # noqa: E731
-                k1 = self.object_rates(xs(j / self.n_obj), w)
-                k2 = self.object_rates(xs((j + 0.5) / self.n_obj), w + 0.5 * h * k1)
-                k3 = self.object_rates(xs((j + 0.5) / self.n_obj), w + 0.5 * h * k2)
-                k4 = self.object_rates(xs((j + 1.0) / self.n_obj), w + h * k3)
+                ta = t + j * h
+                k1 = self.object_rates(xs(j / self.n_obj), w, ta)
+                k2 = self.object_rates(xs((j + 0.5) / self.n_obj), w + 0.5 * h * k1,
+                                       ta + 0.5 * h)
+                k3 = self.object_rates(xs((j + 0.5) / self.n_obj), w + 0.5 * h * k2,
+                                       ta + 0.5 * h)
+                k4 = self.object_rates(xs((j + 1.0) / self.n_obj), w + h * k3, ta + h)
                 w = w + h / 6.0 * (k1 + 2.0 * k2 + 2.0 * k3 + k4)
-            z[11], z[23], z[35], z[36], z[37] = w
+            z[self.OBJECT] = w
         return {key: np.array(v) for key, v in rec.items()}
 
 
@@ -1559,11 +1631,9 @@ class LaggedStageReference(StageReference):
         return level
 
 
-# --- the hand's other modes (docs/hand.md 2, 3.3, 9) ------------------------------------
-# The estimators `stiffness` and `both` (section 2), the grasp's regulation of its mean force
-# estimate (force_regulation="grasp", section 9), a force profile F_d(t) with its rate fed
-# forward through k_hat (section 9) and a push P(t) on the object (section 9, (H5)-(H6)),
-# written from docs/hand.md in the same per-step sequence as HandGraspReference.
+# --- the hand's set-point profiles and pushes (docs/hand.md 3.3, 9) ----------------------
+# The reference's own forms of the signals given to the library as force_mN and push_mN
+# (HandGraspReference's ``profile`` and ``push``).
 
 def quintic_rate(s):
     """d/ds of :func:`quintic` (0 outside [0, 1])."""
@@ -1588,136 +1658,10 @@ def quintic_steps(times, levels, rise_time, initial=0.0):
     return value
 
 
-class HandModes:
-    """The modes of :class:`HandModesReference` that do not depend on the loop (the set-point,
-    the estimate, the detection's contact point), mixed into the continuous and the digital
-    grasp references."""
-
-    def _init_modes(self, s, profile, push, push_dir_deg):
-        assert s["estimator"] in ("observer", "stiffness", "both") and not s["sampled"]
-        self.estimator = s["estimator"]
-        self.share = s["force_regulation"] == "grasp"
-        F_d = s["force_mN"]
-        self.profile = profile if profile is not None else (lambda t: (F_d, 0.0))
-        self.push = push if push is not None else (lambda t: 0.0)
-        a = math.radians(push_dir_deg)
-        self.push_e = (math.cos(a), math.sin(a))
-        # the centring loop's floor 3 x 0.2 F_d (3.5): with a profile, its smallest set-point
-        self.F_min = s.get("force_min_mN", F_d)
-
-    @staticmethod
-    def _base_settings(s):
-        """The settings as the default grasp's reference accepts them (the modes are set
-        by :meth:`_init_modes`)."""
-        return dict(s, estimator="observer", force_regulation="finger", force_profile=False,
-                    push_mN=0.0)
-
-    def force_command(self, t):
-        """(F_cmd, F_ff) of section 9, mN and mN/s."""
-        F_d, F_d_dot = self.profile(t)
-        up = quintic((t - self.t_all) / self.ramp) if t >= self.t_all else 0.0
-        down = quintic((t - self.release) / self.ramp)
-        return ((self.F_touch + (F_d - self.F_touch) * up) * (1.0 - down),
-                F_d_dot * up * (1.0 - down))
-
-    def outputs(self, t, z, noise):
-        ys, Fs, Fh, _ = super().outputs(t, z, noise)
-        return ys, Fs, Fh, self.force_command(t)[0]
-
-    def estimate(self, i, y, x_m):
-        d = self.d[i]
-        if d["mode"] != 1 or self.estimator == "observer":
-            return super().estimate(i, y, x_m)
-        return self.k_hat * (y - d["g_hat"])
-
-    def decide(self, t, z, noise, ys=None):
-        if ys is None:
-            ys = self.outputs(t, z, noise)[0]
-        before = [d["mode"] for d in self.d]
-        super().decide(t, z, noise, ys=ys)
-        if self.estimator == "stiffness":
-            # the contact point is the reading at the detection; bumpless from it
-            for i in range(3):
-                if before[i] == 0 and self.d[i]["mode"] == 1:
-                    self.d[i]["g_hat"] = ys[i]
-                    z[12 * i + 8] = z[12 * i + 6] - ys[i]
-
-
-class HandModesReference(HandModes, HandGraspReference):
-    """:class:`HandGraspReference` with the modes docs/hand.md names beside the default:
-
-        estimator (section 2): ``observer``; ``stiffness``, F_hat = k_hat (y - g_hat) with
-          g_hat = y at the detection; ``both``, the same with g_hat = y - jump / (s_a_hat
-          k_hat), the compression the residual already shows taken off
-        force_regulation="grasp" (section 9): while all fingers are in contact and the
-          release ramp has not ended (3.5), every press integrates
-          K_F (F_cmd - mean_i F_hat_i) / k_use
-        a profile F_d(t) (section 9): F_cmd = (F_touch + (F_d(t) - F_touch) up)(1 - down)
-          with the quintic ramps ``up`` from t_all and ``down`` from release_s; the
-          profile's own rate F_ff = F_d'(t) up (1 - down) is fed forward through k_hat:
-          eta' += F_ff / k_hat, and the filter tracks that rate,
-          r'' = omega_f^2 (y_T - r) - 2 omega_f (r' - F_ff / k_hat)
-        a push P(t) along ``push_dir_deg`` on the object (H5): p' = (-sum_i F_i e_i + P) / c_s.
-
-    ``profile``: t -> (F_d, F_d') in mN, mN/s (default the constant ``settings["force_mN"]``);
-    ``push``: t -> P in mN (default none). Continuous loop only (no ``sampled``).
-    """
-
-    def __init__(self, settings, gains, profile=None, push=None, push_dir_deg=0.0):
-        super().__init__(self._base_settings(settings), gains)
-        self._init_modes(settings, profile, push, push_dir_deg)
-
-    def rhs(self, t, z, noise):
-        ys, Fs, Fh, F_cmd = self.outputs(t, z, noise)
-        F_ff = self.force_command(t)[1]
-        dz = np.zeros(self.N)
-        all_in = (self.t_all < math.inf and t < self.release + self.ramp
-                  and all(d["mode"] == 1 for d in self.d))
-        if all_in and self.omega_c > 0.0:                                           # 3.5
-            m = [ys[i] - self.d[i]["g_hat"] for i in range(3)]
-            sum_m, sum_F = sum(m), sum(Fh)
-            if sum_F > 3.0 * 0.2 * self.F_min and sum_m > 0.0:
-                for i in range(3):
-                    w = Fh[i] * sum_m / sum_F - m[i]
-                    dz[38] += 2.0 / 3.0 * self.omega_c * w * self.e[i][0]
-                    dz[39] += 2.0 / 3.0 * self.omega_c * w * self.e[i][1]
-        F_mean = sum(Fh) / 3.0
-        P = self.push(t)
-        fnet = [P * self.push_e[0], P * self.push_e[1]]                             # (H5)
-        for i in range(3):
-            o = 12 * i
-            x, h, x_hat, h_hat, u, xi, r, r_dot, eta, x_m, h_m, delta = z[o:o + 12]
-            d, y = self.d[i], ys[i]
-            ff = 0.0
-            if d["mode"] == 0:                                                      # 3.1
-                r_ddot, eta_dot = self.omega_v * (self.v_a[i] - r_dot), 0.0
-            else:
-                if d["mode"] == 1:                                                  # 3.3, 9
-                    y_T = d["g_hat"] + eta + z[38] * self.e[i][0] + z[39] * self.e[i][1]
-                    k_use = self.k_est if self.k_est > 0.0 else self.k_hat
-                    F_reg = F_mean if (self.share and all_in) else Fh[i]
-                    ff = F_ff / self.k_hat
-                    eta_dot = self.K_F * (F_cmd - F_reg) / k_use + ff
-                else:                                                               # 3.4
-                    y_T, eta_dot = 0.0, 0.0
-                r_ddot = self.omega_f ** 2 * (y_T - r) - 2.0 * self.omega_f * (r_dot - ff)
-            mdl, fg = self.models[i], self.fingers[i]
-            u_dot = corrected_law_on(y, x_hat, h_hat, u, xi, r, r_dot, r_ddot, self.g, mdl)
-            dz[o + 1] = bouc_wen_f(h, u_dot, fg)                                    # (1a)
-            dz[o] = (fg.d_p * u - h - x) / fg.tau                                   # (1b)
-            inn = x_hat - y                                                          # (4)
-            B = 1.0 / mdl.tau
-            dz[o + 2] = (mdl.d_p * u - h_hat - x_hat) / mdl.tau - 2.0 * self.g.theta * inn
-            dz[o + 3] = bouc_wen_f(h_hat, u_dot, mdl) + self.g.theta ** 2 / B * inn
-            dz[o + 4], dz[o + 5], dz[o + 6], dz[o + 7], dz[o + 8] = (u_dot, y - r, r_dot,
-                                                                     r_ddot, eta_dot)
-            dz[o + 10] = bouc_wen_f(h_m, u_dot, mdl)                                # model copy
-            dz[o + 9] = (mdl.d_p * u - h_m - x_m) / mdl.tau
-            dz[o + 11] = (Fs[i] - self.k_ob * delta) / self.c_ob                    # (H4)
-            fnet[0] -= Fs[i] * self.e[i][0]
-            fnet[1] -= Fs[i] * self.e[i][1]
-        dz[36], dz[37] = fnet[0] / self.c_s, fnet[1] / self.c_s                     # (H6)
-        return dz
+# The modes are the grasp references' own (HandGraspReference, HandDigitalReference); the
+# names the mode tests and benchmarks/reference_gaps.py know them by:
+HandModesReference = HandGraspReference
+HandDigitalModesReference = HandDigitalReference
 
 
 def push_metrics_reference(t, force, force_cmd, push_xy, t_all, ramp, release, window,
@@ -1755,117 +1699,3 @@ def push_metrics_reference(t, force, force_cmd, push_xy, t_all, ramp, release, w
     out["squeeze_force_error_pct"] = 100.0 * np.max(np.abs(force[hold].mean(axis=1) - mean_ref)
                                                     / mean_ref)
     return out
-
-
-class HandDigitalModesReference(HandModes, HandDigitalReference):
-    """:class:`HandDigitalReference` (the realistic digital grasp, docs/hand.md 6.1) with the
-    modes of :class:`HandModesReference`: per sample t_k the set-point and its feed-forward
-    F_ff at t_k, the press on the mean estimate under ``force_regulation="grasp"``, and the
-    push P at each RK4 stage's time in the object's step (7)."""
-
-    def __init__(self, settings, profile=None, push=None, push_dir_deg=0.0, n_obj=2):
-        super().__init__(self._base_settings(settings), n_obj)
-        self._init_modes(settings, profile, push, push_dir_deg)
-
-    def object_rates_pushed(self, xs, w, t):
-        dw = self.object_rates(xs, w)
-        P = self.push(t)
-        dw[3] += P * self.push_e[0] / self.c_s                                     # (H5)
-        dw[4] += P * self.push_e[1] / self.c_s
-        return dw
-
-    def run_digital(self, noise, n):
-        Ts = self.Ts
-        z = np.zeros(self.N)
-        rec = dict(t=[], y=[], force=[], force_hat=[], force_cmd=[], object_xy=[], mode=[])
-        ring_y, ring_xm = [], []
-        for k in range(n):
-            t = k * Ts
-            F_cmd, F_ff = self.force_command(t)
-            x0, ys, Fs, Fh = [0.0] * 3, [0.0] * 3, [0.0] * 3, [0.0] * 3
-            for i in range(3):                                                   # (1)
-                o = 12 * i
-                x0[i] = self.stages[i].position()
-                q = x0[i] - self.gaps[i] + z[36] * self.e[i][0] + z[37] * self.e[i][1]
-                Fs[i] = max(0.0, (q - z[o + 11]) / self.s_a)
-                ys[i] = converter(x0[i] - self.s_a * Fs[i] + noise[k, i], *self.stages[i].adc)
-                Fh[i] = self.estimate(i, ys[i], z[o + 9])                       # (2)
-            all_in = (self.t_all < math.inf and t < self.release + self.ramp
-                      and all(d["mode"] == 1 for d in self.d))
-            c_dot = [0.0, 0.0]
-            if all_in and self.omega_c > 0.0:                                    # 3.5
-                m = [ys[i] - self.d[i]["g_hat"] for i in range(3)]
-                if sum(Fh) > 3.0 * 0.2 * self.F_min and sum(m) > 0.0:
-                    for i in range(3):
-                        w = Fh[i] * sum(m) / sum(Fh) - m[i]
-                        c_dot[0] += 2.0 / 3.0 * self.omega_c * w * self.e[i][0]
-                        c_dot[1] += 2.0 / 3.0 * self.omega_c * w * self.e[i][1]
-            F_mean = sum(Fh) / 3.0
-            r_ddot, eta_dot, levels, x1 = [0.0] * 3, [0.0] * 3, [0.0] * 3, [0.0] * 3
-            lvl_prev = [st.level for st in self.stages]
-            u_cmds = [0.0] * 3
-            for i in range(3):
-                o, d = 12 * i, self.d[i]
-                r, r_dot = z[o + 6], z[o + 7]
-                ff = 0.0
-                if d["mode"] == 0:
-                    r_ddot[i] = self.omega_v * (self.v_a[i] - r_dot)
-                else:
-                    if d["mode"] == 1:                                           # 3.3, 9
-                        y_T = d["g_hat"] + z[o + 8] + z[38] * self.e[i][0] + z[39] * self.e[i][1]
-                        k_use = self.k_est if self.k_est > 0.0 else self.k_hat
-                        F_reg = F_mean if (self.share and all_in) else Fh[i]
-                        ff = F_ff / self.k_hat
-                        eta_dot[i] = self.K_F * (F_cmd - F_reg) / k_use + ff
-                    else:
-                        y_T = 0.0
-                    r_ddot[i] = (self.omega_f ** 2 * (y_T - r)
-                                 - 2.0 * self.omega_f * (r_dot - ff))
-                law = self.laws[i]                                               # (3)
-                u_cmds[i] = law.step_on(ys[i], lvl_prev[i], r, r_dot, r_ddot[i])
-                z[o + 2], z[o + 3], z[o + 4] = law.z[0], law.z[1], lvl_prev[i]
-            rec["t"].append(t)
-            rec["y"].append(ys)
-            rec["force"].append(Fs)
-            rec["force_hat"].append(Fh)
-            rec["force_cmd"].append([F_cmd if d["mode"] == 1 else 0.0 for d in self.d])
-            rec["object_xy"].append(z[36:38].copy())
-            rec["mode"].append([d["mode"] for d in self.d])
-            for i in range(3):
-                levels[i] = self.stages[i].apply(u_cmds[i])                     # (5)
-                x1[i] = self.stages[i].position()
-            ring_y.append(ys)
-            ring_xm.append([z[12 * i + 9] for i in range(3)])
-            before = [d["mode"] for d in self.d]
-            self.decide(t, z, None, ys=ys)                                       # (4)
-            for i in range(3):
-                o, d = 12 * i, self.d[i]
-                if before[i] == 0 and d["mode"] == 1 and k >= 14:
-                    sy = sum(ring_y[k - 5 - j][i] for j in range(10))
-                    sx = sum(ring_xm[k - 5 - j][i] for j in range(10))
-                    d["gamma"] = min(max(sy / sx, 0.5), 2.0) if abs(sx) > 10.0 else 1.0
-                    d["x_free0"], d["x_m0"] = 0.0, 0.0
-                mdl = self.models[i]                                             # (5) model
-                z[o + 10] = bw_jump_closed_form(z[o + 10], levels[i] - lvl_prev[i], mdl)
-                Phi, gam, c, xm = self.free[i]
-                xm[:] = Phi @ xm + gam * (mdl.d_p * levels[i] - z[o + 10])
-                z[o + 9] = float(c @ xm)
-                z[o + 6] += Ts * z[o + 7] + 0.5 * Ts * Ts * r_ddot[i]            # (6)
-                z[o + 7] += Ts * r_ddot[i]
-                z[o + 8] += Ts * eta_dot[i]
-            z[38] += Ts * c_dot[0]
-            z[39] += Ts * c_dot[1]
-            w = np.array([z[11], z[23], z[35], z[36], z[37]])                    # (7)
-            h = Ts / self.n_obj
-            for j in range(self.n_obj):
-                xs = lambda f: [x0[i] + f * (x1[i] - x0[i]) for i in range(3)]  # noqa: E731
-                ta = t + j * h
-                k1 = self.object_rates_pushed(xs(j / self.n_obj), w, ta)
-                k2 = self.object_rates_pushed(xs((j + 0.5) / self.n_obj), w + 0.5 * h * k1,
-                                              ta + 0.5 * h)
-                k3 = self.object_rates_pushed(xs((j + 0.5) / self.n_obj), w + 0.5 * h * k2,
-                                              ta + 0.5 * h)
-                k4 = self.object_rates_pushed(xs((j + 1.0) / self.n_obj), w + h * k3, ta + h)
-                w = w + h / 6.0 * (k1 + 2.0 * k2 + 2.0 * k3 + k4)
-            z[11], z[23], z[35], z[36], z[37] = w
-        return {key: np.array(v) for key, v in rec.items()}
