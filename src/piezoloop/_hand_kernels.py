@@ -863,6 +863,10 @@ def integrate_hand(z0, dt, n_steps, record_every, a, b, c, hand, dsc, noise, bou
     u_dot_prev = np.zeros(N_FINGERS)
     sampled = hand.samp.sampled != 0
     delayed = hand.samp.delay != 0
+    # use_hold is a runtime bool at every call of hand_rhs (the caller from Python passes one
+    # too): the literals False and True would each be a signature of their own
+    # (Literal[bool](False), Literal[bool](True), bool), three compilations of one physics
+    no_hold = hand.samp.sampled < 0     # False, but computed: not a literal
     t_all = math.inf
     n_rec = 0
     t = 0.0
@@ -871,11 +875,11 @@ def integrate_hand(z0, dt, n_steps, record_every, a, b, c, hand, dsc, noise, bou
         t = k * dt
         y_noise = noise[k]
         # outputs at the step's start, then the events they trigger
-        hand_rhs(t, z, hand, dsc, t_all, y_noise, hold, False, K[0], out, fsig, psig)
+        hand_rhs(t, z, hand, dsc, t_all, y_noise, hold, no_hold, K[0], out, fsig, psig)
         for i in range(N_FINGERS):
             res[i] = out[i, O_RES]
         t_all = _events(t, z, hand, dsc, t_all, y_noise, res)
-        hand_rhs(t, z, hand, dsc, t_all, y_noise, hold, False, K[0], out, fsig, psig)
+        hand_rhs(t, z, hand, dsc, t_all, y_noise, hold, no_hold, K[0], out, fsig, psig)
         if sampled:
             # the sample y_k and the rate the law computes from it, held over the
             # step (after a one-sample computation delay if asked)
@@ -886,7 +890,7 @@ def integrate_hand(z0, dt, n_steps, record_every, a, b, c, hand, dsc, noise, bou
                     u_dot_prev[i] = out[i, O_U_DOT]
                 else:
                     hold[i, 1] = out[i, O_U_DOT]
-            hand_rhs(t, z, hand, dsc, t_all, y_noise, hold, True, K[0], out, fsig, psig)
+            hand_rhs(t, z, hand, dsc, t_all, y_noise, hold, sampled, K[0], out, fsig, psig)
         if k % record_every == 0:
             rec_t[n_rec] = t
             rec_z[n_rec] = z
@@ -1052,6 +1056,9 @@ def integrate_hand_digital(z, n_samples, n_obj, hand, dsc, ps, pp, cs, cp, fm, n
         for i in range(N_FINGERS):
             o = N_FS * i
             f = hand.fingers[i]
+            # the level applied over [t_{k-1}, t_k), which the free-motion model (x_m, h_m)
+            # has followed: the regressors of the deficit fit (calibrate="fit") at t_k
+            z[o + S_U] = ps[i, DK.PS_LEVEL]
             x = DK._plant_output(ps[i], pp[i], 0)
             x_s = DK._plant_output(ps[i], pp[i], 1)
             x0[i] = x
