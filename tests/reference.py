@@ -994,6 +994,7 @@ class HandGraspReference:
         self.t_all = math.inf
         self.k_est = 0.0
         self.snap = None
+        self.felt = False       # adapt_stiffness has set the loop's gain
 
     # z per finger [x, h, x_hat, h_hat, u, xi, r, r_dot, eta, x_m, h_m, delta], then
     # the object [p_x, p_y], the grip's translation [c_x, c_y], the object's velocity
@@ -1072,6 +1073,7 @@ class HandGraspReference:
             press = y - d["g_hat"]
             if self.adapt and press > 1.0 and F_hat > 0.2:                          # felt
                 k_use = min(max(F_hat / press, 0.2 * k_use), 5.0 * k_use)
+                self.felt = True
             ff = F_ff / self.k_hat
             eta_dot = self.K_F * (F_cmd - F_reg) / k_use + ff
         else:                                                                       # 3.4

@@ -298,3 +298,126 @@ def test_section_9_realistic_grasp_regulated_push_equals_the_reference():
     assert_same_grasp(r, rec, ref)
     assert_same_metrics(r, rec, ref)
     assert_push_metrics(r, rec, ref, lambda t: R.quintic_steps(times, levels, rise)(t)[0])
+
+
+# --- calibration, the felt stiffness, a massive or rubbing object, the amplifier's lag --------
+# (issue 16: what the references did not cover yet). A short run that still holds every
+# phase: detections at 43-83 ms, the ramp to about 0.18 s, a hold, the release from 0.25 s
+# to 0.35 s and the retraction.
+BRIEF = dict(t_end=0.4, release_s=0.25, settle_window_s=0.02)
+STEP_PUSH = dict(push_mN=2.0, push_start_s=0.19, push_duration_s=0.03, push_direction_deg=30.0)
+
+
+def _step_push(t):
+    """The reference's own form of ``STEP_PUSH`` (2 mN, 1 ms quintic edges), mN."""
+    return R.quintic_steps((0.19, 0.22), (2.0, 0.0), 1e-3)(t)[0]
+
+
+# the deficit fit's extrapolation amplifies rounding: the reference against itself with every
+# model's d_p moved by 1e-15 (relative) differs by 1.5e-9 mN, 6e-9 µm over BRIEF's run
+# (test_deficit_fit_amplifies_rounding), so its tolerance is 1e-7, 10x the measured 1e-8
+FIT_ATOL = 1e-7
+
+
+def test_deficit_fit_calibration_equals_the_reference():
+    # calibrate="fit" (docs/hand.md 2, 3.2): the free elongation is the model less the
+    # deficit fitted on the approach, x_free = x_m - phi . theta, and the contact point
+    # is the reading less the fit's innovation; every finger on nominal set 1 (+-10 %)
+    r, rec, ref = modes_against_reference(calibrate="fit", models="nominal", **BRIEF)
+    assert ref.fit
+    assert_same_grasp(r, rec, ref, atol=FIT_ATOL)
+    mine = assert_same_metrics(r, rec, ref)
+    np.testing.assert_allclose(r.metrics["force_error_pct"], mine["force_error_pct"],
+                               rtol=1e-6, atol=1e-9)
+    _phases(rec, ref)
+
+
+def test_felt_stiffness_and_no_calibration_equal_the_reference():
+    # adapt_stiffness (docs/hand.md 3.3): the force loop's gain from F_hat / (y - g_hat),
+    # clipped to [k_use / 5, 5 k_use]; on an object 3x softer than assumed, and with
+    # calibrate=False (the free-motion model as it is, gamma = 1)
+    r, rec, ref = modes_against_reference(adapt_stiffness=True, calibrate=False,
+                                          object_stiffness_mN_per_um=1 / 3.738 / 3, **BRIEF)
+    assert ref.felt and all(d["gamma"] == 1.0 for d in ref.d)
+    assert_same_grasp(r, rec, ref)
+    mine = assert_same_metrics(r, rec, ref)
+    np.testing.assert_allclose(r.metrics["force_error_pct"], mine["force_error_pct"],
+                               rtol=1e-6, atol=1e-9)
+    _phases(rec, ref)
+
+
+def test_massive_object_with_friction_under_a_push_equals_the_reference():
+    # object_mass (1 g: m v' = dz(F_net) - c_s v) and friction_mN (dz(F) = F max(0, 1 -
+    # F_c / |F|), (H6)); a 2 mN step push beyond the 0.5 mN friction makes it slide
+    kw = dict(object_mass=1e-6, friction_mN=0.5, **STEP_PUSH, **BRIEF)
+    r, rec, ref = modes_against_reference(push=_step_push, push_dir_deg=30.0, **kw)
+    assert ref.mass == 1e-6 and ref.F_c == 0.5
+    assert_same_grasp(r, rec, ref)
+    assert_same_metrics(r, rec, ref)
+    _phases(rec, ref)
+    # the friction holds the object against the fingers' imbalance until the push, which
+    # moves it: exactly at rest before, displaced after
+    moved = np.hypot(rec["object_xy"][:, 0], rec["object_xy"][:, 1])
+    assert moved[rec["t"] < 0.19].max() == 0.0 and moved.max() > 0.1
+
+
+DIGITAL_MORE = {
+    "deficit fit": dict(calibrate="fit", models="nominal"),
+    "felt stiffness": dict(adapt_stiffness=True, calibrate=False,
+                           object_stiffness_mN_per_um=1 / 3.738 / 3),
+    "massive object, friction, push": dict(object_mass=1e-6, friction_mN=0.5, **STEP_PUSH,
+                                           push=_step_push, push_dir_deg=30.0),
+}
+
+
+@pytest.mark.parametrize("case", list(DIGITAL_MORE))
+def test_realistic_digital_calibration_and_object_equal_the_reference(case):
+    # the same on condition="realistic": the same ADC codes, the estimates to rounding (the
+    # deficit fit: to its amplified rounding). The fit's case caught the digital loop's
+    # force estimate reading the level of the sample before (0.03 mN, 0.07 µm; fixed)
+    r, rec, ref = digital_modes_against_reference(**DIGITAL_MORE[case], **BRIEF)
+    atol = FIT_ATOL if ref.fit else 1e-9
+    assert_same_grasp(r, rec, ref, atol=atol)
+    assert_same_metrics(r, rec, ref)
+    np.testing.assert_array_equal(r.y, rec["y"])          # the same converter codes
+    assert set(np.unique(rec["mode"])) == {0, 1, 2} and ref.k_est > 0.0
+    assert ref.felt == (case == "felt stiffness")
+
+
+@pytest.mark.slow
+def test_deficit_fit_amplifies_rounding():
+    # why FIT_ATOL: the reference against itself, every model's d_p moved by 1e-15 relative,
+    # moves by about as much as the library differs from it (measured 1.5e-9 mN, 6.4e-9 µm;
+    # the library 2.8e-9 mN, 1.1e-8 µm with its own models, the fit's covariance conditioned
+    # 4e8): rounding, amplified by the extrapolation of the fit beyond the approach
+    r, rec, ref = modes_against_reference(calibrate="fit", **BRIEF)
+    s = r.settings
+    s2 = dict(s, models=[dict(m, d_p=m["d_p"] * (1 + 1e-15)) for m in s["models"]])
+    noise = np.random.default_rng(s["seed"]).standard_normal((r.t.size, 3)) * s["noise_um"]
+    rec2 = R.HandGraspReference(s2, pl.Gains()).run(noise, r.t.size - 1, TABLEAU)
+    self_gap = np.abs(rec2["force_hat"] - rec["force_hat"]).max()
+    lib_gap = np.abs(r.force_hat - rec["force_hat"]).max()
+    assert 1e-10 < self_gap and lib_gap < 20 * self_gap and lib_gap < FIT_ATOL
+
+
+@pytest.mark.slow
+def test_amplifier_bandwidth_in_the_digital_hand_is_within_its_substep_error():
+    # Amplifier(bandwidth_hz=2000): the stage driven by the lag of the DAC's staircase,
+    # which the library advances in 10 substeps (second order, docs/digital.md section 1)
+    # and reference.LaggedStageReference integrates in time (solve_ivp, the kinks as
+    # events); no ADC, so that the gap is not a converter code. Through the three
+    # detections and into the ramp: the same samples, and the gap is the substep error
+    # (measured 8.7e-4 µm, 2.6e-4 mN over the first 60 ms; the open-loop stage's is
+    # 2.5e-4 µm, tests/test_amplifier_reference.py)
+    amp = pl.Amplifier(u_min=-150.0, u_max=150.0, slew_V_per_ms=10.0, bits=16,
+                       bandwidth_hz=2000.0)
+    r, rec, ref = digital_modes_against_reference(amplifier=amp,
+                                                  sensor=pl.Sensor(noise_um=0.01),
+                                                  t_end=0.1, release_s=0.33)
+    assert isinstance(ref.stages[0], R.LaggedStageReference)
+    np.testing.assert_array_equal(r.mode, rec["mode"])
+    assert r.metrics["contact_detected_s"] == [d["t_det"] for d in ref.d]
+    assert all(d["mode"] == 1 for d in ref.d)
+    assert np.abs(r.y - rec["y"]).max() <= 3e-3
+    assert np.abs(r.force - rec["force"]).max() <= 1e-3
+    assert np.abs(r.force_hat - rec["force_hat"]).max() <= 1e-3
