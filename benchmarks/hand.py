@@ -19,6 +19,18 @@ ratio new / old: the baseline measured in the same run, as wall time and as the 
 CPU time (all its threads; steadier than the wall time on a shared machine)::
 
     PYTHONPATH=src python benchmarks/hand.py --old-src /tmp/main/src [--rounds 3]
+
+With ``--compile`` (and ``--old-src``) it measures instead the cold compile cost of the
+hand's kernels on both trees: per round and tree a child process with an empty numba cache
+runs what the test suite runs of the hand (a continuous, a ``sampled=True`` and a realistic
+``grasp(t_end=0.01)``) and times every compilation numba reports (its ``numba:compile``
+events, nested ones subtracted, as ``tests/conftest.py`` does, but by the thread's CPU time,
+steadier than the clock on a shared machine). It prints, per ``_hand_kernels`` function,
+the best seconds and the number of compilations on each tree, their sum, all compilations
+and the child's CPU time, with the ratio new / old::
+
+    git archive main src | tar -x -C /tmp/old_hand16
+    PYTHONPATH=src python benchmarks/hand.py --compile --old-src /tmp/old_hand16/src
 """
 
 import argparse
@@ -62,6 +74,74 @@ print(json.dumps({"seconds": time.perf_counter() - t0,
 """
 
 
+COMPILE_CHILD = r"""
+import json, time
+from numba.core import event
+own, count, stack = {}, {}, []
+
+
+class Listener(event.Listener):
+    def on_start(self, ev):
+        stack.append([time.thread_time(), 0.0])
+
+    def on_end(self, ev):
+        t0, nested = stack.pop()
+        spent = time.thread_time() - t0
+        if stack:
+            stack[-1][1] += spent
+        f = getattr(ev.data.get("dispatcher"), "py_func", None)
+        name = f"{f.__module__}.{f.__qualname__}" if f is not None else "other"
+        own[name] = own.get(name, 0.0) + spent - nested
+        count[name] = count.get(name, 0) + 1
+
+
+event.register("numba:compile", Listener())
+c0 = time.process_time()
+import piezoloop.hand as H
+H.grasp(t_end=0.01)
+H.grasp(t_end=0.01, sampled=True)
+H.grasp(t_end=0.01, condition="realistic")
+print(json.dumps({"own": own, "count": count, "cpu": time.process_time() - c0}))
+"""
+
+
+def compare_compile(old_src, rounds):
+    """Cold compile seconds (thread CPU) of the hand's kernels on this tree and ``old_src``."""
+    trees = {"new": SRC, "old": Path(old_src)}
+    best = {k: {} for k in trees}
+    counts = {k: {} for k in trees}
+    for _ in range(rounds):
+        for k, src in trees.items():
+            cache = tempfile.mkdtemp(prefix=f"piezoloop-hand-compile-{k}-")
+            try:
+                env = dict(os.environ, PYTHONPATH=str(src), NUMBA_CACHE_DIR=cache)
+                out = subprocess.run([sys.executable, "-c", COMPILE_CHILD], env=env,
+                                     capture_output=True, text=True, check=True)
+            finally:
+                shutil.rmtree(cache, ignore_errors=True)
+            got = json.loads(out.stdout.strip().splitlines()[-1])
+            rows = {n: v for n, v in got["own"].items() if "._hand_kernels." in n}
+            rows["sum of _hand_kernels"] = sum(rows.values())
+            rows["all compilations"] = sum(got["own"].values())
+            rows["child process CPU"] = got["cpu"]
+            for n, v in rows.items():
+                best[k][n] = min(best[k].get(n, float("inf")), v)
+            for n, c in got["count"].items():
+                counts[k][n] = c
+    print(f"load average {os.getloadavg()[0]:.2f} (1 min); best of {rounds} rounds, "
+          "thread CPU seconds, empty numba cache")
+    print("| compilation | this tree (s) | count | old tree (s) | count | new / old |")
+    print("|---|---:|---:|---:|---:|---:|")
+    names = sorted(set(best["new"]) | set(best["old"]),
+                   key=lambda n: (n in ("sum of _hand_kernels", "all compilations",
+                                        "child process CPU"), -best["old"].get(n, 0.0)))
+    for n in names:
+        a, b = best["new"].get(n, 0.0), best["old"].get(n, 0.0)
+        short = n.replace("piezoloop._hand_kernels.", "")
+        print(f"| {short} | {a:.1f} | {counts['new'].get(n, '')} | {b:.1f} | "
+              f"{counts['old'].get(n, '')} | {a / b if b else float('nan'):.2f} |")
+
+
 def main(argv=None):
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--repeat", type=int, default=5, help="Compiled runs (best is kept).")
@@ -71,7 +151,14 @@ def main(argv=None):
                     help="src folder of another tree: time both trees' grasps instead")
     ap.add_argument("--rounds", type=int, default=3,
                     help="With --old-src: alternating timed rounds per tree.")
+    ap.add_argument("--compile", action="store_true",
+                    help="With --old-src: the cold compile cost of the hand's kernels instead.")
     args = ap.parse_args(argv)
+    if args.compile:
+        if not args.old_src:
+            ap.error("--compile needs --old-src (the baseline tree, measured in the same run)")
+        compare_compile(args.old_src, args.rounds)
+        return
     if args.old_src:
         compare_trees(args.old_src, args.repeat, args.rounds)
         return
