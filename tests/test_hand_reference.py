@@ -19,9 +19,10 @@ and every discrete decision (detection sample, mode switch, the grasp's start, t
 sample) exactly the same: same samples, same noise draw. The realistic digital grasp
 (``condition="realistic"``, docs/hand.md 6.1) against ``reference.HandDigitalReference``
 (the digital loop's ``StageReference`` and corrected law with the hand's layer): readings and
-estimates equal, forces within 2e-13 mN, over the whole 2 s. Not covered: the other
-estimators, ``calibrate="fit"``, grasp regulation, profiles,
-pushes, a massive or rubbing object.
+estimates equal, forces within 2e-13 mN, over the whole 2 s. The other estimators,
+``calibrate="fit"`` and ``False``, ``adapt_stiffness``, grasp regulation, profiles, pushes, a
+massive or rubbing object and the amplifier's bandwidth: ``tests/test_hand_reference_modes.py``
+(docs/hand.md section 12 has the table).
 
 Two references: (a) the same fixed Dormand-Prince step as the library (the textbook step of
 ``reference.explicit_rk_step``), the noise the documented seeded draw

@@ -2,8 +2,8 @@
 
 ``tests/test_hand_reference.py`` holds the default grasp (the ``observer`` estimate, each
 finger regulating its own force, a constant set-point, no push) to
-``reference.HandGraspReference``. Here ``reference.HandModesReference``, written again from
-docs/hand.md, adds what that leaves out:
+``reference.HandGraspReference``. Here the same reference (``reference.HandModesReference``
+is its other name), written from docs/hand.md, with what that leaves out:
 
 * the ``stiffness`` and ``both`` force estimators (section 2);
 * ``force_regulation="grasp"`` (section 9): every press on the mean force estimate while
@@ -11,10 +11,15 @@ docs/hand.md, adds what that leaves out:
 * a force profile (section 9): a time-varying set-point, its rate fed forward through
   ``k_hat`` into the press and the reference filter;
 * a push on the object (section 9, (H5)), and the push metrics of section 9 recomputed
-  from the records (``reference.push_metrics_reference``).
+  from the records (``reference.push_metrics_reference``);
+* ``calibrate="fit"`` (the free elongation from the deficit fit, section 2; within 1e-7, the
+  fit's extrapolation amplifying rounding) and ``calibrate=False``;
+* ``adapt_stiffness`` (the force loop's gain from the stiffness the finger feels, 3.3);
+* an object with mass and Coulomb friction under a push ((H6));
+* the amplifier's bandwidth in the digital hand (slow; within the library's substep error).
 
 and the same modes on the realistic digital grasp (docs/hand.md 6.1,
-``reference.HandDigitalModesReference``).
+``reference.HandDigitalReference``, also named ``HandDigitalModesReference``).
 
 Same fixed Dormand-Prince step, same seeded noise draw: the two agree to rounding, so the
 tolerance is that of the default grasp's test, trajectories within 1e-9 µm / mN and
