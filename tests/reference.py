@@ -568,7 +568,8 @@ class CorrectedLawReference:
     ``xi += Ts (y_law - x_d(t_k + d Ts))``; (4m) the DAC gets ``u_k + Ts u_dot / 2``
     (clipped); ``corrected-notch`` also (1n) ``y_f = x_hat + N(y - x_hat)`` for the law and
     the observer, ``N`` the notch ``notch_ba`` (:func:`notch_tustin`), and (2h) ``h_hat_law``
-    carried on by the (1a) jump from the last level (predicted or applied) to the law's ``u``.
+    carried on by the (1a) jump from the last level (predicted or applied) to the law's ``u``,
+    and (4s) ``xi`` held while the slew limit clips the law's rate.
     """
 
     def __init__(self, model, gains, Ts, delay, amplifier, ref, x_hat0, h_hat0, u0,
@@ -656,9 +657,11 @@ class CorrectedLawReference:
         else:
             law = published_law if self.law == "published" else published_as_coded_law
             u_dot, _ = law(t, y, h_pred, self.u, self.gains, self.ref, m)
+        u_law = u_dot
         u_dot = min(max(u_dot, -self.slew), self.slew)         # (4)
         u_new = min(max(self.u + Ts * u_dot, self.u_min), self.u_max)
-        if self.u_min < u_new < self.u_max and self.law.startswith("corrected"):
+        slewed = self.notch_ba is not None and u_dot != u_law   # (4s)
+        if self.u_min < u_new < self.u_max and self.law.startswith("corrected") and not slewed:
             self.xi += Ts * (y_law - reference_signal(t_law, self.ref)[0] - shift[0])
         self.sat = not (self.u_min < u_new < self.u_max)
         u_cmd = u_new

@@ -174,3 +174,25 @@ def test_the_law_sees_its_model_at_its_own_voltage_across_reversals():
     ff = S.row_metrics(case, S.run_one("feedforward-pi", case, "realistic", 2))
     assert law["max_abs_error_um"] < 0.012
     assert law["max_abs_error_um"] < ff["max_abs_error_um"]
+
+
+def test_the_integral_holds_while_the_slew_limit_cuts_the_law():
+    """(4s): on the suite's 80 % steps (128 µm in 20 ms, set 1 realistic) the law asks more
+    than the amplifier's 10 V/ms for most of each ramp; were the integral to run on through
+    the clamp it would overshoot after every ramp (30.4 µm max, settling to 1 % in 33 ms
+    before (4s)). Held there, like the baselines' conditional integration at the rails, the
+    position settles within 1 % by 20 ms after each ramp's start (24.8 µm max), below the
+    feedforward's and the feedforward-pi's error on the same row. Same record types and
+    driver as the suite's triangle rows: no new compilation."""
+    from piezoloop import benchmark_suite as S
+
+    case = S.references()[12]
+    assert case.name == "steps 80 %"
+    law = S.row_metrics(case, S.run_one("corrected-notch", case, "realistic", 1))
+    ramps = sum(1 for t0 in case.signal.times if t0 >= S.METRICS_FROM_S)
+    ramp_pct = 100.0 * ramps * case.signal.rise_time / (case.t_end - S.METRICS_FROM_S)
+    assert law["slew_limited_pct"] > 0.5 * ramp_pct     # clamped over most of the ramps
+    assert law["settling_time_s"] < case.signal.rise_time + 2e-3
+    for kind in ("feedforward", "feedforward-pi"):
+        other = S.row_metrics(case, S.run_one(kind, case, "realistic", 1))
+        assert law["max_abs_error_um"] < other["max_abs_error_um"], kind

@@ -871,7 +871,8 @@ def _controller_step(cs, cp, y, u_applied):
     to the reference the law tracks (docs/digital.md section 10).
     (4) Slew clamp ``|u_dot| <= slew``; forward-Euler integrator
     ``u += Ts u_dot`` (Remark 2), clipped to [u_min, u_max]; the integral
-    ``xi += Ts x_tilde`` is frozen while ``u`` sits at a limit.
+    ``xi += Ts x_tilde`` is frozen while ``u`` sits at a limit; (4s) with ``corrected-notch``
+    also while the slew clamp cuts the law's rate (conditional integration).
 
     Faults (docs/reliability.md, "The controller never sends NaN"): a measurement
     that is not finite or lies outside ``[CP_Y_MIN, CP_Y_MAX]`` is not used. The
@@ -1057,6 +1058,7 @@ def _controller_step(cs, cp, y, u_applied):
         u_dot = 0.0
         cs[CS_FAULTS] += 1.0
     slew = cp[CP_SLEW]
+    u_dot_law = u_dot
     u_dot = min(max(u_dot, -slew), slew)
     u_new = u + Ts * u_dot
     sat = 0.0
@@ -1066,7 +1068,12 @@ def _controller_step(cs, cp, y, u_applied):
     elif u_new <= cp[CP_U_MIN]:
         u_new = cp[CP_U_MIN]
         sat = 1.0
-    if valid and (sat == 0.0 or cp[CP_NO_FREEZE] != 0.0) and cp[CP_LAW] != LAW_PUBLISHED:
+    # (4s) ``corrected-notch``: the integral is frozen at the slew limit too (conditional
+    #      integration, as the PI baselines' at the rails; docs/digital.md section 14)
+    hold = sat
+    if cp[CP_NOTCH] != 0.0 and u_dot != u_dot_law:
+        hold = 1.0
+    if valid and (hold == 0.0 or cp[CP_NO_FREEZE] != 0.0) and cp[CP_LAW] != LAW_PUBLISHED:
         cs[CS_XI] = xi + Ts * x_tilde
     cs[CS_SAT] = sat
     cs[CS_U] = u_new
