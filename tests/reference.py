@@ -520,15 +520,19 @@ class StageReference:
     def measure(self, noise):
         return converter(self.position() + noise, *self.adc)
 
-    def apply(self, u_cmd):
-        """Delay line, amplifier, then the plant over one sample; returns the level (V)."""
+    def amplified(self, u_cmd):
+        """The command through the delay line and the amplifier: the level (V) of this sample."""
         if self.delay:
             self.line.append(float(u_cmd))
             out = self.line.pop(0)
         else:
             out = u_cmd
         u_min, u_max, q, slew_step = self.amp
-        level = amplifier_level(out, self.level, u_min, u_max, q, slew_step)
+        return amplifier_level(out, self.level, u_min, u_max, q, slew_step)
+
+    def apply(self, u_cmd):
+        """Delay line, amplifier, then the plant over one sample; returns the level (V)."""
+        level = self.amplified(u_cmd)
         if self.method == "zoh":
             self.h = bw_jump_closed_form(self.h, level - self.level, self.p)
         else:
@@ -1591,13 +1595,7 @@ class LaggedStageReference(StageReference):
         return dw
 
     def apply(self, u_cmd):
-        if self.delay:
-            self.line.append(float(u_cmd))
-            out = self.line.pop(0)
-        else:
-            out = u_cmd
-        u_min, u_max, q, slew_step = self.amp
-        level = amplifier_level(out, self.level, u_min, u_max, q, slew_step)
+        level = self.amplified(u_cmd)
         if self.wc == math.inf:          # no bandwidth: the staircase, (1a) across its step
             self.h = bw_jump_ode(self.h, level - self.u_a, self.p)
             self.u_a = level
