@@ -573,7 +573,12 @@ class CorrectedLawReference:
     (clipped); ``corrected-notch`` also (1n) ``y_f = x_hat + N(y - x_hat)`` for the law and
     the observer, ``N`` the notch ``notch_ba`` (:func:`notch_tustin`), and (2h) ``h_hat_law``
     carried on by the (1a) jump from the last level (predicted or applied) to the law's ``u``,
-    and (4s) ``xi`` held while the slew limit clips the law's rate.
+    and (4s) ``xi`` held while the slew limit clips the law's rate; with ``gains.dob_hz``
+    (docs/digital.md section 15) (1d) the disturbance observer
+    ``w += (1 - exp(-2 pi f_d Ts)) ((y_f - a y_f,prev) / b_Ts - (d_p level - h_hat) - w)``,
+    ``a, b_Ts`` the ZOH of (1b) over one sample and ``h_hat`` the observer's after the
+    level's jump, and (3d) the law's ``v_d`` less ``w``, its ``v_d_dot`` less the
+    increment's rate.
     """
 
     def __init__(self, model, gains, Ts, delay, amplifier, ref, x_hat0, h_hat0, u0,
@@ -612,13 +617,19 @@ class CorrectedLawReference:
         self.im_z = [0j] * len(self.im_w)
         self.im_rate = float(im_rate)
         self.sat = False
+        # (1d) the disturbance observer: its filter's weight and estimate
+        f_d = getattr(gains, "dob_hz", 0.0) if law == "corrected-notch" else 0.0
+        self.dob = 1.0 - math.exp(-2.0 * math.pi * f_d * Ts) if f_d > 0 else 0.0
+        self.w = 0.0
 
     def step(self, y, u_applied):
         m, Ts = self.m, self.Ts
         t = self.k * Ts
         y_raw = y
+        v_lvl = 0.0
         if self.k > 0:                                         # (1)
             self.z[1] = bw_jump_closed_form(self.z[1], u_applied - self.u_applied, m)
+            v_lvl = m.d_p * u_applied - self.z[1]
             self.u_applied = u_applied
             self.z = self.Phi @ self.z + self.Gam @ np.array([u_applied, self.y_prev])
         if self.notch_ba is not None:                          # (1n)
@@ -626,6 +637,11 @@ class CorrectedLawReference:
             out, self.zi = lfilter(self.notch_ba[0], self.notch_ba[1], [y - self.z[0]],
                                    zi=self.zi)
             y = self.z[0] + float(out[0])
+        w_dot = 0.0
+        if self.dob and self.k > 0:                            # (1d)
+            a, b_ts = self.pred[0][0, 0], self.pred[1][0, 0]
+            w_new = self.w + self.dob * ((y - a * self.y_prev) / b_ts - v_lvl - self.w)
+            w_dot, self.w = (w_new - self.w) / Ts, w_new
         self.y_prev = y
         h_pred, x_law, y_law, t_law = self.z[1], self.z[0], y, t
         if self.preview:                                       # (2p)
@@ -655,8 +671,12 @@ class CorrectedLawReference:
                      -sum(w * w * z.real for w, z in zip(self.im_w, self.im_z)))
             self.im_z = [complex(math.cos(w * Ts), math.sin(w * Ts)) * (z + gin)
                          for w, z in zip(self.im_w, self.im_z)]
+        xi_law = self.xi
+        if self.dob:                                           # (3d): v_d - w, v_d_dot - w_dot
+            xi_law = self.xi + self.w / (m.tau * self.g.kappa_I)
+            shift = (shift[0], shift[1], shift[2] - w_dot / m.tau)
         if self.law.startswith("corrected"):                   # (3)
-            u_dot, _ = corrected_law(t_law, y_law, x_law, h_pred, self.u, self.xi, self.g,
+            u_dot, _ = corrected_law(t_law, y_law, x_law, h_pred, self.u, xi_law, self.g,
                                      self.ref, m, shift=shift)
         else:
             law = published_law if self.law == "published" else published_as_coded_law

@@ -67,7 +67,10 @@ CP_ROT, CP_ROT_C, CP_ROT_S = 51, 52, 53   # 1: the reference is one sine, its ph
 CP_INV_TS = 54       # 1 / Ts (1/s): the command's rate without a division
 CP_ROT_PC, CP_ROT_PS = 55, 56   # (3r) with CP_PREVIEW: cos, sin of w CP_PREVIEW_T
 CP_IM_N, CP_IM_G = 57, 58   # (3i) internal model: lines in use (0: off); input gain 2 g Ts
-CP_IM = 59           # IM_MAX x 3 slots: each line's (cos, sin) of w Ts and w (rad/s)
+CP_DOB_A, CP_DOB_IB, CP_DOB_XI = 59, 60, 61   # (1d) disturbance observer: its filter's
+#                     1 - exp(-w_d Ts) (0: off), 1 / CP_PRED_B, and B / kappa_I (the law's
+#                     v_d takes the estimate through its integral's slot)
+CP_IM = 62           # IM_MAX x 3 slots: each line's (cos, sin) of w Ts and w (rad/s)
 IM_MAX = 8
 """Most lines of the internal model (3i): 2 state slots and 3 pack slots each."""
 CP_REF = CP_IM + 3 * IM_MAX   # the reference's signal pack follows
@@ -86,7 +89,8 @@ CS_SIN, CS_COS, CS_ROT_K, CS_ROT_LEFT = 15, 16, 17, 18   # (3r): sin, cos of the
 #                     phase at sample CS_ROT_K, rotations left before the next exact sin, cos
 CS_J_H0, CS_J_DU, CS_J_H1 = 19, 20, 21   # (2p): the preview's first jump, h0 and du -> h1,
 #                     which is the next sample's observer jump (1) when the level is modelled
-CS_IM = 22           # (3i): IM_MAX x 2 slots, each line's phasor (p, q), c = p
+CS_DOB = 22          # (1d): the disturbance observer's estimate w_hat (µm of v)
+CS_IM = 23           # (3i): IM_MAX x 2 slots, each line's phasor (p, q), c = p
 CS_BUF = CS_IM + 2 * IM_MAX   # delay_samples slots: commands not yet applied, oldest first
 N_CS_FIXED = CS_BUF
 
@@ -869,6 +873,9 @@ def _controller_step(cs, cp, y, u_applied):
     (3i) With ``cp[CP_IM_N] > 0`` (``Gains.internal_model_rate``): the internal model of
     the reference's lines, one resonator per line on the measured error, its output added
     to the reference the law tracks (docs/digital.md section 10).
+    (1d) With ``cp[CP_DOB_A] != 0`` (``Gains.dob_hz``, ``corrected-notch``): a disturbance
+    observer of the lumped mismatch ``w`` in ``y_dot = A y + B (v_hat + w)``, low-passed at
+    its bandwidth; (3d) the law's ``v_d`` takes ``- w_hat`` (docs/digital.md section 15).
     (4) Slew clamp ``|u_dot| <= slew``; forward-Euler integrator
     ``u += Ts u_dot`` (Remark 2), clipped to [u_min, u_max]; the integral
     ``xi += Ts x_tilde`` is frozen while ``u`` sits at a limit; (4s) with ``corrected-notch``
@@ -897,6 +904,7 @@ def _controller_step(cs, cp, y, u_applied):
     t = k * Ts
     x_hat = cs[CS_X_HAT]
     h_hat = cs[CS_H_HAT]
+    v_lvl = 0.0
     # (1) observer over [t_{k-1}, t_k), driven by the voltage actually applied
     if k > 0.0:
         u_lvl = u_applied if math.isfinite(u_applied) else cs[CS_U_NEXT]
@@ -908,6 +916,8 @@ def _controller_step(cs, cp, y, u_applied):
             h_hat = cs[CS_J_H1]
         else:
             h_hat = model_jump(h_hat, du_lvl, A_bw, B_bw, G_bw)
+        # the model's input over the sample, v = d_p u - h after the jump (1d)
+        v_lvl = d_p * u_lvl - h_hat
         cs[CS_U_APPLIED] = u_lvl
         y_prev = cs[CS_Y_PREV]
         x_new = cp[CP_PHI] * x_hat + cp[CP_PHI + 1] * h_hat + cp[CP_GAM] * u_lvl + cp[CP_GAM + 1] * y_prev
@@ -930,6 +940,20 @@ def _controller_step(cs, cp, y, u_applied):
         cs[CS_N1] = cp[CP_NB1] * inn - cp[CP_NA1] * out_n + cs[CS_N2]
         cs[CS_N2] = cp[CP_NB2] * inn - cp[CP_NA2] * out_n
         y = x_hat + out_n
+    # (1d) disturbance observer (``Gains.dob_hz``, docs/digital.md section 15): the lumped
+    #      mismatch w (µm of v) in y_{k} = a y_{k-1} + b_Ts (v_{k-1} + w), the ZOH of
+    #      y_dot = A y + B (v_hat + w), read from the measurement by the model's inverse
+    #      and low-passed at w_d (a first-order Q filter: the discrete DOB of Kempf and
+    #      Kobayashi 1999); the law's v_d subtracts it, and v_d_dot its rate (3d).
+    #      Held on a fault
+    w_dot = 0.0
+    w_hat = cs[CS_DOB]
+    if cp[CP_DOB_A] != 0.0 and valid and k > 0.0:
+        w_raw = (y - cp[CP_PRED_A] * cs[CS_Y_PREV]) * cp[CP_DOB_IB] - v_lvl
+        w_new = w_hat + cp[CP_DOB_A] * (w_raw - w_hat)
+        w_dot = (w_new - w_hat) * cp[CP_INV_TS]
+        w_hat = w_new
+        cs[CS_DOB] = w_hat
     cs[CS_Y_PREV] = y if valid else x_hat
     # (2) the hysteresis after the commands still in the pipeline
     u = cs[CS_U]
@@ -1038,6 +1062,13 @@ def _controller_step(cs, cp, y, u_applied):
         x_d_ddot += c_2
     xi = cs[CS_XI]
     x_tilde = y_law - x_d
+    # (3d) the disturbance observer's estimate in the law: v_d - w_hat through the
+    #      integral's slot (B v_d = ... - kappa_I xi), v_d_dot - w_dot through the
+    #      reference's second derivative (B v_d_dot = x_d_ddot - ...); xi itself is not moved
+    xi_law = xi
+    if cp[CP_DOB_A] != 0.0:
+        xi_law = xi + cp[CP_DOB_XI] * w_hat
+        x_d_ddot -= B * w_dot
     m = LawModel(d_p, A_bw, B_bw, G_bw, A, B)
     g = LawGains(kappa_1, cp[CP_K_1], cp[CP_K_2], cp[CP_H_SAT], kappa_I, cp[CP_LAMBDA_D],
                  cp[CP_THETA2_B], cp[CP_B_MIN], cp[CP_DITHER_LO], cp[CP_DITHER_HI],
@@ -1049,7 +1080,7 @@ def _controller_step(cs, cp, y, u_applied):
         u_dot, h_d = published_law(y, h_pred, u, x_d, x_d_dot, m, g)
     else:
         # (3c) the corrected law (docs/corrected-law.md, (C2)-(C5), (C7))
-        u_dot, h_d, _ = corrected_law(t_law, y_law, x_law, h_pred, u, xi, x_d, x_d_dot,
+        u_dot, h_d, _ = corrected_law(t_law, y_law, x_law, h_pred, u, xi_law, x_d, x_d_dot,
                                       x_d_ddot, 0.0, m, g)
     # (4) slew clamp, Euler step of u (Remark 2), saturation and integral freeze;
     #     a fault holds the last command (u_dot = 0) and the integral

@@ -136,7 +136,9 @@ def controller_linearisation(cs, cp, y, u_applied=math.nan):
     """
     notch = [DK.CS_N1, DK.CS_N2] if cp[DK.CP_NOTCH] != 0.0 else []
     im = list(range(DK.CS_IM, DK.CS_IM + 2 * int(cp[DK.CP_IM_N])))   # (3i)'s phasors
-    slots = list(STATE_SLOTS) + notch + im + list(range(DK.N_CS_FIXED, cs.shape[0]))
+    dob = [DK.CS_DOB] if cp[DK.CP_DOB_A] != 0.0 else []                # (1d)'s estimate
+    slots = (list(STATE_SLOTS) + notch + dob + im
+             + list(range(DK.N_CS_FIXED, cs.shape[0])))
     n = len(slots)
 
     def f(c, yy):

@@ -92,6 +92,9 @@ DIGITAL_FIELDS = (
     ("inv_Ts", DK.CP_INV_TS, 1, "1 / Ts, 1/s"),
     ("rot_pc", DK.CP_ROT_PC, 1, "rotation (3r) to the preview: cos(w preview_t)"),
     ("rot_ps", DK.CP_ROT_PS, 1, "rotation (3r) to the preview: sin(w preview_t)"),
+    ("dob_a", DK.CP_DOB_A, 1, "disturbance observer (1d): 1 - exp(-w_d Ts) (0: off)"),
+    ("dob_ib", DK.CP_DOB_IB, 1, "disturbance observer (1d): 1 / pred_b"),
+    ("dob_xi", DK.CP_DOB_XI, 1, "disturbance observer (1d): B / kappa_I"),
     ("im_n", DK.CP_IM_N, 1, "internal model (3i): lines in use (0: off)"),
     ("im_g", DK.CP_IM_G, 1, "internal model (3i): input gain 2 g Ts"),
     ("im", DK.CP_IM, 3 * DK.IM_MAX, "internal model (3i): per line cos(w Ts), sin(w Ts), w"),
@@ -197,6 +200,7 @@ DIGITAL_STATE = (("x_hat", DK.CS_X_HAT, 1, "real"), ("h_hat", DK.CS_H_HAT, 1, "r
                  ("rot_k", DK.CS_ROT_K, 1, "real"), ("rot_left", DK.CS_ROT_LEFT, 1, "real"),
                  ("j_h0", DK.CS_J_H0, 1, "real"), ("j_du", DK.CS_J_DU, 1, "real"),
                  ("j_h1", DK.CS_J_H1, 1, "real"),
+                 ("dob", DK.CS_DOB, 1, "real"),
                  ("im", DK.CS_IM, 2 * DK.IM_MAX, "real"),
                  ("buf", DK.CS_BUF, None, "real"))
 """The state struct of the digital law: (field, CS_* slot, slots or None for the rest,

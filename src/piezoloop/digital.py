@@ -65,11 +65,11 @@ the nominal plant (1.21) and at the highest-slope ±20 % corner of set 1 (1.35),
 condition (the baselines' rule; docs/digital.md section 8, ``benchmarks/preview_design.py``)."""
 NOTCH_GAINS_BY_SET = {
     1: Gains(kappa_1=3500.0, kappa_I=3062500.0, lambda_=300.0, theta=200.0,
-             internal_model_rate=5.0),
+             internal_model_rate=5.0, dob_hz=60.0),
     2: Gains(kappa_1=2500.0, kappa_I=1562500.0, lambda_=80.0, theta=50.0,
-             internal_model_rate=0.0),
+             internal_model_rate=0.0, dob_hz=10.0),
     3: Gains(kappa_1=3500.0, kappa_I=3062500.0, lambda_=400.0, theta=200.0,
-             internal_model_rate=10.0),
+             internal_model_rate=10.0, dob_hz=100.0),
 }
 """``corrected-notch`` gains of the benchmark for each Table I set (the baselines are tuned
 per set too), with the internal model of the reference's lines (3i), by the baselines'
@@ -89,7 +89,12 @@ G_bw +20 %) at the operating point, slope ratio 1.30 / 1.49 / 1.22: set 1 had g 
 The kernel's step (2h) (the law's model at its own voltage, docs/digital.md section 13)
 left every set's figures within 0.002 and the choice the same; a slope floor ``b_min`` above
 set 2's smallest model slope, scanned too, lowers ``r_hi`` but not the crossover where
-the loop is slowest (``crossover_low_hz``), and is not chosen."""
+the loop is slowest (``crossover_low_hz``), and is not chosen. The disturbance observer's
+bandwidth ``dob_hz`` (step (1d), docs/digital.md section 15) is the same rule's choice with
+these gains (``tuning.dob_rule``: the largest crossover of the bandwidths on its grid that
+pass): set 1 60 Hz (crossover 65.9 Hz, Ms 1.19 / 1.33), set 2 10 Hz (13.2 Hz, 1.04 / 1.26),
+set 3 100 Hz (87.0 Hz, 1.27 / 1.34); the kind's own default :data:`NOTCH_GAINS` keeps it
+off."""
 """Default gains of the digital law (``sample_time > 0``); derivation in docs/digital.md.
 
 The continuous-time mode keeps the paper's gains (:class:`~piezoloop.Gains`)."""
@@ -757,6 +762,12 @@ def controller_pack(model, gains, sample_time, delay_samples, amplifier, referen
                                  "notch_hz=")
         cp[DK.CP_NOTCH] = 1.0
         cp[DK.CP_NB0:DK.CP_NA2 + 1] = _notch(notch[0], notch[1], Ts)
+    if g.dob_hz > 0.0:
+        # (1d) the disturbance observer: its first-order filter at w_d, the model's
+        #      one-sample inverse 1 / b_Ts, and B / kappa_I (v_d - w through xi's slot)
+        cp[DK.CP_DOB_A] = -math.expm1(-2.0 * math.pi * g.dob_hz * Ts)
+        cp[DK.CP_DOB_IB] = 1.0 / cp[DK.CP_PRED_B]
+        cp[DK.CP_DOB_XI] = model.B / g.kappa_I
     ref = _signal_pack(reference)
     if g.internal_model_rate > 0.0:
         # (3i) the internal model of the reference's lines: z <- e^(i w Ts) (z + 2 g Ts e)

@@ -165,6 +165,10 @@ class Gains(NamedTuple):
         The internal model's fundamental, Hz (its harmonics up to
         ``digital.INTERNAL_MODEL_MAX_HZ``); 0: the reference's own lines (a periodic
         reference's harmonics, a multi-sine's lines).
+    dob_hz : float
+        ``corrected-notch`` (sampled-data) only: the bandwidth (Hz) of its disturbance
+        observer of the lumped model error (step (1d), docs/digital.md section 15); 0
+        disables it.
 
     Notes
     -----
@@ -191,6 +195,7 @@ class Gains(NamedTuple):
     b_warn: float = 0.1
     internal_model_rate: float = 0.0
     internal_model_hz: float = 0.0
+    dob_hz: float = 0.0
 
 
 class InitialConditions(NamedTuple):
@@ -353,8 +358,9 @@ def validate_plant(p):
 
 INTERNAL_MODEL_LAWS = ("corrected-notch", "corrected-preview")
 """The laws with the internal model of the reference (``Gains.internal_model_rate``)."""
-INTERNAL_MODEL_FIELDS = ("internal_model_rate", "internal_model_hz")
-"""The :class:`Gains` fields of the sampled laws' internal model only: no continuous law
+INTERNAL_MODEL_FIELDS = ("internal_model_rate", "internal_model_hz", "dob_hz")
+"""The :class:`Gains` fields of the sampled laws' internal model (and of
+``corrected-notch``'s disturbance observer, ``dob_hz``) only: no continuous law
 (``piezoloop.laws``) has them, so the command line has no flag for them (set them through
 ``pl.simulate``, ``pl.Controller`` or ``gains=``)."""
 
@@ -371,12 +377,19 @@ def validate_gains(g, controller):
             raise PiezoloopError(f"{name} must be >= 0 (got {vals[name]})")
     if vals["h_sat"] < 0.0:
         raise PiezoloopError(f"h_sat must be >= 0 (got {vals['h_sat']}); 0 disables it")
-    for name in ("internal_model_rate", "internal_model_hz"):
+    for name in ("internal_model_rate", "internal_model_hz", "dob_hz"):
         if vals[name] < 0.0:
             raise PiezoloopError(f"{name} must be >= 0 (got {vals[name]}); 0 disables it")
     if vals["internal_model_rate"] != 0.0 and controller not in INTERNAL_MODEL_LAWS:
         raise PiezoloopError(f"internal_model_rate is an option of the sampled-data laws "
                              f"{' and '.join(INTERNAL_MODEL_LAWS)}, not of {controller!r}")
+    if vals["dob_hz"] != 0.0:
+        if controller != "corrected-notch":
+            raise PiezoloopError(f"dob_hz (the disturbance observer) is an option of the "
+                                 f"sampled-data law corrected-notch, not of {controller!r}")
+        if not vals["kappa_I"] > 0.0:
+            raise PiezoloopError(f"dob_hz needs kappa_I > 0 (got {vals['kappa_I']}): the "
+                                 "estimate enters v_d through the integral's gain")
     if controller in ("corrected",) + INTERNAL_MODEL_LAWS:
         if vals["b_min"] <= 0.0:
             raise PiezoloopError(f"b_min must be > 0 (got {vals['b_min']}): it is the divisor "

@@ -249,6 +249,39 @@ def notch_rule(model, gains, *, controller="corrected-notch", lines_hz=NOTCH_RUL
             "passed": bool(max(ms.values()) <= ms_max)}
 
 
+DOB_GRID_HZ = (5.0, 10.0, 20.0, 30.0, 40.0, 50.0, 60.0, 70.0, 100.0, 150.0, 200.0, 300.0)
+"""The disturbance observer's bandwidths (Hz) :func:`dob_rule` chooses among."""
+
+
+def dob_rule(model, gains, *, grid_hz=DOB_GRID_HZ, **rule):
+    """The disturbance observer's bandwidth of ``corrected-notch`` by the same written rule.
+
+    ``gains`` are the law's (the rule's design without the observer); each bandwidth
+    ``f_d`` of ``grid_hz`` is the loop of :func:`notch_rule` with the observer (1d) in the
+    controller's linearisation (its estimate is one more state of ``K``), checked at the
+    nominal slope and at ``r_hi`` as the gains were. The choice is the rule's: the largest
+    crossover (``crossover_low_hz``, the crossover where the loop is slowest) of the
+    bandwidths that pass; none passing: 0 (the observer off). Never chosen by benchmark
+    rows (docs/digital.md section 15).
+
+    Returns
+    -------
+    dict
+        ``dob_hz`` (0: none passes), ``gains`` (with it), ``candidates``: ``notch_rule``'s
+        dict of every bandwidth tried, with its ``dob_hz``.
+    """
+    from .digital import _digital_gains
+
+    gains = _digital_gains(gains, {}, rule.get("controller", "corrected-notch"))
+    cands = []
+    for f in grid_hz:
+        res = notch_rule(model, gains._replace(dob_hz=float(f)), **rule)
+        cands.append(dict(res, dob_hz=float(f)))
+    ok = [c for c in cands if c["passed"]]
+    best = max(ok, key=lambda c: c["crossover_low_hz"])["dob_hz"] if ok else 0.0
+    return {"dob_hz": best, "gains": gains._replace(dob_hz=best), "candidates": cands}
+
+
 def baseline_tunings(model, sample_time, delay_samples=1, modes=(), creep=()):
     """The baselines' tunings by their own rule, each with its loop's margins.
 
