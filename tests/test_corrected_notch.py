@@ -196,3 +196,147 @@ def test_the_integral_holds_while_the_slew_limit_cuts_the_law():
     for kind in ("feedforward", "feedforward-pi"):
         other = S.row_metrics(case, S.run_one(kind, case, "realistic", 1))
         assert law["max_abs_error_um"] < other["max_abs_error_um"], kind
+
+
+# --- (1d) the disturbance observer (docs/digital.md section 15) --------------------------
+
+def _dob_loop(plant, gains, reference, n, y_extra=None, notch=(1000.0, 0.02), initial=REST):
+    """A closed loop of corrected-notch on an ideal SampledPlant (no modes, no converters),
+    the compiled controller step and plant step the suite runs; returns (controller states
+    after each step, commands, levels applied over each next sample)."""
+    m = pl.TABLE_I[1]
+    ctrl = digital.LawController("corrected-notch", model=m, sample_time=1e-4,
+                                 delay_samples=1, gains=gains, reference=reference,
+                                 initial=initial, notch_hz=notch[0], notch_zeta=notch[1])
+    stage = digital.SampledPlant(plant, 1e-4, 1, n_samples=n + 1, initial=initial)
+    states, u, lvl = [], np.empty(n), np.empty(n)
+    for k in range(n):
+        y = stage.measure() + (0.0 if y_extra is None else y_extra[k])
+        u[k] = ctrl.step(y, stage.applied)
+        states.append(ctrl.state.copy())
+        stage.apply(u[k])
+        lvl[k] = stage.applied
+    return ctrl, np.array(states), u, lvl
+
+
+def test_the_disturbance_observer_recovers_a_known_input_gain_error():
+    """A true d_p 20 % above the model's, nothing else wrong, and the observer (4)'s own
+    correction of h made negligible (theta 1e-3): the lumped error in
+    y_k = a y_{k-1} + b_Ts (v_{k-1} + w) is then w = 0.2 d_p u_{k-1} exactly, and the
+    estimate (1d) is that error through the first-order filter at dob_hz: the same
+    recursion run here on the levels the plant applied agrees to 1e-6 of the error once the
+    step is held (to 2 % on the 20 ms ramp, where the innovation notch (1n) delays the
+    innovation, which with theta 1e-3 carries the whole drift of x_hat from y), and there
+    the estimate is 0.2 d_p u to 1e-6."""
+    from piezoloop import _digital_kernels as DK
+    from piezoloop.signals import Steps
+
+    m = pl.TABLE_I[1]
+    g = digital.NOTCH_GAINS_BY_SET[1]._replace(theta=1e-3, internal_model_rate=0.0,
+                                               dob_hz=60.0)
+    n = 1500
+    ctrl, states, u, lvl = _dob_loop(m._replace(d_p=1.2 * m.d_p), g,
+                                     Steps((0.0,), (30.0,), 0.02), n)
+    w = states[:, DK.CS_DOB]
+    alpha = -math.expm1(-2 * math.pi * 60.0 * 1e-4)
+    mine = np.zeros(n)
+    for k in range(1, n):      # the level over [t_{k-1}, t_k) is lvl[k - 1]
+        mine[k] = mine[k - 1] + alpha * (0.2 * m.d_p * lvl[k - 1] - mine[k - 1])
+    scale = np.max(np.abs(mine))
+    assert scale > 1.0                                   # not vacuous: micrometres of v
+    assert np.max(np.abs(w - mine)) < 2e-2 * scale
+    assert np.max(np.abs(w - mine)[-500:]) < 1e-6 * scale
+    assert w[-1] == pytest.approx(0.2 * m.d_p * lvl[-1], rel=1e-6)
+    assert np.ptp(lvl[-200:]) < 1e-3 * abs(lvl[-1])      # held
+
+
+def test_the_rules_loop_with_the_observer_is_the_loop_that_runs():
+    """The rule's linearised loop (analysis.loop, the observer's estimate one more state of
+    K) against the loop that runs: a 1e-4 µm sine added to the measurement from 0.4 s on
+    moves the commands by K / (1 + L) of it (measured by a least-squares phasor over the
+    last two of four periods, the loop linearised at the middle of that window), at 20 and
+    60 Hz, to 0.5 %; the observer moves the same figure by more than 3 % there (the check
+    sees it)."""
+    m = pl.TABLE_I[1]
+    g = digital.NOTCH_GAINS_BY_SET[1]._replace(internal_model_rate=0.0)
+    Ts, n0, eps = 1e-4, 4000, 1e-4
+    for f in (20.0, 60.0):
+        n = n0 + int(round(4 / f / Ts))
+        k = np.arange(n)
+        first = n - int(round(2 / f / Ts))
+        z = np.exp(2j * math.pi * f * Ts)
+        pred = {}
+        for f_d in (0.0, g.dob_hz):
+            with warnings.catch_warnings():
+                warnings.simplefilter("ignore")
+                a = analysis.loop(m, g._replace(dob_hz=f_d), Ts, 1, (),
+                                  controller="corrected-notch", notch_hz=1000.0,
+                                  t_op=0.5 * (first + n) * Ts)
+            pred[f_d] = complex(a.K(z)) / (1.0 + complex(a.L(z)))
+        wave = np.where(k >= n0, eps * np.sin(2 * math.pi * f * (k - n0) * Ts), 0.0)
+        _, _, u0, _ = _dob_loop(m, g, None, n, initial=None)
+        _, _, u1, _ = _dob_loop(m, g, None, n, y_extra=wave, initial=None)
+        t = (k[first:] - n0) * Ts
+        X = np.column_stack([np.sin(2 * math.pi * f * t), np.cos(2 * math.pi * f * t),
+                             np.ones_like(t), t])
+        c = np.linalg.lstsq(X, (u1 - u0)[first:], rcond=None)[0]
+        measured = complex(c[0], c[1]) / eps      # eps Im(T e^{i w t}) = eps (Re T sin + Im T cos)
+        on = pred[g.dob_hz]
+        assert abs(measured - on) < 0.005 * abs(on), f
+        assert abs(pred[0.0] - on) > 0.03 * abs(on), f
+
+
+def test_the_rule_chooses_the_observers_bandwidth_and_each_set_passes():
+    """tuning.dob_rule on set 2 (no internal model: one loop a candidate) picks the largest
+    crossover among the bandwidths that pass, and the suite's gains of every set carry a
+    bandwidth the rule passes."""
+    res = tuning.dob_rule(pl.TABLE_I[2], digital.NOTCH_GAINS_BY_SET[2], grid_hz=(5.0, 10.0, 20.0))
+    by = {c["dob_hz"]: c for c in res["candidates"]}
+    assert by[5.0]["passed"] and by[10.0]["passed"] and not by[20.0]["passed"]
+    assert by[10.0]["crossover_low_hz"] > by[5.0]["crossover_low_hz"]
+    assert res["dob_hz"] == digital.NOTCH_GAINS_BY_SET[2].dob_hz == 10.0
+    assert by[10.0]["ms_high"] < tuning.notch_rule(
+        pl.TABLE_I[2], digital.NOTCH_GAINS_BY_SET[2]._replace(dob_hz=0.0))["ms_high"]
+
+
+def test_the_observer_is_an_option_of_corrected_notch_only():
+    with pytest.raises(pl.PiezoloopError, match="dob_hz"):
+        pl.Controller("corrected", dob_hz=10.0)
+    with pytest.raises(pl.PiezoloopError, match="dob_hz"):
+        pl.Controller("corrected-notch", notch_hz=1000.0, dob_hz=-1.0)
+    with pytest.raises(pl.PiezoloopError, match="kappa_I"):
+        pl.Controller("corrected-notch", notch_hz=1000.0, dob_hz=10.0, kappa_I=0.0)
+
+
+def test_the_observer_step_equals_the_reference_and_its_export():
+    """The realistic loop with the observer on (set 1's suite gains, lines off) equals
+    tests/reference.py's independent step (1d), and the exported C replays its sequence,
+    with faults, with the bits of Controller.step."""
+    import shutil
+
+    from test_digital_reference import assert_same_loop, reference_loop
+
+    g = digital.NOTCH_GAINS_BY_SET[1]._replace(internal_model_rate=0.0)
+    r = pl.simulate(set=1, controller="corrected-notch", t_end=0.1, metrics_from=0.05,
+                    gains=g, **digital.REALISTIC)
+    assert_same_loop(r, reference_loop(r.scenario, r.t.size))
+    if shutil.which("cc") is None and shutil.which("gcc") is None:
+        pytest.skip("no C compiler")
+    import tempfile
+
+    from piezoloop.codegen import compile_c, export_c
+    R = digital.REALISTIC
+    ctrl = pl.Controller("corrected-notch", model=pl.TABLE_I[1], sample_time=R["sample_time"],
+                         amplifier=R["amplifier"], delay_samples=R["delay_samples"],
+                         notch_hz=R["modes"][0][0], notch_zeta=R["modes"][0][1], gains=g)
+    y = r.y_meas.copy()
+    ua = np.concatenate([[0.0], r.u[:-1]])
+    y[100:103] = math.nan
+    y[400:402] = 1e7
+    ua[::3] = math.nan
+    ctrl.reset()
+    mine = np.array([ctrl.step(float(a), float(b)) for a, b in zip(y, ua)])
+    with tempfile.TemporaryDirectory() as d:
+        export_c(ctrl, d)
+        lib = compile_c(d)
+        np.testing.assert_array_equal(lib.steps(y, ua).view(np.int64), mine.view(np.int64))
