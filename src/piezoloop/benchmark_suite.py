@@ -26,7 +26,8 @@ Conditions
 
 Every controller uses the same tuning in every condition (the corrected
 law its ``DIGITAL_GAINS``, corrected-notch ``digital.NOTCH_GAINS_BY_SET`` of
-the set, the published law the paper's gains, the
+the set (with the internal model and the disturbance observer the rule allows there,
+docs/digital.md sections 10 and 15), the published law the paper's gains, the
 baselines :func:`piezoloop.baselines.tune` for the realistic condition);
 every run starts at rest.
 """
