@@ -945,13 +945,21 @@ class HandGraspReference:
         ``sampled=True`` (3.6): the controller on y_k held over the step (quantised by
           adc_step_um), the stage on the law's rate u_dot_k held (one sample late with
           delay_samples = 1).
+        the elastic contact, ``object_damping = 0`` (1.2): F_i = max(0, k_ob q_i /
+          (1 + k_ob s_a)) (H3'), no indentation state
+        tracking, ``grasp(reference=...)`` (its docstring): every finger's law tracks the
+          sine x_d = offset + a sin(2 pi f t + phase) (``reference_signal``) instead of the
+          generator; no detection, no grasp (the modes stay 0, the release's switch to 2
+          changes nothing), the contact and the object still act
     ``settings`` and ``gains``: those of the ``HandResult`` to compare with; ``profile``:
     t -> (F_d, F_d') in mN, mN/s, the reference's own form of a signal ``force_mN`` (default
     the constant ``settings["force_mN"]``); ``push``: t -> P in mN along ``push_dir_deg``
-    (default none).
+    (default none); ``track``: the tracked sine (amplitude, frequency, offset, phase, as
+    ``pl.Reference``), none for a grasp.
     """
 
-    def __init__(self, settings, gains, profile=None, push=None, push_dir_deg=0.0):
+    def __init__(self, settings, gains, profile=None, push=None, push_dir_deg=0.0,
+                 track=None):
         s = settings
         ns = lambda d: type("P", (), dict(d))    # noqa: E731
         self.fingers = [ns(f) for f in s["fingers"]]
@@ -1005,6 +1013,7 @@ class HandGraspReference:
         self.k_est = 0.0
         self.snap = None
         self.felt = False       # adapt_stiffness has set the loop's gain
+        self.track = track
 
     # z per finger [x, h, x_hat, h_hat, u, xi, r, r_dot, eta, x_m, h_m, delta], then
     # the object [p_x, p_y], the grip's translation [c_x, c_y], the object's velocity
@@ -1024,7 +1033,14 @@ class HandGraspReference:
         """F_i of (H3) for the free elongation ``x`` and the object in ``z``, mN."""
         o = 12 * i
         q = x - self.gaps[i] + z[36] * self.e[i][0] + z[37] * self.e[i][1]         # q_i
-        return max(0.0, (q - z[o + 11]) / self.s_a)
+        return self.contact_law(q, z[o + 11])
+
+    def contact_law(self, q, delta):
+        """F of (H3) for the free overlap ``q`` and the indentation ``delta``, or of (H3')
+        (the series springs) without object damping, mN."""
+        if self.c_ob == 0.0:
+            return max(0.0, self.k_ob * q / (1.0 + self.k_ob * self.s_a))          # (H3')
+        return max(0.0, (q - delta) / self.s_a)                                     # (H3)
 
     def outputs(self, t, z, noise):
         """(y, F, F_hat, F_cmd) of docs/hand.md (H1), (H3) and section 2 at the current modes."""
@@ -1098,8 +1114,8 @@ class HandGraspReference:
         fnet = [P * self.push_e[0], P * self.push_e[1]]                             # (H5)
         for i in range(3):
             q = xs[i] - self.gaps[i] + w[3] * self.e[i][0] + w[4] * self.e[i][1]
-            F = max(0.0, (q - w[i]) / self.s_a)                                     # (H3)
-            dw[i] = (F - self.k_ob * w[i]) / self.c_ob                              # (H4)
+            F = self.contact_law(q, w[i])                                           # (H3)
+            dw[i] = (F - self.k_ob * w[i]) / self.c_ob if self.c_ob > 0.0 else 0.0  # (H4)
             fnet[0] -= F * self.e[i][0]
             fnet[1] -= F * self.e[i][1]
         size = math.hypot(fnet[0], fnet[1])
@@ -1128,10 +1144,14 @@ class HandGraspReference:
             x, h, x_hat, h_hat, u, xi, r, r_dot, eta, x_m, h_m, delta = z[o:o + 12]
             y = ys[i]
             F_reg = F_mean if (self.share and all_in) else Fh[i]
-            r_ddot, eta_dot = self.generator(i, r, r_dot, eta, z[38:40], y, Fh[i], F_reg,
-                                             F_cmd, F_ff)
+            if self.track is None:
+                r_ddot, eta_dot = self.generator(i, r, r_dot, eta, z[38:40], y, Fh[i], F_reg,
+                                                 F_cmd, F_ff)
+                x_d = (r, r_dot, r_ddot)
+            else:                                    # tracking: the sine, r and eta rest
+                x_d, r_dot, r_ddot, eta_dot = reference_signal(t, self.track), 0.0, 0.0, 0.0
             mdl, fg = self.models[i], self.fingers[i]
-            u_dot = corrected_law_on(y, x_hat, h_hat, u, xi, r, r_dot, r_ddot, self.g, mdl)
+            u_dot = corrected_law_on(y, x_hat, h_hat, u, xi, *x_d, self.g, mdl)
             self.u_dot_law[i] = u_dot
             if self.hold is not None:
                 u_dot = self.hold[1][i]
@@ -1141,7 +1161,7 @@ class HandGraspReference:
             B = 1.0 / mdl.tau
             dz[o + 2] = (mdl.d_p * u - h_hat - x_hat) / mdl.tau - 2.0 * self.g.theta * inn
             dz[o + 3] = bouc_wen_f(h_hat, u_dot, mdl) + self.g.theta ** 2 / B * inn
-            dz[o + 4], dz[o + 5], dz[o + 6], dz[o + 7], dz[o + 8] = (u_dot, y - r, r_dot,
+            dz[o + 4], dz[o + 5], dz[o + 6], dz[o + 7], dz[o + 8] = (u_dot, y - x_d[0], r_dot,
                                                                      r_ddot, eta_dot)
             dz[o + 10] = bouc_wen_f(h_m, u_dot, mdl)                                # model copy
             dz[o + 9] = (mdl.d_p * u - h_m - x_m) / mdl.tau
@@ -1157,7 +1177,7 @@ class HandGraspReference:
             o, d, mdl = 12 * i, self.d[i], self.models[i]
             x_hat, u, x_m, h_m = z[o + 2], z[o + 4], z[o + 9], z[o + 10]
             y = ys[i]
-            if d["mode"] == 0:
+            if d["mode"] == 0 and self.track is None:
                 dd = x_m - y                                                        # deficit
                 phi = deficit_phi(x_m, h_m, u, mdl)
                 e = dd - phi @ d["theta"]
@@ -1203,7 +1223,8 @@ class HandGraspReference:
                 dF, dy = now[0] - self.snap[0], now[1] - self.snap[1]
                 self.k_est = (min(max(dF / dy, 0.2 * self.k_hat), self.k_hat)
                               if dy > 0.0 and dF > 0.0 else self.k_hat)
-        if self.t_all == math.inf and all(d["mode"] != 0 for d in self.d):
+        if (self.t_all == math.inf and self.track is None
+                and all(d["mode"] != 0 for d in self.d)):
             self.t_all = t
 
     def run(self, noise, n_steps, tableau, substeps=1):
@@ -1216,7 +1237,7 @@ class HandGraspReference:
         z = np.zeros(self.N)
         u_dot_prev = [0.0] * 3
         rec = dict(t=[], y=[], force=[], force_hat=[], force_cmd=[], object_xy=[], mode=[],
-                   grip=[])
+                   grip=[], u=[])
         for k in range(n_steps + 1):
             t = k * self.dt
             self.hold = None
@@ -1236,6 +1257,7 @@ class HandGraspReference:
             rec["object_xy"].append(z[36:38].copy())
             rec["grip"].append(z[38:40].copy())
             rec["mode"].append([d["mode"] for d in self.d])
+            rec["u"].append(z[[4, 16, 28]].copy())
             h = self.dt / substeps
             for j in range(substeps if k < n_steps else 0):
                 z = explicit_rk_step(lambda tt, zz: self.rhs(tt, zz, noise[k]), t + j * h, z,

@@ -340,6 +340,7 @@ def grasp(object_stiffness_mN_per_um=K_OB_DEFAULT, object_damping=C_OB_DEFAULT,
     reference : Reference, optional
         Track this sine in position control with every finger instead of
         grasping (no contact logic): the single-finger law, for comparisons.
+        Continuous hand only (not with ``sample_time`` or ``condition``).
     settle_window_s : float
         ``force_error_pct`` is scored from this long after the ramp's end to
         the release.
@@ -416,6 +417,10 @@ def grasp(object_stiffness_mN_per_um=K_OB_DEFAULT, object_damping=C_OB_DEFAULT,
     elif sampled:
         raise PiezoloopError("sampled=True is the hand's own sampled loop; the digital loop "
                              "(sample_time, condition) replaces it: give one of them")
+    elif reference is not None:
+        # the digital kernel has no tracking: it ran the approach with the detector off
+        raise PiezoloopError("reference (tracking) runs on the continuous hand only: leave "
+                             "out sample_time and condition")
     if digital:
         if noise_um is not None:
             raise PiezoloopError("noise_um is the sensor's on the digital loop: "
