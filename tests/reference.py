@@ -1454,6 +1454,64 @@ def grasp_metrics_reference(t, force, obj, t_det, t_all, F_d, ramp, release, win
     return out
 
 
+# --- the hand's calibration (docs/hand.md section 10, hand.calibrate's Notes) --------------
+
+def excitation_reference(duration, rate, u_max, u_min, f_min, f_max, n_freq):
+    """(t, u) of piezoloop.excite's identification voltage, from its formula:
+    u(t) = E(t) sum_j sin(2 pi f_j t) / S, E(t) = u_max (u_min / u_max)^(t / T), the f_j
+    log-spaced from f_min to f_max, S the peak of the sum over the samples t_k = k / rate."""
+    n = int(round(duration * rate)) + 1
+    t = np.arange(n) / rate
+    freqs = [f_min * (f_max / f_min) ** (j / (n_freq - 1)) for j in range(n_freq)] \
+        if n_freq > 1 else [f_min]
+    total = sum(np.sin(2.0 * math.pi * f * t) for f in freqs)
+    return t, u_max * (u_min / u_max) ** (t / t[-1]) * total / np.abs(total).max()
+
+
+def plants_response(t, u, plants, h0s=None, x0s=None, rtol=1e-12, atol=1e-12):
+    """x (n_plants, n) of (1a)-(1b) from (x0, h0) (default rest) for the voltage ``u`` linear
+    between the samples ``t``, every plant in one ``solve_ivp`` (DOP853): u_dot is constant
+    on each interval, so each interval is integrated on its own (the kinks at the samples
+    are the intervals' ends), in blocks of intervals with the state carried over."""
+    m = len(plants)
+    state = np.zeros(2 * m)
+    if h0s is not None:
+        state[1::2] = h0s
+    if x0s is not None:
+        state[0::2] = x0s
+    out = np.empty((m, t.size))
+    out[:, 0] = state[0::2]
+
+    def rhs(tt, w, k, slope):
+        dw = np.empty_like(w)
+        uu = u[k] + slope * (tt - t[k])
+        for j, p in enumerate(plants):
+            x, h = w[2 * j], w[2 * j + 1]
+            dw[2 * j] = (p.d_p * uu - h - x) / p.tau                              # (1b)
+            dw[2 * j + 1] = bouc_wen_f(h, slope, p)                               # (1a)
+        return dw
+
+    for k in range(t.size - 1):
+        slope = (u[k + 1] - u[k]) / (t[k + 1] - t[k])
+        sol = solve_ivp(rhs, (t[k], t[k + 1]), state, method="DOP853", rtol=rtol, atol=atol,
+                        args=(k, slope))
+        state = sol.y[:, -1]
+        out[:, k + 1] = state[0::2]
+    return out
+
+
+def spring_press_compliance(x, x_m, s_a, k_r, g_r, noise):
+    """hand.calibrate's step (2) (docs/hand.md 10): the tip y = x - s_a F + n against a
+    spring, F = max(0, k_r (x - g_r) / (1 + k_r s_a)) (H3'); the spring's force from the
+    reading F_r = k_r (y - g_r); over the pressing samples (F_r > 0.2 max F_r) the least
+    squares s_a_hat = sum (x_m - y) F_r / sum F_r^2 of (H1). Returns (s_a_hat, y)."""
+    F = np.maximum(0.0, k_r * (x - g_r) / (1.0 + k_r * s_a))
+    y = x - s_a * F + noise
+    F_r = k_r * (y - g_r)
+    use = F_r > 0.2 * F_r.max()
+    return float(np.sum((x_m[use] - y[use]) * F_r[use]) / np.sum(F_r[use] ** 2)), y
+
+
 # --- the generalized Bouc-Wen plant sampled (docs/models.md, "Generalized Bouc-Wen") ------
 
 def gbw_jump_ode(h0, u0, u1, g, rtol=1e-13, atol=1e-15):
