@@ -12,7 +12,8 @@ from docs/hand.md, nothing of the kernels). Here the same references with:
 * ``hand.monte_carlo``: its table, row by row, against the draws made again from the
   documented process (``default_rng(seed)``: the stiffness log-uniform, the fingers uniform,
   then the noise seeds) and the reference grasp of each draw, its metrics by section 4's
-  definitions (``reference.grasp_metrics_reference``);
+  definitions (``reference.grasp_metrics_reference``); with ``calibrated=True`` (slow) the
+  grasp on the draw's ``calibrate``;
 * ``hand.calibrate``: each step against a reference run: the free-motion record (the
   documented excitation, the stage by ``solve_ivp``, the documented noise), the identified
   model's fit of it, and the spring press with its compliance by (H1)'s least squares.
@@ -184,6 +185,37 @@ def test_monte_carlo_rows_equal_the_reference_grasps_of_their_draws(condition):
         assert not row["false_contact"] and all(d["mode"] == 2 for d in ref.d)
     # the draws differ (the rows are not one grasp twice)
     assert abs(k[0] - k[1]) > 0.01 * K0 and np.ptp(table["max_force_error_pct"]) > 0.0
+
+
+@pytest.mark.slow
+def test_calibrated_monte_carlo_row_equals_the_reference_grasp_on_its_calibration():
+    # monte_carlo(calibrated=True): each draw's fingers calibrated (hand.calibrate, the
+    # default compliance, the draw's noise seed as calibrate's seed; covered step by step
+    # below), then the grasp on the identified models and the calibrated compliance
+    seed = 4
+    table = pl.hand.monte_carlo(1, seed=seed, workers=1, calibrated=True, **BRIEF)
+    k, fingers, seeds = monte_carlo_draws(1, seed)
+    stages = [pl.PlantParams(*row) for row in fingers[0]]
+    cal = pl.hand.calibrate(stages, seed=int(seeds[0]))
+    base = pl.hand.grasp(**BRIEF).settings
+    s = dict(base, fingers=[p._asdict() for p in stages],
+             models=[p._asdict() for p in cal.models], object_stiffness_mN_per_um=k[0],
+             assumed_compliance_um_per_mN=cal.compliance_um_per_mN, seed=int(seeds[0]))
+    n_rec = int(round(s["t_end"] / s["dt"])) + 1
+    noise = np.random.default_rng(int(seeds[0])).standard_normal((n_rec, 3)) * s["noise_um"]
+    ref = R.HandGraspReference(s, pl.Gains())
+    rec = ref.run(noise, n_rec - 1, TABLEAU)
+    m = R.grasp_metrics_reference(rec["t"], rec["force"], rec["object_xy"],
+                                  [d["t_det"] for d in ref.d], ref.t_all, s["force_mN"],
+                                  s["ramp_s"], s["release_s"], s["settle_window_s"])
+    row = table[0]
+    assert row["assumed_compliance_um_per_mN"] == cal.compliance_um_per_mN
+    for column, value in (("max_force_error_pct", max(m["force_error_pct"])),
+                          ("max_peak_force_mN", max(m["peak_force_mN"])),
+                          ("max_detection_delay_s", max(m["detection_delay_s"])),
+                          ("object_displacement_um", m["object_displacement_um"])):
+        assert row[column] == pytest.approx(value, rel=1e-6, abs=1e-9), column
+    assert bool(row["all_targets_met"]) == _targets(m, s)
 
 
 # --- hand.calibrate, step by step ----------------------------------------------------------
