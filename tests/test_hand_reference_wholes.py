@@ -91,8 +91,12 @@ TRACK = pl.Reference(amplitude=10.0, frequency=4.0, offset=5.0)
 TRACK_KW = dict(gaps_um=(8.0, 12.0, 30.0), friction_mN=1.0, t_end=0.25, release_s=0.2)
 
 
-def test_tracking_with_contact_equals_the_reference():
-    r, rec, ref = against_reference(track=TRACK, **TRACK_KW)
+@pytest.mark.parametrize("sampled", [False, True])
+def test_tracking_with_contact_equals_the_reference(sampled):
+    # sampled=True (3.6): the law on held samples, its rate held one sample late
+    extra = dict(sampled=True, delay_samples=1) if sampled else {}
+    r, rec, ref = against_reference(track=TRACK, **TRACK_KW, **extra)
+    assert ref.sampled == sampled
     np.testing.assert_array_equal(r.t, rec["t"])
     np.testing.assert_array_equal(r.mode, rec["mode"])
     for key in ("y", "u", "force", "force_hat", "object_xy"):
