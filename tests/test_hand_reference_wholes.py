@@ -72,8 +72,8 @@ def test_elastic_contact_grasp_equals_the_reference():
 
 def test_elastic_contact_on_the_realistic_digital_grasp_equals_the_reference():
     # a longer run than BRIEF: the finger at 30 µm touches at 62 ms but is detected only at
-    # 204 ms (the pushed object slides between two fingers at 120 deg, its force stays below
-    # what the detector sees), and the library does the same to the sample
+    # 204 ms (the trend-removed jump stays under its threshold while it presses with
+    # 1.3-1.6 mN, docs/hand.md 12), and the library does the same to the sample
     r, rec, ref = digital_modes_against_reference(object_damping=0.0, t_end=0.55,
                                                   release_s=0.4, settle_window_s=0.05)
     assert ref.c_ob == 0.0
