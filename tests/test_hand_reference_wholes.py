@@ -27,11 +27,8 @@ import math
 
 import numpy as np
 import pytest
-from scipy.integrate import solve_ivp
 
 import piezoloop as pl
-
-from piezoloop.integrate import DORMAND_PRINCE
 
 import reference as R
 from test_hand_reference_modes import (BRIEF, TABLEAU, _phases, assert_same_grasp,
