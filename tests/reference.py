@@ -945,13 +945,21 @@ class HandGraspReference:
         ``sampled=True`` (3.6): the controller on y_k held over the step (quantised by
           adc_step_um), the stage on the law's rate u_dot_k held (one sample late with
           delay_samples = 1).
+        the elastic contact, ``object_damping = 0`` (1.2): F_i = max(0, k_ob q_i /
+          (1 + k_ob s_a)) (H3'), no indentation state
+        tracking, ``grasp(reference=...)`` (its docstring): every finger's law tracks the
+          sine x_d = offset + a sin(2 pi f t + phase) (``reference_signal``) instead of the
+          generator; no detection, no grasp (the modes stay 0, the release's switch to 2
+          changes nothing), the contact and the object still act
     ``settings`` and ``gains``: those of the ``HandResult`` to compare with; ``profile``:
     t -> (F_d, F_d') in mN, mN/s, the reference's own form of a signal ``force_mN`` (default
     the constant ``settings["force_mN"]``); ``push``: t -> P in mN along ``push_dir_deg``
-    (default none).
+    (default none); ``track``: the tracked sine (amplitude, frequency, offset, phase, as
+    ``pl.Reference``), none for a grasp.
     """
 
-    def __init__(self, settings, gains, profile=None, push=None, push_dir_deg=0.0):
+    def __init__(self, settings, gains, profile=None, push=None, push_dir_deg=0.0,
+                 track=None):
         s = settings
         ns = lambda d: type("P", (), dict(d))    # noqa: E731
         self.fingers = [ns(f) for f in s["fingers"]]
@@ -1005,6 +1013,7 @@ class HandGraspReference:
         self.k_est = 0.0
         self.snap = None
         self.felt = False       # adapt_stiffness has set the loop's gain
+        self.track = track
 
     # z per finger [x, h, x_hat, h_hat, u, xi, r, r_dot, eta, x_m, h_m, delta], then
     # the object [p_x, p_y], the grip's translation [c_x, c_y], the object's velocity
@@ -1024,7 +1033,14 @@ class HandGraspReference:
         """F_i of (H3) for the free elongation ``x`` and the object in ``z``, mN."""
         o = 12 * i
         q = x - self.gaps[i] + z[36] * self.e[i][0] + z[37] * self.e[i][1]         # q_i
-        return max(0.0, (q - z[o + 11]) / self.s_a)
+        return self.contact_law(q, z[o + 11])
+
+    def contact_law(self, q, delta):
+        """F of (H3) for the free overlap ``q`` and the indentation ``delta``, or of (H3')
+        (the series springs) without object damping, mN."""
+        if self.c_ob == 0.0:
+            return max(0.0, self.k_ob * q / (1.0 + self.k_ob * self.s_a))          # (H3')
+        return max(0.0, (q - delta) / self.s_a)                                     # (H3)
 
     def outputs(self, t, z, noise):
         """(y, F, F_hat, F_cmd) of docs/hand.md (H1), (H3) and section 2 at the current modes."""
@@ -1098,8 +1114,8 @@ class HandGraspReference:
         fnet = [P * self.push_e[0], P * self.push_e[1]]                             # (H5)
         for i in range(3):
             q = xs[i] - self.gaps[i] + w[3] * self.e[i][0] + w[4] * self.e[i][1]
-            F = max(0.0, (q - w[i]) / self.s_a)                                     # (H3)
-            dw[i] = (F - self.k_ob * w[i]) / self.c_ob                              # (H4)
+            F = self.contact_law(q, w[i])                                           # (H3)
+            dw[i] = (F - self.k_ob * w[i]) / self.c_ob if self.c_ob > 0.0 else 0.0  # (H4)
             fnet[0] -= F * self.e[i][0]
             fnet[1] -= F * self.e[i][1]
         size = math.hypot(fnet[0], fnet[1])
@@ -1128,10 +1144,14 @@ class HandGraspReference:
             x, h, x_hat, h_hat, u, xi, r, r_dot, eta, x_m, h_m, delta = z[o:o + 12]
             y = ys[i]
             F_reg = F_mean if (self.share and all_in) else Fh[i]
-            r_ddot, eta_dot = self.generator(i, r, r_dot, eta, z[38:40], y, Fh[i], F_reg,
-                                             F_cmd, F_ff)
+            if self.track is None:
+                r_ddot, eta_dot = self.generator(i, r, r_dot, eta, z[38:40], y, Fh[i], F_reg,
+                                                 F_cmd, F_ff)
+                x_d = (r, r_dot, r_ddot)
+            else:                                    # tracking: the sine, r and eta rest
+                x_d, r_dot, r_ddot, eta_dot = reference_signal(t, self.track), 0.0, 0.0, 0.0
             mdl, fg = self.models[i], self.fingers[i]
-            u_dot = corrected_law_on(y, x_hat, h_hat, u, xi, r, r_dot, r_ddot, self.g, mdl)
+            u_dot = corrected_law_on(y, x_hat, h_hat, u, xi, *x_d, self.g, mdl)
             self.u_dot_law[i] = u_dot
             if self.hold is not None:
                 u_dot = self.hold[1][i]
@@ -1141,7 +1161,7 @@ class HandGraspReference:
             B = 1.0 / mdl.tau
             dz[o + 2] = (mdl.d_p * u - h_hat - x_hat) / mdl.tau - 2.0 * self.g.theta * inn
             dz[o + 3] = bouc_wen_f(h_hat, u_dot, mdl) + self.g.theta ** 2 / B * inn
-            dz[o + 4], dz[o + 5], dz[o + 6], dz[o + 7], dz[o + 8] = (u_dot, y - r, r_dot,
+            dz[o + 4], dz[o + 5], dz[o + 6], dz[o + 7], dz[o + 8] = (u_dot, y - x_d[0], r_dot,
                                                                      r_ddot, eta_dot)
             dz[o + 10] = bouc_wen_f(h_m, u_dot, mdl)                                # model copy
             dz[o + 9] = (mdl.d_p * u - h_m - x_m) / mdl.tau
@@ -1157,7 +1177,7 @@ class HandGraspReference:
             o, d, mdl = 12 * i, self.d[i], self.models[i]
             x_hat, u, x_m, h_m = z[o + 2], z[o + 4], z[o + 9], z[o + 10]
             y = ys[i]
-            if d["mode"] == 0:
+            if d["mode"] == 0 and self.track is None:
                 dd = x_m - y                                                        # deficit
                 phi = deficit_phi(x_m, h_m, u, mdl)
                 e = dd - phi @ d["theta"]
@@ -1203,7 +1223,8 @@ class HandGraspReference:
                 dF, dy = now[0] - self.snap[0], now[1] - self.snap[1]
                 self.k_est = (min(max(dF / dy, 0.2 * self.k_hat), self.k_hat)
                               if dy > 0.0 and dF > 0.0 else self.k_hat)
-        if self.t_all == math.inf and all(d["mode"] != 0 for d in self.d):
+        if (self.t_all == math.inf and self.track is None
+                and all(d["mode"] != 0 for d in self.d)):
             self.t_all = t
 
     def run(self, noise, n_steps, tableau, substeps=1):
@@ -1216,7 +1237,7 @@ class HandGraspReference:
         z = np.zeros(self.N)
         u_dot_prev = [0.0] * 3
         rec = dict(t=[], y=[], force=[], force_hat=[], force_cmd=[], object_xy=[], mode=[],
-                   grip=[])
+                   grip=[], u=[])
         for k in range(n_steps + 1):
             t = k * self.dt
             self.hold = None
@@ -1236,6 +1257,7 @@ class HandGraspReference:
             rec["object_xy"].append(z[36:38].copy())
             rec["grip"].append(z[38:40].copy())
             rec["mode"].append([d["mode"] for d in self.d])
+            rec["u"].append(z[[4, 16, 28]].copy())
             h = self.dt / substeps
             for j in range(substeps if k < n_steps else 0):
                 z = explicit_rk_step(lambda tt, zz: self.rhs(tt, zz, noise[k]), t + j * h, z,
@@ -1430,6 +1452,64 @@ def grasp_metrics_reference(t, force, obj, t_det, t_all, F_d, ramp, release, win
     out["contact_detected_s"] = list(t_det)
     out["grasp_start_s"] = t_all
     return out
+
+
+# --- the hand's calibration (docs/hand.md section 10, hand.calibrate's Notes) --------------
+
+def excitation_reference(duration, rate, u_max, u_min, f_min, f_max, n_freq):
+    """(t, u) of piezoloop.excite's identification voltage, from its formula:
+    u(t) = E(t) sum_j sin(2 pi f_j t) / S, E(t) = u_max (u_min / u_max)^(t / T), the f_j
+    log-spaced from f_min to f_max, S the peak of the sum over the samples t_k = k / rate."""
+    n = int(round(duration * rate)) + 1
+    t = np.arange(n) / rate
+    freqs = [f_min * (f_max / f_min) ** (j / (n_freq - 1)) for j in range(n_freq)] \
+        if n_freq > 1 else [f_min]
+    total = sum(np.sin(2.0 * math.pi * f * t) for f in freqs)
+    return t, u_max * (u_min / u_max) ** (t / t[-1]) * total / np.abs(total).max()
+
+
+def plants_response(t, u, plants, h0s=None, x0s=None, rtol=1e-12, atol=1e-12):
+    """x (n_plants, n) of (1a)-(1b) from (x0, h0) (default rest) for the voltage ``u`` linear
+    between the samples ``t``, every plant in one ``solve_ivp`` (DOP853): u_dot is constant
+    on each interval, so each interval is integrated on its own (the kinks at the samples
+    are the intervals' ends), in blocks of intervals with the state carried over."""
+    m = len(plants)
+    state = np.zeros(2 * m)
+    if h0s is not None:
+        state[1::2] = h0s
+    if x0s is not None:
+        state[0::2] = x0s
+    out = np.empty((m, t.size))
+    out[:, 0] = state[0::2]
+
+    def rhs(tt, w, k, slope):
+        dw = np.empty_like(w)
+        uu = u[k] + slope * (tt - t[k])
+        for j, p in enumerate(plants):
+            x, h = w[2 * j], w[2 * j + 1]
+            dw[2 * j] = (p.d_p * uu - h - x) / p.tau                              # (1b)
+            dw[2 * j + 1] = bouc_wen_f(h, slope, p)                               # (1a)
+        return dw
+
+    for k in range(t.size - 1):
+        slope = (u[k + 1] - u[k]) / (t[k + 1] - t[k])
+        sol = solve_ivp(rhs, (t[k], t[k + 1]), state, method="DOP853", rtol=rtol, atol=atol,
+                        args=(k, slope))
+        state = sol.y[:, -1]
+        out[:, k + 1] = state[0::2]
+    return out
+
+
+def spring_press_compliance(x, x_m, s_a, k_r, g_r, noise):
+    """hand.calibrate's step (2) (docs/hand.md 10): the tip y = x - s_a F + n against a
+    spring, F = max(0, k_r (x - g_r) / (1 + k_r s_a)) (H3'); the spring's force from the
+    reading F_r = k_r (y - g_r); over the pressing samples (F_r > 0.2 max F_r) the least
+    squares s_a_hat = sum (x_m - y) F_r / sum F_r^2 of (H1). Returns (s_a_hat, y)."""
+    F = np.maximum(0.0, k_r * (x - g_r) / (1.0 + k_r * s_a))
+    y = x - s_a * F + noise
+    F_r = k_r * (y - g_r)
+    use = F_r > 0.2 * F_r.max()
+    return float(np.sum((x_m[use] - y[use]) * F_r[use]) / np.sum(F_r[use] ** 2)), y
 
 
 # --- the generalized Bouc-Wen plant sampled (docs/models.md, "Generalized Bouc-Wen") ------
