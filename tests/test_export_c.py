@@ -267,6 +267,20 @@ def test_the_export_is_c99_with_the_interface_of_the_issue(tmp_path):
     assert "compensate" not in source and "@" not in source + header
 
 
+@pytest.mark.parametrize("kind, structure", [("corrected", codegen.DIGITAL_STRUCTURE),
+                                             ("feedforward-pi", codegen.BASELINE_STRUCTURE)])
+def test_the_structure_is_read_from_the_table_and_the_numbers_from_the_struct(tmp_path, kind,
+                                                                              structure):
+    _, c = export_c(_controller(kind), tmp_path)
+    step = c.read_text().split("piezoloop_controller_step(piezoloop_controller *pl_state")[1]
+    read = set(re.findall(r"PL_FIXED->(\w+)", step))
+    assert read and read <= set(structure)
+    assert not any(re.search(rf"pl_p->{name}\b", step) for name in structure)
+    # the gains and the model stay in c->p: changeable at run time
+    for name in ("kappa_1", "d_p") if kind == "corrected" else ("kp", "d_p"):
+        assert re.search(rf"pl_p->{name}\b", step) and f"PL_FIXED->{name}" not in step
+
+
 def test_export_refuses_what_is_not_a_controller(tmp_path):
     with pytest.raises(pl.PiezoloopError, match="Controller"):
         export_c(object(), tmp_path)

@@ -105,12 +105,20 @@ class Binding:
     ``fields`` are ``(name, first slot, slots or None for the rest, C type)``; ``ptr`` is
     the C expression of the struct pointer. A subscript ``a[BASE + offset]`` with BASE a
     module constant reads the field that starts at BASE (``ptr->name[offset]`` for an
-    array field); a constant subscript reads the field holding that slot.
+    array field); a constant subscript reads the field holding that slot. The scalar
+    fields named in ``fixed`` are read through ``fixed_ptr`` instead (the export's
+    structure flags, read from its constant table so that the compiler folds them).
     """
 
-    def __init__(self, ptr, fields):
+    def __init__(self, ptr, fields, fixed=(), fixed_ptr=None):
         self.ptr = ptr
         self.fields = list(fields)
+        self.fixed = frozenset(fixed)
+        self.fixed_ptr = fixed_ptr
+        unknown = self.fixed - {f[0] for f in self.fields if f[2] == 1}
+        if unknown or (self.fixed and not fixed_ptr):
+            raise ValueError(f"fixed fields {sorted(unknown)} are not scalar fields "
+                             "(or no fixed_ptr)")
 
     def at_base(self, base):
         for name, start, n, ctype in self.fields:
@@ -359,7 +367,7 @@ class Translator:
                 raise fn.error(node, f"slot {slot} of {node.value.id} has no field")
             name, start, n, ctype = hit
             if n == 1:
-                return f"{b.ptr}->{name}", ctype
+                return f"{b.fixed_ptr if name in b.fixed else b.ptr}->{name}", ctype
             return f"{b.ptr}->{name}[{slot - start}]", ctype
         terms = self._terms(node.slice)
         for i, (sign, term) in enumerate(terms):

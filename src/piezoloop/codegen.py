@@ -135,6 +135,17 @@ BASELINE_FIELDS = (
 BASELINE_INITIAL = (("init_h_hat", BK.BS_H_FF, "compensator's h at reset, um"),
                     ("init_u", BK.BS_U, "voltage at reset, V"))
 
+DIGITAL_STRUCTURE = ("delay", "obs_command", "no_freeze", "law", "preview", "notch",
+                     "midpoint", "rot", "im_n")
+BASELINE_STRUCTURE = ("use_ff", "use_pi", "use_notch", "anti_windup", "delay", "lead", "rot")
+"""The fields that are the kind's structure, not its numbers: the options it was built
+with (which law, which blocks, the delay, a one-sine reference). The step reads them
+from the constant table, not from ``c->p``, so gcc folds them and drops the paths of
+the options not taken at every build (as ``-DPIEZOLOOP_CONST_PARAMS`` does for every
+constant): the feedforward's step 62-72 ns -> 47, the printed law as coded's 53 -> 48,
+the corrected law's 50 -> 46 at -O2 (docs/deploy.md). The gains, the model, the
+amplifier model and the reference stay in ``c->p``, changeable at run time."""
+
 _BLOCK = re.compile(r"/\*@BEGIN (\w+)@\*/\n(.*?)/\*@END \1@\*/\n", re.S)
 
 
@@ -218,14 +229,15 @@ def translated_step(family):
     from ._c_translate import Binding
 
     if family == "digital":
-        kernel, state, fields, ref = DK._controller_step, DIGITAL_STATE, DIGITAL_FIELDS, \
-            DK.CP_REF
+        kernel, state, fields, ref, fixed = (DK._controller_step, DIGITAL_STATE,
+                                             DIGITAL_FIELDS, DK.CP_REF, DIGITAL_STRUCTURE)
     else:
-        kernel, state, fields, ref = BK._baseline_step, BASELINE_STATE, BASELINE_FIELDS, \
-            BK.BP_REF
+        kernel, state, fields, ref, fixed = (BK._baseline_step, BASELINE_STATE,
+                                             BASELINE_FIELDS, BK.BP_REF, BASELINE_STRUCTURE)
     params = [(name, slot, n, "real") for name, slot, n, _ in fields] + [
         ("ref", ref, None, "real")]
-    bindings = {"cs": Binding("pl_state", state), "cp": Binding("pl_p", params)}
+    bindings = {"cs": Binding("pl_state", state),
+                "cp": Binding("pl_p", params, fixed=fixed, fixed_ptr="PL_FIXED")}
     public = ("piezoloop_controller_step", ["piezoloop_controller *pl_state"],
               ["    const piezoloop_params *pl_p = PL_PARAMS(pl_state);"], "piezoloop_real")
     return kernel, bindings, public
@@ -261,8 +273,11 @@ def render(controller):
     state0 = np.asarray(controller.state, dtype=float).copy()
     controller.state[:] = state
     decl, vals = [], []
+    structure = DIGITAL_STRUCTURE if family == "digital" else BASELINE_STRUCTURE
     for name, slot, n, comment in fields:
         spec = f"{name}[{n}]" if n > 1 else name
+        if name in structure:
+            comment += "; structure: compiled in, the step reads the table's"
         decl.append(f"    piezoloop_real {spec};  /* {comment} */")
         lits = [c_literal(v) for v in pack[slot:slot + n]]
         body = ", ".join(lits)
