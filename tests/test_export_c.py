@@ -416,14 +416,18 @@ def _old_compensate(w, h_ff, u_prev, d_p, A_bw, B_bw, G_bw):
 
 
 def _counting_compensate():
-    """compensate's Python source with a model_jump that counts its calls."""
+    """compensate's Python source with its moves (directed_jump, model_jump) counted."""
     calls = [0]
 
     def jump(*args):
         calls[0] += 1
         return DK.model_jump.py_func(*args)
+
+    def directed(*args):
+        calls[0] += 1
+        return BK.directed_jump.py_func(*args)
     f = BK.compensate.py_func
-    env = dict(f.__globals__, model_jump=jump, sgn=BK.sgn.py_func)
+    env = dict(f.__globals__, model_jump=jump, directed_jump=directed, sgn=BK.sgn.py_func)
     return types.FunctionType(f.__code__, env, f.__name__), calls
 
 

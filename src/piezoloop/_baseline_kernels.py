@@ -40,8 +40,8 @@ import math
 
 from numba import njit
 
-from ._digital_kernels import (SIG_SINES, amp_level, bw_jump, model_jump,  # noqa: F401
-                               signal_eval, sine_phase)
+from ._digital_kernels import (MODEL_SERIES_SHORT, SIG_SINES, _F2, _F3, _F4, _F5,  # noqa: F401
+                               amp_level, bw_jump, model_jump, signal_eval, sine_phase)
 from ._kernels import INLINE, JIT, sgn
 
 # --- baseline controller pack ----------------------------------------------------------
@@ -73,6 +73,36 @@ instead of evaluating it (for the sets of Table I h then moves by less than 1e-5
 
 
 @njit(**INLINE)
+def directed_jump(h, du, s, A_bw, B_bw, G_bw):
+    """:func:`model_jump` of ``h`` by ``du`` (V) where the move's direction ``s`` (+-1) is
+    known beforehand; its bits, whatever ``s``.
+
+    Notes
+    -----
+    For ``du s >= 0`` in one region (``sigma = sgn(h) != 0``, no crossing of h = 0) the
+    move is ``h + D (du phi(x))`` with ``D = A_bw - s k h``, ``k = B_bw + s sigma G_bw``,
+    ``x = (s k) du`` and ``phi(x) = (1 - e^(-x))/x`` summed as model_jump sums it for
+    ``|x| <= 2^-10``: the same bits, since ``(s A_bw - k h) (rho phi)`` of model_jump is
+    ``(s D) ((s du) phi)`` with exact signs, and ``du = 0`` gives ``h + D (0 phi) = h``.
+    Everything else (the other direction, h = 0, a longer move, a crossing, a NaN) is
+    model_jump's. Why: in the feedforward's step the direction is the compensator's,
+    decided before the move is known, so the move's own tests (``du == 0``, its sign),
+    which the PI's noise made unpredictable (0.5 mispredicted branches a sample on the
+    realistic run of feedforward-pi, callgrind's branch simulation), leave the chain.
+    """
+    sigma = sgn(h)
+    kappa = s * (B_bw + s * sigma * G_bw)
+    x = kappa * du
+    if sigma != 0.0 and du * s >= 0.0 and abs(x) <= MODEL_SERIES_SHORT:
+        x2 = x * x
+        h_end = h + (A_bw - kappa * h) * (du * ((1.0 - x * _F2) + x2 * ((_F3 - x * _F4)
+                                                                         + x2 * _F5)))
+        if h_end * sigma > 0.0:
+            return h_end
+    return model_jump(h, du, A_bw, B_bw, G_bw)
+
+
+@njit(**INLINE)
 def compensate(w, h_ff, u_prev, d_p, A_bw, B_bw, G_bw):
     """Voltage ``u`` (V) with ``d_p u - bw_jump(h_ff, u - u_prev) = w`` (µm): the inverse
     multiplicative compensator, exactly in the sampled loop.
@@ -97,20 +127,25 @@ def compensate(w, h_ff, u_prev, d_p, A_bw, B_bw, G_bw):
     converges. Where the slope is not positive (set 4 at ``h = 0``) the iteration is capped
     and the last iterate returned.
 
-    (1) First guess: the move's Taylor polynomial to second order inverted, from
-    ``g(0) = -r``, ``g'(0)`` and ``g''(0) = s k (A_bw - s k h_ff)`` (``k = B_bw + s sgn(h_ff)
-    G_bw``, the region's rate of (1a)): ``du_1 = r / g'(0)``, ``du = du_1 - g''(0) du_1^2 /
-    (2 g'(0))``. Its residual is third order in the move (about 1e-11 µm for the 0.01 V of
-    a sample of the realistic run, against 3e-7 µm for ``du_1`` alone, which was the old
-    iteration's second iterate).
-    (2) Newton's steps until ``|g| <= NEWTON_TOL_UM max(1, |w|)``, or until a step ``d``
+    (1) First guess: the move's Taylor polynomial to third order inverted. Inside one
+    region (1a) moves h by ``h(du) = h_ff + D (1 - e^(-kappa du)) / kappa`` with ``D =
+    A_bw - s k h_ff`` (the slope dh/du at du = 0) and ``kappa = s k`` (``k = B_bw + s
+    sgn(h_ff) G_bw``, the region's rate), so ``r = S du + a_2 du^2 + a_3 du^3 + ...`` with
+    ``S = d_p - D = g'(0)``, ``a_2 = D kappa / 2``, ``a_3 = -D kappa^2 / 6``; the series
+    reverted: ``du = t - c_2 t^2 + c_3 t^3``, ``t = r / S``, ``c_2 = a_2 / S``, ``c_3 = (2
+    a_2^2 - S a_3) / S^2 = kappa^2 D (3 D + S) / (6 S^2)``. Its residual is fourth order in
+    the move: within the tolerance at once on all but 3 (feedforward) and 19
+    (feedforward-pi) of the 100 001 samples of the realistic run of set 1, where the
+    second-order guess (without ``c_3``) left 3 177 and 16 659 to a Newton step (the PI's
+    noise makes larger moves; docs/deploy.md).
+    (2) The guess's residual, from the move (1a) of ``h_ff`` by ``du``, whose direction
+    is known: :func:`directed_jump` (model_jump's bits).
+    (3) Newton's steps until ``|g| <= NEWTON_TOL_UM max(1, |w|)``, or until a step ``d``
     whose residual is bounded below that: ``|g(du - d)| <= max|g''| d^2 / 2`` (Taylor; ``g'``
     is Lipschitz across h = 0 too) with ``|g''| = |k| |dh/du| <= K (|A_bw| + K (|h| + 1))``,
     ``K = |B_bw| + |G_bw|``, for ``|d| <= NEWTON_STOP_DU`` (h stays within 1 µm of the
     iterate's); the stop takes half the tolerance, the rounding of ``u_prev + du`` the
-    rest. On the realistic run this is one evaluation of the move a sample (the old
-    iteration from ``du = 0`` made 2-3, the last one only to check the residual;
-    docs/deploy.md).
+    rest.
     """
     v_prev = d_p * u_prev - h_ff
     r = w - v_prev
@@ -118,7 +153,7 @@ def compensate(w, h_ff, u_prev, d_p, A_bw, B_bw, G_bw):
         return u_prev
     s = 1.0 if r > 0.0 else -1.0
     tol = NEWTON_TOL_UM * max(1.0, abs(w))
-    # (1) the first guess, second order in the move
+    # (1) the first guess, third order in the move
     sigma = sgn(h_ff)
     if sigma == 0.0:
         sigma = sgn(s * A_bw)
@@ -129,13 +164,16 @@ def compensate(w, h_ff, u_prev, d_p, A_bw, B_bw, G_bw):
     if slope_0 > 1e-9:
         inv_0 = 1.0 / slope_0
         du_1 = r * inv_0
-        du = du_1 - (0.5 * s * k * dh_0 * inv_0) * (du_1 * du_1)
+        kappa = s * k
+        c_2 = 0.5 * kappa * dh_0 * inv_0
+        c_3 = (kappa * kappa) * dh_0 * (3.0 * dh_0 + slope_0) * (inv_0 * inv_0) * (1.0 / 6.0)
+        du = du_1 - (du_1 * du_1) * (c_2 - c_3 * du_1)
         if not du * s > 0.0:          # (a NaN, or the other side: from 0 as before)
             du = 0.0
-    K = abs(B_bw) + abs(G_bw)
-    # (2) Newton's steps, stopped on the residual or on its bound
+    # (2) the move to the guess, whose direction is s
+    h = directed_jump(h_ff, du, s, A_bw, B_bw, G_bw)
+    # (3) Newton's steps, stopped on the residual or on its bound
     for _ in range(NEWTON_ITERATIONS):
-        h = model_jump(h_ff, du, A_bw, B_bw, G_bw)
         g = d_p * (u_prev + du) - h - w
         if abs(g) <= tol:
             break
@@ -147,10 +185,12 @@ def compensate(w, h_ff, u_prev, d_p, A_bw, B_bw, G_bw):
         if du_new * s < 0.0:          # stay on the side of the move
             du_new = 0.5 * du
         elif abs(d) <= NEWTON_STOP_DU and slope > 1e-9:
+            K = abs(B_bw) + abs(G_bw)
             curv = K * (abs(A_bw) + K * (abs(h) + 1.0))
             if curv * (d * d) <= tol:
                 return u_prev + du_new
         du = du_new
+        h = model_jump(h_ff, du, A_bw, B_bw, G_bw)
     return u_prev + du
 
 
@@ -252,6 +292,7 @@ def _baseline_step(cs, cp, y, u_applied):
     fault = not (y >= cp[BP_Y_MIN] and y <= cp[BP_Y_MAX] and math.isfinite(w_ff)
                  and math.isfinite(y_d))
     u, w, c, sat = cs[BS_U], cs[BS_W], cs[BS_C], cs[BS_SAT]
+    s_ff = 1.0
     if not fault:
         # (2) PI (and notch)
         c = 0.0
@@ -269,6 +310,8 @@ def _baseline_step(cs, cp, y, u_applied):
         # (3) the command
         if use_ff:
             w = w_ff + c
+            # the direction of the compensator's move (its s), for the model's jump below
+            s_ff = 1.0 if w - (d_p * cs[BS_LEVEL] - cs[BS_H_FF]) > 0.0 else -1.0
             u_new = compensate(w, cs[BS_H_FF], cs[BS_LEVEL], d_p, cp[BP_A_BW], cp[BP_B_BW],
                                cp[BP_G_BW])
         else:
@@ -295,8 +338,8 @@ def _baseline_step(cs, cp, y, u_applied):
     # the compensator's model follows the level its command will produce
     level = amp_level(u, cs[BS_LEVEL], u_min, u_max, cp[BP_DAC_Q], cp[BP_STEP_CLAMP])
     if use_ff:
-        cs[BS_H_FF] = model_jump(cs[BS_H_FF], level - cs[BS_LEVEL], cp[BP_A_BW], cp[BP_B_BW],
-                                 cp[BP_G_BW])
+        cs[BS_H_FF] = directed_jump(cs[BS_H_FF], level - cs[BS_LEVEL], s_ff, cp[BP_A_BW],
+                                    cp[BP_B_BW], cp[BP_G_BW])
     cs[BS_LEVEL] = level
     cs[BS_U_DOT] = (u - cs[BS_U]) / Ts
     cs[BS_U] = u
@@ -308,7 +351,7 @@ def _baseline_step(cs, cp, y, u_applied):
     return u
 
 
-__all__ = ["baseline_step", "compensate"]
+__all__ = ["baseline_step", "compensate", "directed_jump"]
 
 
 # Last step of the import: drop this module's cached kernels if its sources changed.

@@ -193,7 +193,7 @@ def translated_functions(family):
     if family == "digital":
         return [K.sgn, K._h_seen, K._dither_weight_partials, K.dither_wave_partials,
                 K.published_law, K.corrected_law] + common[1:]
-    return common + [BK.compensate]
+    return common + [BK.directed_jump, BK.compensate]
 
 
 DIGITAL_STATE = (("x_hat", DK.CS_X_HAT, 1, "real"), ("h_hat", DK.CS_H_HAT, 1, "real"),
