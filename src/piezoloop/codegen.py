@@ -142,9 +142,10 @@ BASELINE_STRUCTURE = ("use_ff", "use_pi", "use_notch", "anti_windup", "delay", "
 with (which law, which blocks, the delay, a one-sine reference). The step reads them
 from the constant table, not from ``c->p``, so gcc folds them and drops the paths of
 the options not taken at every build (as ``-DPIEZOLOOP_CONST_PARAMS`` does for every
-constant): the feedforward's step 62-72 ns -> 47, the printed law as coded's 53 -> 48,
-the corrected law's 50 -> 46 at -O2 (docs/deploy.md). The gains, the model, the
-amplifier model and the reference stay in ``c->p``, changeable at run time."""
+constant): 13-36 % fewer instructions a step for every kind, the feedforward's step 45.8
+against 60.0 ns, the printed law as coded's 46.2 against 51.7 at -O2 (docs/deploy.md,
+"The cost"). The gains, the model, the amplifier model and the reference stay in
+``c->p``, changeable at run time."""
 
 _BLOCK = re.compile(r"/\*@BEGIN (\w+)@\*/\n(.*?)/\*@END \1@\*/\n", re.S)
 
@@ -248,7 +249,9 @@ def _not_called(family, pack):
     without the feedforward (``pi``, ``pi-notch``). gcc inlines it into the step (one call
     site), where its registers slowed the PI's path by 6 ns of 42 (benchmarks/export_c.py,
     docs/deploy.md); kept out of line, the PI step is as before. The feedforward kinds let
-    gcc inline it (3 ns faster than out of line)."""
+    gcc inline it (3 ns faster than out of line). Since the structure is compiled in
+    (:data:`BASELINE_STRUCTURE`) gcc drops the PI step's call at -O2 anyway; this keeps
+    the PI's step lean where the compiler does not fold the flags (-O0, other compilers)."""
     if family == "baseline" and pack[BK.BP_USE_FF] == 0.0:
         return ("compensate",)
     return ()
