@@ -432,6 +432,32 @@ def _counting_compensate():
 
 
 @pytest.mark.parametrize("set_number", [1, 2, 3])
+def test_directed_jump_has_the_bits_of_model_jump_in_either_direction(set_number):
+    """directed_jump(h, du, s) is model_jump(h, du) bit for bit, for the direction given
+    right (its short path), wrong (model_jump's), du = 0 (h itself), h = 0, moves beyond
+    the short path and across h = 0 (the fallback)."""
+    p = pl.TABLE_I[set_number]
+    f = BK.directed_jump.py_func
+    directed = types.FunctionType(f.__code__, dict(f.__globals__, sgn=BK.sgn.py_func,
+                                                   model_jump=DK.model_jump.py_func))
+    rng = np.random.default_rng(10 + set_number)
+    h_max = p.A_bw / (p.B_bw + abs(p.G_bw))
+    short = 0
+    for _ in range(3000):
+        h = float(rng.uniform(-0.9, 0.9) * min(h_max, 60.0)) * float(rng.choice([1.0, 1e-6]))
+        du = float(rng.choice([0.0, -0.0, 1e-9, 4.6e-3, 0.02, 0.3, 5.0])) * float(
+            rng.choice([1.0, -1.0])) * float(rng.uniform(0.5, 1.0))
+        if rng.uniform() < 0.02:
+            h = 0.0
+        for s in (1.0, -1.0):
+            want = DK.model_jump.py_func(h, du, p.A_bw, p.B_bw, p.G_bw)
+            got = directed(h, du, s, p.A_bw, p.B_bw, p.G_bw)
+            assert _bits(got) == _bits(want), (h, du, s, got, want)
+            short += du * s > 0.0 and abs(du) < 0.03
+    assert short > 1000          # the short path was taken, not only the fallback
+
+
+@pytest.mark.parametrize("set_number", [1, 2, 3])
 def test_compensate_solves_its_equation_with_one_evaluation_a_sample(set_number):
     """On moves of a sample's size (|w - v_prev| <= 0.01 µm: the realistic run's 99th
     percentile is 0.0068 µm for the feedforward, 0.022 µm with the PI) from states across
