@@ -267,6 +267,20 @@ def test_the_export_is_c99_with_the_interface_of_the_issue(tmp_path):
     assert "compensate" not in source and "@" not in source + header
 
 
+@pytest.mark.parametrize("kind, structure", [("corrected", codegen.DIGITAL_STRUCTURE),
+                                             ("feedforward-pi", codegen.BASELINE_STRUCTURE)])
+def test_the_structure_is_read_from_the_table_and_the_numbers_from_the_struct(tmp_path, kind,
+                                                                              structure):
+    _, c = export_c(_controller(kind), tmp_path)
+    step = c.read_text().split("piezoloop_controller_step(piezoloop_controller *pl_state")[1]
+    read = set(re.findall(r"PL_FIXED->(\w+)", step))
+    assert read and read <= set(structure)
+    assert not any(re.search(rf"pl_p->{name}\b", step) for name in structure)
+    # the gains and the model stay in c->p: changeable at run time
+    for name in ("kappa_1", "d_p") if kind == "corrected" else ("kp", "d_p"):
+        assert re.search(rf"pl_p->{name}\b", step) and f"PL_FIXED->{name}" not in step
+
+
 def test_export_refuses_what_is_not_a_controller(tmp_path):
     with pytest.raises(pl.PiezoloopError, match="Controller"):
         export_c(object(), tmp_path)
@@ -402,15 +416,45 @@ def _old_compensate(w, h_ff, u_prev, d_p, A_bw, B_bw, G_bw):
 
 
 def _counting_compensate():
-    """compensate's Python source with a model_jump that counts its calls."""
+    """compensate's Python source with its moves (directed_jump, model_jump) counted."""
     calls = [0]
 
     def jump(*args):
         calls[0] += 1
         return DK.model_jump.py_func(*args)
+
+    def directed(*args):
+        calls[0] += 1
+        return BK.directed_jump.py_func(*args)
     f = BK.compensate.py_func
-    env = dict(f.__globals__, model_jump=jump, sgn=BK.sgn.py_func)
+    env = dict(f.__globals__, model_jump=jump, directed_jump=directed, sgn=BK.sgn.py_func)
     return types.FunctionType(f.__code__, env, f.__name__), calls
+
+
+@pytest.mark.parametrize("set_number", [1, 2, 3])
+def test_directed_jump_has_the_bits_of_model_jump_in_either_direction(set_number):
+    """directed_jump(h, du, s) is model_jump(h, du) bit for bit, for the direction given
+    right (its short path), wrong (model_jump's), du = 0 (h itself), h = 0, moves beyond
+    the short path and across h = 0 (the fallback)."""
+    p = pl.TABLE_I[set_number]
+    f = BK.directed_jump.py_func
+    directed = types.FunctionType(f.__code__, dict(f.__globals__, sgn=BK.sgn.py_func,
+                                                   model_jump=DK.model_jump.py_func))
+    rng = np.random.default_rng(10 + set_number)
+    h_max = p.A_bw / (p.B_bw + abs(p.G_bw))
+    short = 0
+    for _ in range(3000):
+        h = float(rng.uniform(-0.9, 0.9) * min(h_max, 60.0)) * float(rng.choice([1.0, 1e-6]))
+        du = float(rng.choice([0.0, -0.0, 1e-9, 4.6e-3, 0.02, 0.3, 5.0])) * float(
+            rng.choice([1.0, -1.0])) * float(rng.uniform(0.5, 1.0))
+        if rng.uniform() < 0.02:
+            h = 0.0
+        for s in (1.0, -1.0):
+            want = DK.model_jump.py_func(h, du, p.A_bw, p.B_bw, p.G_bw)
+            got = directed(h, du, s, p.A_bw, p.B_bw, p.G_bw)
+            assert _bits(got) == _bits(want), (h, du, s, got, want)
+            short += du * s > 0.0 and abs(du) < 0.03
+    assert short > 1000          # the short path was taken, not only the fallback
 
 
 @pytest.mark.parametrize("set_number", [1, 2, 3])
