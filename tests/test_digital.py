@@ -288,6 +288,17 @@ def test_a_signal_reference_drives_the_digital_loop():
 
 # --- sensor and amplifier --------------------------------------------------------------
 
+def test_the_compiled_converter_clips_far_out_of_range_values_to_the_right_rail():
+    # numba's math.floor returns an int64: a value beyond 2^63 codes wrapped to -2^63 and
+    # read as the bottom rail (1e19 V -> -100 V) until the value was clipped first
+    from piezoloop import _digital_kernels as DK
+    q = 200.0 / 2 ** 16
+    for v in (150.0, 1e15, 1e19, 1e300, math.inf, -1e19, -1e300, -math.inf, 42.123):
+        assert DK.quantise(v, -100.0, 100.0, q) == DK.quantise.py_func(v, -100.0, 100.0, q)
+    assert DK.quantise(1e300, -100.0, 100.0, q) == 100.0 - q
+    assert DK.amp_level(1e300, 0.0, -100.0, 100.0, q, 1e9) == 100.0 - q
+
+
 def test_sensor_quantises_clips_and_seeds_its_noise():
     s = pl.Sensor(bits=16, range_um=(-100.0, 100.0))
     q = 200.0 / 2 ** 16

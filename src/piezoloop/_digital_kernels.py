@@ -334,10 +334,13 @@ def quantise(value, lo, hi, q):
 
     The codes are n = 0 ... (hi - lo)/q - 1 (a ``bits``-bit converter over
     [lo, hi] has q = (hi - lo) / 2^bits), so the top level is hi - q.
+    The value is clipped before it is rounded: numba's ``math.floor`` returns an int64,
+    which wraps to -2^63 beyond 2^63 codes (a command of 1e19 V read as the bottom rail).
     """
     if q > 0.0:
+        v = min(max(value, lo), hi)
         n_max = math.floor((hi - lo) / q + 0.5) - 1.0
-        n = math.floor((value - lo) / q + 0.5)
+        n = math.floor((v - lo) / q + 0.5)
         n = min(max(n, 0.0), n_max)
         return lo + n * q
     return min(max(value, lo), hi)
