@@ -24,6 +24,7 @@ from piezoloop import _kernels as K
 from piezoloop.integrate import DORMAND_PRINCE, FIXED_SOLVERS
 
 import reference as R
+from driver_helpers import integrate_fixed
 
 LAWS = ("corrected", "published", "open-loop")
 
@@ -109,7 +110,7 @@ def test_integrate_fixed_gives_the_bits_of_rk_step(controller, solver, kernel):
     n_steps, dt = 60, 1e-4
     z0 = sc.initial.to_state()
     rec_t, rec_z, rec_o = np.empty(n_steps + 1), np.empty((n_steps + 1, 6)), np.empty((n_steps + 1, 5))
-    n, status, _ = kernel(K.integrate_fixed)(z0, 0.0, dt, n_steps, 1, *tab.stages, P,
+    n, status, _ = integrate_fixed(kernel)(z0, 0.0, dt, n_steps, 1, *tab.stages, P,
                                              sc.law, 1e6, rec_t, rec_z, rec_o, np.empty(6), 0)
     assert n == n_steps + 1 and status == K.STATUS_OK
     slow = _slow_fixed(z0, dt, n_steps, tab, P, sc.law)
@@ -124,7 +125,7 @@ def test_integrate_fixed_decimated_record_is_a_subset(kernel):
     dec = [np.empty(5), np.empty((5, 6)), np.empty((5, 5))]
     K.integrate_fixed(z0, 0.0, 1e-4, 40, 1, *tab.stages, P, sc.law, 1e6, *full, np.empty(6),
                       0)
-    kernel(K.integrate_fixed)(z0, 0.0, 1e-4, 40, 10, *tab.stages, P, sc.law, 1e6, *dec,
+    integrate_fixed(kernel)(z0, 0.0, 1e-4, 40, 10, *tab.stages, P, sc.law, 1e6, *dec,
                               np.empty(6), 0)
     for a, b in zip(full, dec):
         np.testing.assert_array_equal(a[::10], b)

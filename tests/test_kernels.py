@@ -12,6 +12,7 @@ from hypothesis import given
 from hypothesis import strategies as st
 
 import reference as ref_impl
+from driver_helpers import _fixed_py, integrate_fixed
 from piezoloop import _kernels as K
 from piezoloop.integrate import CLASSIC_RK4, DORMAND_PRINCE, FIXED_SOLVERS
 from piezoloop.params import TABLE_I, Disturbance, Gains, InitialConditions, PlantParams, Reference
@@ -185,7 +186,7 @@ def test_integrate_fixed_matches_python_driver_on_reference_rhs(kernel):
     scen = scenario_for(TABLE_I[2], TABLE_I[2], "corrected", Gains(), Reference(),
                         Disturbance(30.0, 0, 0, 0, 0, 25.0, 1.0, 0))
     dt, n_steps = 1e-4, 40
-    n, status, t_end, rec_t, rec_z, rec_o, z_end = _fixed_run(kernel(K.integrate_fixed), scen,
+    n, status, t_end, rec_t, rec_z, rec_o, z_end = _fixed_run(integrate_fixed(kernel), scen,
                                                               dt, n_steps, every=4)
     assert status == K.STATUS_OK and n == n_steps // 4 + 1
     assert t_end == pytest.approx(n_steps * dt, rel=1e-14)
@@ -210,7 +211,7 @@ def test_integrate_fixed_compiled_equals_py_func():
     scen = scenario_for(TABLE_I[1], TABLE_I[1], "corrected", Gains(), Reference(),
                         Disturbance())
     a = _fixed_run(K.integrate_fixed, scen, 1e-4, 300, every=3)
-    b = _fixed_run(K.integrate_fixed.py_func, scen, 1e-4, 300, every=3)
+    b = _fixed_run(_fixed_py, scen, 1e-4, 300, every=3)
     assert a[:3] == b[:3]
     for x, y in zip(a[3:], b[3:]):
         np.testing.assert_allclose(x, y, rtol=1e-12, atol=1e-12, equal_nan=True)
@@ -316,7 +317,7 @@ def test_integrate_fixed_refuses_a_record_too_short(compiled):
     T = DORMAND_PRINCE
     sc = make_scenario(1, "corrected", "none")
     P = sc.loop()
-    f = K.integrate_fixed if compiled else K.integrate_fixed.py_func
+    f = K.integrate_fixed if compiled else _fixed_py
     n_steps = 10
     rec_t, rec_z, rec_o = np.empty(n_steps), np.empty((n_steps, K.N_STATE)), np.empty((n_steps, K.N_OUT))
     with pytest.raises(ValueError, match="record arrays"):

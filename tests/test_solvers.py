@@ -27,6 +27,13 @@ def _osc_update(s, t, z, mem, out):
 S.register(Oscillator, _osc_rhs, _osc_update)
 
 
+class OscillatorSummedFirst(NamedTuple):   # the same equations, the other stage order
+    w: float
+
+
+S.register(OscillatorSummedFirst, _osc_rhs, _osc_update, scale_after_sum=True)
+
+
 class Delayed(NamedTuple):         # x' = -g x_prev: a Simulink Memory block on x
     gain: float
 
@@ -147,6 +154,19 @@ def test_dopri_reports_a_blowup_and_h_max_bounds_the_step():
     Z, Y, acc, rej, st = _adaptive(Oscillator(1.0), np.array([1.0, 0.0]), np.array([0.0, 1.0]),
                                    np.zeros(1), 1, 1e-3, 1e-6, 1e-2)
     assert st == S.STATUS_OK and acc >= 100
+
+
+def test_both_stage_orders_are_the_same_method_to_rounding():
+    """``scale_after_sum`` changes only the rounding of the stages: the two orders agree to
+    a few ulps per step, far inside ode5's error, which both keep at the order's slope."""
+    a, b, c = S.ODE5
+    runs = [_fixed(cls(3.0), np.array([1.0, 0.0]), 2e-2, 100, 1, np.zeros(1), 1, a, b, c)
+            for cls in (Oscillator, OscillatorSummedFirst)]
+    (T, Z, _, st), (T2, Z2, _, st2) = runs
+    assert st == st2 == S.STATUS_OK and np.array_equal(T, T2)
+    err = np.max(np.abs(Z[:, 0] - np.cos(3.0 * T)))
+    assert np.max(np.abs(Z - Z2)) < 1e-13 < err
+    assert not np.array_equal(Z, Z2)     # the orders are two roundings, not one
 
 
 def test_a_record_class_registers_once():

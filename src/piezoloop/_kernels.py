@@ -45,6 +45,8 @@ from numba.extending import intrinsic, overload
 from llvmlite import ir
 
 from .integrate import RODAS4 as _RODAS4, RODAS5 as _RODAS5, RODAS5P as _RODAS5P
+from . import solvers
+from .solvers import check as _check, tableau_entry as _tableau_entry
 
 # The options (JIT, INLINE, ASSEMBLER: the two ways to inline) and sgn live in _jit.py,
 # and (1a) in the Bouc-Wen block's kernel module, which _kernels cannot import from
@@ -100,9 +102,9 @@ O_Y, O_Y_D, O_U, O_U_DOT, O_H_D = 0, 1, 2, 3, 4
 N_OUT = 5
 
 # --- integration status -------------------------------------------------------
-STATUS_OK, STATUS_NONFINITE, STATUS_BOUND, STATUS_STEP_COLLAPSE = 0, 1, 2, 3
-STATUS_MAX_STEPS = 4
-DBL_MAX = float(np.finfo(np.float64).max)
+# the generic drivers' codes (solvers.py), the same in every loop
+from .solvers import (DBL_MAX, STATUS_BOUND, STATUS_MAX_STEPS,  # noqa: E402
+                      STATUS_NONFINITE, STATUS_OK, STATUS_STEP_COLLAPSE)
 
 
 DITHER_ASYMMETRY = 0.5
@@ -828,18 +830,6 @@ def _plant_rates(z, u, u_dot, delta_x, delta_h, kind, pk, lay, dz):
     return plant_rate(kind, z, u, u_dot, delta_x, delta_h, pk, lay, dz)
 
 
-def _tableau_entry(a, s, j):
-    """``a[s, j]`` of a tableau given as an array or as a tuple of tuples."""
-    return a[s][j]
-
-
-@overload(_tableau_entry, inline="always")
-def _tableau_entry_overload(a, s, j):
-    if isinstance(a, types.Array):
-        return lambda a, s, j: a[s, j]
-    return lambda a, s, j: a[s][j]
-
-
 class GeneralPlant(NamedTuple):
     """A plant model of ``models.KINDS`` on the general path, through its registered rate.
 
@@ -1107,26 +1097,6 @@ def closed_loop_rhs(t, z, P, law, dz, out):
     out[O_H_D] = h_d
 
 
-@njit(**ASSEMBLER)
-def _check(z, bound):
-    """STATUS_OK, or why the state ``z`` is no longer a valid solution.
-
-    One branch-free pass while all is well (``|z_i| <= min(bound, DBL_MAX)``
-    is False for NaN and inf too, whatever ``bound``); the kind of failure is
-    found only after one: the two-pass check cost ode5 about 8 %.
-    """
-    lim = min(bound, DBL_MAX)
-    ok = True
-    for i in range(z.shape[0]):
-        ok &= abs(z[i]) <= lim
-    if ok:
-        return STATUS_OK
-    for i in range(z.shape[0]):
-        if not math.isfinite(z[i]):
-            return STATUS_NONFINITE
-    return STATUS_BOUND
-
-
 @njit(**JIT)
 def rk_step(t, z, dt, a, b, c, P, law, K, z_stage, z_new, out):
     """One explicit Runge-Kutta step (scipy's ``rk_step`` in tableau notation).
@@ -1180,87 +1150,51 @@ def _rk_stages(t, z, dt, a, c, P, law, K, z_stage):
         _rhs_row(t + c[s] * dt, z_stage, P, law, K, s)
 
 
+@njit(**ASSEMBLER)
+def _loop_rhs(P, t, z, law, K, s):
+    """The continuous loop's right-hand side for ``solvers``: the assembler into ``K[s]``."""
+    _rhs_row(t, z, P, law, K, s)
+
+
+@njit(**ASSEMBLER)
+def _loop_outputs(P, t, z, law, K, out):
+    """The recorded outputs (``O_*``) at a record time, from the assembler's values at
+    ``(t, z)``; its rates stay in ``K[0]``, the next step's first stage (True)."""
+    y_d, u, u_dot, h_d = _rhs_row(t, z, P, law, K, np.int64(0))
+    out[O_Y] = z[Z_X]
+    out[O_Y_D] = y_d
+    out[O_U] = u
+    out[O_U_DOT] = u_dot
+    out[O_H_D] = h_d
+    return True
+
+
+# The loop's record is a system of the generic drivers: args = the law code, no update
+# (no discrete memory), so f(t, z) of a record doubles as the next step's first stage;
+# the stages in this loop's own summation order (solvers.fixed, Notes: Section V's bits).
+solvers.register(Loop, _loop_rhs, outputs_impl=_loop_outputs, rows=True,
+                 scale_after_sum=True)
+
+
 @njit(**JIT)
 def integrate_fixed(z0, t0, dt, n_steps, record_every, a, b, c,
                     P, law, bound, rec_t, rec_z, rec_o, z_end, step0):
-    """Fixed-step explicit RK (ode5 with the Dormand-Prince tableau).
+    """Fixed-step explicit RK of the continuous loop: ``solvers.fixed`` on the record ``P``.
 
-    ``a, b, c`` is the tableau (``ButcherTableau.stages``: tuples for ode5, arrays
-    for the low-order controls).
-    Records ``z`` and the outputs at step 0 and every ``record_every`` steps
-    into ``rec_*`` (preallocated, ``n_steps // record_every + 1`` rows).
-    Step ``k`` ends at ``t0 + (step0 + k) dt``: a run continued from step
-    ``step0`` of another (``z0`` its state there, same ``t0``) lies on the
-    same time grid, bit for bit (``guard.integrate_fixed_chunked``). ``step0`` has no
-    default: an omitted argument is a numba type of its own (``omitted(default=0)``),
-    which compiled the driver once more for the callers that left it out.
+    The cached wrapper of the generic driver (see ``solvers``, "Why the wrapper lives in
+    the block's module"); ``P`` is the loop's record (:class:`Loop`), ``law`` its
+    ``LAW_*`` code. ``a, b, c`` is the tableau (``ButcherTableau.stages``: tuples for
+    ode5, arrays for the low-order controls). Records ``z`` and the outputs (``O_*``) at
+    step ``step0`` and every ``record_every`` steps into ``rec_*`` (preallocated,
+    ``n_steps // record_every + 1`` rows); step ``k`` ends at ``t0 + (step0 + k) dt``
+    (``guard.integrate_fixed_chunked`` continues a run bit for bit).
 
-    Returns
-    -------
-    n_rec : int
-        Rows of ``rec_*`` written.
-    status : int
-        ``STATUS_OK`` or why integration stopped.
-    t_end : float
-        Time reached (the failing step's end time on divergence); ``z_end``
-        holds the state there.
-
-    Notes
-    -----
-    Gives the bits of ``rk_step`` with ``closed_loop_rhs`` (the slow entry
-    points) at a fraction of the cost: the record is formed once, the
-    stages call the assembler ``_rhs_row``, and a recorded f(t, z) is reused
-    as the next step's first stage instead of being evaluated twice.
+    Returns ``(n_rec, status, t_end)``: rows written, ``STATUS_OK`` or why integration
+    stopped, the time reached (the failing step's end time on divergence); ``z_end``
+    holds the state there.
     """
-    # numba does not check bounds: a record too short would write past it
-    n_need = n_steps // record_every + 1
-    if (record_every < 1 or rec_t.shape[0] < n_need or rec_z.shape[0] < n_need
-            or rec_o.shape[0] < n_need):
-        raise ValueError("integrate_fixed: record arrays need n_steps // record_every + 1 rows")
-    n = z0.shape[0]
-    n_stages = len(b)
-    K = np.empty((n_stages, n))
-    z = z0.copy()
-    z_stage = np.empty(n)
-    t = t0 + step0 * dt
-    # (1) f(t0, z0): the first record and the first stage of step 1
-    y_d, u, u_dot, h_d = _rhs_row(t, z, P, law, K, np.int64(0))
-    _store(np.int64(0), t, z, y_d, u, u_dot, h_d, rec_t, rec_z, rec_o)
-    have_f = True
-    n_rec = np.int64(1)   # not the literal 1: see _rhs_row's row argument
-    status = _check(z, bound)
-    for step in range(1, n_steps + 1):
-        if status != STATUS_OK:
-            break
-        # (2) one step of the tableau
-        if not have_f:
-            _rhs_row(t, z, P, law, K, np.int64(0))
-        # the stages of _rk_stages, written out here: a call taking K, z and z_stage
-        # counted three references a step (six atomic operations), even inlined
-        for s in range(1, len(a)):
-            for i in range(n):
-                acc = 0.0
-                for j in range(s):
-                    acc += _tableau_entry(a, s, j) * K[j, i]
-                z_stage[i] = z[i] + dt * acc
-            _rhs_row(t + c[s] * dt, z_stage, P, law, K, s)
-        for i in range(n):
-            acc = 0.0
-            for j in range(n_stages):
-                acc += b[j] * K[j, i]
-            z[i] = z[i] + dt * acc
-        t = t0 + (step0 + step) * dt
-        have_f = False
-        status = _check(z, bound)
-        # (3) record; f(t, z) doubles as the next step's first stage
-        if status == STATUS_OK and step % record_every == 0:
-            y_d, u, u_dot, h_d = _rhs_row(t, z, P, law, K, np.int64(0))
-            have_f = True
-            _store(n_rec, t, z, y_d, u, u_dot, h_d, rec_t, rec_z, rec_o)
-            n_rec += 1
-    for i in range(n):
-        z_end[i] = z[i]
-    return n_rec, status, t
+    return solvers.fixed(P, z0, t0, dt, n_steps, record_every, law, a, b, c, bound,
+                         rec_t, rec_z, rec_o, z_end, step0)
 
 
 @njit(**JIT)

@@ -1,4 +1,4 @@
-"""Generic compiled solvers: one driver for every system that is a record (issue 16).
+"""Generic compiled solvers: one driver per method for every system that is a record (issue 16).
 
 A *system* is a ``typing.NamedTuple`` of its parameters (a record passed by value, its
 fields read by name: no slot constants). A block registers its equations once, for its
@@ -21,17 +21,28 @@ record class, with :func:`register`::
     def simulate_decay(s, z0, dt, n_steps, every, mem, n_out, a, b, c):
         return rk_fixed(s, z0, 0.0, dt, n_steps, every, mem, n_out, a, b, c)
 
-The drivers (:func:`rk_fixed`, any explicit tableau of ``integrate.FIXED_SOLVERS``, the
-``ode5`` of Simulink by default; :func:`dopri`, Dormand-Prince 5(4) with step control)
-call :func:`rhs` and :func:`update`, whose implementation numba picks at compile time
-from the record's class (an ``@overload`` per class), so a driver compiled for one
-system holds that system's equations and nothing else, and no call goes through a
-function pointer.
+The drivers (:func:`fixed`, any explicit tableau of ``integrate.FIXED_SOLVERS``, the
+``ode5`` of Simulink among them, and :func:`rk_fixed`, its allocating front; :func:`dopri`,
+Dormand-Prince 5(4) with step control) call :func:`rhs`, :func:`update` and
+:func:`outputs`, whose implementation numba picks at compile time from the record's class
+(an ``@overload`` per class), so a driver compiled for one system holds that system's
+equations and nothing else, and no call goes through a function pointer. The overloads
+carry LLVM's ``alwaysinline`` (``_jit.ASSEMBLER``): the registered functions are pasted
+into the stage loop, with no call and no reference count around their array arguments.
+
+``args`` is what the registered functions take besides the record and pass through the
+driver untouched: the letters' discrete memory (an array ``update`` writes and ``rhs``
+reads), the continuous loop's law code (``_kernels``).
 
 ``update`` is the *discrete* part of a loop, run once per accepted (major) step, as
-Simulink runs its Memory and Derivative blocks: it may write the array ``mem``, which
+Simulink runs its Memory and Derivative blocks: it may write the array ``args``, which
 ``rhs`` reads during the next step (a held previous-step value, a sampled input), and
 it writes the recorded outputs ``out`` (any algebraic signal: a command, an estimate).
+``outputs`` completes ``out`` at the recorded times only; a system whose outputs come
+with its right-hand side (the continuous loop's assembler returns the law's values)
+evaluates ``f(t, z)`` into ``K[0]`` there and returns True, and :func:`fixed` takes that
+row as the next step's first stage (first-same-as-last, valid because such a system
+registers no ``update`` that could change ``args``).
 
 **Why the wrapper lives in the block's module.** numba cannot cache a function that
 receives another compiled function as an argument ("dynamic globals"), and a driver
@@ -44,18 +55,25 @@ on these loops, and has no discrete-memory hook; ``numbakit-ode`` is unmaintaine
 
 Status codes are those of the continuous kernels: ``STATUS_OK`` (0),
 ``STATUS_NONFINITE`` (1, a non-finite state: the run stops and the rows after it are
-NaN), ``STATUS_STEP_COLLAPSE`` (3, :func:`dopri` only), ``STATUS_MAX_STEPS`` (4).
+not written), ``STATUS_BOUND`` (2, a state beyond ``bound``), ``STATUS_STEP_COLLAPSE``
+(3, :func:`dopri` only), ``STATUS_MAX_STEPS`` (4).
 """
+
+import math
 
 import numpy as np
 from numba import njit, types
 from numba.extending import overload
 
+from ._jit import ASSEMBLER
 from .integrate import DORMAND_PRINCE
 
-STATUS_OK, STATUS_NONFINITE, STATUS_STEP_COLLAPSE, STATUS_MAX_STEPS = 0, 1, 3, 4
+STATUS_OK, STATUS_NONFINITE, STATUS_BOUND, STATUS_STEP_COLLAPSE, STATUS_MAX_STEPS = \
+    0, 1, 2, 3, 4
+DBL_MAX = float(np.finfo(np.float64).max)
 
 _DRIVER = dict(cache=False, nogil=True)   # compiled into each block's cached wrapper
+_GLUE = dict(ASSEMBLER, cache=False)      # the per-record overloads: pasted by LLVM
 
 ODE5 = (np.ascontiguousarray(DORMAND_PRINCE.a), np.ascontiguousarray(DORMAND_PRINCE.b),
         np.ascontiguousarray(DORMAND_PRINCE.c))
@@ -67,14 +85,37 @@ _DP_C = np.ascontiguousarray(DORMAND_PRINCE.c)
 _DP_E = np.ascontiguousarray(DORMAND_PRINCE.e)
 
 
-def rhs(system, t, z, mem, dz):
-    """Write ``dz = f(t, z)`` of ``system`` (implemented per record class by :func:`register`)."""
-    raise NotImplementedError("solvers.rhs runs only in compiled code, on a registered record")
+# The Python bodies below are what a driver's ``.py_func`` (and ``NUMBA_DISABLE_JIT``)
+# runs: they call the registered (compiled) functions; compiled drivers take the
+# overloads of :func:`register` instead.
+
+def rhs(system, t, z, args, K, s):
+    """Write ``K[s] = f(t, z)`` of ``system`` (implemented per record class by
+    :func:`register`)."""
+    rhs_impl, _, _, rows, _ = _REGISTERED[type(system)]
+    if rows:
+        rhs_impl(system, t, z, args, K, s)
+    else:
+        rhs_impl(system, t, z, args, K[s])
 
 
-def update(system, t, z, mem, out):
-    """Discrete step after each accepted step: update ``mem``, write the outputs ``out``."""
-    raise NotImplementedError("solvers.update runs only in compiled code, on a registered record")
+def update(system, t, z, args, out):
+    """Discrete step after each accepted step: update ``args``, write the outputs ``out``."""
+    update_impl = _REGISTERED[type(system)][1]
+    if update_impl is not None:
+        update_impl(system, t, z, args, out)
+
+
+def outputs(system, t, z, args, K, out):
+    """At a recorded time: complete ``out``; True if it left ``f(t, z)`` in ``K[0]``."""
+    outputs_impl = _REGISTERED[type(system)][2]
+    return False if outputs_impl is None else outputs_impl(system, t, z, args, K, out)
+
+
+def scales_after_sum(system):
+    """Whether :func:`fixed` forms a stage as ``z + dt (sum a K)`` for ``system``
+    (``register(..., scale_after_sum=True)``) rather than ``z + sum (dt a) K``."""
+    return _REGISTERED[type(system)][4]
 
 
 _REGISTERED = {}
@@ -84,25 +125,96 @@ def _is_record(system, cls):
     return isinstance(system, types.BaseNamedTuple) and system.instance_class is cls
 
 
-def register(cls, rhs_impl, update_impl):
-    """Make ``rhs_impl(s, t, z, mem, dz)`` and ``update_impl(s, t, z, mem, out)`` the
-    equations of records of class ``cls`` (compiled functions). Registering a class
-    twice is refused: one home per equation."""
+def register(cls, rhs_impl, update_impl=None, *, outputs_impl=None, rows=False,
+             scale_after_sum=False):
+    """Make compiled functions the equations of records of class ``cls``.
+
+    Parameters
+    ----------
+    cls : NamedTuple class
+        The system's record.
+    rhs_impl : compiled function
+        ``rhs_impl(s, t, z, args, dz)`` writing ``dz = f(t, z)``; with ``rows=True``,
+        ``rhs_impl(s, t, z, args, K, i)`` writing row ``i`` of ``K`` (no array view
+        formed per stage, which the continuous loop's ode5 pays for in reference counts).
+    update_impl : compiled function, optional
+        ``update_impl(s, t, z, args, out)``, after each accepted step and at ``t0``.
+    outputs_impl : compiled function, optional
+        ``outputs_impl(s, t, z, args, K, out) -> bool`` at the recorded times (see the
+        module's notes); without it ``out`` holds what ``update`` wrote.
+    scale_after_sum : bool
+        The order of :func:`fixed`'s stage sums for this record (see its Notes).
+
+    Registering a class twice is refused: one home per equation.
+    """
     if cls in _REGISTERED:
         raise ValueError(f"solvers.register: {cls.__name__} is already registered")
-    _REGISTERED[cls] = (rhs_impl, update_impl)
+    _REGISTERED[cls] = (rhs_impl, update_impl, outputs_impl, rows, bool(scale_after_sum))
 
-    @overload(rhs)
-    def _rhs(system, t, z, mem, dz):
-        if _is_record(system, cls):
-            return lambda system, t, z, mem, dz: rhs_impl(system, t, z, mem, dz)
+    @overload(rhs, jit_options=_GLUE)
+    def _rhs(system, t, z, args, K, s):
+        if not _is_record(system, cls):
+            return None
+        if rows:
+            return lambda system, t, z, args, K, s: rhs_impl(system, t, z, args, K, s)
+        return lambda system, t, z, args, K, s: rhs_impl(system, t, z, args, K[s])
 
-    @overload(update)
-    def _update(system, t, z, mem, out):
-        if _is_record(system, cls):
-            return lambda system, t, z, mem, out: update_impl(system, t, z, mem, out)
+    @overload(update, jit_options=_GLUE)
+    def _update(system, t, z, args, out):
+        if not _is_record(system, cls):
+            return None
+        if update_impl is None:
+            return lambda system, t, z, args, out: None
+        return lambda system, t, z, args, out: update_impl(system, t, z, args, out)
+
+    @overload(outputs, jit_options=_GLUE)
+    def _outputs(system, t, z, args, K, out):
+        if not _is_record(system, cls):
+            return None
+        if outputs_impl is None:
+            return lambda system, t, z, args, K, out: False
+        return lambda system, t, z, args, K, out: outputs_impl(system, t, z, args, K, out)
+
+    @overload(scales_after_sum, inline="always")
+    def _scales_after_sum(system):
+        if not _is_record(system, cls):
+            return None
+        flag = bool(scale_after_sum)
+        return lambda system: flag
 
     return cls
+
+
+@njit(**ASSEMBLER)
+def check(z, bound):
+    """STATUS_OK, or why the state ``z`` is no longer a valid solution.
+
+    One branch-free pass while all is well (``|z_i| <= min(bound, DBL_MAX)``
+    is False for NaN and inf too, whatever ``bound``); the kind of failure is
+    found only after one: the two-pass check cost ode5 about 8 %.
+    """
+    lim = min(bound, DBL_MAX)
+    ok = True
+    for i in range(z.shape[0]):
+        ok &= abs(z[i]) <= lim
+    if ok:
+        return STATUS_OK
+    for i in range(z.shape[0]):
+        if not math.isfinite(z[i]):
+            return STATUS_NONFINITE
+    return STATUS_BOUND
+
+
+def tableau_entry(a, s, j):
+    """``a[s, j]`` of a tableau given as an array or as a tuple of tuples."""
+    return a[s][j]
+
+
+@overload(tableau_entry, inline="always")
+def _tableau_entry_overload(a, s, j):
+    if isinstance(a, types.Array):
+        return lambda a, s, j: a[s, j]
+    return lambda a, s, j: a[s][j]
 
 
 @njit(**_DRIVER)
@@ -122,54 +234,130 @@ def _put(A, r, v):
 
 
 @njit(**_DRIVER)
-def rk_fixed(system, z0, t0, dt, n_steps, every, mem, n_out, a, b, c):
+def fixed(system, z0, t0, dt, n_steps, every, args, a, b, c, bound, rec_t, rec_z, rec_o,
+          z_end, step0):
     """Explicit Runge-Kutta at fixed step ``dt`` on the tableau ``(a, b, c)``.
 
-    Records the state and the outputs at ``t0`` and after every ``every``-th step.
-    Returns ``(t, Z, Y, status)``: ``Z`` of shape (rows, n), ``Y`` (rows, n_out); after a
-    non-finite state the remaining rows are NaN and ``status`` is ``STATUS_NONFINITE``.
+    Parameters
+    ----------
+    system : registered record
+        The equations (:func:`register`); ``args`` passed through to them.
+    z0 : (n,) array
+        State at step ``step0``.
+    t0, dt : float
+        Step ``k`` ends at ``t0 + (step0 + k) dt``: a run continued from step ``step0``
+        of another (``z0`` its state there, same ``t0``) lies on the same time grid, bit
+        for bit (``guard.integrate_fixed_chunked``). ``step0`` has no default: an omitted
+        argument is a numba type of its own (``omitted(default=0)``), one compilation more.
+    n_steps, every : int
+        Steps to take; record at ``step0`` and after every ``every``-th step.
+    a, b, c : tuples or arrays
+        The tableau (``ButcherTableau.stages``: tuples, whose stage loops unroll, for
+        ode5 in the continuous loop; C-contiguous arrays otherwise).
+    bound : float
+        ``|z_i|`` beyond it stops the run (``STATUS_BOUND``); ``inf``: only non-finite.
+    rec_t, rec_z, rec_o : arrays of ``n_steps // every + 1`` rows
+        Time, state and outputs (``out``, ``rec_o.shape[1]`` of them) at each record.
+    z_end : (n,) array
+        Receives the state reached (the failing one on a stop).
+
+    Returns
+    -------
+    (n_rec, status, t) : rows written, ``STATUS_OK`` or why the run stopped (``check``),
+    the time reached.
+
+    Notes
+    -----
+    Stage ``s`` is ``z_m + sum_j (dt a_sj) K_jm``, summed from ``z_m`` in the order of
+    ``j`` (the letters' order), or ``z_m + dt sum_j a_sj K_jm`` for a record registered
+    with ``scale_after_sum=True`` (the continuous loop's); the step is
+    ``z_m + dt sum_i b_i K_im`` for both. Both orders are kept, as a constant of each
+    record class, because a result of each hangs on its rounding: Section V's corrected
+    loop on set 2 with the paper's disturbances moves by 1.3e-3 µm in the letters' order
+    (the issue allows 1e-9), and the finite-time letter's F5 run (a relay) leaves its
+    figure in the continuous loop's (docs/architecture.md, "Records and the generic
+    solvers"). ``dt a_sj`` is loop invariant: LLVM forms it once per step. The stage
+    loop is written out here: a helper taking ``K``, ``z`` and ``z_stage`` counted three
+    references a step (six atomic operations), even inlined.
     """
-    n = z0.size
-    s = b.size
-    k = np.zeros((s, n))
+    # numba does not check bounds: a record too short would write past it
+    n_need = n_steps // every + 1
+    if (every < 1 or rec_t.shape[0] < n_need or rec_z.shape[0] < n_need
+            or rec_o.shape[0] < n_need):
+        raise ValueError("solvers.fixed: record arrays need n_steps // every + 1 rows")
+    n = z0.shape[0]
+    n_stages = len(b)
+    K = np.empty((n_stages, n))
     z = z0.copy()
-    zs = np.empty(n)
-    out = np.zeros(n_out)
+    z_stage = np.empty(n)
+    out = np.zeros(rec_o.shape[1])
+    t = t0 + step0 * dt
+    # (1) the discrete part and the outputs at the start: the first record
+    update(system, t, z, args, out)
+    have_f = outputs(system, t, z, args, K, out)
+    rec_t[0] = t
+    _put(rec_z, np.int64(0), z)
+    _put(rec_o, np.int64(0), out)
+    n_rec = np.int64(1)   # not the literal 1: one signature per physics
+    status = check(z, bound)
+    for step in range(1, n_steps + 1):
+        if status != STATUS_OK:
+            break
+        # (2) one step of the tableau; K[0] = f(t, z) unless the record left it there
+        if not have_f:
+            rhs(system, t, z, args, K, np.int64(0))
+        for s in range(1, len(a)):
+            if scales_after_sum(system):   # a constant for each record class
+                for i in range(n):
+                    acc = 0.0
+                    for j in range(s):
+                        acc += tableau_entry(a, s, j) * K[j, i]
+                    z_stage[i] = z[i] + dt * acc
+            else:
+                for i in range(n):
+                    acc = z[i]
+                    for j in range(s):
+                        acc += dt * tableau_entry(a, s, j) * K[j, i]
+                    z_stage[i] = acc
+            rhs(system, t + c[s] * dt, z_stage, args, K, s)
+        for i in range(n):
+            acc = 0.0
+            for j in range(n_stages):
+                acc += b[j] * K[j, i]
+            z[i] = z[i] + dt * acc
+        t = t0 + (step0 + step) * dt
+        have_f = False
+        status = check(z, bound)
+        if status != STATUS_OK:
+            break
+        # (3) the major step's discrete part, then the record
+        update(system, t, z, args, out)
+        if step % every == 0:
+            have_f = outputs(system, t, z, args, K, out)
+            rec_t[n_rec] = t
+            _put(rec_z, n_rec, z)
+            _put(rec_o, n_rec, out)
+            n_rec += 1
+    for i in range(n):
+        z_end[i] = z[i]
+    return n_rec, status, t
+
+
+@njit(**_DRIVER)
+def rk_fixed(system, z0, t0, dt, n_steps, every, args, n_out, a, b, c):
+    """:func:`fixed` into new arrays, stopping only on a non-finite state.
+
+    Returns ``(t, Z, Y, status)``: ``Z`` of shape (rows, n), ``Y`` (rows, n_out), rows
+    ``n_steps // every + 1``; after a non-finite state the remaining rows are NaN and
+    ``status`` is ``STATUS_NONFINITE``.
+    """
     rows = n_steps // every + 1
     T = np.full(rows, np.nan)
-    Z = np.full((rows, n), np.nan)
+    Z = np.full((rows, z0.size), np.nan)
     Y = np.full((rows, n_out), np.nan)
-    update(system, t0, z, mem, out)
-    T[0] = t0
-    _put(Z, 0, z)
-    _put(Y, 0, out)
-    r = 1
-    status = STATUS_OK
-    for step in range(n_steps):
-        t = t0 + step * dt
-        for i in range(s):
-            for m in range(n):
-                acc = z[m]
-                for j in range(i):
-                    if a[i, j] != 0.0:
-                        acc += dt * a[i, j] * k[j, m]
-                zs[m] = acc
-            rhs(system, t + c[i] * dt, zs, mem, k[i])
-        for m in range(n):
-            acc = 0.0
-            for i in range(s):
-                acc += b[i] * k[i, m]
-            z[m] += dt * acc
-        t_new = t0 + (step + 1) * dt
-        if not _finite(z):
-            status = STATUS_NONFINITE
-            break
-        update(system, t_new, z, mem, out)
-        if (step + 1) % every == 0 and r < rows:
-            T[r] = t_new
-            _put(Z, r, z)
-            _put(Y, r, out)
-            r += 1
+    z_end = np.empty(z0.size)
+    _, status, _ = fixed(system, z0, t0, dt, n_steps, every, args, a, b, c, np.inf, T, Z, Y,
+                         z_end, np.int64(0))
     return T, Z, Y, status
 
 
@@ -200,7 +388,7 @@ def dopri(system, z0, t_out, mem, n_out, rtol, atol, h_max, max_steps):
     accepted = 0
     rejected = 0
     status = STATUS_OK
-    rhs(system, t, z, mem, k[0])
+    rhs(system, t, z, mem, k, np.int64(0))
     for r in range(1, rows):
         target = t_out[r]
         while t < target:
@@ -216,11 +404,11 @@ def dopri(system, z0, t_out, mem, n_out, rtol, atol, h_max, max_steps):
                             acc += step * _DP_A_FULL[i, j] * k[j, m]
                     zs[m] = acc
                 if i < 6:
-                    rhs(system, t + _DP_C[i] * step, zs, mem, k[i])
+                    rhs(system, t + _DP_C[i] * step, zs, mem, k, i)
                 else:
                     for m in range(n):
                         z_new[m] = zs[m]
-                    rhs(system, t + step, z_new, mem, k[6])
+                    rhs(system, t + step, z_new, mem, k, np.int64(6))
             err = 0.0
             for m in range(n):
                 e = 0.0
@@ -239,7 +427,7 @@ def dopri(system, z0, t_out, mem, n_out, rtol, atol, h_max, max_steps):
                 if not _finite(z):
                     return Z, Y, accepted, rejected, STATUS_NONFINITE
                 update(system, t, z, mem, out)
-                rhs(system, t, z, mem, k[0])   # update may have changed mem: no FSAL reuse
+                rhs(system, t, z, mem, k, np.int64(0))   # update may have changed mem: no FSAL reuse
                 factor = 0.9 * err ** -0.2 if err > 0 else 5.0
                 if not last or step >= h:
                     h = step * min(5.0, max(0.2, factor))
