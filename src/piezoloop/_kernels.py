@@ -1150,13 +1150,13 @@ def _rk_stages(t, z, dt, a, c, P, law, K, z_stage):
         _rhs_row(t + c[s] * dt, z_stage, P, law, K, s)
 
 
-@njit(**ASSEMBLER)
+@njit(**INLINE)
 def _loop_rhs(P, t, z, law, K, s):
     """The continuous loop's right-hand side for ``solvers``: the assembler into ``K[s]``."""
     _rhs_row(t, z, P, law, K, s)
 
 
-@njit(**ASSEMBLER)
+@njit(**INLINE)
 def _loop_outputs(P, t, z, law, K, out):
     """The recorded outputs (``O_*``) at a record time, from the assembler's values at
     ``(t, z)``; its rates stay in ``K[0]``, the next step's first stage (True)."""
