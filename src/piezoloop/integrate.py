@@ -1,7 +1,8 @@
 """Butcher tableaux and the Python side of the fixed-step and adaptive drivers.
 
-The numerical loops live in ``_kernels.py``; this module holds the frozen
-tableau data, checks it, and names the step-size controller's constants.
+The numerical loops live in ``solvers.py`` (the fixed-step driver of every loop) and
+``_kernels.py`` (the continuous loop's adaptive and Rosenbrock drivers); this module holds
+the frozen tableau data, checks it, and names the step-size controller's constants.
 
 References
 ----------
@@ -72,7 +73,7 @@ class ButcherTableau:
         ``unroll``, else the arrays.
 
         A tuple's length is part of its numba type, so with tuples the stage loops
-        of ``_kernels.integrate_fixed`` have trip counts known when compiled and
+        of ``solvers.fixed`` have trip counts known when compiled and
         LLVM unrolls them (with arrays ode5 is about 1.2x slower,
         docs/performance.md). Each tuple shape is a compilation of its own (one to
         three minutes cold), so only the production method, Dormand-Prince, is

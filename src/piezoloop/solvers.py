@@ -27,11 +27,12 @@ Dormand-Prince 5(4) with step control) call :func:`rhs`, :func:`update` and
 :func:`outputs`, whose implementation numba picks at compile time from the record's class
 (an ``@overload`` per class), so a driver compiled for one system holds that system's
 equations and nothing else, and no call goes through a function pointer. The overloads
-are one-line calls of the registered functions, pasted into the driver's numba IR
-(``inline="always"``), and so are :func:`fixed` and :func:`rk_fixed` into their cached
-wrapper: each is then lowered and optimised by LLVM once, in the wrapper, where a compiled
-layer between them would be optimised once more for each (measured: the first ode5 call
-of the continuous loop 2 s dearer in CPU, docs/performance.md, "The generic drivers").
+carry LLVM's ``alwaysinline`` (``_jit.ASSEMBLER``): the registered functions are pasted
+into the stage loop, with no call and no reference count around their array arguments.
+:func:`fixed` and :func:`rk_fixed` are pasted into their two-line cached wrapper at the
+numba IR level (``inline="always"``): a compiled driver between wrapper and equations had
+LLVM optimise the whole loop once more (measured: docs/performance.md, "The generic
+fixed-step driver").
 
 ``args`` is what the registered functions take besides the record and pass through the
 driver untouched: the letters' discrete memory (an array ``update`` writes and ``rhs``
@@ -77,6 +78,7 @@ DBL_MAX = float(np.finfo(np.float64).max)
 
 _DRIVER = dict(cache=False, nogil=True)   # compiled into each block's cached wrapper
 _DRIVER_INLINE = dict(_DRIVER, inline="always")
+_GLUE = dict(ASSEMBLER, cache=False)      # the per-record overloads: pasted by LLVM
 
 ODE5 = (np.ascontiguousarray(DORMAND_PRINCE.a), np.ascontiguousarray(DORMAND_PRINCE.b),
         np.ascontiguousarray(DORMAND_PRINCE.c))
@@ -115,6 +117,12 @@ def outputs(system, t, z, args, K, out):
     return False if outputs_impl is None else outputs_impl(system, t, z, args, K, out)
 
 
+def scales_after_sum(system):
+    """Whether :func:`fixed` forms a stage as ``z + dt (sum a K)`` for ``system``
+    (``register(..., scale_after_sum=True)``) rather than ``z + sum (dt a) K``."""
+    return _REGISTERED[type(system)][4]
+
+
 _REGISTERED = {}
 
 
@@ -148,7 +156,7 @@ def register(cls, rhs_impl, update_impl=None, *, outputs_impl=None, rows=False,
         raise ValueError(f"solvers.register: {cls.__name__} is already registered")
     _REGISTERED[cls] = (rhs_impl, update_impl, outputs_impl, rows, bool(scale_after_sum))
 
-    @overload(rhs, inline="always")
+    @overload(rhs, jit_options=_GLUE)
     def _rhs(system, t, z, args, K, s):
         if not _is_record(system, cls):
             return None
@@ -156,7 +164,7 @@ def register(cls, rhs_impl, update_impl=None, *, outputs_impl=None, rows=False,
             return lambda system, t, z, args, K, s: rhs_impl(system, t, z, args, K, s)
         return lambda system, t, z, args, K, s: rhs_impl(system, t, z, args, K[s])
 
-    @overload(update, inline="always")
+    @overload(update, jit_options=_GLUE)
     def _update(system, t, z, args, out):
         if not _is_record(system, cls):
             return None
@@ -164,7 +172,7 @@ def register(cls, rhs_impl, update_impl=None, *, outputs_impl=None, rows=False,
             return lambda system, t, z, args, out: None
         return lambda system, t, z, args, out: update_impl(system, t, z, args, out)
 
-    @overload(outputs, inline="always")
+    @overload(outputs, jit_options=_GLUE)
     def _outputs(system, t, z, args, K, out):
         if not _is_record(system, cls):
             return None
@@ -172,45 +180,14 @@ def register(cls, rhs_impl, update_impl=None, *, outputs_impl=None, rows=False,
             return lambda system, t, z, args, K, out: False
         return lambda system, t, z, args, K, out: outputs_impl(system, t, z, args, K, out)
 
+    @overload(scales_after_sum, inline="always")
+    def _scales_after_sum(system):
+        if not _is_record(system, cls):
+            return None
+        flag = bool(scale_after_sum)
+        return lambda system: flag
+
     return cls
-
-
-def _summed_first(a, s, dt, z, K, z_stage):
-    for i in range(z.shape[0]):
-        acc = 0.0
-        for j in range(s):
-            acc += tableau_entry(a, s, j) * K[j, i]
-        z_stage[i] = z[i] + dt * acc
-
-
-def _scaled_terms(a, s, dt, z, K, z_stage):
-    for i in range(z.shape[0]):
-        acc = z[i]
-        for j in range(s):
-            acc += dt * tableau_entry(a, s, j) * K[j, i]
-        z_stage[i] = acc
-
-
-def stage_state(system, a, s, dt, z, K, z_stage):
-    """``z_stage`` = the state of stage ``s``, in the record's order (:func:`fixed`, Notes)."""
-    sum_first = _REGISTERED[type(system)][4]
-    (_summed_first if sum_first else _scaled_terms)(a, s, dt, z, K, z_stage)
-
-
-@overload(stage_state, inline="always")
-def _stage_state_overload(system, a, s, dt, z, K, z_stage):
-    # chosen while typing, so a driver holds one order only (a branch on a constant would
-    # type and lower both, with the unrolled tuple tableau of ode5: seconds cold)
-    if _REGISTERED[system.instance_class][4]:
-        return lambda system, a, s, dt, z, K, z_stage: _summed_first_jit(a, s, dt, z, K,
-                                                                         z_stage)
-    return lambda system, a, s, dt, z, K, z_stage: _scaled_terms_jit(a, s, dt, z, K, z_stage)
-
-
-# the per-stage glue, pasted into the driver (numba IR): a call taking K, z and z_stage
-# would count their references at every stage
-_summed_first_jit = njit(inline="always", cache=False, nogil=True)(_summed_first)
-_scaled_terms_jit = njit(inline="always", cache=False, nogil=True)(_scaled_terms)
 
 
 @njit(**ASSEMBLER)
@@ -335,7 +312,20 @@ def fixed(system, z0, t0, dt, n_steps, every, args, a, b, c, bound, rec_t, rec_z
         if not have_f:
             rhs(system, t, z, args, K, np.int64(0))
         for s in range(1, len(a)):
-            stage_state(system, a, s, dt, z, K, z_stage)
+            # a constant of the record class, folded away; one loop per order measured
+            # no cheaper cold (an overload choosing the loop while typing compiled it apart)
+            if scales_after_sum(system):
+                for i in range(n):
+                    acc = 0.0
+                    for j in range(s):
+                        acc += tableau_entry(a, s, j) * K[j, i]
+                    z_stage[i] = z[i] + dt * acc
+            else:
+                for i in range(n):
+                    acc = z[i]
+                    for j in range(s):
+                        acc += dt * tableau_entry(a, s, j) * K[j, i]
+                    z_stage[i] = acc
             rhs(system, t + c[s] * dt, z_stage, args, K, s)
         for i in range(n):
             acc = 0.0
