@@ -278,7 +278,7 @@ def fixed(system, z0, t0, dt, n_steps, every, args, a, b, c, bound, rec_t, rec_z
     with ``scale_after_sum=True`` (the continuous loop's); the step is
     ``z_m + dt sum_i b_i K_im`` for both. Both orders are kept, as a constant of each
     record class, because a result of each hangs on its rounding: Section V's corrected
-    loop on set 2 with the paper's disturbances moves by 1.3e-3 µm in the letters' order
+    loop on set 2 with the paper's disturbances moves by 3.1e-3 µm in the letters' order
     (the issue allows 1e-9), and the finite-time letter's F5 run (a relay) leaves its
     figure in the continuous loop's (docs/architecture.md, "Records and the generic
     solvers"). ``dt a_sj`` is loop invariant: LLVM forms it once per step. The stage
