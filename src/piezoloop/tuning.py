@@ -186,7 +186,8 @@ triangles', ``digital.INTERNAL_MODEL_LOW_ODD``)."""
 
 
 def notch_rule(model, gains, *, controller="corrected-notch", lines_hz=NOTCH_RULE_LINES_HZ,
-               sample_time=1e-4, delay_samples=1, modes=None, creep=None, ms_max=MS_MAX):
+               sample_time=1e-4, delay_samples=1, modes=None, creep=None, ms_max=MS_MAX,
+               faster_than_hz=None):
     """The baselines' written rule (docs/baselines.md section 2) applied to a law's gains.
 
     The linearised realistic loop (:func:`piezoloop.analysis.loop`: modes, creep, ZOH,
@@ -211,12 +212,18 @@ def notch_rule(model, gains, *, controller="corrected-notch", lines_hz=NOTCH_RUL
     is slowest, the figure a design with ``b_min`` above the model's smallest slope is
     compared by (it equals ``crossover_hz`` otherwise; docs/digital.md section 13).
 
+    ``faster_than_hz`` (a search's best so far): stop as soon as the design is known not to
+    beat it, its ``crossover_low_hz`` not above it or one Ms over ``ms_max`` (``passed``
+    False, ``stopped`` True, the Ms the worst of the loops evaluated so far, 0 where none
+    was). The answer to "does it
+    pass faster" is the same; only the loops that cannot change it are skipped.
+
     Returns
     -------
     dict
         ``slope_ratio`` (r_hi), ``crossover_hz`` (nominal, the first line set),
         ``slope_low`` (q), ``crossover_low_hz``, ``ms_nominal``, ``ms_high`` (the worst
-        over the line sets; inf where unstable), ``passed``.
+        over the line sets; inf where unstable), ``passed``, ``stopped``.
     """
     import warnings
 
@@ -231,6 +238,12 @@ def notch_rule(model, gains, *, controller="corrected-notch", lines_hz=NOTCH_RUL
     q = min(1.0, B.branch_slopes(model)[0] / gains.b_min)
     sets = lines_hz if gains.internal_model_rate > 0.0 else (gains.internal_model_hz,)
     fc, fc_low, ms = math.nan, math.nan, {1.0: 0.0, r_hi: 0.0}
+
+    def result(passed, stopped=False):
+        return {"slope_ratio": r_hi, "crossover_hz": float(fc), "slope_low": q,
+                "crossover_low_hz": float(fc_low), "ms_nominal": ms[1.0],
+                "ms_high": ms[r_hi], "passed": passed, "stopped": stopped}
+
     for f0 in sets:
         g = gains._replace(internal_model_hz=float(f0))
         for r in ms:
@@ -244,9 +257,10 @@ def notch_rule(model, gains, *, controller="corrected-notch", lines_hz=NOTCH_RUL
                 fc = a.crossover_hz
                 fc_low = (fc if q == 1.0 else
                           analysis.loop_margins(q * a.L, sample_time, a.poles)["crossover_hz"])
-    return {"slope_ratio": r_hi, "crossover_hz": float(fc), "slope_low": q,
-            "crossover_low_hz": float(fc_low), "ms_nominal": ms[1.0], "ms_high": ms[r_hi],
-            "passed": bool(max(ms.values()) <= ms_max)}
+            if faster_than_hz is not None and not (fc_low > faster_than_hz
+                                                   and ms[r] <= ms_max):
+                return result(False, True)
+    return result(bool(max(ms.values()) <= ms_max))
 
 
 DOB_GRID_HZ = (5.0, 10.0, 20.0, 30.0, 40.0, 50.0, 60.0, 70.0, 100.0, 150.0, 200.0, 300.0)
@@ -280,6 +294,95 @@ def dob_rule(model, gains, *, grid_hz=DOB_GRID_HZ, **rule):
     ok = [c for c in cands if c["passed"]]
     best = max(ok, key=lambda c: c["crossover_low_hz"])["dob_hz"] if ok else 0.0
     return {"dob_hz": best, "gains": gains._replace(dob_hz=best), "candidates": cands}
+
+
+NOTCH_GRID = {
+    "p": (400.0, 500.0, 600.0, 800.0, 1000.0, 1250.0, 1500.0, 1750.0, 2000.0, 2500.0),
+    "lambda_": (60.0, 80.0, 100.0, 150.0, 200.0, 250.0, 300.0, 400.0, 500.0),
+    "theta": (50.0, 100.0, 200.0, 300.0, 500.0),
+    "internal_model_rate": (0.0, 0.5, 1.0, 2.0, 5.0, 10.0),
+    "dob_hz": (0.0,) + DOB_GRID_HZ,
+}
+"""The grids of :func:`notch_design`: those of ``benchmarks/internal_model_design.py``'s
+scan (p; lambda, theta with set 2's extension to 60, 80 and 50 1/s, where its rule's
+optimum lay, docs/digital.md section 10; g with 0, the model off) and the observer's
+bandwidths of :data:`DOB_GRID_HZ` with 0 (off). ``kappa_1 = 2 p``, ``kappa_I = p^2``."""
+
+
+def _on_grid(grid, key, value):
+    values = grid[key]
+    if value not in values:
+        raise PiezoloopError(f"notch_design: the start's {key} {value:g} is not on its grid "
+                             f"{values}")
+    return values.index(value)
+
+
+def notch_design(model, start, *, grid=None, max_rounds=8, **rule):
+    """``corrected-notch``'s design (p, lambda, theta, g, dob_hz) by the written rule, jointly.
+
+    The rule (:func:`notch_rule`): the largest ``crossover_low_hz`` among the designs on
+    ``grid`` (:data:`NOTCH_GRID`) whose linearised realistic loop, the disturbance observer
+    and the internal model in it, has Ms <= 1.35 at the nominal slope and at ``r_hi``.
+    The full grid (some 40 000 designs a set, 0.5-2 s each) is out of reach, so the search
+    is local, from ``start`` (on the grid; its ``b_min`` and other fields kept): each round
+    checks every design one grid step from the best so far in one or two of the five knobs
+    (50 neighbours), and moves to the fastest that passes; it stops when none of them is
+    faster (a local optimum of the rule on the grid: no neighbour passes faster) or after
+    ``max_rounds``. ``start`` itself must pass. Deterministic: no randomness, ties go to
+    the first neighbour in the order of the knobs.
+
+    Returns
+    -------
+    dict
+        ``gains``, ``result`` (:func:`notch_rule`'s dict of the chosen design),
+        ``start_result``, ``rounds`` (the designs chosen, one per round, with their
+        crossover), ``evaluated`` (how many designs were checked), ``converged`` (no
+        neighbour of the last one is faster).
+    """
+    from itertools import combinations, product
+
+    from .digital import _digital_gains
+
+    grid = NOTCH_GRID if grid is None else grid
+    keys = tuple(grid)
+    start = _digital_gains(start, {}, rule.get("controller", "corrected-notch"))
+    fields = {"p": 0.5 * start.kappa_1, **{k: getattr(start, k) for k in keys if k != "p"}}
+    if start.kappa_I != fields["p"] ** 2:
+        raise PiezoloopError("notch_design: the start needs kappa_I = (kappa_1 / 2)^2")
+    index = tuple(_on_grid(grid, k, fields[k]) for k in keys)
+
+    def gains_at(ix):
+        v = {k: grid[k][i] for k, i in zip(keys, ix)}
+        p = v.pop("p")
+        return start._replace(kappa_1=2.0 * p, kappa_I=p * p, **v)
+
+    best = notch_rule(model, gains_at(index), **rule)
+    if not best["passed"]:
+        raise PiezoloopError(f"notch_design: the start does not pass the rule (Ms "
+                             f"{best['ms_nominal']:.3f} / {best['ms_high']:.3f})")
+    first, rounds, evaluated, converged = best, [], 1, False
+    for _ in range(max_rounds):
+        moved = None
+        for n in (1, 2):
+            for dims in combinations(range(len(keys)), n):
+                for steps in product((-1, 1), repeat=n):
+                    ix = list(index)
+                    for d, st in zip(dims, steps):
+                        ix[d] += st
+                    if any(not 0 <= ix[d] < len(grid[keys[d]]) for d in dims):
+                        continue
+                    evaluated += 1
+                    res = notch_rule(model, gains_at(tuple(ix)), faster_than_hz=(
+                        moved or best)["crossover_low_hz"], **rule)
+                    if res["passed"]:
+                        moved = dict(res, index=tuple(ix))
+        if moved is None:
+            converged = True
+            break
+        index, best = moved.pop("index"), moved
+        rounds.append((gains_at(index), best["crossover_low_hz"]))
+    return {"gains": gains_at(index), "result": best, "start_result": first,
+            "rounds": rounds, "evaluated": evaluated, "converged": converged}
 
 
 def baseline_tunings(model, sample_time, delay_samples=1, modes=(), creep=()):
