@@ -288,15 +288,77 @@ def test_the_rules_loop_with_the_observer_is_the_loop_that_runs():
 
 def test_the_rule_chooses_the_observers_bandwidth_and_each_set_passes():
     """tuning.dob_rule on set 2 (no internal model: one loop a candidate) picks the largest
-    crossover among the bandwidths that pass, and the suite's gains of every set carry a
-    bandwidth the rule passes."""
+    crossover among the bandwidths that pass, the suite's; with the design re-derived with
+    the observer in the loop (section 15.1) the gains pass only with it (Ms 1.62 at r_hi
+    without), and the bandwidths either side of the choice break the rule at r_hi."""
     res = tuning.dob_rule(pl.TABLE_I[2], digital.NOTCH_GAINS_BY_SET[2], grid_hz=(5.0, 10.0, 20.0))
     by = {c["dob_hz"]: c for c in res["candidates"]}
-    assert by[5.0]["passed"] and by[10.0]["passed"] and not by[20.0]["passed"]
-    assert by[10.0]["crossover_low_hz"] > by[5.0]["crossover_low_hz"]
+    passing = [c for c in res["candidates"] if c["passed"]]
+    assert res["dob_hz"] == max(passing, key=lambda c: c["crossover_low_hz"])["dob_hz"]
     assert res["dob_hz"] == digital.NOTCH_GAINS_BY_SET[2].dob_hz == 10.0
-    assert by[10.0]["ms_high"] < tuning.notch_rule(
-        pl.TABLE_I[2], digital.NOTCH_GAINS_BY_SET[2]._replace(dob_hz=0.0))["ms_high"]
+    assert not by[5.0]["passed"] and not by[20.0]["passed"]
+    off = tuning.notch_rule(pl.TABLE_I[2], digital.NOTCH_GAINS_BY_SET[2]._replace(dob_hz=0.0))
+    assert not off["passed"] and by[10.0]["ms_high"] < off["ms_high"]
+
+
+def _faster_neighbours(set_no, knobs):
+    """The suite's design and each one grid step from it on ``knobs`` (tuning.NOTCH_GRID)."""
+    g = digital.NOTCH_GAINS_BY_SET[set_no]
+    here = {"p": 0.5 * g.kappa_1, **{k: getattr(g, k) for k in knobs if k != "p"}}
+    for k in knobs:
+        values = tuning.NOTCH_GRID[k]
+        i = values.index(here[k])
+        for j in (i - 1, i + 1):
+            if 0 <= j < len(values):
+                v = values[j]
+                yield k, v, (g._replace(kappa_1=2.0 * v, kappa_I=v * v) if k == "p"
+                             else g._replace(**{k: v}))
+
+
+def test_the_suites_set_2_gains_are_the_joint_rules_choice_among_their_neighbours():
+    """Set 2's NOTCH_GAINS_BY_SET (no internal model: one loop a slope) is the written
+    rule's choice among its one-knob neighbours on tuning.NOTCH_GRID: it passes, and every
+    neighbour in p, lambda, theta and dob_hz either breaks Ms <= 1.35 at the nominal or at
+    r_hi, or crosses lower. The full check, every set and the two-knob neighbours too, is
+    tuning.notch_design (test_notch_design_returns_the_suites_gains, slow)."""
+    m, g = pl.TABLE_I[2], digital.NOTCH_GAINS_BY_SET[2]
+    here = tuning.notch_rule(m, g)
+    assert here["passed"]
+    n = 0
+    for k, v, other in _faster_neighbours(2, ("p", "lambda_", "theta", "dob_hz")):
+        res = tuning.notch_rule(m, other, faster_than_hz=here["crossover_low_hz"])
+        assert not res["passed"], (k, v, res)
+        n += 1
+    assert n == 8
+
+
+def test_notch_rule_stops_early_with_the_same_answer():
+    """faster_than_hz changes which loops are evaluated, not whether a design passes faster."""
+    m, g = pl.TABLE_I[2], digital.NOTCH_GAINS_BY_SET[2]
+    full = tuning.notch_rule(m, g)
+    assert tuning.notch_rule(m, g, faster_than_hz=full["crossover_low_hz"] - 0.1)["passed"]
+    slower = tuning.notch_rule(m, g, faster_than_hz=full["crossover_low_hz"] + 0.1)
+    assert slower["stopped"] and not slower["passed"] and slower["ms_high"] == 0.0
+    over = g._replace(dob_hz=50.0)          # Ms 2.5 at r_hi, 20.4 Hz
+    assert not tuning.notch_rule(m, over)["passed"]
+    stopped = tuning.notch_rule(m, over, faster_than_hz=1.0)
+    assert stopped["stopped"] and not stopped["passed"]
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("set_no", [1, 2, 3])
+def test_notch_design_returns_the_suites_gains(set_no):
+    """The regression test of NOTCH_GAINS_BY_SET: tuning.notch_design (the rule on p,
+    lambda, theta, g, dob_hz jointly) started at the suite's gains finds no neighbour that
+    passes faster, so it returns them; started at section 10's design with dob_rule's
+    bandwidth it climbs to them (set 2: three rounds, 13.2 -> 21.2 Hz)."""
+    m, g = pl.TABLE_I[set_no], digital.NOTCH_GAINS_BY_SET[set_no]
+    res = tuning.notch_design(m, g)
+    assert res["converged"] and res["rounds"] == [] and res["gains"] == g
+    if set_no == 2:
+        before = g._replace(kappa_1=2500.0, kappa_I=1562500.0, lambda_=80.0, theta=50.0)
+        climb = tuning.notch_design(m, before)
+        assert climb["gains"] == g and len(climb["rounds"]) == 3
 
 
 def test_the_observer_is_an_option_of_corrected_notch_only():
