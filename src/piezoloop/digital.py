@@ -93,8 +93,13 @@ the loop is slowest (``crossover_low_hz``), and is not chosen. The disturbance o
 bandwidth ``dob_hz`` (step (1d), docs/digital.md section 15) is the same rule's choice with
 these gains (``tuning.dob_rule``: the largest crossover of the bandwidths on its grid that
 pass): set 1 60 Hz (crossover 65.9 Hz, Ms 1.19 / 1.33), set 2 10 Hz (13.2 Hz, 1.04 / 1.26),
-set 3 100 Hz (87.0 Hz, 1.27 / 1.34); the kind's own default :data:`NOTCH_GAINS` keeps it
-off."""
+set 3 100 Hz (87.0 Hz, 1.27 / 1.34). With the observer in the loop the rule then chose the
+whole design again, jointly (``tuning.notch_design`` on ``tuning.NOTCH_GRID``, a local
+search from those; ``python benchmarks/dob_design.py --joint``; docs/digital.md section
+15.1): these gains, set 1 p 1500, lambda 500, theta 100, g 10, 60 Hz (88.3 Hz, Ms 1.21 /
+1.35), set 2 p 1000, lambda 80, theta 300, 10 Hz (21.2 Hz, 1.06 / 1.35), set 3 p 1750,
+lambda 500, theta 300, g 10, 60 Hz (101.4 Hz, 1.27 / 1.35); none passes without the
+observer. The kind's own default :data:`NOTCH_GAINS` keeps it off."""
 """Default gains of the digital law (``sample_time > 0``); derivation in docs/digital.md.
 
 The continuous-time mode keeps the paper's gains (:class:`~piezoloop.Gains`)."""
