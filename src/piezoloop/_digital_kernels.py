@@ -70,7 +70,9 @@ CP_IM_N, CP_IM_G = 57, 58   # (3i) internal model: lines in use (0: off); input 
 CP_DOB_A, CP_DOB_IB, CP_DOB_XI = 59, 60, 61   # (1d) disturbance observer: its filter's
 #                     1 - exp(-w_d Ts) (0: off), 1 / CP_PRED_B, and B / kappa_I (the law's
 #                     v_d takes the estimate through its integral's slot)
-CP_IM = 62           # IM_MAX x 3 slots: each line's (cos, sin) of w Ts and w (rad/s)
+CP_DAC_INV_Q, CP_DAC_N_MAX = 62, 63   # the controller's DAC model (model_level): 1 / dac_q
+#                     and the top code (hi - lo)/q - 1 rounded (0, 0 without a DAC)
+CP_IM = 64           # IM_MAX x 3 slots: each line's (cos, sin) of w Ts and w (rad/s)
 IM_MAX = 8
 """Most lines of the internal model (3i): 2 state slots and 3 pack slots each."""
 CP_REF = CP_IM + 3 * IM_MAX   # the reference's signal pack follows
@@ -355,6 +357,41 @@ def amp_level(u_cmd, level_prev, u_min, u_max, dac_q, slew_step):
     (the staircase's average rate equals the amplifier's slew limit).
     """
     level = quantise(u_cmd, u_min, u_max, dac_q)
+    d = level - level_prev
+    if d > slew_step:
+        level = level_prev + slew_step
+    elif d < -slew_step:
+        level = level_prev - slew_step
+    return level
+
+
+def dac_model_constants(lo, hi, q):
+    """The controller's DAC model's constants ``(1 / q, n_max)`` for ``CP_DAC_INV_Q``,
+    ``CP_DAC_N_MAX`` (:func:`model_level`): n_max as :func:`quantise` computes it at every
+    call, the same bits; ``(0, 0)`` without a DAC (``q <= 0``)."""
+    if q > 0.0:
+        return 1.0 / q, math.floor((hi - lo) / q + 0.5) - 1.0
+    return 0.0, 0.0
+
+
+@njit(**INLINE)
+def model_level(u_cmd, level_prev, u_min, u_max, dac_q, inv_q, n_max, slew_step):
+    """The controller's model of :func:`amp_level` (its prediction (2p) and the modelled
+    next level (5)), V: the DAC's code by a product with ``inv_q = 1 / dac_q`` instead of
+    the division, ``n_max`` from the pack (:func:`dac_model_constants`).
+
+    The preview's level is on the step's loop-carried chain (the last command -> this
+    level -> the preview's jump -> the law -> the command): the product takes the
+    division's latency off it (the exported C's corrected-preview step 58 -> 55 ns,
+    docs/deploy.md). The product differs from the quotient by an ulp at most, so the code
+    differs from the plant's (:func:`amp_level`) only for a command within about 1e-16
+    relative of a code's midpoint; the model is then one DAC step off for that sample.
+    """
+    level = min(max(u_cmd, u_min), u_max)
+    if dac_q > 0.0:
+        n = math.floor((level - u_min) * inv_q + 0.5)
+        n = min(max(n, 0.0), n_max)
+        level = u_min + n * dac_q
     d = level - level_prev
     if d > slew_step:
         level = level_prev + slew_step
@@ -981,8 +1018,8 @@ def _controller_step(cs, cp, y, u_applied):
         h_p = h_hat
         lvl_prev = cs[CS_U_APPLIED]
         for i in range(delay):
-            lvl = amp_level(cs[CS_BUF + i], lvl_prev, cp[CP_U_MIN], cp[CP_U_MAX], cp[CP_DAC_Q],
-                            cp[CP_STEP_CLAMP])
+            lvl = model_level(cs[CS_BUF + i], lvl_prev, cp[CP_U_MIN], cp[CP_U_MAX], cp[CP_DAC_Q],
+                              cp[CP_DAC_INV_Q], cp[CP_DAC_N_MAX], cp[CP_STEP_CLAMP])
             h_0 = h_p
             h_p = model_jump(h_0, lvl - lvl_prev, A_bw, B_bw, G_bw)
             if i == 0:
@@ -1130,12 +1167,13 @@ def _controller_step(cs, cp, y, u_applied):
     if cp[CP_OBS_COMMAND] != 0.0:
         cs[CS_U_NEXT] = out
     elif preview:
-        # the preview's first level (2p): the same amp_level of the same command (the
+        # the preview's first level (2p): the same model_level of the same command (the
         # oldest in the line) from the same level, already computed
         cs[CS_U_NEXT] = lvl_0
     else:
-        cs[CS_U_NEXT] = amp_level(out, cs[CS_U_APPLIED], cp[CP_U_MIN], cp[CP_U_MAX],
-                                  cp[CP_DAC_Q], cp[CP_STEP_CLAMP])
+        cs[CS_U_NEXT] = model_level(out, cs[CS_U_APPLIED], cp[CP_U_MIN], cp[CP_U_MAX],
+                                    cp[CP_DAC_Q], cp[CP_DAC_INV_Q], cp[CP_DAC_N_MAX],
+                                    cp[CP_STEP_CLAMP])
     cs[CS_K] = k + 1.0
     return u_new
 

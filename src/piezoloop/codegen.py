@@ -95,6 +95,8 @@ DIGITAL_FIELDS = (
     ("dob_a", DK.CP_DOB_A, 1, "disturbance observer (1d): 1 - exp(-w_d Ts) (0: off)"),
     ("dob_ib", DK.CP_DOB_IB, 1, "disturbance observer (1d): 1 / pred_b"),
     ("dob_xi", DK.CP_DOB_XI, 1, "disturbance observer (1d): B / kappa_I"),
+    ("dac_inv_q", DK.CP_DAC_INV_Q, 1, "DAC model (model_level): 1 / dac_q, 1/V (0: none)"),
+    ("dac_n_max", DK.CP_DAC_N_MAX, 1, "DAC model (model_level): the top code"),
     ("im_n", DK.CP_IM_N, 1, "internal model (3i): lines in use (0: off)"),
     ("im_g", DK.CP_IM_G, 1, "internal model (3i): input gain 2 g Ts"),
     ("im", DK.CP_IM, 3 * DK.IM_MAX, "internal model (3i): per line cos(w Ts), sin(w Ts), w"),
@@ -196,7 +198,8 @@ def translated_functions(family):
               DK.signal_eval, DK.sine_phase]
     if family == "digital":
         return [K.sgn, K._h_seen, K._dither_weight_partials, K.dither_wave_partials,
-                K.published_law, K.corrected_law] + common[1:]
+                K.published_law, K.corrected_law, DK._bw_segment, DK.bw_jump,
+                DK.model_jump, DK.model_level, DK.signal_eval, DK.sine_phase]
     return common + [BK.directed_jump, BK.compensate]
 
 

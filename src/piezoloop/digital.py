@@ -735,6 +735,8 @@ def controller_pack(model, gains, sample_time, delay_samples, amplifier, referen
     cp[DK.CP_U_MIN], cp[DK.CP_U_MAX] = amp.u_min, amp.u_max
     cp[DK.CP_SLEW] = amp.slew_V_per_s if clamp_slew else math.inf
     cp[DK.CP_DAC_Q] = amp.quantum_V
+    cp[DK.CP_DAC_INV_Q], cp[DK.CP_DAC_N_MAX] = DK.dac_model_constants(amp.u_min, amp.u_max,
+                                                                      amp.quantum_V)
     cp[DK.CP_OBS_COMMAND] = float(observer_input == "command")
     cp[DK.CP_NO_FREEZE] = float(not freeze_integral)
     cp[DK.CP_STEP_CLAMP] = amp.slew_V_per_s * Ts
