@@ -1017,6 +1017,8 @@ def _controller_step(cs, cp, y, u_applied):
         x_p = x_hat
         h_p = h_hat
         lvl_prev = cs[CS_U_APPLIED]
+        x_a = x_hat
+        x_b = 0.0
         for i in range(delay):
             lvl = model_level(cs[CS_BUF + i], lvl_prev, cp[CP_U_MIN], cp[CP_U_MAX], cp[CP_DAC_Q],
                               cp[CP_DAC_INV_Q], cp[CP_DAC_N_MAX], cp[CP_STEP_CLAMP])
@@ -1028,7 +1030,9 @@ def _controller_step(cs, cp, y, u_applied):
                 cs[CS_J_DU] = lvl - lvl_prev
                 cs[CS_J_H1] = h_p
                 lvl_0 = lvl
-            x_p = cp[CP_PRED_A] * x_p + cp[CP_PRED_B] * (d_p * lvl - h_p)
+            x_a = cp[CP_PRED_A] * x_p
+            x_b = cp[CP_PRED_B] * (d_p * lvl - h_p)
+            x_p = x_a + x_b
             lvl_prev = lvl
         h_pred = h_p
         if cp[CP_NOTCH] != 0.0:
@@ -1038,7 +1042,11 @@ def _controller_step(cs, cp, y, u_applied):
             #      by (d_p - b) Ts u_dot / 2, a bias that steps at every reversal where the
             #      slope b jumps (set 2: 0.12 -> 1.28 µm/V; docs/digital.md section 13)
             h_pred = model_jump(h_p, u - lvl_prev, A_bw, B_bw, G_bw)
-        y_law = y + (x_p - x_hat)
+        # the measured y plus the model's increment x_p - x_hat, summed as
+        # ((y - x_hat) + x_a) + x_b: the last level's term x_b (after its jump, on the
+        # step's loop-carried chain) enters by one addition, not three (the exported C's
+        # corrected-preview step 1.6 ns less, docs/deploy.md); within an ulp of y + (x_p - x_hat)
+        y_law = ((y - x_hat) + x_a) + x_b
         x_law = x_p
         t_law = t + cp[CP_PREVIEW_T]
     # (3) reference and the law: the continuous loop's units, on the model and gains of
