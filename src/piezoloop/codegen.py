@@ -7,7 +7,8 @@ export the sample step (``_digital_kernels._controller_step`` or
 fields (:data:`DIGITAL_FIELDS`, :data:`DIGITAL_STATE`, ...), and every function it
 calls: the law units (``_kernels.corrected_law``, ``published_law``, the dither's
 helpers), the exact hysteresis (``bw_jump``), the reference (``signal_eval``), the
-amplifier model (``quantise``, ``amp_level``) and the compensator (``compensate``),
+amplifier model (``model_level`` in the digital law's, ``quantise`` and ``amp_level`` in the
+baselines') and the compensator (``compensate``),
 comments and equation numbers included. An edit of a kernel reaches the C at the next
 export. What is written by hand is the frame around them, in the package
 (``piezoloop/c/piezoloop_controller.c.in``, ``.h.in``): the struct declarations, the
