@@ -1158,8 +1158,15 @@ def _controller_step(cs, cp, y, u_applied):
     cs[CS_U] = u_new
     cs[CS_U_DOT] = (u_new - u) * cp[CP_INV_TS]
     if cp[CP_MIDPOINT] != 0.0:
-        # (4m) the held level that equals the law's voltage on average over the sample
-        u_new = min(max(u + 0.5 * (u_new - u), cp[CP_U_MIN]), cp[CP_U_MAX])
+        # (4m) the held level that equals the law's voltage on average over the sample,
+        #      u + Ts u_dot / 2; off the limits from u_dot itself (one product and one sum
+        #      after the rate, on the step's loop-carried chain: the exported C's preview
+        #      step 2.9 ns less, docs/deploy.md), at a limit half the clipped step
+        if sat == 0.0:
+            u_mid = u + (0.5 * Ts) * u_dot
+        else:
+            u_mid = u + 0.5 * (u_new - u)
+        u_new = min(max(u_mid, cp[CP_U_MIN]), cp[CP_U_MAX])
     cs[CS_Y_D] = y_d_now
     cs[CS_H_D] = h_d
     # (5) the command enters the delay line; the model of what will be applied
