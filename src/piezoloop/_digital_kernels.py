@@ -349,6 +349,18 @@ def quantise(value, lo, hi, q):
 
 
 @njit(**INLINE)
+def slew_limit(level, level_prev, slew_step):
+    """The amplifier's slew (2) of :func:`amp_level`: ``level`` moved at most ``slew_step``
+    (V) from ``level_prev``."""
+    d = level - level_prev
+    if d > slew_step:
+        return level_prev + slew_step
+    if d < -slew_step:
+        return level_prev - slew_step
+    return level
+
+
+@njit(**INLINE)
 def amp_level(u_cmd, level_prev, u_min, u_max, dac_q, slew_step):
     """Staircase level the amplifier holds for one sample, V.
 
@@ -356,13 +368,7 @@ def amp_level(u_cmd, level_prev, u_min, u_max, dac_q, slew_step):
     step from the previous level is at most ``slew_step`` = slew rate * Ts
     (the staircase's average rate equals the amplifier's slew limit).
     """
-    level = quantise(u_cmd, u_min, u_max, dac_q)
-    d = level - level_prev
-    if d > slew_step:
-        level = level_prev + slew_step
-    elif d < -slew_step:
-        level = level_prev - slew_step
-    return level
+    return slew_limit(quantise(u_cmd, u_min, u_max, dac_q), level_prev, slew_step)
 
 
 def dac_model_constants(lo, hi, q):
@@ -392,12 +398,7 @@ def model_level(u_cmd, level_prev, u_min, u_max, dac_q, inv_q, n_max, slew_step)
         n = math.floor((level - u_min) * inv_q + 0.5)
         n = min(max(n, 0.0), n_max)
         level = u_min + n * dac_q
-    d = level - level_prev
-    if d > slew_step:
-        level = level_prev + slew_step
-    elif d < -slew_step:
-        level = level_prev - slew_step
-    return level
+    return slew_limit(level, level_prev, slew_step)
 
 
 @njit(**INLINE)

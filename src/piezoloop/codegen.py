@@ -195,12 +195,12 @@ def translated_functions(family):
     callees before callers: the law units and the exact hysteresis."""
     from . import _kernels as K
 
-    common = [K.sgn, DK._bw_segment, DK.bw_jump, DK.model_jump, DK.quantise, DK.amp_level,
-              DK.signal_eval, DK.sine_phase]
+    common = [K.sgn, DK._bw_segment, DK.bw_jump, DK.model_jump, DK.quantise, DK.slew_limit,
+              DK.amp_level, DK.signal_eval, DK.sine_phase]
     if family == "digital":
         return [K.sgn, K._h_seen, K._dither_weight_partials, K.dither_wave_partials,
                 K.published_law, K.corrected_law, DK._bw_segment, DK.bw_jump,
-                DK.model_jump, DK.model_level, DK.signal_eval, DK.sine_phase]
+                DK.model_jump, DK.slew_limit, DK.model_level, DK.signal_eval, DK.sine_phase]
     return common + [BK.directed_jump, BK.compensate]
 
 
