@@ -482,3 +482,32 @@ def test_compensate_solves_its_equation_with_one_evaluation_a_sample(set_number)
             tol = BK.NEWTON_TOL_UM * max(1.0, abs(w))
             assert abs(g) <= 2.0 * tol, (args, g)
             assert abs(u - _old_compensate(*args)) <= 4.0 * tol / (p.d_p - p.A_bw) + 1e-13
+
+
+def test_controller_dac_model_is_the_plants_dac_but_at_code_midpoints():
+    """model_level (the controller's DAC model: a product with 1/q, the top code from the
+    pack) gives amp_level's level (the plant's: the division) on every command but those
+    within a few ulps of a code's midpoint, where it is at most one code off; its n_max is
+    quantise's. Pure Python (py_func): no compilation."""
+    amp = digital.Amplifier(u_min=-150.0, u_max=150.0, slew_V_per_ms=10.0, bits=16)
+    lo, hi, q, step = amp.u_min, amp.u_max, amp.quantum_V, amp.slew_V_per_s * 1e-4
+    inv_q, n_max = DK.dac_model_constants(lo, hi, q)
+    assert n_max == 65535.0 and inv_q == 1.0 / q
+    assert DK.dac_model_constants(lo, hi, 0.0) == (0.0, 0.0)
+    rng = np.random.default_rng(22)
+    cmds = list(rng.uniform(-160.0, 160.0, 4000))
+    mids = lo + (rng.integers(0, 65536, 500) + 0.5) * q     # code midpoints, and ulps off
+    cmds += [m + j * math.ulp(m) for m in mids for j in (-3, 0, 3)]
+    cmds += [lo, hi, hi - q, -1e19, 1e19, math.inf, -math.inf]
+    off = 0
+    for u in cmds:
+        prev = float(np.clip(u, lo, hi)) + rng.uniform(-1.0, 1.0)
+        a = DK.amp_level.py_func(u, prev, lo, hi, q, step)
+        b = DK.model_level.py_func(u, prev, lo, hi, q, inv_q, n_max, step)
+        if a != b:
+            x = (min(max(u, lo), hi) - lo) / q + 0.5
+            assert abs(x - round(x)) < 1e-9 and abs(a - b) <= q * (1 + 1e-12)
+            off += 1
+    assert off < 0.2 * len(mids)
+    # without a DAC, the clip and the slew only
+    assert DK.model_level.py_func(200.0, 149.0, lo, hi, 0.0, 0.0, 0.0, 0.5) == 149.5
