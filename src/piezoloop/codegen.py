@@ -7,7 +7,8 @@ export the sample step (``_digital_kernels._controller_step`` or
 fields (:data:`DIGITAL_FIELDS`, :data:`DIGITAL_STATE`, ...), and every function it
 calls: the law units (``_kernels.corrected_law``, ``published_law``, the dither's
 helpers), the exact hysteresis (``bw_jump``), the reference (``signal_eval``), the
-amplifier model (``quantise``, ``amp_level``) and the compensator (``compensate``),
+amplifier model (``model_level`` in the digital law's, ``quantise`` and ``amp_level`` in the
+baselines') and the compensator (``compensate``),
 comments and equation numbers included. An edit of a kernel reaches the C at the next
 export. What is written by hand is the frame around them, in the package
 (``piezoloop/c/piezoloop_controller.c.in``, ``.h.in``): the struct declarations, the
@@ -95,6 +96,8 @@ DIGITAL_FIELDS = (
     ("dob_a", DK.CP_DOB_A, 1, "disturbance observer (1d): 1 - exp(-w_d Ts) (0: off)"),
     ("dob_ib", DK.CP_DOB_IB, 1, "disturbance observer (1d): 1 / pred_b"),
     ("dob_xi", DK.CP_DOB_XI, 1, "disturbance observer (1d): B / kappa_I"),
+    ("dac_inv_q", DK.CP_DAC_INV_Q, 1, "DAC model (model_level): 1 / dac_q, 1/V (0: none)"),
+    ("dac_n_max", DK.CP_DAC_N_MAX, 1, "DAC model (model_level): the top code"),
     ("im_n", DK.CP_IM_N, 1, "internal model (3i): lines in use (0: off)"),
     ("im_g", DK.CP_IM_G, 1, "internal model (3i): input gain 2 g Ts"),
     ("im", DK.CP_IM, 3 * DK.IM_MAX, "internal model (3i): per line cos(w Ts), sin(w Ts), w"),
@@ -192,11 +195,12 @@ def translated_functions(family):
     callees before callers: the law units and the exact hysteresis."""
     from . import _kernels as K
 
-    common = [K.sgn, DK._bw_segment, DK.bw_jump, DK.model_jump, DK.quantise, DK.amp_level,
-              DK.signal_eval, DK.sine_phase]
+    common = [K.sgn, DK._bw_segment, DK.bw_jump, DK.model_jump, DK.quantise, DK.slew_limit,
+              DK.amp_level, DK.signal_eval, DK.sine_phase]
     if family == "digital":
         return [K.sgn, K._h_seen, K._dither_weight_partials, K.dither_wave_partials,
-                K.published_law, K.corrected_law] + common[1:]
+                K.published_law, K.corrected_law, DK._bw_segment, DK.bw_jump,
+                DK.model_jump, DK.slew_limit, DK.model_level, DK.signal_eval, DK.sine_phase]
     return common + [BK.directed_jump, BK.compensate]
 
 
