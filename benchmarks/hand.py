@@ -44,6 +44,7 @@ import time
 from pathlib import Path
 
 SRC = Path(__file__).resolve().parent.parent / "src"
+TESTS = SRC.parent / "tests"
 
 TIMER = r"""
 import json, sys, time
@@ -75,27 +76,11 @@ print(json.dumps({"seconds": time.perf_counter() - t0,
 
 
 COMPILE_CHILD = r"""
-import json, time
-from numba.core import event
-own, count, stack = {}, {}, []
-
-
-class Listener(event.Listener):
-    def on_start(self, ev):
-        stack.append([time.thread_time(), 0.0])
-
-    def on_end(self, ev):
-        t0, nested = stack.pop()
-        spent = time.thread_time() - t0
-        if stack:
-            stack[-1][1] += spent
-        f = getattr(ev.data.get("dispatcher"), "py_func", None)
-        name = f"{f.__module__}.{f.__qualname__}" if f is not None else "other"
-        own[name] = own.get(name, 0.0) + spent - nested
-        count[name] = count.get(name, 0) + 1
-
-
-event.register("numba:compile", Listener())
+import json, sys, time
+sys.path.insert(0, sys.argv[1])   # tests/: compile_times, the test plugin's listener
+from compile_times import CompileTimes
+times = CompileTimes(clock=time.thread_time).register()
+own, count = times.own, times.count
 c0 = time.process_time()
 import piezoloop.hand as H
 H.grasp(t_end=0.01)
@@ -115,7 +100,8 @@ def compare_compile(old_src, rounds):
             cache = tempfile.mkdtemp(prefix=f"piezoloop-hand-compile-{k}-")
             try:
                 env = dict(os.environ, PYTHONPATH=str(src), NUMBA_CACHE_DIR=cache)
-                out = subprocess.run([sys.executable, "-c", COMPILE_CHILD], env=env,
+                out = subprocess.run([sys.executable, "-c", COMPILE_CHILD, str(TESTS)],
+                                     env=env,
                                      capture_output=True, text=True, check=True)
             finally:
                 shutil.rmtree(cache, ignore_errors=True)

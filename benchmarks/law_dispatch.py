@@ -28,27 +28,19 @@ import tempfile
 from pathlib import Path
 
 SRC = Path(__file__).resolve().parent.parent / "src"
+TESTS = SRC.parent / "tests"
 
 CHILD = r'''
+import sys
 import time
 import numpy as np
 from numba import njit
-from numba.core import event
 import piezoloop as pl
 from piezoloop import _kernels as K, integrate
 
-own, count, stack = [0.0], [0], []
-class L(event.Listener):
-    def on_start(self, e):
-        stack.append([time.perf_counter(), 0.0])
-    def on_end(self, e):
-        t0, nested = stack.pop()
-        spent = time.perf_counter() - t0
-        if stack:
-            stack[-1][1] += spent
-        own[0] += spent - nested
-        count[0] += 1
-event.register("numba:compile", L())
+sys.path.insert(0, sys.argv[1])   # tests/: compile_times, the test plugin's listener
+from compile_times import CompileTimes
+times = CompileTimes().register()
 
 MODE = "{mode}"
 tab = integrate.DORMAND_PRINCE
@@ -84,7 +76,7 @@ for _ in range(7):
     runs["corrected"]()
     best = min(best, time.perf_counter() - t0)
 import hashlib
-print(count[0], own[0], best, hashlib.sha256(rec[2].tobytes()).hexdigest())
+print(sum(times.count.values()), sum(times.own.values()), best, hashlib.sha256(rec[2].tobytes()).hexdigest())
 '''
 
 
@@ -92,7 +84,8 @@ def run(mode):
     cache = tempfile.mkdtemp(prefix="piezoloop-law-")
     try:
         env = dict(os.environ, PYTHONPATH=str(SRC), NUMBA_CACHE_DIR=cache)
-        out = subprocess.run([sys.executable, "-c", CHILD.format(mode=mode)], env=env,
+        out = subprocess.run([sys.executable, "-c", CHILD.format(mode=mode), str(TESTS)],
+                             env=env,
                              capture_output=True, text=True)
         if out.returncode:
             raise RuntimeError(out.stderr[-2000:])

@@ -14,6 +14,8 @@ import numpy as np
 import pytest
 from hypothesis import HealthCheck, settings
 
+from compile_times import CompileTimes
+
 
 settings.register_profile(
     "piezoloop",
@@ -73,50 +75,10 @@ def _tracebacks_for_bugs(monkeypatch):
 # STYLE.md: "the test run prints the most expensive compilations". numba fires a
 # "numba:compile" event around every compilation that the cache did not serve;
 # nested compilations (a kernel compiling the functions it calls) are subtracted
-# from the outer one, so each row is the time spent on that function itself.
+# from the outer one, so each row is the time spent on that function itself
+# (compile_times.CompileTimes, shared with the benchmarks' cold-compile children).
 
 COMPILE_REPORT_ROWS = 10
-
-
-class _CompileTimes:
-    def __init__(self):
-        import threading
-        self._local = threading.local()
-        self.own = {}
-        self.count = {}
-        self.workers = 0      # xdist workers whose tables were added (pytest_testnodedown)
-
-    def _stack(self):
-        if not hasattr(self._local, "stack"):
-            self._local.stack = []
-        return self._local.stack
-
-    def on_start(self, event):
-        import time
-        self._stack().append([time.perf_counter(), 0.0])
-
-    def on_end(self, event):
-        import time
-        stack = self._stack()
-        if not stack:
-            return
-        t0, nested = stack.pop()
-        spent = time.perf_counter() - t0
-        if stack:
-            stack[-1][1] += spent
-        dispatcher = event.data.get("dispatcher")
-        func = getattr(dispatcher, "py_func", None)
-        name = (f"{func.__module__}.{func.__qualname__}" if func is not None
-                else repr(dispatcher))
-        self.own[name] = self.own.get(name, 0.0) + spent - nested
-        self.count[name] = self.count.get(name, 0) + 1
-        log = os.environ.get("PIEZOLOOP_COMPILE_LOG")
-        if log:
-            # one line per compilation: own seconds, function, argument types; read by
-            # benchmarks/cold_start.py --suite; how one physics under two types is found
-            args = event.data.get("args")
-            with open(log, "a") as fh:
-                fh.write(f"{spent - nested:.3f}\t{name}\t{args!r}\n")
 
 
 SLOW_TESTS = {
@@ -169,16 +131,9 @@ def pytest_collection_modifyitems(config, items):
 
 
 def pytest_configure(config):
-    from numba.core import event
-
     config.addinivalue_line("markers", "slow: run only with PIEZOLOOP_SLOW=1 (.ci/run does)")
 
-    times = _CompileTimes()
-    listener = type("_Listener", (event.Listener,), {
-        "on_start": lambda self, e: times.on_start(e),
-        "on_end": lambda self, e: times.on_end(e)})()
-    event.register("numba:compile", listener)
-    config._piezoloop_compile_times = times
+    config._piezoloop_compile_times = CompileTimes().register()
 
 
 # Under pytest-xdist (make test's two workers) each worker compiles for itself: a worker
