@@ -41,7 +41,7 @@ import math
 from numba import njit
 
 from ._digital_kernels import (MODEL_SERIES_SHORT, SIG_SINES, _F2, _F3, _F4, _F5,  # noqa: F401
-                               amp_level, bw_jump, model_jump, signal_eval, sine_phase)
+                               bw_jump, model_jump, model_level, signal_eval, sine_phase)
 from ._kernels import INLINE, JIT, sgn
 
 # --- baseline controller pack ----------------------------------------------------------
@@ -335,8 +335,16 @@ def _baseline_step(cs, cp, y, u_applied):
     if fault:
         w, c = cs[BS_W], cs[BS_C]
         cs[BS_FAULTS] += 1.0
-    # the compensator's model follows the level its command will produce
-    level = amp_level(u, cs[BS_LEVEL], u_min, u_max, cp[BP_DAC_Q], cp[BP_STEP_CLAMP])
+    # the compensator's model follows the level its command will produce: the DAC's code
+    # by a product with 1 / q (model_level, as the digital law's model; the division was
+    # on the step's loop-carried chain), its constants here
+    q = cp[BP_DAC_Q]
+    inv_q = 0.0
+    n_max = 0.0
+    if q > 0.0:
+        inv_q = 1.0 / q
+        n_max = math.floor((u_max - u_min) / q + 0.5) - 1.0
+    level = model_level(u, cs[BS_LEVEL], u_min, u_max, q, inv_q, n_max, cp[BP_STEP_CLAMP])
     if use_ff:
         cs[BS_H_FF] = directed_jump(cs[BS_H_FF], level - cs[BS_LEVEL], s_ff, cp[BP_A_BW],
                                     cp[BP_B_BW], cp[BP_G_BW])

@@ -143,7 +143,8 @@ BASELINE_INITIAL = (("init_h_hat", BK.BS_H_FF, "compensator's h at reset, um"),
 
 DIGITAL_STRUCTURE = ("delay", "obs_command", "no_freeze", "law", "preview", "notch",
                      "midpoint", "rot", "im_n")
-BASELINE_STRUCTURE = ("use_ff", "use_pi", "use_notch", "anti_windup", "delay", "lead", "rot")
+BASELINE_STRUCTURE = ("use_ff", "use_pi", "use_notch", "anti_windup", "delay", "lead", "rot",
+                      "u_min", "u_max", "dac_q", "step_clamp")
 """The fields that are the kind's structure, not its numbers: the options it was built
 with (which law, which blocks, the delay, a one-sine reference). The step reads them
 from the constant table, not from ``c->p``, so gcc folds them and drops the paths of
@@ -195,8 +196,8 @@ def translated_functions(family):
     callees before callers: the law units and the exact hysteresis."""
     from . import _kernels as K
 
-    common = [K.sgn, DK._bw_segment, DK.bw_jump, DK.model_jump, DK.quantise, DK.slew_limit,
-              DK.amp_level, DK.signal_eval, DK.sine_phase]
+    common = [K.sgn, DK._bw_segment, DK.bw_jump, DK.model_jump, DK.slew_limit,
+              DK.model_level, DK.signal_eval, DK.sine_phase]
     if family == "digital":
         return [K.sgn, K._h_seen, K._dither_weight_partials, K.dither_wave_partials,
                 K.published_law, K.corrected_law, DK._bw_segment, DK.bw_jump,
