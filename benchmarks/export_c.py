@@ -57,15 +57,28 @@ R = digital.REALISTIC
 TARGET_NS = 50.0
 
 
+SUITE_NOTCH = "corrected-notch:suite"
+"""``corrected-notch`` with the benchmark suite's gains of set 1
+(``digital.NOTCH_GAINS_BY_SET[1]``: the disturbance observer (1d) at 60 Hz and the internal
+model (3i) on), where the kind's own default (``NOTCH_GAINS``) has both off."""
+
+
+def _kind_and_gains(kind):
+    if kind == SUITE_NOTCH:
+        return "corrected-notch", {"gains": digital.NOTCH_GAINS_BY_SET[1]}
+    return kind, {}
+
+
 def sequence(kind):
-    res = pl.simulate(set=1, controller=kind, t_end=10.0, **R)
+    kind, gains = _kind_and_gains(kind)
+    res = pl.simulate(set=1, controller=kind, t_end=10.0, **gains, **R)
     return res.y_meas.copy(), np.concatenate([[0.0], res.u[:-1]])
 
 
 def controller(kind):
-    options = {}
+    kind, options = _kind_and_gains(kind)
     if kind == "corrected-notch":       # the mode the realistic run notches: its first
-        options = {"notch_hz": R["modes"][0][0], "notch_zeta": R["modes"][0][1]}
+        options.update(notch_hz=R["modes"][0][0], notch_zeta=R["modes"][0][1])
     return pl.Controller(kind, model=pl.TABLE_I[1], sample_time=R["sample_time"],
                          amplifier=R["amplifier"], delay_samples=R["delay_samples"], **options)
 
@@ -154,7 +167,10 @@ def icount(args):
 def main(argv=None):
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--repeat", type=int, default=40)
-    ap.add_argument("--kinds", default=",".join(digital.LAW_KINDS + digital.BASELINE_KINDS))
+    ap.add_argument("--kinds", default=",".join(digital.LAW_KINDS + (SUITE_NOTCH,)
+                                                + digital.BASELINE_KINDS),
+                    help=f"comma-separated controller kinds ({SUITE_NOTCH}: corrected-notch "
+                         "with the benchmark suite's gains of set 1, the observer (1d) on)")
     ap.add_argument("--export-only", metavar="DIR", help="write each kind's export to DIR/<kind>")
     ap.add_argument("--against", metavar="DIR", action="append", default=[],
                     help="also time the exports in DIR/<kind> (repeatable; --icount "

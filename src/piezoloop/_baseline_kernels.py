@@ -103,6 +103,43 @@ def directed_jump(h, du, s, A_bw, B_bw, G_bw):
 
 
 @njit(**INLINE)
+def level_jump(h, du, s, A_bw, B_bw, G_bw):
+    """:func:`directed_jump` with the series summed in ``du`` (its coefficients from ``h``):
+    the compensator's model across the level its command produced, within rounding of
+    :func:`model_jump` (a few ulps of the move), not its bits.
+
+    Notes
+    -----
+    On the short path (the same tests as :func:`directed_jump`: one region, ``du s >= 0``,
+    ``|kappa du| <= 2^-10``, the result on h's side) ``h + D du phi(kappa du)`` is ``h + du
+    (b_1 + b_2 du + du^2 (b_3 + b_4 du + b_5 du^2))`` with ``b_1 = D``, ``b_2 = -D kappa /
+    2``, ``b_3 = D kappa^2 / 6``, ``b_4 = -D kappa^3 / 24``, ``b_5 = D kappa^4 / 120``: the
+    same terms (the tail below 1.3e-18 of the move). Why: in the feedforward's step the move
+    ``du`` (the new level less the last) is the end of the loop-carried chain (the command
+    -> its level -> this jump -> the next sample's compensator), while ``h`` and ``s`` are
+    known early; the b's come off the chain and the move's polynomial takes four dependent
+    operations after ``du`` where the series in ``x = kappa du`` took six (the exported C's
+    feedforward-pi step, docs/deploy.md). Every other case is model_jump's.
+    """
+    sigma = sgn(h)
+    kappa = s * (B_bw + s * sigma * G_bw)
+    if sigma != 0.0 and du * s >= 0.0 and abs(kappa * du) <= MODEL_SERIES_SHORT:
+        b_1 = A_bw - kappa * h
+        dk = b_1 * kappa
+        dk2 = dk * kappa
+        dk3 = dk2 * kappa
+        b_2 = -_F2 * dk
+        b_3 = _F3 * dk2
+        b_4 = -_F4 * dk3
+        b_5 = _F5 * (dk3 * kappa)
+        du2 = du * du
+        h_end = h + du * ((b_1 + b_2 * du) + du2 * ((b_3 + b_4 * du) + b_5 * du2))
+        if h_end * sigma > 0.0:
+            return h_end
+    return model_jump(h, du, A_bw, B_bw, G_bw)
+
+
+@njit(**INLINE)
 def compensate(w, h_ff, u_prev, d_p, A_bw, B_bw, G_bw):
     """Voltage ``u`` (V) with ``d_p u - bw_jump(h_ff, u - u_prev) = w`` (µm): the inverse
     multiplicative compensator, exactly in the sampled loop.
@@ -162,12 +199,16 @@ def compensate(w, h_ff, u_prev, d_p, A_bw, B_bw, G_bw):
     slope_0 = d_p - dh_0
     du = 0.0
     if slope_0 > 1e-9:
-        inv_0 = 1.0 / slope_0
-        du_1 = r * inv_0
+        # du = t - c_2 t^2 + c_3 t^3 with t = r i, i = 1 / S: i (r - i^2 (P - Q i^2)),
+        # P = c_2 S r^2, Q = c_3 S^2 r^3 formed before the division ends (they do not need
+        # i): three dependent operations after it fewer (it is on the step's chain)
         kappa = s * k
-        c_2 = 0.5 * kappa * dh_0 * inv_0
-        c_3 = (kappa * kappa) * dh_0 * (3.0 * dh_0 + slope_0) * (inv_0 * inv_0) * (1.0 / 6.0)
-        du = du_1 - (du_1 * du_1) * (c_2 - c_3 * du_1)
+        r2 = r * r
+        p_2 = (0.5 * kappa * dh_0) * r2
+        q_3 = ((kappa * kappa) * dh_0 * (3.0 * dh_0 + slope_0) * (1.0 / 6.0)) * (r2 * r)
+        inv_0 = 1.0 / slope_0
+        i2 = inv_0 * inv_0
+        du = inv_0 * (r - i2 * (p_2 - q_3 * i2))
         if not du * s > 0.0:          # (a NaN, or the other side: from 0 as before)
             du = 0.0
     # (2) the move to the guess, whose direction is s
@@ -346,8 +387,8 @@ def _baseline_step(cs, cp, y, u_applied):
         n_max = math.floor((u_max - u_min) / q + 0.5) - 1.0
     level = model_level(u, cs[BS_LEVEL], u_min, u_max, q, inv_q, n_max, cp[BP_STEP_CLAMP])
     if use_ff:
-        cs[BS_H_FF] = directed_jump(cs[BS_H_FF], level - cs[BS_LEVEL], s_ff, cp[BP_A_BW],
-                                    cp[BP_B_BW], cp[BP_G_BW])
+        cs[BS_H_FF] = level_jump(cs[BS_H_FF], level - cs[BS_LEVEL], s_ff, cp[BP_A_BW],
+                                 cp[BP_B_BW], cp[BP_G_BW])
     cs[BS_LEVEL] = level
     cs[BS_U_DOT] = (u - cs[BS_U]) / Ts
     cs[BS_U] = u
@@ -359,7 +400,7 @@ def _baseline_step(cs, cp, y, u_applied):
     return u
 
 
-__all__ = ["baseline_step", "compensate", "directed_jump"]
+__all__ = ["baseline_step", "compensate", "directed_jump", "level_jump"]
 
 
 # Last step of the import: drop this module's cached kernels if its sources changed.
