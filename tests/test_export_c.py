@@ -458,6 +458,42 @@ def test_directed_jump_has_the_bits_of_model_jump_in_either_direction(set_number
 
 
 @pytest.mark.parametrize("set_number", [1, 2, 3])
+def test_level_jump_is_model_jump_within_rounding(set_number):
+    """level_jump(h, du, s) (the series summed in du) is model_jump(h, du) within a few
+    ulps of the move on its short path, and model_jump's bits elsewhere (the other
+    direction, h = 0, longer moves, crossings); du = 0 gives h itself."""
+    p = pl.TABLE_I[set_number]
+    f = BK.level_jump.py_func
+    level = types.FunctionType(f.__code__, dict(f.__globals__, sgn=BK.sgn.py_func,
+                                                model_jump=DK.model_jump.py_func))
+    rng = np.random.default_rng(20 + set_number)
+    h_max = p.A_bw / (p.B_bw + abs(p.G_bw))
+    short = inexact = 0
+    for _ in range(3000):
+        h = float(rng.uniform(-0.9, 0.9) * min(h_max, 60.0)) * float(rng.choice([1.0, 1e-6]))
+        du = float(rng.choice([0.0, 1e-9, 4.6e-3, 0.02, 0.3, 5.0])) * float(
+            rng.choice([1.0, -1.0])) * float(rng.uniform(0.5, 1.0))
+        if rng.uniform() < 0.02:
+            h = 0.0
+        for s in (1.0, -1.0):
+            want = DK.model_jump.py_func(h, du, p.A_bw, p.B_bw, p.G_bw)
+            got = level(h, du, s, p.A_bw, p.B_bw, p.G_bw)
+            sigma = math.copysign(1.0, h) if h != 0.0 else 0.0
+            kappa = s * (p.B_bw + s * sigma * p.G_bw)
+            if h != 0.0 and du * s >= 0.0 and abs(kappa * du) <= DK.MODEL_SERIES_SHORT:
+                short += 1
+                inexact += got != want
+                # model_jump is within 3 ulps of the exact move; the polynomial in du too
+                bound = 8.0 * np.finfo(float).eps * abs(want - h) + np.spacing(abs(want))
+                assert abs(got - want) <= bound, (h, du, s, got, want)
+                if du == 0.0:
+                    assert _bits(got) == _bits(h)
+            else:
+                assert _bits(got) == _bits(want), (h, du, s, got, want)
+    assert short > 1000 and inexact > 0      # the short path was taken, and it is not a copy
+
+
+@pytest.mark.parametrize("set_number", [1, 2, 3])
 def test_compensate_solves_its_equation_with_one_evaluation_a_sample(set_number):
     """On moves of a sample's size (|w - v_prev| <= 0.01 µm: the realistic run's 99th
     percentile is 0.0068 µm for the feedforward, 0.022 µm with the PI) from states across

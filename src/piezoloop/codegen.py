@@ -7,8 +7,8 @@ export the sample step (``_digital_kernels._controller_step`` or
 fields (:data:`DIGITAL_FIELDS`, :data:`DIGITAL_STATE`, ...), and every function it
 calls: the law units (``_kernels.corrected_law``, ``published_law``, the dither's
 helpers), the exact hysteresis (``bw_jump``), the reference (``signal_eval``), the
-amplifier model (``model_level`` in the digital law's, ``quantise`` and ``amp_level`` in the
-baselines') and the compensator (``compensate``),
+amplifier model (``model_level``) and the compensator (``compensate``, ``directed_jump``,
+``level_jump``),
 comments and equation numbers included. An edit of a kernel reaches the C at the next
 export. What is written by hand is the frame around them, in the package
 (``piezoloop/c/piezoloop_controller.c.in``, ``.h.in``): the struct declarations, the
@@ -151,8 +151,14 @@ from the constant table, not from ``c->p``, so gcc folds them and drops the path
 the options not taken at every build (as ``-DPIEZOLOOP_CONST_PARAMS`` does for every
 constant): 13-36 % fewer instructions a step for every kind, the feedforward's step 45.8
 against 60.0 ns, the printed law as coded's 46.2 against 51.7 at -O2 (docs/deploy.md,
-"The cost"). The gains, the model, the amplifier model and the reference stay in
-``c->p``, changeable at run time."""
+"The cost"). The baselines' amplifier model (``u_min``, ``u_max``, ``dac_q``,
+``step_clamp``: the converter and the amplifier the controller was exported for) is
+compiled in too: gcc folds the DAC model's constants (``1 / q``, the top code) that the
+compensator's step forms from them, which took a division off the feedforward-PI's
+loop-carried chain and another off the shared divider (its step 50.9 against 56.8 ns for
+main's export, with the DAC model by a product). The digital law's stays in ``c->p``
+(compiled in, its steps were no faster: 55.5 against 55.0 ns for corrected-notch). The
+gains, the model and the reference stay in ``c->p``, changeable at run time."""
 
 _BLOCK = re.compile(r"/\*@BEGIN (\w+)@\*/\n(.*?)/\*@END \1@\*/\n", re.S)
 
