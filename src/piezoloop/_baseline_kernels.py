@@ -41,7 +41,7 @@ import math
 from numba import njit
 
 from ._digital_kernels import (MODEL_SERIES_SHORT, SIG_SINES, _F2, _F3, _F4, _F5,  # noqa: F401
-                               bw_jump, model_jump, model_level, signal_eval, sine_phase)
+                               bw_jump, model_jump, signal_eval, sine_phase, slew_limit)
 from ._kernels import INLINE, JIT, sgn
 
 # --- baseline controller pack ----------------------------------------------------------
@@ -100,6 +100,38 @@ def directed_jump(h, du, s, A_bw, B_bw, G_bw):
         if h_end * sigma > 0.0:
             return h_end
     return model_jump(h, du, A_bw, B_bw, G_bw)
+
+
+@njit(**INLINE)
+def dac_level(u_cmd, level_prev, u_min, u_max, dac_q, slew_step):
+    """The compensator's model of the amplifier's level (V): the bits of
+    :func:`_digital_kernels.model_level` (the DAC's code by a product with ``1 / q``, the
+    digital law's model), with its constants formed here, for a command within [u_min,
+    u_max] (the step's: clipped, or the last command on a fault) and beyond them while its
+    code fits an int64 (numba's ``math.floor``, which wraps beyond 2^63 codes: the reason
+    :func:`quantise` clips first).
+
+    Notes
+    -----
+    Why not model_level itself: the baselines' pack holds no ``1 / q`` and no top code
+    (``n_max``); formed here they are constants of the export, where the amplifier model
+    is compiled in (codegen.BASELINE_STRUCTURE), so gcc folds them. And where there is a
+    DAC the command is not clipped to [u_min, u_max] before its code: the clip of the code
+    to [0, n_max] gives the clipped command's code (the rounded product is monotone in the
+    command, and the code of u_max is at least n_max), two operations fewer on the
+    feedforward's loop-carried chain (the command -> this level -> :func:`level_jump` ->
+    the next sample's compensator). Against :func:`amp_level` (the plant's DAC, the
+    division) the code differs only for a command within about 1e-16 relative of a code's
+    midpoint (model_level's note).
+    """
+    if dac_q > 0.0:
+        n_max = math.floor((u_max - u_min) / dac_q + 0.5) - 1.0
+        n = math.floor((u_cmd - u_min) * (1.0 / dac_q) + 0.5)
+        n = min(max(n, 0.0), n_max)
+        level = u_min + n * dac_q
+    else:
+        level = min(max(u_cmd, u_min), u_max)
+    return slew_limit(level, level_prev, slew_step)
 
 
 @njit(**INLINE)
@@ -376,16 +408,8 @@ def _baseline_step(cs, cp, y, u_applied):
     if fault:
         w, c = cs[BS_W], cs[BS_C]
         cs[BS_FAULTS] += 1.0
-    # the compensator's model follows the level its command will produce: the DAC's code
-    # by a product with 1 / q (model_level, as the digital law's model; the division was
-    # on the step's loop-carried chain), its constants here
-    q = cp[BP_DAC_Q]
-    inv_q = 0.0
-    n_max = 0.0
-    if q > 0.0:
-        inv_q = 1.0 / q
-        n_max = math.floor((u_max - u_min) / q + 0.5) - 1.0
-    level = model_level(u, cs[BS_LEVEL], u_min, u_max, q, inv_q, n_max, cp[BP_STEP_CLAMP])
+    # the compensator's model follows the level its command will produce
+    level = dac_level(u, cs[BS_LEVEL], u_min, u_max, cp[BP_DAC_Q], cp[BP_STEP_CLAMP])
     if use_ff:
         cs[BS_H_FF] = level_jump(cs[BS_H_FF], level - cs[BS_LEVEL], s_ff, cp[BP_A_BW],
                                  cp[BP_B_BW], cp[BP_G_BW])
@@ -400,7 +424,7 @@ def _baseline_step(cs, cp, y, u_applied):
     return u
 
 
-__all__ = ["baseline_step", "compensate", "directed_jump", "level_jump"]
+__all__ = ["baseline_step", "compensate", "dac_level", "directed_jump", "level_jump"]
 
 
 # Last step of the import: drop this module's cached kernels if its sources changed.

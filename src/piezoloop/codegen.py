@@ -203,12 +203,12 @@ def translated_functions(family):
     from . import _kernels as K
 
     common = [K.sgn, DK._bw_segment, DK.bw_jump, DK.model_jump, DK.slew_limit,
-              DK.model_level, DK.signal_eval, DK.sine_phase]
+              DK.signal_eval, DK.sine_phase]
     if family == "digital":
         return [K.sgn, K._h_seen, K._dither_weight_partials, K.dither_wave_partials,
                 K.published_law, K.corrected_law, DK._bw_segment, DK.bw_jump,
                 DK.model_jump, DK.slew_limit, DK.model_level, DK.signal_eval, DK.sine_phase]
-    return common + [BK.directed_jump, BK.level_jump, BK.compensate]
+    return common + [BK.dac_level, BK.directed_jump, BK.level_jump, BK.compensate]
 
 
 DIGITAL_STATE = (("x_hat", DK.CS_X_HAT, 1, "real"), ("h_hat", DK.CS_H_HAT, 1, "real"),
