@@ -431,24 +431,36 @@ def _counting_compensate():
     return types.FunctionType(f.__code__, env, f.__name__), calls
 
 
+def _in_python(kernel):
+    """An INLINE jump kernel's Python source, calling sgn and model_jump in Python too."""
+    f = kernel.py_func
+    return types.FunctionType(f.__code__, dict(f.__globals__, sgn=BK.sgn.py_func,
+                                               model_jump=DK.model_jump.py_func))
+
+
+def _jump_cases(p, seed, n=3000):
+    """(h, du) of model moves: h on the loop and near 0, h = 0, du of +-0, a DAC step,
+    the short path's edge and beyond."""
+    rng = np.random.default_rng(seed)
+    h_max = p.A_bw / (p.B_bw + abs(p.G_bw))
+    for _ in range(n):
+        h = float(rng.uniform(-0.9, 0.9) * min(h_max, 60.0)) * float(rng.choice([1.0, 1e-6]))
+        du = float(rng.choice([0.0, -0.0, 1e-9, 4.6e-3, 0.02, 0.3, 5.0])) * float(
+            rng.choice([1.0, -1.0])) * float(rng.uniform(0.5, 1.0))
+        if rng.uniform() < 0.02:
+            h = 0.0
+        yield h, du
+
+
 @pytest.mark.parametrize("set_number", [1, 2, 3])
 def test_directed_jump_has_the_bits_of_model_jump_in_either_direction(set_number):
     """directed_jump(h, du, s) is model_jump(h, du) bit for bit, for the direction given
     right (its short path), wrong (model_jump's), du = 0 (h itself), h = 0, moves beyond
     the short path and across h = 0 (the fallback)."""
     p = pl.TABLE_I[set_number]
-    f = BK.directed_jump.py_func
-    directed = types.FunctionType(f.__code__, dict(f.__globals__, sgn=BK.sgn.py_func,
-                                                   model_jump=DK.model_jump.py_func))
-    rng = np.random.default_rng(10 + set_number)
-    h_max = p.A_bw / (p.B_bw + abs(p.G_bw))
+    directed = _in_python(BK.directed_jump)
     short = 0
-    for _ in range(3000):
-        h = float(rng.uniform(-0.9, 0.9) * min(h_max, 60.0)) * float(rng.choice([1.0, 1e-6]))
-        du = float(rng.choice([0.0, -0.0, 1e-9, 4.6e-3, 0.02, 0.3, 5.0])) * float(
-            rng.choice([1.0, -1.0])) * float(rng.uniform(0.5, 1.0))
-        if rng.uniform() < 0.02:
-            h = 0.0
+    for h, du in _jump_cases(p, 10 + set_number):
         for s in (1.0, -1.0):
             want = DK.model_jump.py_func(h, du, p.A_bw, p.B_bw, p.G_bw)
             got = directed(h, du, s, p.A_bw, p.B_bw, p.G_bw)
@@ -484,18 +496,9 @@ def test_level_jump_is_model_jump_within_rounding(set_number):
     ulps of the move on its short path, and model_jump's bits elsewhere (the other
     direction, h = 0, longer moves, crossings); du = 0 gives h itself."""
     p = pl.TABLE_I[set_number]
-    f = BK.level_jump.py_func
-    level = types.FunctionType(f.__code__, dict(f.__globals__, sgn=BK.sgn.py_func,
-                                                model_jump=DK.model_jump.py_func))
-    rng = np.random.default_rng(20 + set_number)
-    h_max = p.A_bw / (p.B_bw + abs(p.G_bw))
+    level = _in_python(BK.level_jump)
     short = inexact = 0
-    for _ in range(3000):
-        h = float(rng.uniform(-0.9, 0.9) * min(h_max, 60.0)) * float(rng.choice([1.0, 1e-6]))
-        du = float(rng.choice([0.0, 1e-9, 4.6e-3, 0.02, 0.3, 5.0])) * float(
-            rng.choice([1.0, -1.0])) * float(rng.uniform(0.5, 1.0))
-        if rng.uniform() < 0.02:
-            h = 0.0
+    for h, du in _jump_cases(p, 20 + set_number):
         for s in (1.0, -1.0):
             want = DK.model_jump.py_func(h, du, p.A_bw, p.B_bw, p.G_bw)
             got = level(h, du, s, p.A_bw, p.B_bw, p.G_bw)
