@@ -453,55 +453,18 @@ def _jump_cases(p, seed, n=3000):
 
 
 @pytest.mark.parametrize("set_number", [1, 2, 3])
-def test_directed_jump_has_the_bits_of_model_jump_in_either_direction(set_number):
-    """directed_jump(h, du, s) is model_jump(h, du) bit for bit, for the direction given
-    right (its short path), wrong (model_jump's), du = 0 (h itself), h = 0, moves beyond
-    the short path and across h = 0 (the fallback)."""
+def test_directed_jump_is_model_jump_within_rounding_in_either_direction(set_number):
+    """directed_jump(h, du, s) (the series summed in du) is model_jump(h, du) within a few
+    ulps of the move on its short path (the direction given right), and model_jump's bits
+    elsewhere (the direction given wrong, h = 0, longer moves, crossings); du = 0 gives h
+    itself."""
     p = pl.TABLE_I[set_number]
     directed = _in_python(BK.directed_jump)
-    short = 0
-    for h, du in _jump_cases(p, 10 + set_number):
-        for s in (1.0, -1.0):
-            want = DK.model_jump.py_func(h, du, p.A_bw, p.B_bw, p.G_bw)
-            got = directed(h, du, s, p.A_bw, p.B_bw, p.G_bw)
-            assert _bits(got) == _bits(want), (h, du, s, got, want)
-            short += du * s > 0.0 and abs(du) < 0.03
-    assert short > 1000          # the short path was taken, not only the fallback
-
-
-def test_dac_level_has_the_bits_of_model_level():
-    """The baselines' DAC model (dac_level: no clip of the command before its code, the
-    constants formed in the step) is model_level's, bit for bit, inside and outside the
-    limits (codes within an int64), on codes' midpoints, under the slew limit, and
-    without a DAC."""
-    rng = np.random.default_rng(7)
-    lo, hi = -150.0, 150.0
-    for q in (300.0 / 65536.0, 0.01, 1.0 / 3.0, 0.0):
-        inv_q, n_max = DK.dac_model_constants(lo, hi, q)
-        mids = lo + (rng.integers(0, 65536, 300) + 0.5) * (q or 1e-3)
-        u = np.concatenate([rng.uniform(-400.0, 400.0, 3000), mids,
-                            np.nextafter(mids, np.inf), np.nextafter(mids, -np.inf),
-                            [lo, hi, -1e6, 1e6, np.nextafter(hi, 0.0)]])
-        for cmd in u:
-            prev = float(rng.uniform(lo, hi))
-            for step in (math.inf, 1.0):
-                got = BK.dac_level.py_func(float(cmd), prev, lo, hi, q, step)
-                want = DK.model_level.py_func(float(cmd), prev, lo, hi, q, inv_q, n_max, step)
-                assert _bits(got) == _bits(want), (q, cmd, prev, step, got, want)
-
-
-@pytest.mark.parametrize("set_number", [1, 2, 3])
-def test_level_jump_is_model_jump_within_rounding(set_number):
-    """level_jump(h, du, s) (the series summed in du) is model_jump(h, du) within a few
-    ulps of the move on its short path, and model_jump's bits elsewhere (the other
-    direction, h = 0, longer moves, crossings); du = 0 gives h itself."""
-    p = pl.TABLE_I[set_number]
-    level = _in_python(BK.level_jump)
     short = inexact = 0
     for h, du in _jump_cases(p, 20 + set_number):
         for s in (1.0, -1.0):
             want = DK.model_jump.py_func(h, du, p.A_bw, p.B_bw, p.G_bw)
-            got = level(h, du, s, p.A_bw, p.B_bw, p.G_bw)
+            got = directed(h, du, s, p.A_bw, p.B_bw, p.G_bw)
             sigma = math.copysign(1.0, h) if h != 0.0 else 0.0
             kappa = s * (p.B_bw + s * sigma * p.G_bw)
             if h != 0.0 and du * s >= 0.0 and abs(kappa * du) <= DK.MODEL_SERIES_SHORT:

@@ -41,7 +41,7 @@ import math
 from numba import njit
 
 from ._digital_kernels import (MODEL_SERIES_SHORT, SIG_SINES, _F2, _F3, _F4, _F5,  # noqa: F401
-                               bw_jump, model_jump, signal_eval, sine_phase, slew_limit)
+                               bw_jump, model_jump, model_level, signal_eval, sine_phase)
 from ._kernels import INLINE, JIT, sgn
 
 # --- baseline controller pack ----------------------------------------------------------
@@ -75,83 +75,27 @@ instead of evaluating it (for the sets of Table I h then moves by less than 1e-5
 @njit(**INLINE)
 def directed_jump(h, du, s, A_bw, B_bw, G_bw):
     """:func:`model_jump` of ``h`` by ``du`` (V) where the move's direction ``s`` (+-1) is
-    known beforehand; its bits, whatever ``s``.
+    known beforehand, with the series summed in ``du``: within rounding of model_jump (a
+    few ulps of the move), its bits off the short path.
 
     Notes
     -----
-    For ``du s >= 0`` in one region (``sigma = sgn(h) != 0``, no crossing of h = 0) the
-    move is ``h + D (du phi(x))`` with ``D = A_bw - s k h``, ``k = B_bw + s sigma G_bw``,
-    ``x = (s k) du`` and ``phi(x) = (1 - e^(-x))/x`` summed as model_jump sums it for
-    ``|x| <= 2^-10``: the same bits, since ``(s A_bw - k h) (rho phi)`` of model_jump is
-    ``(s D) ((s du) phi)`` with exact signs, and ``du = 0`` gives ``h + D (0 phi) = h``.
-    Everything else (the other direction, h = 0, a longer move, a crossing, a NaN) is
-    model_jump's. Why: in the feedforward's step the direction is the compensator's,
+    For ``du s >= 0`` in one region (``sigma = sgn(h) != 0``, no crossing of h = 0) and
+    ``|x| <= 2^-10`` (``x = kappa du``, ``kappa = s k``, ``k = B_bw + s sigma G_bw``) the
+    move is ``h + D du phi(x)`` with ``D = A_bw - kappa h`` and ``phi(x) = (1 - e^(-x))/x``
+    to x^4 as model_jump sums it (the tail below 1.3e-18 of the move), here as ``h + du (b_1
+    + b_2 du + du^2 (b_3 + b_4 du + b_5 du^2))`` with ``b_1 = D``, ``b_2 = -D kappa / 2``,
+    ``b_3 = D kappa^2 / 6``, ``b_4 = -D kappa^3 / 24``, ``b_5 = D kappa^4 / 120``; ``du = 0``
+    gives h. Everything else (the other direction, h = 0, a longer move, a crossing, a NaN)
+    is model_jump's. Why: in the feedforward's step the direction is the compensator's,
     decided before the move is known, so the move's own tests (``du == 0``, its sign),
     which the PI's noise made unpredictable (0.5 mispredicted branches a sample on the
-    realistic run of feedforward-pi, callgrind's branch simulation), leave the chain.
-    """
-    sigma = sgn(h)
-    kappa = s * (B_bw + s * sigma * G_bw)
-    x = kappa * du
-    if sigma != 0.0 and du * s >= 0.0 and abs(x) <= MODEL_SERIES_SHORT:
-        x2 = x * x
-        h_end = h + (A_bw - kappa * h) * (du * ((1.0 - x * _F2) + x2 * ((_F3 - x * _F4)
-                                                                         + x2 * _F5)))
-        if h_end * sigma > 0.0:
-            return h_end
-    return model_jump(h, du, A_bw, B_bw, G_bw)
-
-
-@njit(**INLINE)
-def dac_level(u_cmd, level_prev, u_min, u_max, dac_q, slew_step):
-    """The compensator's model of the amplifier's level (V): the bits of
-    :func:`_digital_kernels.model_level` (the DAC's code by a product with ``1 / q``, the
-    digital law's model), with its constants formed here, for a command within [u_min,
-    u_max] (the step's: clipped, or the last command on a fault) and beyond them while its
-    code fits an int64 (numba's ``math.floor``, which wraps beyond 2^63 codes: the reason
-    :func:`quantise` clips first).
-
-    Notes
-    -----
-    Why not model_level itself: the baselines' pack holds no ``1 / q`` and no top code
-    (``n_max``); formed here they are constants of the export, where the amplifier model
-    is compiled in (codegen.BASELINE_STRUCTURE), so gcc folds them. And where there is a
-    DAC the command is not clipped to [u_min, u_max] before its code: the clip of the code
-    to [0, n_max] gives the clipped command's code (the rounded product is monotone in the
-    command, and the code of u_max is at least n_max), two operations fewer on the
-    feedforward's loop-carried chain (the command -> this level -> :func:`level_jump` ->
-    the next sample's compensator). Against :func:`amp_level` (the plant's DAC, the
-    division) the code differs only for a command within about 1e-16 relative of a code's
-    midpoint (model_level's note).
-    """
-    if dac_q > 0.0:
-        n_max = math.floor((u_max - u_min) / dac_q + 0.5) - 1.0
-        n = math.floor((u_cmd - u_min) * (1.0 / dac_q) + 0.5)
-        n = min(max(n, 0.0), n_max)
-        level = u_min + n * dac_q
-    else:
-        level = min(max(u_cmd, u_min), u_max)
-    return slew_limit(level, level_prev, slew_step)
-
-
-@njit(**INLINE)
-def level_jump(h, du, s, A_bw, B_bw, G_bw):
-    """:func:`directed_jump` with the series summed in ``du`` (its coefficients from ``h``):
-    the compensator's model across the level its command produced, within rounding of
-    :func:`model_jump` (a few ulps of the move), not its bits.
-
-    Notes
-    -----
-    On the short path (the same tests as :func:`directed_jump`: one region, ``du s >= 0``,
-    ``|kappa du| <= 2^-10``, the result on h's side) ``h + D du phi(kappa du)`` is ``h + du
-    (b_1 + b_2 du + du^2 (b_3 + b_4 du + b_5 du^2))`` with ``b_1 = D``, ``b_2 = -D kappa /
-    2``, ``b_3 = D kappa^2 / 6``, ``b_4 = -D kappa^3 / 24``, ``b_5 = D kappa^4 / 120``: the
-    same terms (the tail below 1.3e-18 of the move). Why: in the feedforward's step the move
-    ``du`` (the new level less the last) is the end of the loop-carried chain (the command
-    -> its level -> this jump -> the next sample's compensator), while ``h`` and ``s`` are
-    known early; the b's come off the chain and the move's polynomial takes four dependent
-    operations after ``du`` where the series in ``x = kappa du`` took six (the exported C's
-    feedforward-pi step, docs/deploy.md). Every other case is model_jump's.
+    realistic run of feedforward-pi, callgrind's branch simulation), leave the chain; and
+    the b's depend on ``h`` and ``s`` only, known early, so the move across the new level
+    (the end of the loop-carried chain: the command -> its level -> this jump -> the next
+    sample's compensator) takes four dependent operations after ``du`` where the series in
+    ``x`` took six, and the guess's residual (the same ``h``, the same ``s``) shares them
+    (the exported C's feedforward-PI step, docs/deploy.md).
     """
     sigma = sgn(h)
     kappa = s * (B_bw + s * sigma * G_bw)
@@ -408,11 +352,21 @@ def _baseline_step(cs, cp, y, u_applied):
     if fault:
         w, c = cs[BS_W], cs[BS_C]
         cs[BS_FAULTS] += 1.0
-    # the compensator's model follows the level its command will produce
-    level = dac_level(u, cs[BS_LEVEL], u_min, u_max, cp[BP_DAC_Q], cp[BP_STEP_CLAMP])
+    # the compensator's model follows the level its command will produce: the controller's
+    # DAC model (model_level: the code by a product with 1 / q, as the digital law's; the
+    # division was on the feedforward's loop-carried chain), its constants formed here
+    # (the baselines' pack has no slot for them; folded in the export, where the
+    # amplifier model is compiled in: codegen.BASELINE_STRUCTURE)
+    q = cp[BP_DAC_Q]
+    inv_q = 0.0
+    n_max = 0.0
+    if q > 0.0:
+        inv_q = 1.0 / q
+        n_max = math.floor((u_max - u_min) / q + 0.5) - 1.0
+    level = model_level(u, cs[BS_LEVEL], u_min, u_max, q, inv_q, n_max, cp[BP_STEP_CLAMP])
     if use_ff:
-        cs[BS_H_FF] = level_jump(cs[BS_H_FF], level - cs[BS_LEVEL], s_ff, cp[BP_A_BW],
-                                 cp[BP_B_BW], cp[BP_G_BW])
+        cs[BS_H_FF] = directed_jump(cs[BS_H_FF], level - cs[BS_LEVEL], s_ff, cp[BP_A_BW],
+                                    cp[BP_B_BW], cp[BP_G_BW])
     cs[BS_LEVEL] = level
     cs[BS_U_DOT] = (u - cs[BS_U]) / Ts
     cs[BS_U] = u
@@ -424,7 +378,7 @@ def _baseline_step(cs, cp, y, u_applied):
     return u
 
 
-__all__ = ["baseline_step", "compensate", "dac_level", "directed_jump", "level_jump"]
+__all__ = ["baseline_step", "compensate", "directed_jump"]
 
 
 # Last step of the import: drop this module's cached kernels if its sources changed.

@@ -7,8 +7,7 @@ export the sample step (``_digital_kernels._controller_step`` or
 fields (:data:`DIGITAL_FIELDS`, :data:`DIGITAL_STATE`, ...), and every function it
 calls: the law units (``_kernels.corrected_law``, ``published_law``, the dither's
 helpers), the exact hysteresis (``bw_jump``), the reference (``signal_eval``), the
-amplifier model (``model_level``) and the compensator (``compensate``, ``directed_jump``,
-``level_jump``),
+amplifier model (``model_level``) and the compensator (``compensate``, ``directed_jump``),
 comments and equation numbers included. An edit of a kernel reaches the C at the next
 export. What is written by hand is the frame around them, in the package
 (``piezoloop/c/piezoloop_controller.c.in``, ``.h.in``): the struct declarations, the
@@ -203,12 +202,12 @@ def translated_functions(family):
     from . import _kernels as K
 
     common = [K.sgn, DK._bw_segment, DK.bw_jump, DK.model_jump, DK.slew_limit,
-              DK.signal_eval, DK.sine_phase]
+              DK.model_level, DK.signal_eval, DK.sine_phase]
     if family == "digital":
         return [K.sgn, K._h_seen, K._dither_weight_partials, K.dither_wave_partials,
                 K.published_law, K.corrected_law, DK._bw_segment, DK.bw_jump,
                 DK.model_jump, DK.slew_limit, DK.model_level, DK.signal_eval, DK.sine_phase]
-    return common + [BK.dac_level, BK.directed_jump, BK.level_jump, BK.compensate]
+    return common + [BK.directed_jump, BK.compensate]
 
 
 DIGITAL_STATE = (("x_hat", DK.CS_X_HAT, 1, "real"), ("h_hat", DK.CS_H_HAT, 1, "real"),
