@@ -147,12 +147,14 @@ def compensate(w, h_ff, u_prev, d_p, A_bw, B_bw, G_bw):
     ``S = d_p - D = g'(0)``, ``a_2 = D kappa / 2``, ``a_3 = -D kappa^2 / 6``; the series
     reverted: ``du = t - c_2 t^2 + c_3 t^3``, ``t = r / S``, ``c_2 = a_2 / S``, ``c_3 = (2
     a_2^2 - S a_3) / S^2 = kappa^2 D (3 D + S) / (6 S^2)``. Its residual is fourth order in
-    the move: within the tolerance at once on all but 3 (feedforward) and 19
+    the move: within the tolerance at once on all but 0 (feedforward) and 1
     (feedforward-pi) of the 100 001 samples of the realistic run of set 1, where the
     second-order guess (without ``c_3``) left 3 177 and 16 659 to a Newton step (the PI's
-    noise makes larger moves; docs/deploy.md).
+    noise makes larger moves; docs/deploy.md). It is summed as ``i (r - i^2 (P - Q
+    i^2))``, ``i = 1 / S``, ``P = c_2 S r^2``, ``Q = c_3 S^2 r^3``: P and Q do not wait for
+    the division, which is on the feedforward step's loop-carried chain.
     (2) The guess's residual, from the move (1a) of ``h_ff`` by ``du``, whose direction
-    is known: :func:`directed_jump` (model_jump's bits).
+    is known: :func:`directed_jump` (within rounding of model_jump).
     (3) Newton's steps until ``|g| <= NEWTON_TOL_UM max(1, |w|)``, or until a step ``d``
     whose residual is bounded below that: ``|g(du - d)| <= max|g''| d^2 / 2`` (Taylor; ``g'``
     is Lipschitz across h = 0 too) with ``|g''| = |k| |dh/du| <= K (|A_bw| + K (|h| + 1))``,
