@@ -402,3 +402,113 @@ def test_the_observer_step_equals_the_reference_and_its_export():
         export_c(ctrl, d)
         lib = compile_c(d)
         np.testing.assert_array_equal(lib.steps(y, ua).view(np.int64), mine.view(np.int64))
+
+
+# --- (3f) the two-degree-of-freedom feedforward (docs/digital.md section 17) ------------
+
+def test_the_two_dof_term_is_the_equation():
+    """One step from a state where the compensator's h_f (-2 µm) is not the observer's h
+    (1 µm; no delay, k = 0, u at the level applied, so the law's h is that h): the option
+    moves the law's rate by v_ff_dot (1 / b_f - 1 / b) exactly (to rounding), with
+    v_ff_dot = (x_d_ddot - A x_d_dot) / B of the reference and both slopes (1a) in the
+    direction of their own rates; with h_f = h the rate is the law's, bit for bit."""
+    from piezoloop import _digital_kernels as DK
+
+    m = pl.TABLE_I[1]
+    g = digital.NOTCH_GAINS_BY_SET[1]._replace(internal_model_rate=0.0, dob_hz=0.0)
+    ref = Sine(40.0, 10.0, offset=0.0, phase=0.3)
+    ctrl = digital.LawController("corrected-notch", model=m, sample_time=1e-4,
+                                 delay_samples=0, gains=g, reference=ref, notch_hz=1000.0)
+    cs0 = ctrl.state.copy()
+    cs0[DK.CS_H_HAT], cs0[DK.CS_FF_H] = 1.0, -2.0
+    cs0[DK.CS_U] = cs0[DK.CS_U_APPLIED] = cs0[DK.CS_U_NEXT] = 20.0
+    cp_off, cp_on = ctrl.pack.copy(), ctrl.pack.copy()
+    cp_on[DK.CP_FF] = 1.0
+    s_off, s_on, s_same = cs0.copy(), cs0.copy(), cs0.copy()
+    s_same[DK.CS_FF_H] = 1.0
+    DK.controller_step(s_off, cp_off, 0.0, math.nan)
+    DK.controller_step(s_on, cp_on, 0.0, math.nan)
+    DK.controller_step(s_same, cp_on, 0.0, math.nan)
+    Ts = 1e-4
+    u_dot = (s_off[DK.CS_U] - 20.0) / Ts
+    w = 2 * math.pi * 10.0
+    x_dot, x_ddot = 40.0 * w * math.cos(0.3), -40.0 * w * w * math.sin(0.3)
+    v_ff_dot = (x_ddot - m.A * x_dot) / m.B
+
+    def slope(h, s):
+        return max(m.d_p - m.A_bw + math.copysign(1.0, s) * m.B_bw * h + m.G_bw * abs(h),
+                   g.b_min)
+
+    want = v_ff_dot * (1.0 / slope(-2.0, v_ff_dot) - 1.0 / slope(1.0, u_dot))
+    assert abs(want) > 10.0                                       # V/s: not vacuous
+    assert (s_on[DK.CS_U] - s_off[DK.CS_U]) / Ts == pytest.approx(want, rel=1e-9)
+    assert s_same[DK.CS_U] == s_off[DK.CS_U]
+
+
+def test_on_the_nominal_plant_the_two_dof_loop_is_the_laws():
+    """Model = plant, no modes, no converters, both started at rest: the compensator's h_f
+    (along the law's voltage) follows the observer's h (along the levels the model
+    applied; the two paths differ by the mid-sample hold's half step at each reversal), so
+    the inversion on b_f is the law's own and the loop runs as without the option: the
+    commands agree to 5e-3 of what the option moves them by on a plant with a 20 % d_p
+    error (measured 1.4e-3: 7e-5 against 0.05 V)."""
+    from piezoloop.signals import Steps
+
+    m = pl.TABLE_I[1]
+    g = digital.NOTCH_GAINS_BY_SET[1]._replace(internal_model_rate=0.0)
+    ref = Steps((0.0, 0.03), (30.0, -10.0), 0.02)
+    n = 800
+    _, _, u_off, _ = _dob_loop(m, g, ref, n)
+    _, _, u_on, _ = _dob_loop(m, g._replace(two_dof=1.0), ref, n)
+    _, _, u_off_err, _ = _dob_loop(m._replace(d_p=1.2 * m.d_p), g, ref, n)
+    _, _, u_on_err, _ = _dob_loop(m._replace(d_p=1.2 * m.d_p), g._replace(two_dof=1.0), ref, n)
+    moved = np.max(np.abs(u_on_err - u_off_err))
+    assert moved > 1e-3                                             # V
+    assert np.max(np.abs(u_on - u_off)) < 5e-3 * moved
+
+
+def test_the_two_dof_feedforward_leaves_the_loops_ms():
+    """The option inverts the reference's share of the rate on another slope; at the rule's
+    operating point (the reference rising at 48 µm/s) the linearised loop's Ms is the
+    same to 1e-3 at the nominal slope and at r_hi (the rule's pass is unchanged)."""
+    g = digital.NOTCH_GAINS_BY_SET[1]
+    for ratio in (1.0, 1.55):
+        with warnings.catch_warnings():
+            warnings.simplefilter("ignore")
+            ms = [analysis.loop_peak_sensitivity(
+                pl.TABLE_I[1], gg, 1e-4, 1, digital.REALISTIC["modes"],
+                controller="corrected-notch", slope_ratio=ratio)[1]
+                for gg in (g, g._replace(two_dof=1.0))]
+        assert ms[1] == pytest.approx(ms[0], rel=1e-3)
+
+
+def test_two_dof_is_an_option_of_corrected_notch_only_and_exports():
+    """Refused on another law and off {0, 1}; the exported C step replays Controller.step
+    with it on, with faults, bit for bit."""
+    import shutil
+    import tempfile
+
+    with pytest.raises(pl.PiezoloopError, match="two_dof"):
+        pl.Controller("corrected", two_dof=1.0)
+    with pytest.raises(pl.PiezoloopError, match="two_dof"):
+        pl.Controller("corrected-notch", notch_hz=1000.0, two_dof=0.5)
+    if shutil.which("cc") is None and shutil.which("gcc") is None:
+        pytest.skip("no C compiler")
+    from piezoloop.codegen import compile_c, export_c
+    R = digital.REALISTIC
+    g = digital.NOTCH_GAINS_BY_SET[1]._replace(internal_model_rate=0.0, two_dof=1.0)
+    ctrl = pl.Controller("corrected-notch", model=pl.TABLE_I[1], sample_time=R["sample_time"],
+                         amplifier=R["amplifier"], delay_samples=R["delay_samples"],
+                         notch_hz=R["modes"][0][0], notch_zeta=R["modes"][0][1], gains=g)
+    r = pl.simulate(set=1, controller="corrected-notch", t_end=0.1, metrics_from=0.05,
+                    gains=g, **R)
+    y = r.y_meas.copy()
+    ua = np.concatenate([[0.0], r.u[:-1]])
+    y[100:103] = math.nan
+    ua[::3] = math.nan
+    ctrl.reset()
+    mine = np.array([ctrl.step(float(a), float(b)) for a, b in zip(y, ua)])
+    with tempfile.TemporaryDirectory() as d:
+        export_c(ctrl, d)
+        lib = compile_c(d)
+        np.testing.assert_array_equal(lib.steps(y, ua).view(np.int64), mine.view(np.int64))

@@ -72,7 +72,8 @@ CP_DOB_A, CP_DOB_IB, CP_DOB_XI = 59, 60, 61   # (1d) disturbance observer: its f
 #                     v_d takes the estimate through its integral's slot)
 CP_DAC_INV_Q, CP_DAC_N_MAX = 62, 63   # the controller's DAC model (model_level): 1 / dac_q
 #                     and the top code (hi - lo)/q - 1 rounded (0, 0 without a DAC)
-CP_IM = 64           # IM_MAX x 3 slots: each line's (cos, sin) of w Ts and w (rad/s)
+CP_FF = 64           # (3f) 1: the two-degree-of-freedom feedforward (``Gains.two_dof``)
+CP_IM = 65           # IM_MAX x 3 slots: each line's (cos, sin) of w Ts and w (rad/s)
 IM_MAX = 8
 """Most lines of the internal model (3i): 2 state slots and 3 pack slots each."""
 CP_REF = CP_IM + 3 * IM_MAX   # the reference's signal pack follows
@@ -92,7 +93,8 @@ CS_SIN, CS_COS, CS_ROT_K, CS_ROT_LEFT = 15, 16, 17, 18   # (3r): sin, cos of the
 CS_J_H0, CS_J_DU, CS_J_H1 = 19, 20, 21   # (2p): the preview's first jump, h0 and du -> h1,
 #                     which is the next sample's observer jump (1) when the level is modelled
 CS_DOB = 22          # (1d): the disturbance observer's estimate w_hat (µm of v)
-CS_IM = 23           # (3i): IM_MAX x 2 slots, each line's phasor (p, q), c = p
+CS_FF_H = 23         # (3f): the feedforward's model hysteresis h_f, along its own voltage (µm)
+CS_IM = 24           # (3i): IM_MAX x 2 slots, each line's phasor (p, q), c = p
 CS_BUF = CS_IM + 2 * IM_MAX   # delay_samples slots: commands not yet applied, oldest first
 N_CS_FIXED = CS_BUF
 
@@ -847,6 +849,59 @@ def sine_phase(k, t, rot_k, rot_left, sn_0, cn_0, rot_c, rot_s, w, phase):
 # the digital corrected law
 # ======================================================================================
 
+@njit(**INLINE)
+def two_dof_rate(u_dot, h_law, h_f, du_last, x_r_dot, x_r_ddot, m, b_min, h_sat):
+    """(3f) The law's rate with the reference's share inverted on the feedforward's own
+    model path: ``(u_dot', h_f')`` (V/s, µm); docs/digital.md section 17.
+
+    Parameters
+    ----------
+    u_dot : float
+        The corrected law's rate ``r / b`` (V/s), ``b`` its slope at ``h_law``.
+    h_law : float
+        The hysteresis the law saw (``h_pred``, µm; clipped at ``h_sat`` as the law clips it).
+    h_f : float
+        The compensator's model hysteresis (µm) at the law's last voltage.
+    du_last : float
+        The law's last move of its voltage ``u`` (V): ``h_f`` follows it first.
+    x_r_dot, x_r_ddot : float
+        The reference's first two derivatives at the law's time (previewed), µm/s, µm/s^2.
+    m : LawModel
+        The controller's model.
+    b_min, h_sat : float
+        The law's slope floor (µm/V) and its clip of h (µm, 0: none).
+
+    Notes
+    -----
+    (1) The reference's inverse through the linear part (1b), ``v_ff = (x_d_dot - A x_d)
+    / B``, is the feedforward share of the law's ``v_d`` (``B v_d = x_d_dot - A y - ...``);
+    its rate ``v_ff_dot = (x_d_ddot - A x_d_dot) / B`` is the share of ``v_d_dot`` at zero
+    tracking error. (2) The law inverts all of ``r`` on its slope ``b`` at the observer's
+    ``h``, branch ``sgn(r) = sgn(u_dot)`` (``b > 0``). The two-degree-of-freedom form
+    inverts ``v_ff_dot`` on ``b_f``, the model's slope at ``h_f`` in the direction of
+    ``v_ff_dot``, and only the residual ``r - v_ff_dot`` on ``b``:
+    ``u_dot' = u_dot + v_ff_dot (1 / b_f - 1 / b)``. (3) ``h_f`` follows the model (1a)
+    along the law's own voltage ``u`` (its moves ``Ts u_dot`` after the clamps, as the
+    feedforward-pi's compensator state follows its command), with no measurement in it:
+    the observer's ``h_hat`` also carries the lumped model error it has absorbed, which
+    moves the law's slope. Where the model is the plant, ``h_f = h_law`` once the
+    observer has converged, ``b_f = b`` and the rate is the law's. Written out because ``corrected_law`` (kept as it is) does not
+    return its slope.
+    """
+    d_p, A_bw, B_bw, G_bw, A, B = m
+    if du_last != 0.0:
+        h_f = model_jump(h_f, du_last, A_bw, B_bw, G_bw)
+    v_ff_dot = (x_r_ddot - A * x_r_dot) / B
+    if v_ff_dot == 0.0:
+        return u_dot, h_f
+    b_f = max(d_p - A_bw + sgn(v_ff_dot) * B_bw * h_f + G_bw * abs(h_f), b_min)
+    h_s = h_law
+    if h_sat > 0.0:
+        h_s = min(max(h_law, -h_sat), h_sat)
+    b = max(d_p - A_bw + sgn(u_dot) * B_bw * h_s + G_bw * abs(h_s), b_min)
+    return u_dot + v_ff_dot * (1.0 / b_f - 1.0 / b), h_f
+
+
 @njit(**JIT)
 def controller_step(cs, cp, y, u_applied):
     """One sample of the digital law (see :func:`_controller_step`); returns V."""
@@ -917,6 +972,9 @@ def _controller_step(cs, cp, y, u_applied):
     (1d) With ``cp[CP_DOB_A] != 0`` (``Gains.dob_hz``, ``corrected-notch``): a disturbance
     observer of the lumped mismatch ``w`` in ``y_dot = A y + B (v_hat + w)``, low-passed at
     its bandwidth; (3d) the law's ``v_d`` takes ``- w_hat`` (docs/digital.md section 15).
+    (3f) With ``cp[CP_FF] != 0`` (``Gains.two_dof``, ``corrected-notch``): the reference's
+    share of the law's rate inverted on the feedforward's own model path ``h_f``, the
+    residual on the law's slope (:func:`two_dof_rate`, docs/digital.md section 17).
     (4) Slew clamp ``|u_dot| <= slew``; forward-Euler integrator
     ``u += Ts u_dot`` (Remark 2), clipped to [u_min, u_max]; the integral
     ``xi += Ts x_tilde`` is frozen while ``u`` sits at a limit; (4s) with ``corrected-notch``
@@ -1079,6 +1137,8 @@ def _controller_step(cs, cp, y, u_applied):
         y_d_now = x_d
         if t_law != t:
             y_d_now, _, _ = signal_eval(cp, CP_REF, t)
+    x_r_dot = x_d_dot
+    x_r_ddot = x_d_ddot
     # (3i) internal model of the reference's lines (``internal_model_rate``, docs/digital.md
     #      section 10): each line's phasor z = p + i q, z <- e^(i w Ts) (z + 2 g Ts e) with
     #      e = y_d(t_k) - y_k, the measured tracking error (before the notch (1n): the
@@ -1131,6 +1191,13 @@ def _controller_step(cs, cp, y, u_applied):
         # (3c) the corrected law (docs/corrected-law.md, (C2)-(C5), (C7))
         u_dot, h_d, _ = corrected_law(t_law, y_law, x_law, h_pred, u, xi_law, x_d, x_d_dot,
                                       x_d_ddot, 0.0, m, g)
+        if cp[CP_FF] != 0.0:
+            # (3f) ``Gains.two_dof`` (docs/digital.md section 17): the reference's share of
+            #      the rate inverted on the feedforward's own model path, the residual on the
+            #      law's slope
+            u_dot, cs[CS_FF_H] = two_dof_rate(u_dot, h_pred, cs[CS_FF_H], Ts * cs[CS_U_DOT],
+                                              x_r_dot, x_r_ddot, m, cp[CP_B_MIN],
+                                              cp[CP_H_SAT])
     # (4) slew clamp, Euler step of u (Remark 2), saturation and integral freeze;
     #     a fault holds the last command (u_dot = 0) and the integral
     valid = valid and math.isfinite(u_dot) and math.isfinite(x_tilde)

@@ -98,6 +98,7 @@ DIGITAL_FIELDS = (
     ("dob_xi", DK.CP_DOB_XI, 1, "disturbance observer (1d): B / kappa_I"),
     ("dac_inv_q", DK.CP_DAC_INV_Q, 1, "DAC model (model_level): 1 / dac_q, 1/V (0: none)"),
     ("dac_n_max", DK.CP_DAC_N_MAX, 1, "DAC model (model_level): the top code"),
+    ("ff", DK.CP_FF, 1, "1: the two-degree-of-freedom feedforward (3f)"),
     ("im_n", DK.CP_IM_N, 1, "internal model (3i): lines in use (0: off)"),
     ("im_g", DK.CP_IM_G, 1, "internal model (3i): input gain 2 g Ts"),
     ("im", DK.CP_IM, 3 * DK.IM_MAX, "internal model (3i): per line cos(w Ts), sin(w Ts), w"),
@@ -142,7 +143,7 @@ BASELINE_INITIAL = (("init_h_hat", BK.BS_H_FF, "compensator's h at reset, um"),
                     ("init_u", BK.BS_U, "voltage at reset, V"))
 
 DIGITAL_STRUCTURE = ("delay", "obs_command", "no_freeze", "law", "preview", "notch",
-                     "midpoint", "rot", "im_n")
+                     "midpoint", "rot", "im_n", "ff")
 BASELINE_STRUCTURE = ("use_ff", "use_pi", "use_notch", "anti_windup", "delay", "lead", "rot")
 """The fields that are the kind's structure, not its numbers: the options it was built
 with (which law, which blocks, the delay, a one-sine reference). The step reads them
@@ -200,7 +201,8 @@ def translated_functions(family):
     if family == "digital":
         return [K.sgn, K._h_seen, K._dither_weight_partials, K.dither_wave_partials,
                 K.published_law, K.corrected_law, DK._bw_segment, DK.bw_jump,
-                DK.model_jump, DK.slew_limit, DK.model_level, DK.signal_eval, DK.sine_phase]
+                DK.model_jump, DK.slew_limit, DK.model_level, DK.signal_eval, DK.sine_phase,
+                DK.two_dof_rate]
     return common + [BK.directed_jump, BK.compensate]
 
 
@@ -216,7 +218,7 @@ DIGITAL_STATE = (("x_hat", DK.CS_X_HAT, 1, "real"), ("h_hat", DK.CS_H_HAT, 1, "r
                  ("rot_k", DK.CS_ROT_K, 1, "real"), ("rot_left", DK.CS_ROT_LEFT, 1, "real"),
                  ("j_h0", DK.CS_J_H0, 1, "real"), ("j_du", DK.CS_J_DU, 1, "real"),
                  ("j_h1", DK.CS_J_H1, 1, "real"),
-                 ("dob", DK.CS_DOB, 1, "real"),
+                 ("dob", DK.CS_DOB, 1, "real"), ("ff_h", DK.CS_FF_H, 1, "real"),
                  ("im", DK.CS_IM, 2 * DK.IM_MAX, "real"),
                  ("buf", DK.CS_BUF, None, "real"))
 """The state struct of the digital law: (field, CS_* slot, slots or None for the rest,

@@ -775,6 +775,7 @@ def controller_pack(model, gains, sample_time, delay_samples, amplifier, referen
         cp[DK.CP_DOB_A] = -math.expm1(-2.0 * math.pi * g.dob_hz * Ts)
         cp[DK.CP_DOB_IB] = 1.0 / cp[DK.CP_PRED_B]
         cp[DK.CP_DOB_XI] = model.B / g.kappa_I
+    cp[DK.CP_FF] = float(g.two_dof != 0.0)      # (3f) the two-degree-of-freedom feedforward
     ref = _signal_pack(reference)
     if g.internal_model_rate > 0.0:
         # (3i) the internal model of the reference's lines: z <- e^(i w Ts) (z + 2 g Ts e)
@@ -835,6 +836,7 @@ def controller_state(delay_samples, initial=None):
     ic = initial or InitialConditions()
     cs = np.zeros(DK.N_CS_FIXED + delay_samples)
     cs[DK.CS_X_HAT], cs[DK.CS_H_HAT], cs[DK.CS_U] = ic.x_hat, ic.h_hat, ic.u
+    cs[DK.CS_FF_H] = ic.h_hat      # (3f): the feedforward's model starts where the observer does
     cs[DK.CS_U_APPLIED] = cs[DK.CS_U_NEXT] = ic.u
     cs[DK.CS_BUF:] = ic.u
     return cs
