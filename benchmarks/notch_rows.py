@@ -1,13 +1,16 @@
 """``corrected-notch``'s rows of a full ``piezoloop benchmark`` run, rerun on this tree.
 
-    python benchmarks/notch_rows.py FULL_DIR OUT_DIR
+    python benchmarks/notch_rows.py FULL_DIR OUT_DIR [FIELD=VALUE:SETS]
+    python benchmarks/notch_rows.py /tmp/p7/bfull OUT two_dof=1:1,3
 
 Every ``corrected-notch`` row of ``FULL_DIR/results.json`` is rerun by
 ``benchmark_suite.run_task`` (its task is a pure function: seeded noise); the other
 controllers' rows are kept. ``OUT_DIR/results.json`` can then be tallied against the full
 run (``benchmarks/suite_tally.py OUT_DIR --against FULL_DIR``): a change to corrected-notch's
 step alone, measured on every row without the full suite's 9 minutes (docs/digital.md
-section 14). Prints how many rows moved.
+section 14). Prints how many rows moved. ``FIELD=VALUE:SETS`` reruns them with one field
+of ``digital.NOTCH_GAINS_BY_SET`` replaced on the sets listed (an option measured before it
+is switched on in the suite, docs/digital.md section 17).
 """
 
 import json
@@ -15,10 +18,22 @@ import os
 import sys
 import time
 
-from piezoloop import benchmark_suite as bs
+from piezoloop import benchmark_suite as bs, digital
 
 
-def main(full_dir, out_dir):
+def override(spec):
+    """``FIELD=VALUE:SETS`` -> that field of the sets' suite gains replaced."""
+    field, rest = spec.split("=")
+    value, sets = rest.split(":")
+    for s in sets.split(","):
+        g = digital.NOTCH_GAINS_BY_SET[int(s)]
+        digital.NOTCH_GAINS_BY_SET[int(s)] = g._replace(**{field: float(value)})
+    print(f"{field} = {value} on set(s) {sets}")
+
+
+def main(full_dir, out_dir, spec=None):
+    if spec:
+        override(spec)
     os.makedirs(out_dir, exist_ok=True)
     with open(os.path.join(full_dir, "results.json")) as f:
         d = json.load(f)
@@ -40,4 +55,4 @@ def main(full_dir, out_dir):
 
 
 if __name__ == "__main__":
-    main(*sys.argv[1:3])
+    main(*sys.argv[1:4])
