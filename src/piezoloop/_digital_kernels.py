@@ -885,8 +885,8 @@ def two_dof_rate(u_dot, h_law, h_f, du_last, x_r_dot, x_r_ddot, m, b_min, h_sat)
     feedforward-pi's compensator state follows its command), with no measurement in it:
     the observer's ``h_hat`` also carries the lumped model error it has absorbed, which
     moves the law's slope. Where the model is the plant, ``h_f = h_law`` once the
-    observer has converged, ``b_f = b`` and the rate is the law's. Written out because ``corrected_law`` (kept as it is) does not
-    return its slope.
+    observer has converged, ``b_f = b`` and the rate is the law's. The slope is written
+    out here because ``corrected_law`` (kept as it is) does not return it.
     """
     d_p, A_bw, B_bw, G_bw, A, B = m
     if du_last != 0.0:

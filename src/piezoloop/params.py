@@ -365,8 +365,8 @@ INTERNAL_MODEL_LAWS = ("corrected-notch", "corrected-preview")
 """The laws with the internal model of the reference (``Gains.internal_model_rate``)."""
 INTERNAL_MODEL_FIELDS = ("internal_model_rate", "internal_model_hz", "dob_hz", "two_dof")
 """The :class:`Gains` fields of the sampled laws' internal model (and of
-``corrected-notch``'s disturbance observer, ``dob_hz``, and feedforward, ``two_dof``) only: no continuous law
-(``piezoloop.laws``) has them, so the command line has no flag for them (set them through
+``corrected-notch``'s disturbance observer, ``dob_hz``, and feedforward, ``two_dof``)
+only: no continuous law (``piezoloop.laws``) has them, so the command line has no flag for them (set them through
 ``pl.simulate``, ``pl.Controller`` or ``gains=``)."""
 
 
