@@ -374,18 +374,23 @@ def test_the_observer_step_equals_the_reference_and_its_export():
     """The realistic loop with the observer on (set 1's suite gains, lines off) equals
     tests/reference.py's independent step (1d), and the exported C replays its sequence,
     with faults, with the bits of Controller.step."""
-    import shutil
-
     from test_digital_reference import assert_same_loop, reference_loop
 
     g = digital.NOTCH_GAINS_BY_SET[1]._replace(internal_model_rate=0.0)
     r = pl.simulate(set=1, controller="corrected-notch", t_end=0.1, metrics_from=0.05,
                     gains=g, **digital.REALISTIC)
     assert_same_loop(r, reference_loop(r.scenario, r.t.size))
-    if shutil.which("cc") is None and shutil.which("gcc") is None:
-        pytest.skip("no C compiler")
+    _assert_the_export_replays(g, r)
+
+
+def _assert_the_export_replays(g, r):
+    """The exported C step of corrected-notch with gains ``g`` (set 1, realistic) replays
+    Controller.step bit for bit on the measurements of the run ``r``, with faults."""
+    import shutil
     import tempfile
 
+    if shutil.which("cc") is None and shutil.which("gcc") is None:
+        pytest.skip("no C compiler")
     from piezoloop.codegen import compile_c, export_c
     R = digital.REALISTIC
     ctrl = pl.Controller("corrected-notch", model=pl.TABLE_I[1], sample_time=R["sample_time"],
@@ -485,30 +490,11 @@ def test_the_two_dof_feedforward_leaves_the_loops_ms():
 def test_two_dof_is_an_option_of_corrected_notch_only_and_exports():
     """Refused on another law and off {0, 1}; the exported C step replays Controller.step
     with it on, with faults, bit for bit."""
-    import shutil
-    import tempfile
-
     with pytest.raises(pl.PiezoloopError, match="two_dof"):
         pl.Controller("corrected", two_dof=1.0)
     with pytest.raises(pl.PiezoloopError, match="two_dof"):
         pl.Controller("corrected-notch", notch_hz=1000.0, two_dof=0.5)
-    if shutil.which("cc") is None and shutil.which("gcc") is None:
-        pytest.skip("no C compiler")
-    from piezoloop.codegen import compile_c, export_c
-    R = digital.REALISTIC
     g = digital.NOTCH_GAINS_BY_SET[1]._replace(internal_model_rate=0.0, two_dof=1.0)
-    ctrl = pl.Controller("corrected-notch", model=pl.TABLE_I[1], sample_time=R["sample_time"],
-                         amplifier=R["amplifier"], delay_samples=R["delay_samples"],
-                         notch_hz=R["modes"][0][0], notch_zeta=R["modes"][0][1], gains=g)
     r = pl.simulate(set=1, controller="corrected-notch", t_end=0.1, metrics_from=0.05,
-                    gains=g, **R)
-    y = r.y_meas.copy()
-    ua = np.concatenate([[0.0], r.u[:-1]])
-    y[100:103] = math.nan
-    ua[::3] = math.nan
-    ctrl.reset()
-    mine = np.array([ctrl.step(float(a), float(b)) for a, b in zip(y, ua)])
-    with tempfile.TemporaryDirectory() as d:
-        export_c(ctrl, d)
-        lib = compile_c(d)
-        np.testing.assert_array_equal(lib.steps(y, ua).view(np.int64), mine.view(np.int64))
+                    gains=g, **digital.REALISTIC)
+    _assert_the_export_replays(g, r)
