@@ -402,3 +402,50 @@ def test_the_observer_step_equals_the_reference_and_its_export():
         export_c(ctrl, d)
         lib = compile_c(d)
         np.testing.assert_array_equal(lib.steps(y, ua).view(np.int64), mine.view(np.int64))
+
+
+def test_the_dither_rule_puts_the_band_where_a_corner_slope_reaches_zero():
+    # docs/digital.md section 16: b_warn is the model's smaller branch slope at the |h|
+    # where the smallest slope over the ±20 % box reaches zero; checked here against the
+    # 32 corners themselves (each slope is affine in one parameter, so a corner is the min)
+    from piezoloop import baselines
+
+    m = pl.TABLE_I[2]
+    b_warn, h_star = tuning.dither_rule(m)
+
+    def b_low(p, h):
+        return (p.d_p - p.A_bw) + (p.G_bw - p.B_bw) * h
+
+    corners = digital.corner_plants(m)
+    assert min(b_low(p, h_star) for p in corners) == pytest.approx(0.0, abs=1e-12)
+    assert min(b_low(p, 0.99 * h_star) for p in corners) > 0.0
+    assert b_warn == pytest.approx(b_low(m, h_star), rel=1e-12)
+    assert 0.0 < h_star < baselines.branch_slopes(m)[2]        # inside the model's loop
+    # the model's own slope never reaches zero on its loop: with no spread, off
+    assert tuning.dither_rule(m, spread=0.0) == (0.0, math.inf)
+    for s in (1, 3):                       # the box's slopes stay positive on sets 1 and 3
+        assert tuning.dither_rule(pl.TABLE_I[s]) == (0.0, math.inf)
+
+
+def test_a_reversal_on_a_negative_slope_branch_snaps_by_the_bouc_wen_integral():
+    # docs/digital.md section 16: set 2's corner d_p -20 %, A_bw +20 %, B_bw +20 % reaches the
+    # 0.1 Hz sine's extreme at h = -45 µm; raising u from there (the only way back) first
+    # lowers v = d_p u - h until h = (A_bw - d_p) / B_bw, by
+    # (d_p / B) ln((A - B h0) / (A - B h1)) - (h1 - h0): the plant's exact jump (1a) agrees
+    from piezoloop._digital_kernels import bw_jump
+
+    p = digital.corner_plants(pl.TABLE_I[2])[14]
+    assert (p.d_p, p.A_bw, p.B_bw) == pytest.approx((1.28, 1.08, 0.0096))
+    h0, h1 = -45.0, (p.A_bw - p.d_p) / p.B_bw
+    du = np.full(20000, 1e-3)              # raise u in 1 mV moves
+    h, v, vs = h0, 0.0, []
+    for d in du:
+        h_new = bw_jump.py_func(h, d, p.A_bw, p.B_bw, p.G_bw)
+        v += p.d_p * d - (h_new - h)
+        h = h_new
+        vs.append(v)
+    dip = min(vs)
+    exact = p.d_p / p.B_bw * math.log((p.A_bw - p.B_bw * h0) / (p.A_bw - p.B_bw * h1)) - (h1 - h0)
+    assert dip == pytest.approx(exact, rel=1e-3)
+    assert -2.0 < exact < -1.9             # the 1.77 µm of the row (plus y_d's own motion)
+    assert vs[-1] > dip + 0.1              # past h1 the slope is positive again

@@ -296,6 +296,37 @@ def dob_rule(model, gains, *, grid_hz=DOB_GRID_HZ, **rule):
     return {"dob_hz": best, "gains": gains._replace(dob_hz=best), "candidates": cands}
 
 
+def dither_rule(model, spread=None):
+    """``b_warn`` of the dither (C7) by the uncertainty box, not by the model alone.
+
+    The dither acts where the model's smaller branch slope ``b_low(|h|) = (d_p - A_bw) +
+    (G_bw - B_bw) |h|`` falls below ``b_warn`` (docs/corrected-law.md 3.5). With the model
+    alone it is set where the *model's* slope nears zero (set 2: |h| > 75 µm), which the
+    model's loop never reaches; but a ±``spread`` corner's slope reaches zero much earlier,
+    and a command reversal there is a snap-through (docs/digital.md section 16). This rule
+    moves the band to where the box's smallest slope, ``(1 - s) d_p - (1 + s) A_bw + ((1 - s)
+    G_bw - (1 + s) B_bw) |h|`` (each term affine in one parameter, so a corner's), is zero
+    at ``|h|*``: ``b_warn = b_low(|h|*)``. Where ``|h|*`` lies beyond the model's steady
+    loop (``baselines.branch_slopes``' ``h_max``), or the box's slope never falls, the
+    dither stays off (0). Returns ``(b_warn, h_star)`` (µm/V, µm; ``h_star`` inf when
+    off)."""
+    from . import baselines as B
+
+    s = B.CORNER_SPREAD if spread is None else float(spread)
+    c0 = (1.0 - s) * model.d_p - (1.0 + s) * model.A_bw
+    c1 = (1.0 - s) * model.G_bw - (1.0 + s) * model.B_bw
+    h_max = B.branch_slopes(model)[2]
+    if c0 <= 0.0:
+        h_star = 0.0
+    elif c1 < 0.0:
+        h_star = -c0 / c1
+    else:
+        return 0.0, math.inf
+    if h_star >= h_max:
+        return 0.0, math.inf
+    return (model.d_p - model.A_bw) + (model.G_bw - model.B_bw) * h_star, h_star
+
+
 NOTCH_GRID = {
     "p": (400.0, 500.0, 600.0, 800.0, 1000.0, 1250.0, 1500.0, 1750.0, 2000.0, 2500.0),
     "lambda_": (60.0, 80.0, 100.0, 150.0, 200.0, 250.0, 300.0, 400.0, 500.0),
