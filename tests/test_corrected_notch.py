@@ -438,14 +438,16 @@ def test_a_reversal_on_a_negative_slope_branch_snaps_by_the_bouc_wen_integral():
     assert (p.d_p, p.A_bw, p.B_bw) == pytest.approx((1.28, 1.08, 0.0096))
     h0, h1 = -45.0, (p.A_bw - p.d_p) / p.B_bw
     du = np.full(20000, 1e-3)              # raise u in 1 mV moves
-    h, v, vs = h0, 0.0, []
+    h, v, vs, hs = h0, 0.0, [], []
     for d in du:
         h_new = bw_jump.py_func(h, d, p.A_bw, p.B_bw, p.G_bw)
         v += p.d_p * d - (h_new - h)
         h = h_new
         vs.append(v)
-    dip = min(vs)
+        hs.append(h)
+    k = int(np.argmin(vs))
+    dip = vs[k]
     exact = p.d_p / p.B_bw * math.log((p.A_bw - p.B_bw * h0) / (p.A_bw - p.B_bw * h1)) - (h1 - h0)
     assert dip == pytest.approx(exact, rel=1e-3)
     assert -2.0 < exact < -1.9             # the 1.77 µm of the row (plus y_d's own motion)
-    assert vs[-1] > dip + 0.1              # past h1 the slope is positive again
+    assert hs[k] == pytest.approx(h1, abs=0.01) and vs[-1] > dip   # then v rises again
