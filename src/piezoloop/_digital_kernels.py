@@ -72,7 +72,8 @@ CP_DOB_A, CP_DOB_IB, CP_DOB_XI = 59, 60, 61   # (1d) disturbance observer: its f
 #                     v_d takes the estimate through its integral's slot)
 CP_DAC_INV_Q, CP_DAC_N_MAX = 62, 63   # the controller's DAC model (model_level): 1 / dac_q
 #                     and the top code (hi - lo)/q - 1 rounded (0, 0 without a DAC)
-CP_IM = 64           # IM_MAX x 3 slots: each line's (cos, sin) of w Ts and w (rad/s)
+CP_OBS_MID_Y = 64    # 1: the observer (1) holds (y_{k-1} + y_k) / 2 over the sample (1y)
+CP_IM = 65           # IM_MAX x 3 slots: each line's (cos, sin) of w Ts and w (rad/s)
 IM_MAX = 8
 """Most lines of the internal model (3i): 2 state slots and 3 pack slots each."""
 CP_REF = CP_IM + 3 * IM_MAX   # the reference's signal pack follows
@@ -853,6 +854,24 @@ def controller_step(cs, cp, y, u_applied):
     return _controller_step(cs, cp, y, u_applied)
 
 
+@njit(**INLINE)
+def observer_measurement(y_prev, y, mid, y_min, y_max):
+    """The measurement the observer (4) holds over [t_{k-1}, t_k), step (1y), µm.
+
+    ``mid`` 0: ``y_{k-1}``, the ZOH of (4) as derived (section 2). ``mid`` 1
+    (``Gains.observer_mid_y``, ``corrected-notch``): ``(y_{k-1} + y_k) / 2``, the
+    trapezoid of a measurement that moves over the sample. Holding ``y_{k-1}`` lags the
+    measurement by half a sample inside the observer; its correction (gains ``2 theta``
+    and ``theta^2 / B``) turns that lag into an error of ``h_hat`` that grows with theta
+    (docs/digital.md section 16: 0.0052 µm rms on set 2's ideal 10 Hz sine at theta 300
+    with an exact model, 9.5e-6 with the mean). ``y_k`` here is the sample's raw
+    measurement (a fault, outside [y_min, y_max] or NaN, keeps ``y_{k-1}``).
+    """
+    if mid != 0.0 and y >= y_min and y <= y_max:
+        return 0.5 * (y_prev + y)
+    return y_prev
+
+
 # The sample's two steps, _controller_step and _plant_apply, are ordinary compiled functions
 # (JIT), not IR-inlined: every driver (``_sampled_kernels.sample_loop``'s entries, the hand's,
 # the entry points) calls the one compiled copy. Inlined, each driver typed them again: the cold
@@ -960,7 +979,8 @@ def _controller_step(cs, cp, y, u_applied):
         # the model's input over the sample, v = d_p u - h after the jump (1d)
         v_lvl = d_p * u_lvl - h_hat
         cs[CS_U_APPLIED] = u_lvl
-        y_prev = cs[CS_Y_PREV]
+        y_prev = observer_measurement(cs[CS_Y_PREV], y, cp[CP_OBS_MID_Y], cp[CP_Y_MIN],
+                                      cp[CP_Y_MAX])
         x_new = cp[CP_PHI] * x_hat + cp[CP_PHI + 1] * h_hat + cp[CP_GAM] * u_lvl + cp[CP_GAM + 1] * y_prev
         h_new = (cp[CP_PHI + 2] * x_hat + cp[CP_PHI + 3] * h_hat + cp[CP_GAM + 2] * u_lvl
                  + cp[CP_GAM + 3] * y_prev)

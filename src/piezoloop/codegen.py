@@ -98,6 +98,7 @@ DIGITAL_FIELDS = (
     ("dob_xi", DK.CP_DOB_XI, 1, "disturbance observer (1d): B / kappa_I"),
     ("dac_inv_q", DK.CP_DAC_INV_Q, 1, "DAC model (model_level): 1 / dac_q, 1/V (0: none)"),
     ("dac_n_max", DK.CP_DAC_N_MAX, 1, "DAC model (model_level): the top code"),
+    ("obs_mid_y", DK.CP_OBS_MID_Y, 1, "1: the observer holds (y_prev + y) / 2 (1y)"),
     ("im_n", DK.CP_IM_N, 1, "internal model (3i): lines in use (0: off)"),
     ("im_g", DK.CP_IM_G, 1, "internal model (3i): input gain 2 g Ts"),
     ("im", DK.CP_IM, 3 * DK.IM_MAX, "internal model (3i): per line cos(w Ts), sin(w Ts), w"),

@@ -67,7 +67,7 @@ NOTCH_GAINS_BY_SET = {
     1: Gains(kappa_1=3000.0, kappa_I=2250000.0, lambda_=500.0, theta=100.0,
              internal_model_rate=10.0, dob_hz=60.0),
     2: Gains(kappa_1=2000.0, kappa_I=1000000.0, lambda_=80.0, theta=300.0,
-             internal_model_rate=0.0, dob_hz=10.0),
+             internal_model_rate=0.0, dob_hz=10.0, observer_mid_y=1.0),
     3: Gains(kappa_1=3500.0, kappa_I=3062500.0, lambda_=500.0, theta=300.0,
              internal_model_rate=10.0, dob_hz=60.0),
 }
@@ -99,7 +99,11 @@ search from those; ``python benchmarks/dob_design.py --joint``; docs/digital.md 
 15.1): these gains, set 1 p 1500, lambda 500, theta 100, g 10, 60 Hz (88.3 Hz, Ms 1.21 /
 1.35), set 2 p 1000, lambda 80, theta 300, 10 Hz (21.2 Hz, 1.06 / 1.35), set 3 p 1750,
 lambda 500, theta 300, g 10, 60 Hz (101.4 Hz, 1.27 / 1.35); none passes without the
-observer. The kind's own default :data:`NOTCH_GAINS` keeps it off."""
+observer. The kind's own default :data:`NOTCH_GAINS` keeps it off. Set 2 holds the
+observer's measurement at the sample's mean (``observer_mid_y``, step (1y), docs/digital.md
+section 16): the rule passes it (21.2 Hz, Ms 1.06 / 1.35) and ``notch_design`` from these
+gains with it finds no faster neighbour; sets 1 and 3 (whose entries another change owns)
+pass it too (88.2 Hz, 1.21 / 1.34; 101.4 Hz, 1.27 / 1.34) and do not take it here."""
 """Default gains of the digital law (``sample_time > 0``); derivation in docs/digital.md.
 
 The continuous-time mode keeps the paper's gains (:class:`~piezoloop.Gains`)."""
@@ -769,6 +773,8 @@ def controller_pack(model, gains, sample_time, delay_samples, amplifier, referen
                                  "notch_hz=")
         cp[DK.CP_NOTCH] = 1.0
         cp[DK.CP_NB0:DK.CP_NA2 + 1] = _notch(notch[0], notch[1], Ts)
+        # (1y) the observer's measurement held at the sample's mean (section 16)
+        cp[DK.CP_OBS_MID_Y] = g.observer_mid_y
     if g.dob_hz > 0.0:
         # (1d) the disturbance observer: its first-order filter at w_d, the model's
         #      one-sample inverse 1 / b_Ts, and B / kappa_I (v_d - w through xi's slot)

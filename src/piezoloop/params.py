@@ -169,6 +169,10 @@ class Gains(NamedTuple):
         ``corrected-notch`` (sampled-data) only: the bandwidth (Hz) of its disturbance
         observer of the lumped model error (step (1d), docs/digital.md section 15); 0
         disables it.
+    observer_mid_y : float
+        ``corrected-notch`` (sampled-data) only: 1 holds the sample's mean measurement
+        ``(y_{k-1} + y_k) / 2`` in the observer (4)'s step instead of ``y_{k-1}`` (step
+        (1y), docs/digital.md section 16); 0 (default) the ZOH of (4) as derived.
 
     Notes
     -----
@@ -196,6 +200,7 @@ class Gains(NamedTuple):
     internal_model_rate: float = 0.0
     internal_model_hz: float = 0.0
     dob_hz: float = 0.0
+    observer_mid_y: float = 0.0
 
 
 class InitialConditions(NamedTuple):
@@ -358,9 +363,11 @@ def validate_plant(p):
 
 INTERNAL_MODEL_LAWS = ("corrected-notch", "corrected-preview")
 """The laws with the internal model of the reference (``Gains.internal_model_rate``)."""
-INTERNAL_MODEL_FIELDS = ("internal_model_rate", "internal_model_hz", "dob_hz")
+INTERNAL_MODEL_FIELDS = ("internal_model_rate", "internal_model_hz", "dob_hz",
+                         "observer_mid_y")
 """The :class:`Gains` fields of the sampled laws' internal model (and of
-``corrected-notch``'s disturbance observer, ``dob_hz``) only: no continuous law
+``corrected-notch``'s disturbance observer, ``dob_hz``, and its observer's measurement hold,
+``observer_mid_y``) only: no continuous law
 (``piezoloop.laws``) has them, so the command line has no flag for them (set them through
 ``pl.simulate``, ``pl.Controller`` or ``gains=``)."""
 
@@ -390,6 +397,11 @@ def validate_gains(g, controller):
         if not vals["kappa_I"] > 0.0:
             raise PiezoloopError(f"dob_hz needs kappa_I > 0 (got {vals['kappa_I']}): the "
                                  "estimate enters v_d through the integral's gain")
+    if vals["observer_mid_y"] not in (0.0, 1.0):
+        raise PiezoloopError(f"observer_mid_y must be 0 or 1 (got {vals['observer_mid_y']})")
+    if vals["observer_mid_y"] != 0.0 and controller != "corrected-notch":
+        raise PiezoloopError(f"observer_mid_y (the observer's mean measurement) is an option of "
+                             f"the sampled-data law corrected-notch, not of {controller!r}")
     if controller in ("corrected",) + INTERNAL_MODEL_LAWS:
         if vals["b_min"] <= 0.0:
             raise PiezoloopError(f"b_min must be > 0 (got {vals['b_min']}): it is the divisor "
