@@ -201,7 +201,8 @@ def translated_functions(family):
     if family == "digital":
         return [K.sgn, K._h_seen, K._dither_weight_partials, K.dither_wave_partials,
                 K.published_law, K.corrected_law, DK._bw_segment, DK.bw_jump,
-                DK.model_jump, DK.slew_limit, DK.model_level, DK.signal_eval, DK.sine_phase]
+                DK.model_jump, DK.slew_limit, DK.model_level, DK.signal_eval, DK.sine_phase,
+                DK.observer_measurement]
     return common + [BK.directed_jump, BK.compensate]
 
 
