@@ -578,7 +578,8 @@ class CorrectedLawReference:
     ``w += (1 - exp(-2 pi f_d Ts)) ((y_f - a y_f,prev) / b_Ts - (d_p level - h_hat) - w)``,
     ``a, b_Ts`` the ZOH of (1b) over one sample and ``h_hat`` the observer's after the
     level's jump, and (3d) the law's ``v_d`` less ``w``, its ``v_d_dot`` less the
-    increment's rate.
+    increment's rate; with ``gains.observer_mid_y`` (section 16) (1y) the observer's ZOH
+    holds ``(y_prev + y) / 2``, ``y`` the sample's raw measurement, instead of ``y_prev``.
     """
 
     def __init__(self, model, gains, Ts, delay, amplifier, ref, x_hat0, h_hat0, u0,
@@ -621,6 +622,8 @@ class CorrectedLawReference:
         f_d = getattr(gains, "dob_hz", 0.0) if law == "corrected-notch" else 0.0
         self.dob = 1.0 - math.exp(-2.0 * math.pi * f_d * Ts) if f_d > 0 else 0.0
         self.w = 0.0
+        # (1y) the observer holds the sample's mean measurement (docs/digital.md section 16)
+        self.mid_y = law == "corrected-notch" and getattr(gains, "observer_mid_y", 0.0) != 0.0
 
     def step(self, y, u_applied):
         m, Ts = self.m, self.Ts
@@ -631,7 +634,8 @@ class CorrectedLawReference:
             self.z[1] = bw_jump_closed_form(self.z[1], u_applied - self.u_applied, m)
             v_lvl = m.d_p * u_applied - self.z[1]
             self.u_applied = u_applied
-            self.z = self.Phi @ self.z + self.Gam @ np.array([u_applied, self.y_prev])
+            y_obs = 0.5 * (self.y_prev + y) if self.mid_y else self.y_prev   # (1y)
+            self.z = self.Phi @ self.z + self.Gam @ np.array([u_applied, y_obs])
         if self.notch_ba is not None:                          # (1n)
             from scipy.signal import lfilter
             out, self.zi = lfilter(self.notch_ba[0], self.notch_ba[1], [y - self.z[0]],

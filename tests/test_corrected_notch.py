@@ -451,3 +451,69 @@ def test_a_reversal_on_a_negative_slope_branch_snaps_by_the_bouc_wen_integral():
     assert dip == pytest.approx(exact, rel=1e-3)
     assert -2.0 < exact < -1.9             # the 1.77 µm of the row (plus y_d's own motion)
     assert hs[k] == pytest.approx(h1, abs=0.01) and vs[-1] > dip   # then v rises again
+
+
+def test_the_observer_holding_the_mean_measurement_removes_its_half_sample_lag():
+    """Regression (docs/digital.md section 16): the observer (4)'s ZOH held y_{k-1} over the
+    sample, half a sample behind the measurement; with an exact model and no noise its
+    correction turned that lag into an error of h_hat that grows with theta (set 2's
+    theta 300: 5e-3 µm rms at 10 Hz, 100 kHz). Holding (y_{k-1} + y_k) / 2 (``observer_mid_y``) takes the lag
+    out: the error falls by more than 100x, and with theta the observer's own correction
+    negligible both holds give the same h_hat (the lag only acts through the correction)."""
+    from piezoloop import benchmark_suite as bs
+
+    case = bs.Case("sine 10 Hz", Sine(40.0, 10.0), 0.3, "sine", 10.0)
+    g = digital.NOTCH_GAINS_BY_SET[2]._replace(dob_hz=0.0)
+    err = {}
+    for theta in (1e-3, 300.0):
+        for mid in (0.0, 1.0):
+            r = bs.run_one("corrected-notch", case, "ideal", 2, metrics_from=0.1,
+                           gains=g._replace(theta=theta, observer_mid_y=mid))
+            m = np.asarray(r.t) >= 0.1
+            err[theta, mid] = np.sqrt(np.mean((np.asarray(r.h_hat) - np.asarray(r.h))[m] ** 2))
+    assert err[300.0, 0.0] > 1e-3                       # the lag's error, at theta 300
+    assert err[300.0, 1.0] < 1e-2 * err[300.0, 0.0]     # gone with the mean
+    assert err[1e-3, 0.0] < 1e-8 and err[1e-3, 1.0] < 1e-8   # no correction, no lag
+
+
+def test_the_mean_measurement_step_equals_the_reference_and_its_export():
+    """Set 2's suite gains (with (1y) and the observer (1d)): the realistic loop equals
+    tests/reference.py's independent step, and the exported C replays its sequence, with
+    faults, with the bits of Controller.step."""
+    import shutil
+    import tempfile
+
+    from test_digital_reference import assert_same_loop, reference_loop
+
+    g = digital.NOTCH_GAINS_BY_SET[2]
+    assert g.observer_mid_y == 1.0
+    r = pl.simulate(set=2, controller="corrected-notch", t_end=0.1, metrics_from=0.05,
+                    gains=g, **digital.REALISTIC)
+    assert_same_loop(r, reference_loop(r.scenario, r.t.size))
+    if shutil.which("cc") is None and shutil.which("gcc") is None:
+        pytest.skip("no C compiler")
+    from piezoloop.codegen import compile_c, export_c
+    R = digital.REALISTIC
+    ctrl = pl.Controller("corrected-notch", model=pl.TABLE_I[2], sample_time=R["sample_time"],
+                         amplifier=R["amplifier"], delay_samples=R["delay_samples"],
+                         notch_hz=R["modes"][0][0], notch_zeta=R["modes"][0][1], gains=g)
+    y = r.y_meas.copy()
+    ua = np.concatenate([[0.0], r.u[:-1]])
+    y[100:103] = math.nan
+    y[400:402] = 1e7
+    ua[::3] = math.nan
+    ctrl.reset()
+    mine = np.array([ctrl.step(float(a), float(b)) for a, b in zip(y, ua)])
+    with tempfile.TemporaryDirectory() as d:
+        export_c(ctrl, d)
+        lib = compile_c(d)
+        np.testing.assert_array_equal(lib.steps(y, ua).view(np.int64), mine.view(np.int64))
+
+
+def test_the_mean_measurement_is_an_option_of_corrected_notch_only():
+    with pytest.raises(pl.PiezoloopError, match="observer_mid_y"):
+        pl.simulate(set=2, controller="corrected-preview", t_end=0.01, sample_time=1e-4,
+                    gains=digital.NOTCH_GAINS._replace(observer_mid_y=1.0))
+    with pytest.raises(pl.PiezoloopError, match="0 or 1"):
+        pl.simulate(set=2, controller="corrected-notch", t_end=0.01, notch_hz=1000.0,
+                    sample_time=1e-4, gains=digital.NOTCH_GAINS._replace(observer_mid_y=0.5))
