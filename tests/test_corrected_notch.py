@@ -374,23 +374,29 @@ def test_the_observer_step_equals_the_reference_and_its_export():
     """The realistic loop with the observer on (set 1's suite gains, lines off) equals
     tests/reference.py's independent step (1d), and the exported C replays its sequence,
     with faults, with the bits of Controller.step."""
+    _assert_loop_and_export_replay(1, digital.NOTCH_GAINS_BY_SET[1]._replace(
+        internal_model_rate=0.0))
+
+
+def _assert_loop_and_export_replay(set_no, g):
+    """The realistic loop with ``g`` equals tests/reference.py's step, and the exported C
+    replays its measurement sequence, with faults, with the bits of Controller.step."""
     import shutil
+    import tempfile
 
     from test_digital_reference import assert_same_loop, reference_loop
 
-    g = digital.NOTCH_GAINS_BY_SET[1]._replace(internal_model_rate=0.0)
-    r = pl.simulate(set=1, controller="corrected-notch", t_end=0.1, metrics_from=0.05,
+    r = pl.simulate(set=set_no, controller="corrected-notch", t_end=0.1, metrics_from=0.05,
                     gains=g, **digital.REALISTIC)
     assert_same_loop(r, reference_loop(r.scenario, r.t.size))
     if shutil.which("cc") is None and shutil.which("gcc") is None:
         pytest.skip("no C compiler")
-    import tempfile
-
     from piezoloop.codegen import compile_c, export_c
     R = digital.REALISTIC
-    ctrl = pl.Controller("corrected-notch", model=pl.TABLE_I[1], sample_time=R["sample_time"],
-                         amplifier=R["amplifier"], delay_samples=R["delay_samples"],
-                         notch_hz=R["modes"][0][0], notch_zeta=R["modes"][0][1], gains=g)
+    ctrl = pl.Controller("corrected-notch", model=pl.TABLE_I[set_no],
+                         sample_time=R["sample_time"], amplifier=R["amplifier"],
+                         delay_samples=R["delay_samples"], notch_hz=R["modes"][0][0],
+                         notch_zeta=R["modes"][0][1], gains=g)
     y = r.y_meas.copy()
     ua = np.concatenate([[0.0], r.u[:-1]])
     y[100:103] = math.nan
@@ -480,34 +486,9 @@ def test_the_mean_measurement_step_equals_the_reference_and_its_export():
     """Set 2's suite gains (with (1y) and the observer (1d)): the realistic loop equals
     tests/reference.py's independent step, and the exported C replays its sequence, with
     faults, with the bits of Controller.step."""
-    import shutil
-    import tempfile
-
-    from test_digital_reference import assert_same_loop, reference_loop
-
     g = digital.NOTCH_GAINS_BY_SET[2]
     assert g.observer_mid_y == 1.0
-    r = pl.simulate(set=2, controller="corrected-notch", t_end=0.1, metrics_from=0.05,
-                    gains=g, **digital.REALISTIC)
-    assert_same_loop(r, reference_loop(r.scenario, r.t.size))
-    if shutil.which("cc") is None and shutil.which("gcc") is None:
-        pytest.skip("no C compiler")
-    from piezoloop.codegen import compile_c, export_c
-    R = digital.REALISTIC
-    ctrl = pl.Controller("corrected-notch", model=pl.TABLE_I[2], sample_time=R["sample_time"],
-                         amplifier=R["amplifier"], delay_samples=R["delay_samples"],
-                         notch_hz=R["modes"][0][0], notch_zeta=R["modes"][0][1], gains=g)
-    y = r.y_meas.copy()
-    ua = np.concatenate([[0.0], r.u[:-1]])
-    y[100:103] = math.nan
-    y[400:402] = 1e7
-    ua[::3] = math.nan
-    ctrl.reset()
-    mine = np.array([ctrl.step(float(a), float(b)) for a, b in zip(y, ua)])
-    with tempfile.TemporaryDirectory() as d:
-        export_c(ctrl, d)
-        lib = compile_c(d)
-        np.testing.assert_array_equal(lib.steps(y, ua).view(np.int64), mine.view(np.int64))
+    _assert_loop_and_export_replay(2, g)
 
 
 def test_the_mean_measurement_is_an_option_of_corrected_notch_only():
