@@ -53,7 +53,8 @@ def corners():
     variants = {
         "suite (joint design)": G, "dob_hz 0": G._replace(dob_hz=0.0),
         "theta 50": G._replace(theta=50.0),
-        "section 15 (1250, 80, 50, f_d 10)": G._replace(kappa_1=2500.0, kappa_I=1562500.0, theta=50.0),
+        "section 15 (1250, 80, 50, f_d 10)": G._replace(kappa_1=2500.0, kappa_I=1562500.0,
+                                                          theta=50.0),
         "section 10 (1250, 80, 50)": G._replace(kappa_1=2500.0, kappa_I=1562500.0, theta=50.0,
                                                   dob_hz=0.0),
         "dither (C7) 0.05 V 500 Hz, b_warn rule": G._replace(b_warn=b_warn),
@@ -134,8 +135,8 @@ def noise():
             for k in (0, 1):
                 r = bs.run_one(c, REFS[k], "realistic", 2, **extra)
                 e_max, i, e, m = err(r)
-                cells.append(f"{REFS[k].name} {e_max:.3g} (rms {np.sqrt(np.mean(e[m] ** 2)):.3g}) at "
-                             f"y_d {r.y_d[i]:.1f}")
+                rms = np.sqrt(np.mean(e[m] ** 2))
+                cells.append(f"{REFS[k].name} {e_max:.3g} (rms {rms:.3g}) at y_d {r.y_d[i]:.1f}")
             print(f"{c:16s} {name:10s} " + " | ".join(cells), flush=True)
 
 
