@@ -464,8 +464,9 @@ def test_the_observer_holding_the_mean_measurement_removes_its_half_sample_lag()
     sample, half a sample behind the measurement; with an exact model and no noise its
     correction turned that lag into an error of h_hat that grows with theta (set 2's
     theta 300: 5e-3 µm rms at 10 Hz, 100 kHz). Holding (y_{k-1} + y_k) / 2
-    (``observer_mid_y``) takes the lag out: the error falls by more than 100x, and with theta the observer's own correction
-    negligible both holds give the same h_hat (the lag only acts through the correction)."""
+    (``observer_mid_y``) takes the lag out: the error falls by more than 100x; with theta
+    small enough that the observer's own correction is negligible both holds give an exact
+    h_hat (the lag acts only through the correction)."""
     from piezoloop import benchmark_suite as bs
 
     case = bs.Case("sine 10 Hz", Sine(40.0, 10.0), 0.3, "sine", 10.0)
