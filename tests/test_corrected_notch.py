@@ -374,18 +374,24 @@ def test_the_observer_step_equals_the_reference_and_its_export():
     """The realistic loop with the observer on (set 1's suite gains, lines off) equals
     tests/reference.py's independent step (1d), and the exported C replays its sequence,
     with faults, with the bits of Controller.step."""
+    _assert_loop_and_export_replay(1, digital.NOTCH_GAINS_BY_SET[1]._replace(
+        internal_model_rate=0.0))
+
+
+def _assert_loop_and_export_replay(set_no, g):
+    """The realistic loop with ``g`` equals tests/reference.py's step, and the exported C
+    replays its measurement sequence, with faults, with the bits of Controller.step."""
     from test_digital_reference import assert_same_loop, reference_loop
 
-    g = digital.NOTCH_GAINS_BY_SET[1]._replace(internal_model_rate=0.0)
-    r = pl.simulate(set=1, controller="corrected-notch", t_end=0.1, metrics_from=0.05,
+    r = pl.simulate(set=set_no, controller="corrected-notch", t_end=0.1, metrics_from=0.05,
                     gains=g, **digital.REALISTIC)
     assert_same_loop(r, reference_loop(r.scenario, r.t.size))
-    _assert_the_export_replays(g, r)
+    _assert_the_export_replays(g, r, set_no)
 
 
-def _assert_the_export_replays(g, r):
-    """The exported C step of corrected-notch with gains ``g`` (set 1, realistic) replays
-    Controller.step bit for bit on the measurements of the run ``r``, with faults."""
+def _assert_the_export_replays(g, r, set_no=1):
+    """The exported C step of corrected-notch with gains ``g`` (set ``set_no``, realistic)
+    replays Controller.step bit for bit on the measurements of the run ``r``, with faults."""
     import shutil
     import tempfile
 
@@ -393,9 +399,10 @@ def _assert_the_export_replays(g, r):
         pytest.skip("no C compiler")
     from piezoloop.codegen import compile_c, export_c
     R = digital.REALISTIC
-    ctrl = pl.Controller("corrected-notch", model=pl.TABLE_I[1], sample_time=R["sample_time"],
-                         amplifier=R["amplifier"], delay_samples=R["delay_samples"],
-                         notch_hz=R["modes"][0][0], notch_zeta=R["modes"][0][1], gains=g)
+    ctrl = pl.Controller("corrected-notch", model=pl.TABLE_I[set_no],
+                         sample_time=R["sample_time"], amplifier=R["amplifier"],
+                         delay_samples=R["delay_samples"], notch_hz=R["modes"][0][0],
+                         notch_zeta=R["modes"][0][1], gains=g)
     y = r.y_meas.copy()
     ua = np.concatenate([[0.0], r.u[:-1]])
     y[100:103] = math.nan
@@ -498,3 +505,92 @@ def test_two_dof_is_an_option_of_corrected_notch_only_and_exports():
     r = pl.simulate(set=1, controller="corrected-notch", t_end=0.1, metrics_from=0.05,
                     gains=g, **digital.REALISTIC)
     _assert_the_export_replays(g, r)
+def test_the_dither_rule_puts_the_band_where_a_corner_slope_reaches_zero():
+    # docs/digital.md section 16: b_warn is the model's smaller branch slope at the |h|
+    # where the smallest slope over the ±20 % box reaches zero; checked here against the
+    # 32 corners themselves (each slope is affine in one parameter, so a corner is the min)
+    from piezoloop import baselines
+
+    m = pl.TABLE_I[2]
+    b_warn, h_star = tuning.dither_rule(m)
+
+    def b_low(p, h):
+        return (p.d_p - p.A_bw) + (p.G_bw - p.B_bw) * h
+
+    corners = digital.corner_plants(m)
+    assert min(b_low(p, h_star) for p in corners) == pytest.approx(0.0, abs=1e-12)
+    assert min(b_low(p, 0.99 * h_star) for p in corners) > 0.0
+    assert b_warn == pytest.approx(b_low(m, h_star), rel=1e-12)
+    assert 0.0 < h_star < baselines.branch_slopes(m)[2]        # inside the model's loop
+    # the model's own slope never reaches zero on its loop: with no spread, off
+    assert tuning.dither_rule(m, spread=0.0) == (0.0, math.inf)
+    for s in (1, 3):                       # the box's slopes stay positive on sets 1 and 3
+        assert tuning.dither_rule(pl.TABLE_I[s]) == (0.0, math.inf)
+
+
+def test_a_reversal_on_a_negative_slope_branch_snaps_by_the_bouc_wen_integral():
+    # docs/digital.md section 16: set 2's corner d_p -20 %, A_bw +20 %, B_bw +20 % reaches the
+    # 0.1 Hz sine's extreme at h = -45 µm; raising u from there (the only way back) first
+    # lowers v = d_p u - h until h = (A_bw - d_p) / B_bw, by
+    # (d_p / B) ln((A - B h0) / (A - B h1)) - (h1 - h0): the plant's exact jump (1a) agrees
+    from piezoloop._digital_kernels import bw_jump
+
+    p = digital.corner_plants(pl.TABLE_I[2])[14]
+    assert (p.d_p, p.A_bw, p.B_bw) == pytest.approx((1.28, 1.08, 0.0096))
+    h0, h1 = -45.0, (p.A_bw - p.d_p) / p.B_bw
+    du = np.full(20000, 1e-3)              # raise u in 1 mV moves
+    h, v, vs, hs = h0, 0.0, [], []
+    for d in du:
+        h_new = bw_jump.py_func(h, d, p.A_bw, p.B_bw, p.G_bw)
+        v += p.d_p * d - (h_new - h)
+        h = h_new
+        vs.append(v)
+        hs.append(h)
+    k = int(np.argmin(vs))
+    dip = vs[k]
+    exact = p.d_p / p.B_bw * math.log((p.A_bw - p.B_bw * h0) / (p.A_bw - p.B_bw * h1)) - (h1 - h0)
+    assert dip == pytest.approx(exact, rel=1e-3)
+    assert -2.0 < exact < -1.9             # the 1.77 µm of the row (plus y_d's own motion)
+    assert hs[k] == pytest.approx(h1, abs=0.01) and vs[-1] > dip   # then v rises again
+
+
+def test_the_observer_holding_the_mean_measurement_removes_its_half_sample_lag():
+    """Regression (docs/digital.md section 16): the observer (4)'s ZOH held y_{k-1} over the
+    sample, half a sample behind the measurement; with an exact model and no noise its
+    correction turned that lag into an error of h_hat that grows with theta (set 2's
+    theta 300: 5e-3 µm rms at 10 Hz, 100 kHz). Holding (y_{k-1} + y_k) / 2
+    (``observer_mid_y``) takes the lag out: the error falls by more than 100x; with theta
+    small enough that the observer's own correction is negligible both holds give an exact
+    h_hat (the lag acts only through the correction)."""
+    from piezoloop import benchmark_suite as bs
+
+    case = bs.Case("sine 10 Hz", Sine(40.0, 10.0), 0.3, "sine", 10.0)
+    g = digital.NOTCH_GAINS_BY_SET[2]._replace(dob_hz=0.0)
+    err = {}
+    for theta in (1e-3, 300.0):
+        for mid in (0.0, 1.0):
+            r = bs.run_one("corrected-notch", case, "ideal", 2, metrics_from=0.1,
+                           gains=g._replace(theta=theta, observer_mid_y=mid))
+            m = np.asarray(r.t) >= 0.1
+            err[theta, mid] = np.sqrt(np.mean((np.asarray(r.h_hat) - np.asarray(r.h))[m] ** 2))
+    assert err[300.0, 0.0] > 1e-3                       # the lag's error, at theta 300
+    assert err[300.0, 1.0] < 1e-2 * err[300.0, 0.0]     # gone with the mean
+    assert err[1e-3, 0.0] < 1e-8 and err[1e-3, 1.0] < 1e-8   # no correction, no lag
+
+
+def test_the_mean_measurement_step_equals_the_reference_and_its_export():
+    """Set 2's suite gains (with (1y) and the observer (1d)): the realistic loop equals
+    tests/reference.py's independent step, and the exported C replays its sequence, with
+    faults, with the bits of Controller.step."""
+    g = digital.NOTCH_GAINS_BY_SET[2]
+    assert g.observer_mid_y == 1.0
+    _assert_loop_and_export_replay(2, g)
+
+
+def test_the_mean_measurement_is_an_option_of_corrected_notch_only():
+    with pytest.raises(pl.PiezoloopError, match="observer_mid_y"):
+        pl.simulate(set=2, controller="corrected-preview", t_end=0.01, sample_time=1e-4,
+                    gains=digital.NOTCH_GAINS._replace(observer_mid_y=1.0))
+    with pytest.raises(pl.PiezoloopError, match="0 or 1"):
+        pl.simulate(set=2, controller="corrected-notch", t_end=0.01, notch_hz=1000.0,
+                    sample_time=1e-4, gains=digital.NOTCH_GAINS._replace(observer_mid_y=0.5))

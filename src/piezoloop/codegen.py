@@ -99,6 +99,7 @@ DIGITAL_FIELDS = (
     ("dac_inv_q", DK.CP_DAC_INV_Q, 1, "DAC model (model_level): 1 / dac_q, 1/V (0: none)"),
     ("dac_n_max", DK.CP_DAC_N_MAX, 1, "DAC model (model_level): the top code"),
     ("ff", DK.CP_FF, 1, "1: the two-degree-of-freedom feedforward (3f)"),
+    ("obs_mid_y", DK.CP_OBS_MID_Y, 1, "1: the observer holds (y_prev + y) / 2 (1y)"),
     ("im_n", DK.CP_IM_N, 1, "internal model (3i): lines in use (0: off)"),
     ("im_g", DK.CP_IM_G, 1, "internal model (3i): input gain 2 g Ts"),
     ("im", DK.CP_IM, 3 * DK.IM_MAX, "internal model (3i): per line cos(w Ts), sin(w Ts), w"),
@@ -202,7 +203,7 @@ def translated_functions(family):
         return [K.sgn, K._h_seen, K._dither_weight_partials, K.dither_wave_partials,
                 K.published_law, K.corrected_law, DK._bw_segment, DK.bw_jump,
                 DK.model_jump, DK.slew_limit, DK.model_level, DK.signal_eval, DK.sine_phase,
-                DK.two_dof_rate]
+                DK.two_dof_rate, DK.observer_measurement]
     return common + [BK.directed_jump, BK.compensate]
 
 

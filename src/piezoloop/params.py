@@ -173,6 +173,10 @@ class Gains(NamedTuple):
         ``corrected-notch`` (sampled-data) only: 1 inverts the reference's share of the
         law's rate on the feedforward's own model path, the residual on the law's slope (a
         two-degree-of-freedom form, step (3f), docs/digital.md section 17); 0 (default) off.
+    observer_mid_y : float
+        ``corrected-notch`` (sampled-data) only: 1 holds the sample's mean measurement
+        ``(y_{k-1} + y_k) / 2`` in the observer (4)'s step instead of ``y_{k-1}`` (step
+        (1y), docs/digital.md section 16); 0 (default) the ZOH of (4) as derived.
 
     Notes
     -----
@@ -201,6 +205,7 @@ class Gains(NamedTuple):
     internal_model_hz: float = 0.0
     dob_hz: float = 0.0
     two_dof: float = 0.0
+    observer_mid_y: float = 0.0
 
 
 class InitialConditions(NamedTuple):
@@ -363,10 +368,12 @@ def validate_plant(p):
 
 INTERNAL_MODEL_LAWS = ("corrected-notch", "corrected-preview")
 """The laws with the internal model of the reference (``Gains.internal_model_rate``)."""
-INTERNAL_MODEL_FIELDS = ("internal_model_rate", "internal_model_hz", "dob_hz", "two_dof")
+INTERNAL_MODEL_FIELDS = ("internal_model_rate", "internal_model_hz", "dob_hz", "two_dof",
+                         "observer_mid_y")
 """The :class:`Gains` fields of the sampled laws' internal model (and of
-``corrected-notch``'s disturbance observer, ``dob_hz``, and feedforward, ``two_dof``)
-only: no continuous law (``piezoloop.laws``) has them, so the command line has no flag for them (set them through
+``corrected-notch``'s disturbance observer, ``dob_hz``, feedforward, ``two_dof``, and
+its observer's measurement hold, ``observer_mid_y``) only: no continuous law
+(``piezoloop.laws``) has them, so the command line has no flag for them (set them through
 ``pl.simulate``, ``pl.Controller`` or ``gains=``)."""
 
 
@@ -400,6 +407,11 @@ def validate_gains(g, controller):
     if vals["two_dof"] != 0.0 and controller != "corrected-notch":
         raise PiezoloopError(f"two_dof (the two-degree-of-freedom feedforward) is an option "
                              f"of the sampled-data law corrected-notch, not of {controller!r}")
+    if vals["observer_mid_y"] not in (0.0, 1.0):
+        raise PiezoloopError(f"observer_mid_y must be 0 or 1 (got {vals['observer_mid_y']})")
+    if vals["observer_mid_y"] != 0.0 and controller != "corrected-notch":
+        raise PiezoloopError(f"observer_mid_y (the observer's mean measurement) is an option of "
+                             f"the sampled-data law corrected-notch, not of {controller!r}")
     if controller in ("corrected",) + INTERNAL_MODEL_LAWS:
         if vals["b_min"] <= 0.0:
             raise PiezoloopError(f"b_min must be > 0 (got {vals['b_min']}): it is the divisor "
