@@ -431,30 +431,53 @@ def _counting_compensate():
     return types.FunctionType(f.__code__, env, f.__name__), calls
 
 
-@pytest.mark.parametrize("set_number", [1, 2, 3])
-def test_directed_jump_has_the_bits_of_model_jump_in_either_direction(set_number):
-    """directed_jump(h, du, s) is model_jump(h, du) bit for bit, for the direction given
-    right (its short path), wrong (model_jump's), du = 0 (h itself), h = 0, moves beyond
-    the short path and across h = 0 (the fallback)."""
-    p = pl.TABLE_I[set_number]
-    f = BK.directed_jump.py_func
-    directed = types.FunctionType(f.__code__, dict(f.__globals__, sgn=BK.sgn.py_func,
-                                                   model_jump=DK.model_jump.py_func))
-    rng = np.random.default_rng(10 + set_number)
+def _in_python(kernel):
+    """An INLINE jump kernel's Python source, calling sgn and model_jump in Python too."""
+    f = kernel.py_func
+    return types.FunctionType(f.__code__, dict(f.__globals__, sgn=BK.sgn.py_func,
+                                               model_jump=DK.model_jump.py_func))
+
+
+def _jump_cases(p, seed, n=3000):
+    """(h, du) of model moves: h on the loop and near 0, h = 0, du of +-0, a DAC step,
+    the short path's edge and beyond."""
+    rng = np.random.default_rng(seed)
     h_max = p.A_bw / (p.B_bw + abs(p.G_bw))
-    short = 0
-    for _ in range(3000):
+    for _ in range(n):
         h = float(rng.uniform(-0.9, 0.9) * min(h_max, 60.0)) * float(rng.choice([1.0, 1e-6]))
         du = float(rng.choice([0.0, -0.0, 1e-9, 4.6e-3, 0.02, 0.3, 5.0])) * float(
             rng.choice([1.0, -1.0])) * float(rng.uniform(0.5, 1.0))
         if rng.uniform() < 0.02:
             h = 0.0
+        yield h, du
+
+
+@pytest.mark.parametrize("set_number", [1, 2, 3])
+def test_directed_jump_is_model_jump_within_rounding_in_either_direction(set_number):
+    """directed_jump(h, du, s) (the series summed in du) is model_jump(h, du) within a few
+    ulps of the move on its short path (the direction given right), and model_jump's bits
+    elsewhere (the direction given wrong, h = 0, longer moves, crossings); du = 0 gives h
+    itself."""
+    p = pl.TABLE_I[set_number]
+    directed = _in_python(BK.directed_jump)
+    short = inexact = 0
+    for h, du in _jump_cases(p, 20 + set_number):
         for s in (1.0, -1.0):
             want = DK.model_jump.py_func(h, du, p.A_bw, p.B_bw, p.G_bw)
             got = directed(h, du, s, p.A_bw, p.B_bw, p.G_bw)
-            assert _bits(got) == _bits(want), (h, du, s, got, want)
-            short += du * s > 0.0 and abs(du) < 0.03
-    assert short > 1000          # the short path was taken, not only the fallback
+            sigma = math.copysign(1.0, h) if h != 0.0 else 0.0
+            kappa = s * (p.B_bw + s * sigma * p.G_bw)
+            if h != 0.0 and du * s >= 0.0 and abs(kappa * du) <= DK.MODEL_SERIES_SHORT:
+                short += 1
+                inexact += got != want
+                # model_jump is within 3 ulps of the exact move; the polynomial in du too
+                bound = 8.0 * np.finfo(float).eps * abs(want - h) + np.spacing(abs(want))
+                assert abs(got - want) <= bound, (h, du, s, got, want)
+                if du == 0.0:
+                    assert _bits(got) == _bits(h)
+            else:
+                assert _bits(got) == _bits(want), (h, du, s, got, want)
+    assert short > 1000 and inexact > 0      # the short path was taken, and it is not a copy
 
 
 @pytest.mark.parametrize("set_number", [1, 2, 3])

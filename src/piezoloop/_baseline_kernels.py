@@ -41,7 +41,7 @@ import math
 from numba import njit
 
 from ._digital_kernels import (MODEL_SERIES_SHORT, SIG_SINES, _F2, _F3, _F4, _F5,  # noqa: F401
-                               amp_level, bw_jump, model_jump, signal_eval, sine_phase)
+                               bw_jump, model_jump, model_level, signal_eval, sine_phase)
 from ._kernels import INLINE, JIT, sgn
 
 # --- baseline controller pack ----------------------------------------------------------
@@ -75,28 +75,41 @@ instead of evaluating it (for the sets of Table I h then moves by less than 1e-5
 @njit(**INLINE)
 def directed_jump(h, du, s, A_bw, B_bw, G_bw):
     """:func:`model_jump` of ``h`` by ``du`` (V) where the move's direction ``s`` (+-1) is
-    known beforehand; its bits, whatever ``s``.
+    known beforehand, with the series summed in ``du``: within rounding of model_jump (a
+    few ulps of the move), its bits off the short path.
 
     Notes
     -----
-    For ``du s >= 0`` in one region (``sigma = sgn(h) != 0``, no crossing of h = 0) the
-    move is ``h + D (du phi(x))`` with ``D = A_bw - s k h``, ``k = B_bw + s sigma G_bw``,
-    ``x = (s k) du`` and ``phi(x) = (1 - e^(-x))/x`` summed as model_jump sums it for
-    ``|x| <= 2^-10``: the same bits, since ``(s A_bw - k h) (rho phi)`` of model_jump is
-    ``(s D) ((s du) phi)`` with exact signs, and ``du = 0`` gives ``h + D (0 phi) = h``.
-    Everything else (the other direction, h = 0, a longer move, a crossing, a NaN) is
-    model_jump's. Why: in the feedforward's step the direction is the compensator's,
+    For ``du s >= 0`` in one region (``sigma = sgn(h) != 0``, no crossing of h = 0) and
+    ``|x| <= 2^-10`` (``x = kappa du``, ``kappa = s k``, ``k = B_bw + s sigma G_bw``) the
+    move is ``h + D du phi(x)`` with ``D = A_bw - kappa h`` and ``phi(x) = (1 - e^(-x))/x``
+    to x^4 as model_jump sums it (the tail below 1.3e-18 of the move), here as ``h + du (b_1
+    + b_2 du + du^2 (b_3 + b_4 du + b_5 du^2))`` with ``b_1 = D``, ``b_2 = -D kappa / 2``,
+    ``b_3 = D kappa^2 / 6``, ``b_4 = -D kappa^3 / 24``, ``b_5 = D kappa^4 / 120``; ``du = 0``
+    gives h. Everything else (the other direction, h = 0, a longer move, a crossing, a NaN)
+    is model_jump's. Why: in the feedforward's step the direction is the compensator's,
     decided before the move is known, so the move's own tests (``du == 0``, its sign),
     which the PI's noise made unpredictable (0.5 mispredicted branches a sample on the
-    realistic run of feedforward-pi, callgrind's branch simulation), leave the chain.
+    realistic run of feedforward-pi, callgrind's branch simulation), leave the chain; and
+    the b's depend on ``h`` and ``s`` only, known early, so the move across the new level
+    (the end of the loop-carried chain: the command -> its level -> this jump -> the next
+    sample's compensator) takes four dependent operations after ``du`` where the series in
+    ``x`` took six, and the guess's residual (the same ``h``, the same ``s``) shares them
+    (the exported C's feedforward-PI step, docs/deploy.md).
     """
     sigma = sgn(h)
     kappa = s * (B_bw + s * sigma * G_bw)
-    x = kappa * du
-    if sigma != 0.0 and du * s >= 0.0 and abs(x) <= MODEL_SERIES_SHORT:
-        x2 = x * x
-        h_end = h + (A_bw - kappa * h) * (du * ((1.0 - x * _F2) + x2 * ((_F3 - x * _F4)
-                                                                         + x2 * _F5)))
+    if sigma != 0.0 and du * s >= 0.0 and abs(kappa * du) <= MODEL_SERIES_SHORT:
+        b_1 = A_bw - kappa * h
+        dk = b_1 * kappa
+        dk2 = dk * kappa
+        dk3 = dk2 * kappa
+        b_2 = -_F2 * dk
+        b_3 = _F3 * dk2
+        b_4 = -_F4 * dk3
+        b_5 = _F5 * (dk3 * kappa)
+        du2 = du * du
+        h_end = h + du * ((b_1 + b_2 * du) + du2 * ((b_3 + b_4 * du) + b_5 * du2))
         if h_end * sigma > 0.0:
             return h_end
     return model_jump(h, du, A_bw, B_bw, G_bw)
@@ -134,12 +147,14 @@ def compensate(w, h_ff, u_prev, d_p, A_bw, B_bw, G_bw):
     ``S = d_p - D = g'(0)``, ``a_2 = D kappa / 2``, ``a_3 = -D kappa^2 / 6``; the series
     reverted: ``du = t - c_2 t^2 + c_3 t^3``, ``t = r / S``, ``c_2 = a_2 / S``, ``c_3 = (2
     a_2^2 - S a_3) / S^2 = kappa^2 D (3 D + S) / (6 S^2)``. Its residual is fourth order in
-    the move: within the tolerance at once on all but 3 (feedforward) and 19
+    the move: within the tolerance at once on all but 0 (feedforward) and 1
     (feedforward-pi) of the 100 001 samples of the realistic run of set 1, where the
     second-order guess (without ``c_3``) left 3 177 and 16 659 to a Newton step (the PI's
-    noise makes larger moves; docs/deploy.md).
+    noise makes larger moves; docs/deploy.md). It is summed as ``i (r - i^2 (P - Q
+    i^2))``, ``i = 1 / S``, ``P = c_2 S r^2``, ``Q = c_3 S^2 r^3``: P and Q do not wait for
+    the division, which is on the feedforward step's loop-carried chain.
     (2) The guess's residual, from the move (1a) of ``h_ff`` by ``du``, whose direction
-    is known: :func:`directed_jump` (model_jump's bits).
+    is known: :func:`directed_jump` (within rounding of model_jump).
     (3) Newton's steps until ``|g| <= NEWTON_TOL_UM max(1, |w|)``, or until a step ``d``
     whose residual is bounded below that: ``|g(du - d)| <= max|g''| d^2 / 2`` (Taylor; ``g'``
     is Lipschitz across h = 0 too) with ``|g''| = |k| |dh/du| <= K (|A_bw| + K (|h| + 1))``,
@@ -162,12 +177,16 @@ def compensate(w, h_ff, u_prev, d_p, A_bw, B_bw, G_bw):
     slope_0 = d_p - dh_0
     du = 0.0
     if slope_0 > 1e-9:
-        inv_0 = 1.0 / slope_0
-        du_1 = r * inv_0
+        # du = t - c_2 t^2 + c_3 t^3 with t = r i, i = 1 / S: i (r - i^2 (P - Q i^2)),
+        # P = c_2 S r^2, Q = c_3 S^2 r^3 formed before the division ends (they do not need
+        # i): three dependent operations after it fewer (it is on the step's chain)
         kappa = s * k
-        c_2 = 0.5 * kappa * dh_0 * inv_0
-        c_3 = (kappa * kappa) * dh_0 * (3.0 * dh_0 + slope_0) * (inv_0 * inv_0) * (1.0 / 6.0)
-        du = du_1 - (du_1 * du_1) * (c_2 - c_3 * du_1)
+        r2 = r * r
+        p_2 = (0.5 * kappa * dh_0) * r2
+        q_3 = ((kappa * kappa) * dh_0 * (3.0 * dh_0 + slope_0) * (1.0 / 6.0)) * (r2 * r)
+        inv_0 = 1.0 / slope_0
+        i2 = inv_0 * inv_0
+        du = inv_0 * (r - i2 * (p_2 - q_3 * i2))
         if not du * s > 0.0:          # (a NaN, or the other side: from 0 as before)
             du = 0.0
     # (2) the move to the guess, whose direction is s
@@ -335,8 +354,18 @@ def _baseline_step(cs, cp, y, u_applied):
     if fault:
         w, c = cs[BS_W], cs[BS_C]
         cs[BS_FAULTS] += 1.0
-    # the compensator's model follows the level its command will produce
-    level = amp_level(u, cs[BS_LEVEL], u_min, u_max, cp[BP_DAC_Q], cp[BP_STEP_CLAMP])
+    # the compensator's model follows the level its command will produce: the controller's
+    # DAC model (model_level: the code by a product with 1 / q, as the digital law's; the
+    # division was on the feedforward's loop-carried chain), its constants formed here
+    # (the baselines' pack has no slot for them; folded in the export, where the
+    # amplifier model is compiled in: codegen.BASELINE_STRUCTURE)
+    q = cp[BP_DAC_Q]
+    inv_q = 0.0
+    n_max = 0.0
+    if q > 0.0:
+        inv_q = 1.0 / q
+        n_max = math.floor((u_max - u_min) / q + 0.5) - 1.0
+    level = model_level(u, cs[BS_LEVEL], u_min, u_max, q, inv_q, n_max, cp[BP_STEP_CLAMP])
     if use_ff:
         cs[BS_H_FF] = directed_jump(cs[BS_H_FF], level - cs[BS_LEVEL], s_ff, cp[BP_A_BW],
                                     cp[BP_B_BW], cp[BP_G_BW])

@@ -7,8 +7,7 @@ export the sample step (``_digital_kernels._controller_step`` or
 fields (:data:`DIGITAL_FIELDS`, :data:`DIGITAL_STATE`, ...), and every function it
 calls: the law units (``_kernels.corrected_law``, ``published_law``, the dither's
 helpers), the exact hysteresis (``bw_jump``), the reference (``signal_eval``), the
-amplifier model (``model_level`` in the digital law's, ``quantise`` and ``amp_level`` in the
-baselines') and the compensator (``compensate``),
+amplifier model (``model_level``) and the compensator (``compensate``, ``directed_jump``),
 comments and equation numbers included. An edit of a kernel reaches the C at the next
 export. What is written by hand is the frame around them, in the package
 (``piezoloop/c/piezoloop_controller.c.in``, ``.h.in``): the struct declarations, the
@@ -145,15 +144,22 @@ BASELINE_INITIAL = (("init_h_hat", BK.BS_H_FF, "compensator's h at reset, um"),
 
 DIGITAL_STRUCTURE = ("delay", "obs_command", "no_freeze", "law", "preview", "notch",
                      "midpoint", "rot", "im_n", "ff")
-BASELINE_STRUCTURE = ("use_ff", "use_pi", "use_notch", "anti_windup", "delay", "lead", "rot")
+BASELINE_STRUCTURE = ("use_ff", "use_pi", "use_notch", "anti_windup", "delay", "lead", "rot",
+                      "u_min", "u_max", "dac_q", "step_clamp")
 """The fields that are the kind's structure, not its numbers: the options it was built
 with (which law, which blocks, the delay, a one-sine reference). The step reads them
 from the constant table, not from ``c->p``, so gcc folds them and drops the paths of
 the options not taken at every build (as ``-DPIEZOLOOP_CONST_PARAMS`` does for every
 constant): 13-36 % fewer instructions a step for every kind, the feedforward's step 45.8
 against 60.0 ns, the printed law as coded's 46.2 against 51.7 at -O2 (docs/deploy.md,
-"The cost"). The gains, the model, the amplifier model and the reference stay in
-``c->p``, changeable at run time."""
+"The cost"). The baselines' amplifier model (``u_min``, ``u_max``, ``dac_q``,
+``step_clamp``: the converter and the amplifier the controller was exported for) is
+compiled in too: gcc folds the DAC model's constants (``1 / q``, the top code) that the
+compensator's step forms from them, which took a division off the feedforward-PI's
+loop-carried chain and another off the shared divider (its step 50.9 against 56.8 ns for
+main's export, with the DAC model by a product). The digital law's stays in ``c->p``
+(compiled in, its steps were no faster: 55.5 against 55.0 ns for corrected-notch). The
+gains, the model and the reference stay in ``c->p``, changeable at run time."""
 
 _BLOCK = re.compile(r"/\*@BEGIN (\w+)@\*/\n(.*?)/\*@END \1@\*/\n", re.S)
 
@@ -197,8 +203,8 @@ def translated_functions(family):
     callees before callers: the law units and the exact hysteresis."""
     from . import _kernels as K
 
-    common = [K.sgn, DK._bw_segment, DK.bw_jump, DK.model_jump, DK.quantise, DK.slew_limit,
-              DK.amp_level, DK.signal_eval, DK.sine_phase]
+    common = [K.sgn, DK._bw_segment, DK.bw_jump, DK.model_jump, DK.slew_limit,
+              DK.model_level, DK.signal_eval, DK.sine_phase]
     if family == "digital":
         return [K.sgn, K._h_seen, K._dither_weight_partials, K.dither_wave_partials,
                 K.published_law, K.corrected_law, DK._bw_segment, DK.bw_jump,
