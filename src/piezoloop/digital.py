@@ -64,12 +64,12 @@ NOTCH_GAINS = Gains(kappa_1=3000.0, kappa_I=2250000.0, lambda_=350.0, theta=300.
 the nominal plant (1.21) and at the highest-slope ±20 % corner of set 1 (1.35), realistic
 condition (the baselines' rule; docs/digital.md section 8, ``benchmarks/preview_design.py``)."""
 NOTCH_GAINS_BY_SET = {
-    1: Gains(kappa_1=3000.0, kappa_I=2250000.0, lambda_=500.0, theta=100.0,
-             internal_model_rate=10.0, dob_hz=60.0),
+    1: Gains(kappa_1=2000.0, kappa_I=1000000.0, lambda_=600.0, theta=200.0,
+             internal_model_rate=20.0, dob_hz=70.0),
     2: Gains(kappa_1=2000.0, kappa_I=1000000.0, lambda_=80.0, theta=300.0,
              internal_model_rate=0.0, dob_hz=10.0),
-    3: Gains(kappa_1=3500.0, kappa_I=3062500.0, lambda_=500.0, theta=300.0,
-             internal_model_rate=10.0, dob_hz=60.0),
+    3: Gains(kappa_1=3000.0, kappa_I=2250000.0, lambda_=600.0, theta=100.0,
+             internal_model_rate=20.0, dob_hz=100.0),
 }
 """``corrected-notch`` gains of the benchmark for each Table I set (the baselines are tuned
 per set too), with the internal model of the reference's lines (3i), by the baselines'
