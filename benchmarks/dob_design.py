@@ -1,7 +1,7 @@
 """The disturbance observer's bandwidth of ``corrected-notch`` (step (1d)) by the rule, and
 the whole design re-derived with it in the loop.
 
-    python benchmarks/dob_design.py [--set 1 2 3] [--joint]
+    python benchmarks/dob_design.py [--set 1 2 3] [--joint | --noise]
 
 For each set, ``tuning.dob_rule(TABLE_I[s], digital.NOTCH_GAINS_BY_SET[s])`` (with the
 observer off in those gains first): each bandwidth of ``tuning.DOB_GRID_HZ`` checked by
@@ -13,16 +13,24 @@ the suite's ``NOTCH_GAINS_BY_SET[s].dob_hz``.
 
 ``--joint``: instead, ``tuning.notch_design(TABLE_I[s], start)``, the rule applied to p,
 lambda, theta, g and dob_hz together on ``tuning.NOTCH_GRID`` (a local search: each round
-every design one grid step away in one or two knobs), from the design of section 10 with
+every design one grid step away in one or two knobs), from the suite's ``NOTCH_GAINS_BY_SET[s]`` with
 ``dob_rule``'s bandwidth; prints each round's design, the choice, and whether it is the
-suite's ``NOTCH_GAINS_BY_SET[s]`` (docs/digital.md section 15.1).
+suite's ``NOTCH_GAINS_BY_SET[s]`` (docs/digital.md sections 15.1, 15.2).
+
+``--noise``: the sensor noise's gain to the position of the suite's design and of the same
+design with each rate g of ``tuning.NOTCH_GRID`` near it, on the linearised realistic loop at
+the nominal slope (``analysis.loop``, the internal model on the 5 Hz harmonics): the peak of
+``|T|``, ``T = L / (1 + L)``, and the RMS gain ``sqrt(mean |T|^2)`` over 0 to the Nyquist
+frequency (white noise in, the position's RMS over the noise's; docs/digital.md 15.2).
 """
 
 import argparse
 import os
 import time
 
-from piezoloop import TABLE_I, digital, tuning
+import numpy as np
+
+from piezoloop import TABLE_I, analysis, digital, tuning
 
 
 def describe(g):
@@ -48,14 +56,66 @@ def joint(s, start):
           f"{'the suite' if same else 'NOT the suite'}'s NOTCH_GAINS_BY_SET[{s}]", flush=True)
 
 
+def noise_gain(s, g):
+    """Peak |T| and RMS |T| over (0, Nyquist) of ``g``'s nominal loop on set ``s``."""
+    import warnings
+
+    r = digital.REALISTIC
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")
+        a = analysis.loop(TABLE_I[s], g._replace(internal_model_hz=5.0), 1e-4, 1, r["modes"],
+                          creep=r["creep"], controller="corrected-notch")
+    return _t_figures(a.L)
+
+
+def _t_figures(loop_tf):
+    """(peak |T|, RMS |T|, the peak's frequency in Hz) of the loop ``loop_tf``: a uniform
+    grid of 0.1 Hz to the Nyquist frequency (5 kHz), where the mean of |T|^2 is the gain of
+    white noise; the peak is the grid's largest value."""
+    import control
+
+    w = 2 * np.pi * np.arange(0.05, 5000.0, 0.1)
+    L = control.frequency_response(loop_tf, w).complex.ravel()
+    T = np.abs(L / (1 + L))
+    return float(T.max()), float(np.sqrt(np.mean(T ** 2))), float(w[T.argmax()] / 2 / np.pi)
+
+
+def noise(s):
+    import warnings
+
+    from piezoloop import baselines as B
+
+    for kind in ("pi-notch", "feedforward-pi"):
+        t = B.tune(kind, TABLE_I[s])
+        with warnings.catch_warnings():
+            warnings.simplefilter("ignore")
+            a = B.loop_analysis(t, TABLE_I[s])
+        peak, rms, f = _t_figures(a.L)
+        print(f"set {s}: {kind} (f_c {t.crossover_hz:g} Hz): |T| peak {peak:.3f} at {f:.1f} "
+              f"Hz, RMS gain {rms:.4f}", flush=True)
+    g0 = digital.NOTCH_GAINS_BY_SET[s]
+    grid = tuning.NOTCH_GRID["internal_model_rate"]
+    for rate in grid:
+        g = g0._replace(internal_model_rate=rate)
+        peak, rms, f = noise_gain(s, g)
+        rule = tuning.notch_rule(TABLE_I[s], g)
+        print(f"set {s}: {describe(g)}: |T| peak {peak:.3f} at {f:.1f} Hz, RMS gain {rms:.4f}; "
+              f"rule: {figures(rule)} {'pass' if rule['passed'] else 'over'}", flush=True)
+
+
 def main():
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--set", type=int, nargs="+", default=[1, 2, 3])
     ap.add_argument("--joint", action="store_true",
                     help="re-derive p, lambda, theta, g and dob_hz together")
+    ap.add_argument("--noise", action="store_true",
+                    help="the noise gain |T| of the suite's design at each rate g")
     args = ap.parse_args()
     print(f"load {os.getloadavg()[0]:.2f}")
     for s in args.set:
+        if args.noise:
+            noise(s)
+            continue
         if args.joint:
             g0 = digital.NOTCH_GAINS_BY_SET[s]._replace(dob_hz=0.0)
             joint(s, tuning.dob_rule(TABLE_I[s], g0)["gains"])

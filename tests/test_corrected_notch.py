@@ -181,9 +181,10 @@ def test_the_integral_holds_while_the_slew_limit_cuts_the_law():
     than the amplifier's 10 V/ms for most of each ramp; were the integral to run on through
     the clamp it would overshoot after every ramp (30.4 µm max, settling to 1 % in 33 ms
     before (4s)). Held there, like the baselines' conditional integration at the rails, the
-    position settles within 1 % by 20 ms after each ramp's start (24.8 µm max), below the
-    feedforward's and the feedforward-pi's error on the same row. Same record types and
-    driver as the suite's triangle rows: no new compilation."""
+    position settles within 1 % by 23 ms after each ramp's start (under 22 ms with section
+    15.1's gains, 22.2 ms with 15.2's; 23.9 µm max), below the feedforward's and the
+    feedforward-pi's error on the same row. Same record types and driver as the suite's
+    triangle rows: no new compilation."""
     from piezoloop import benchmark_suite as S
 
     case = S.references()[12]
@@ -192,7 +193,7 @@ def test_the_integral_holds_while_the_slew_limit_cuts_the_law():
     ramps = sum(1 for t0 in case.signal.times if t0 >= S.METRICS_FROM_S)
     ramp_pct = 100.0 * ramps * case.signal.rise_time / (case.t_end - S.METRICS_FROM_S)
     assert law["slew_limited_pct"] > 0.5 * ramp_pct     # clamped over most of the ramps
-    assert law["settling_time_s"] < case.signal.rise_time + 2e-3
+    assert law["settling_time_s"] < case.signal.rise_time + 3e-3      # 33 ms without (4s)
     for kind in ("feedforward", "feedforward-pi"):
         other = S.row_metrics(case, S.run_one(kind, case, "realistic", 1))
         assert law["max_abs_error_um"] < other["max_abs_error_um"], kind
@@ -332,6 +333,24 @@ def test_the_suites_set_2_gains_are_the_joint_rules_choice_among_their_neighbour
     assert n == 8
 
 
+@pytest.mark.parametrize("set_no", [1, 3])
+def test_the_suites_set_1_and_3_gains_are_interior_on_the_extended_grid(set_no):
+    """Sets 1 and 3's NOTCH_GAINS_BY_SET (docs/digital.md 15.2) pass the rule and sit inside
+    tuning.NOTCH_GRID in every knob (the grid was extended past lambda 500 and g 10, where
+    15.1's choice sat), and no one-knob neighbour passes faster: lambda 800 and g 50 above
+    them break Ms <= 1.35 or cross lower, so the choice is not an artefact of the edge."""
+    m, g = pl.TABLE_I[set_no], digital.NOTCH_GAINS_BY_SET[set_no]
+    here = tuning.notch_rule(m, g)
+    assert here["passed"] and here["ms_high"] <= tuning.MS_MAX
+    knobs = ("p", "lambda_", "theta", "internal_model_rate", "dob_hz")
+    n = 0
+    for k, v, other in _faster_neighbours(set_no, knobs):
+        res = tuning.notch_rule(m, other, faster_than_hz=here["crossover_low_hz"])
+        assert not res["passed"], (k, v, res)
+        n += 1
+    assert n == 2 * len(knobs)          # two neighbours in every knob: interior
+
+
 def test_notch_rule_stops_early_with_the_same_answer():
     """faster_than_hz changes which loops are evaluated, not whether a design passes faster."""
     m, g = pl.TABLE_I[2], digital.NOTCH_GAINS_BY_SET[2]
@@ -351,7 +370,8 @@ def test_notch_design_returns_the_suites_gains(set_no):
     """The regression test of NOTCH_GAINS_BY_SET: tuning.notch_design (the rule on p,
     lambda, theta, g, dob_hz jointly) started at the suite's gains finds no neighbour that
     passes faster, so it returns them; started at section 10's design with dob_rule's
-    bandwidth it climbs to them (set 2: three rounds, 13.2 -> 21.2 Hz)."""
+    bandwidth it climbs to them (set 2: three rounds, 13.2 -> 21.2 Hz); sets 1 and 3 from
+    15.1's choice at the old grid's edge climb to them on the extended grid (15.2)."""
     m, g = pl.TABLE_I[set_no], digital.NOTCH_GAINS_BY_SET[set_no]
     res = tuning.notch_design(m, g)
     assert res["converged"] and res["rounds"] == [] and res["gains"] == g
@@ -359,6 +379,14 @@ def test_notch_design_returns_the_suites_gains(set_no):
         before = g._replace(kappa_1=2500.0, kappa_I=1562500.0, lambda_=80.0, theta=50.0)
         climb = tuning.notch_design(m, before)
         assert climb["gains"] == g and len(climb["rounds"]) == 3
+    else:
+        edge = {1: dict(kappa_1=3000.0, kappa_I=2250000.0, lambda_=500.0, theta=100.0,
+                        internal_model_rate=10.0, dob_hz=60.0),
+                3: dict(kappa_1=3500.0, kappa_I=3062500.0, lambda_=500.0, theta=300.0,
+                        internal_model_rate=10.0, dob_hz=60.0)}[set_no]
+        climb = tuning.notch_design(m, g._replace(**edge))
+        assert climb["converged"] and climb["gains"] == g
+        assert climb["result"]["crossover_low_hz"] > climb["start_result"]["crossover_low_hz"]
 
 
 def test_the_observer_is_an_option_of_corrected_notch_only():
@@ -420,7 +448,12 @@ def test_the_two_dof_term_is_the_equation():
     from piezoloop import _digital_kernels as DK
 
     m = pl.TABLE_I[1]
-    g = digital.NOTCH_GAINS_BY_SET[1]._replace(internal_model_rate=0.0, dob_hz=0.0)
+    # gains fixed here (section 15.1's set 1 design), not the suite's: the state below puts
+    # the law's rate u_dot up with them, so the two slopes differ (with 15.2's it falls, and
+    # both slopes are the one of h_f's direction: the term would be 0, the check vacuous)
+    g = digital.NOTCH_GAINS_BY_SET[1]._replace(kappa_1=3000.0, kappa_I=2250000.0, lambda_=500.0,
+                                               theta=100.0, internal_model_rate=0.0,
+                                               dob_hz=0.0)
     ref = Sine(40.0, 10.0, offset=0.0, phase=0.3)
     ctrl = digital.LawController("corrected-notch", model=m, sample_time=1e-4,
                                  delay_samples=0, gains=g, reference=ref, notch_hz=1000.0)
