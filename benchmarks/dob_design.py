@@ -80,6 +80,17 @@ def _t_figures(loop_tf):
     return float(T.max()), float(np.sqrt(np.mean(T ** 2))), float(w[T.argmax()] / 2 / np.pi)
 
 
+SECTION_15_1 = {
+    1: dict(kappa_1=3000.0, kappa_I=2250000.0, lambda_=500.0, theta=100.0,
+            internal_model_rate=10.0, dob_hz=60.0),
+    2: {},
+    3: dict(kappa_1=3500.0, kappa_I=3062500.0, lambda_=500.0, theta=300.0,
+            internal_model_rate=10.0, dob_hz=60.0),
+}
+"""Sets 1 and 3's suite gains of docs/digital.md 15.1, at the old grid's edge (15.2 replaced
+them; set 2's are the suite's)."""
+
+
 def noise(s):
     import warnings
 
@@ -94,6 +105,10 @@ def noise(s):
         print(f"set {s}: {kind} (f_c {t.crossover_hz:g} Hz): |T| peak {peak:.3f} at {f:.1f} "
               f"Hz, RMS gain {rms:.4f}", flush=True)
     g0 = digital.NOTCH_GAINS_BY_SET[s]
+    old = g0._replace(**SECTION_15_1[s])
+    peak, rms, f = noise_gain(s, old)
+    print(f"set {s}: section 15.1's {describe(old)}: |T| peak {peak:.3f} at {f:.1f} Hz, RMS "
+          f"gain {rms:.4f}", flush=True)
     grid = tuning.NOTCH_GRID["internal_model_rate"]
     for rate in grid:
         g = g0._replace(internal_model_rate=rate)

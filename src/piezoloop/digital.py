@@ -96,10 +96,12 @@ pass): set 1 60 Hz (crossover 65.9 Hz, Ms 1.19 / 1.33), set 2 10 Hz (13.2 Hz, 1.
 set 3 100 Hz (87.0 Hz, 1.27 / 1.34). With the observer in the loop the rule then chose the
 whole design again, jointly (``tuning.notch_design`` on ``tuning.NOTCH_GRID``, a local
 search from those; ``python benchmarks/dob_design.py --joint``; docs/digital.md section
-15.1): these gains, set 1 p 1500, lambda 500, theta 100, g 10, 60 Hz (88.3 Hz, Ms 1.21 /
-1.35), set 2 p 1000, lambda 80, theta 300, 10 Hz (21.2 Hz, 1.06 / 1.35), set 3 p 1750,
-lambda 500, theta 300, g 10, 60 Hz (101.4 Hz, 1.27 / 1.35); none passes without the
-observer. The kind's own default :data:`NOTCH_GAINS` keeps it off."""
+15.1): set 2's, p 1000, lambda 80, theta 300, 10 Hz (21.2 Hz, Ms 1.06 / 1.35); sets 1 and
+3's there (p 1500, lambda 500, theta 100, g 10, 60 Hz; p 1750, 500, 300, 10, 60 Hz) sat at
+the grid's top in lambda and g, and on the extended grid (section 15.2) the rule chose
+these, interior in every knob: set 1 p 1000, lambda 600, theta 200, g 20, 70 Hz (95.9 Hz,
+1.30 / 1.34), set 3 p 1500, lambda 600, theta 100, g 20, 100 Hz (111.2 Hz, 1.27 / 1.35);
+none passes without the observer. The kind's own default :data:`NOTCH_GAINS` keeps it off."""
 """Default gains of the digital law (``sample_time > 0``); derivation in docs/digital.md.
 
 The continuous-time mode keeps the paper's gains (:class:`~piezoloop.Gains`)."""

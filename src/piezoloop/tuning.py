@@ -307,7 +307,10 @@ NOTCH_GRID = {
 """The grids of :func:`notch_design`: those of ``benchmarks/internal_model_design.py``'s
 scan (p; lambda, theta with set 2's extension to 60, 80 and 50 1/s, where its rule's
 optimum lay, docs/digital.md section 10; g with 0, the model off) and the observer's
-bandwidths of :data:`DOB_GRID_HZ` with 0 (off). ``kappa_1 = 2 p``, ``kappa_I = p^2``."""
+bandwidths of :data:`DOB_GRID_HZ` with 0 (off), extended where sets 1 and 3's choice sat at
+the top (docs/digital.md 15.2): lambda 600-1250 and g 20, 50 in the grid's own steps, p 3000
+and theta 800 one step beyond; the rule's choice is now interior in every knob (lambda 600,
+g 20; g 50 fails, Ms ~2). ``kappa_1 = 2 p``, ``kappa_I = p^2``."""
 
 
 def _on_grid(grid, key, value):
