@@ -334,15 +334,17 @@ def test_the_suites_set_2_gains_are_the_joint_rules_choice_among_their_neighbour
 
 
 @pytest.mark.parametrize("set_no", [1, 3])
-def test_the_suites_set_1_and_3_gains_are_interior_on_the_extended_grid(set_no):
+def test_the_suites_set_1_and_3_gains_are_interior_in_lambda_and_g(set_no):
     """Sets 1 and 3's NOTCH_GAINS_BY_SET (docs/digital.md 15.2) pass the rule and sit inside
-    tuning.NOTCH_GRID in every knob (the grid was extended past lambda 500 and g 10, where
-    15.1's choice sat), and no one-knob neighbour passes faster: lambda 800 and g 50 above
-    them break Ms <= 1.35 or cross lower, so the choice is not an artefact of the edge."""
+    tuning.NOTCH_GRID in the two knobs whose top 15.1's choice sat at (the grid now goes
+    past lambda 500 and g 10), and no neighbour in them passes faster: lambda 800 and g 50
+    above them break Ms <= 1.35 or cross lower, so the choice is not an artefact of the
+    edge. Every knob, one and two steps: tuning.notch_design in
+    test_notch_design_returns_the_suites_gains (slow)."""
     m, g = pl.TABLE_I[set_no], digital.NOTCH_GAINS_BY_SET[set_no]
     here = tuning.notch_rule(m, g)
     assert here["passed"] and here["ms_high"] <= tuning.MS_MAX
-    knobs = ("p", "lambda_", "theta", "internal_model_rate", "dob_hz")
+    knobs = ("lambda_", "internal_model_rate")
     n = 0
     for k, v, other in _faster_neighbours(set_no, knobs):
         res = tuning.notch_rule(m, other, faster_than_hz=here["crossover_low_hz"])
