@@ -64,12 +64,12 @@ NOTCH_GAINS = Gains(kappa_1=3000.0, kappa_I=2250000.0, lambda_=350.0, theta=300.
 the nominal plant (1.21) and at the highest-slope ±20 % corner of set 1 (1.35), realistic
 condition (the baselines' rule; docs/digital.md section 8, ``benchmarks/preview_design.py``)."""
 NOTCH_GAINS_BY_SET = {
-    1: Gains(kappa_1=3000.0, kappa_I=2250000.0, lambda_=500.0, theta=100.0,
-             internal_model_rate=10.0, dob_hz=60.0),
+    1: Gains(kappa_1=2000.0, kappa_I=1000000.0, lambda_=600.0, theta=200.0,
+             internal_model_rate=20.0, dob_hz=70.0),
     2: Gains(kappa_1=2000.0, kappa_I=1000000.0, lambda_=80.0, theta=300.0,
              internal_model_rate=0.0, dob_hz=10.0, observer_mid_y=1.0),
-    3: Gains(kappa_1=3500.0, kappa_I=3062500.0, lambda_=500.0, theta=300.0,
-             internal_model_rate=10.0, dob_hz=60.0),
+    3: Gains(kappa_1=3000.0, kappa_I=2250000.0, lambda_=600.0, theta=100.0,
+             internal_model_rate=20.0, dob_hz=100.0),
 }
 """``corrected-notch`` gains of the benchmark for each Table I set (the baselines are tuned
 per set too), with the internal model of the reference's lines (3i), by the baselines'
@@ -96,14 +96,15 @@ pass): set 1 60 Hz (crossover 65.9 Hz, Ms 1.19 / 1.33), set 2 10 Hz (13.2 Hz, 1.
 set 3 100 Hz (87.0 Hz, 1.27 / 1.34). With the observer in the loop the rule then chose the
 whole design again, jointly (``tuning.notch_design`` on ``tuning.NOTCH_GRID``, a local
 search from those; ``python benchmarks/dob_design.py --joint``; docs/digital.md section
-15.1): these gains, set 1 p 1500, lambda 500, theta 100, g 10, 60 Hz (88.3 Hz, Ms 1.21 /
-1.35), set 2 p 1000, lambda 80, theta 300, 10 Hz (21.2 Hz, 1.06 / 1.35), set 3 p 1750,
-lambda 500, theta 300, g 10, 60 Hz (101.4 Hz, 1.27 / 1.35); none passes without the
-observer. The kind's own default :data:`NOTCH_GAINS` keeps it off. Set 2 holds the
-observer's measurement at the sample's mean (``observer_mid_y``, step (1y), docs/digital.md
-section 16): the rule passes it (21.2 Hz, Ms 1.06 / 1.35) and ``notch_design`` from these
-gains with it finds no faster neighbour; sets 1 and 3 (whose entries another change owns)
-pass it too (88.2 Hz, 1.21 / 1.34; 101.4 Hz, 1.27 / 1.34) and do not take it here."""
+15.1): set 2's, p 1000, lambda 80, theta 300, 10 Hz (21.2 Hz, Ms 1.06 / 1.35); sets 1 and
+3's there (p 1500, lambda 500, theta 100, g 10, 60 Hz; p 1750, 500, 300, 10, 60 Hz) sat at
+the grid's top in lambda and g, and on the extended grid (section 15.2) the rule chose
+these, interior in every knob: set 1 p 1000, lambda 600, theta 200, g 20, 70 Hz (95.9 Hz,
+1.30 / 1.34), set 3 p 1500, lambda 600, theta 100, g 20, 100 Hz (111.2 Hz, 1.27 / 1.35);
+none passes without the observer. The kind's own default :data:`NOTCH_GAINS` keeps it off.
+Set 2 holds the observer's measurement at the sample's mean (``observer_mid_y``, step
+(1y), docs/digital.md section 16): the rule passes it (21.2 Hz, Ms 1.06 / 1.35) and
+``notch_design`` from these gains with it finds no faster neighbour."""
 """Default gains of the digital law (``sample_time > 0``); derivation in docs/digital.md.
 
 The continuous-time mode keeps the paper's gains (:class:`~piezoloop.Gains`)."""
