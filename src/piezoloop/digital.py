@@ -65,11 +65,11 @@ the nominal plant (1.21) and at the highest-slope ±20 % corner of set 1 (1.35),
 condition (the baselines' rule; docs/digital.md section 8, ``benchmarks/preview_design.py``)."""
 NOTCH_GAINS_BY_SET = {
     1: Gains(kappa_1=2000.0, kappa_I=1000000.0, lambda_=600.0, theta=200.0,
-             internal_model_rate=20.0, dob_hz=70.0),
+             internal_model_rate=20.0, dob_hz=70.0, observer_mid_y=1.0),
     2: Gains(kappa_1=2000.0, kappa_I=1000000.0, lambda_=80.0, theta=300.0,
              internal_model_rate=0.0, dob_hz=10.0, observer_mid_y=1.0),
     3: Gains(kappa_1=3000.0, kappa_I=2250000.0, lambda_=600.0, theta=100.0,
-             internal_model_rate=20.0, dob_hz=100.0),
+             internal_model_rate=20.0, dob_hz=100.0, observer_mid_y=1.0),
 }
 """``corrected-notch`` gains of the benchmark for each Table I set (the baselines are tuned
 per set too), with the internal model of the reference's lines (3i), by the baselines'
@@ -102,9 +102,11 @@ the grid's top in lambda and g, and on the extended grid (section 15.2) the rule
 these, interior in every knob: set 1 p 1000, lambda 600, theta 200, g 20, 70 Hz (95.9 Hz,
 1.30 / 1.34), set 3 p 1500, lambda 600, theta 100, g 20, 100 Hz (111.2 Hz, 1.27 / 1.35);
 none passes without the observer. The kind's own default :data:`NOTCH_GAINS` keeps it off.
-Set 2 holds the observer's measurement at the sample's mean (``observer_mid_y``, step
-(1y), docs/digital.md section 16): the rule passes it (21.2 Hz, Ms 1.06 / 1.35) and
-``notch_design`` from these gains with it finds no faster neighbour."""
+Every set holds the observer's measurement at the sample's mean (``observer_mid_y``, step
+(1y), docs/digital.md section 16: it removes a half-sample lag of the observer's
+discretisation, so it is on for all three alike): the rule passes it (set 1 95.9 Hz, Ms
+1.29 / 1.33; set 2 21.2 Hz, 1.06 / 1.35; set 3 111.2 Hz, 1.27 / 1.35) and ``notch_design``
+from these gains with it finds no faster neighbour on any set."""
 """Default gains of the digital law (``sample_time > 0``); derivation in docs/digital.md.
 
 The continuous-time mode keeps the paper's gains (:class:`~piezoloop.Gains`)."""
