@@ -21,10 +21,11 @@ from numba import njit
 
 import piezoloop as pl
 from piezoloop import _kernels as K
+from piezoloop import solvers as S
 from piezoloop.integrate import DORMAND_PRINCE, FIXED_SOLVERS
 
 import reference as R
-from driver_helpers import integrate_fixed
+from driver_helpers import integrate_fixed, integrate_stiff
 
 LAWS = ("corrected", "published", "open-loop")
 
@@ -137,7 +138,7 @@ def _stiff(kernel, sc, t_end, rtol, dt_record=1e-4, n_store=None):
     n_store = n_grid if n_store is None else n_store
     rec = [np.empty(n_store), np.empty((n_store, 6)), np.empty((n_store, 5))]
     counters, scores, z_end = np.zeros(4), np.zeros(5), np.empty(6)
-    n, status, t = kernel(K.integrate_stiff)(
+    n, status, t = integrate_stiff(kernel)(
         sc.initial.to_state(), 0.0, t_end, dt_record, n_grid, rtol, rtol, 1e-6, t_end, 10**7,
         P, sc.law, 1e6, 2.0, *rec, z_end, counters, scores)
     return n, status, rec, counters, scores
@@ -211,9 +212,9 @@ def test_lu_solve_inverts(kernel, rng):
         M = rng.normal(size=(6, 6)) + 3.0 * np.eye(6)
         b = rng.normal(size=6)
         LU, piv = M.copy(), np.empty(6, dtype=np.int64)
-        assert kernel(K._lu_factor)(LU, piv)
+        assert kernel(S.lu_factor)(LU, piv)
         x = b.copy()
-        kernel(K._lu_solve)(LU, piv, x)
+        kernel(S.lu_solve)(LU, piv, x)
         np.testing.assert_allclose(M @ x, b, rtol=1e-12, atol=1e-12)
 
 

@@ -1169,11 +1169,8 @@ def _loop_outputs(P, t, z, law, K, out):
     return True
 
 
-# The loop's record is a system of the generic drivers: args = the law code, no update
-# (no discrete memory), so f(t, z) of a record doubles as the next step's first stage;
-# the stages in this loop's own summation order (solvers.fixed, Notes: Section V's bits).
-solvers.register(Loop, _loop_rhs, outputs_impl=_loop_outputs, rows=True,
-                 scale_after_sum=True)
+# The loop's record is a system of the generic drivers: registered below, with the stiff
+# driver's hooks (solvers.register(Loop, ...), after _loop_dense).
 
 
 @njit(**JIT)
@@ -1369,19 +1366,18 @@ def plant_response(t, u, plant, x0, h0, substeps, out_x, out_h):
 
 
 # --- Rosenbrock methods: Rodas5P, Rodas5 (order 5(4)) and Rodas4 (order 4(3)) -
-# Hairer & Wanner, Solving ODEs II, 2nd ed., Sect. IV.7, in the form with
-# W = I/(gamma h) - J:  W k_i = f(t + c_i h, z + sum_j a_ij k_j)
-#   + sum_j (c_ij / h) k_j + h d_i f_t,   z_new = z + sum_j a_sj k_j + k_s,
-# where k_s (the last correction) is the error estimate of the embedded
-# solution. The last stages sit at t + h (stiffly accurate). The tableaux and
-# their checks are in integrate.py (RosenbrockTableau); numba freezes these
-# module arrays into the compiled drivers as constants.
+# The driver is the generic ``solvers.rosenbrock`` (the method's equations, its step
+# control and the one finite-difference Jacobian are there); this module registers
+# the loop's exact Jacobian and its grid hook (record and score: the metrics of the
+# core contract) for ``Loop`` and compiles the cached wrappers below. The tableaux
+# (integrate.RosenbrockTableau) are module arrays, which numba freezes into the
+# wrappers as constants.
 RODAS4_GAMMA = _RODAS4.gamma
 RODAS4_A = _RODAS4.a
 RODAS4_CC = _RODAS4.C
 RODAS4_C = _RODAS4.c
 RODAS4_D = _RODAS4.d
-RODAS4_H = _RODAS4.H                    # (0, 6): cubic Hermite dense output (_hermite_dense)
+RODAS4_H = _RODAS4.H                    # (0, 6): cubic Hermite dense output
 RODAS4_ORDER_ERR = float(_RODAS4.order_embedded)  # step factor err^(-1/(3 + 1))
 RODAS5_GAMMA = _RODAS5.gamma
 RODAS5_A = _RODAS5.a
@@ -1397,94 +1393,15 @@ RODAS5P_C = _RODAS5P.c
 RODAS5P_D = _RODAS5P.d
 RODAS5P_H = _RODAS5P.H
 RODAS5P_ORDER_ERR = float(_RODAS5P.order_embedded)
-# Step-size control (Hairer & Wanner IV.8, eq. (8.21), and their code RODAS):
-# the elementary factor SAFETY * err^(-1/(p_err + 1)) clipped to [MIN_FACTOR,
-# MAX_FACTOR]; with STIFF_CONTROLLER = 1 (the default), from the second
-# accepted step on, Gustafsson's predictive controller (Gustafsson 1994)
-# SAFETY * (h / h_old) * (err_old / err^2)^(1/(p_err + 1)) when smaller;
-# STIFF_CONTROLLER = 2 is the PI controller SAFETY * err^(-ALPHA/(p_err + 1))
-# * err_old^(BETA/(p_err + 1)) (Hairer & Wanner I.II.4, eq. (4.13)) and 0 the
-# elementary one alone. err_old is floored at STIFF_ERR_FLOOR; after a
-# rejection the next step does not grow. Measured (docs/performance.md):
-# Rodas4 at 1e-8, 41 -> 34 rejections; Rodas5P unchanged.
-STIFF_SAFETY, STIFF_MIN_FACTOR, STIFF_MAX_FACTOR = 0.9, 0.2, 6.0
-STIFF_CONTROLLER = 1
-STIFF_PI_ALPHA, STIFF_PI_BETA = 0.7, 0.4
-STIFF_ERR_FLOOR = 1e-2
-FD_REL = 1.4901161193847656e-08  # sqrt(machine epsilon): finite-difference step
 STIFF_EXACT_JACOBIAN = True  # corrected law: _jacobian_corrected instead of 7 evaluations
-
-
-@njit(**JIT)
-def _lu_factor(M, piv):
-    """In-place LU factorisation with partial pivoting (M = P L U)."""
-    n = M.shape[0]
-    for k in range(n):
-        p = k
-        big = abs(M[k, k])
-        for i in range(k + 1, n):
-            if abs(M[i, k]) > big:
-                big = abs(M[i, k])
-                p = i
-        piv[k] = p
-        if p != k:
-            for j in range(n):
-                tmp = M[k, j]
-                M[k, j] = M[p, j]
-                M[p, j] = tmp
-        if M[k, k] == 0.0:
-            return False
-        inv = 1.0 / M[k, k]
-        for i in range(k + 1, n):
-            M[i, k] *= inv
-            m = M[i, k]
-            if m != 0.0:
-                for j in range(k + 1, n):
-                    M[i, j] -= m * M[k, j]
-    return True
-
-
-@njit(**JIT)
-def _lu_solve(M, piv, x):
-    """Solve M x = b in place (``x`` holds b on entry) with ``_lu_factor``'s output."""
-    n = M.shape[0]
-    for k in range(n):
-        p = piv[k]
-        if p != k:
-            tmp = x[k]
-            x[k] = x[p]
-            x[p] = tmp
-    for i in range(1, n):
-        acc = x[i]
-        for j in range(i):
-            acc -= M[i, j] * x[j]
-        x[i] = acc
-    for i in range(n - 1, -1, -1):
-        acc = x[i]
-        for j in range(i + 1, n):
-            acc -= M[i, j] * x[j]
-        x[i] = acc / M[i, i]
+FD_REL = solvers.FD_REL
 
 
 @njit(**JIT)
 def _jacobian(t, z, f0, P, law, J, f_t, z_pert, row):
-    """Forward-difference Jacobian df/dz (into ``J``) and df/dt (into ``f_t``)."""
-    n = z.shape[0]
-    for j in range(n):
-        z_pert[j] = z[j]
-    for j in range(n):
-        delta = FD_REL * max(1.0, abs(z[j]))
-        z_pert[j] = z[j] + delta
-        delta = z_pert[j] - z[j]  # the step actually taken, in floating point
-        _rhs_row(t, z_pert, P, law, row, np.int64(0))
-        for i in range(n):
-            J[i, j] = (row[0, i] - f0[i]) / delta
-        z_pert[j] = z[j]
-    t_pert = t + FD_REL * max(1.0, abs(t))
-    delta_t = t_pert - t
-    _rhs_row(t_pert, z, P, law, row, np.int64(0))
-    for i in range(n):
-        f_t[i] = (row[0, i] - f0[i]) / delta_t
+    """Forward-difference df/dz (into ``J``) and df/dt (into ``f_t``) of the loop: the
+    generic ``solvers.fd_jacobian`` on the record ``P``, for callers from Python."""
+    solvers.fd_jacobian(P, t, z, f0, law, J, f_t, z_pert, row)
 
 
 @njit(**ASSEMBLER)
@@ -1547,54 +1464,24 @@ def _jacobian_corrected(t, z, P, J, f_t):
     f_t[Z_XI] = -x_d_dot
 
 
-@njit(**JIT)
-def _hermite_dense(dt, z, z_new, f0, f1, Dk):
-    """The cubic Hermite interpolant of a step, in the form of ``_rosenbrock_dense``.
-
-    ``D_1 = h f0 - (z_new - z)``, ``D_2 = 2 (z_new - z) - h (f0 + f1)``,
-    ``D_3 = 0``: third order from the end values and slopes, which every step
-    has already computed (no extra evaluations).
-    """
-    for i in range(z.shape[0]):
-        dz = z_new[i] - z[i]
-        Dk[0, i] = dt * f0[i] - dz
-        Dk[1, i] = 2.0 * dz - dt * (f0[i] + f1[i])
-        Dk[2, i] = 0.0
-
-
 @njit(**INLINE)
-def _dense_value(theta, th1, z_i, z_new_i, d_1, d_2, d_3):
-    """One component of the dense output (``_rosenbrock_dense``); ``th1 = 1 - theta``."""
-    return th1 * z_i + theta * (z_new_i + th1 * (d_1 + theta * (d_2 + theta * d_3)))
-
-
-@njit(**INLINE)
-def _dense_rate(theta, z_i, z_new_i, d_1, d_2, d_3, inv_dt):
-    """d/dt of one component of the dense output, from its polynomial.
-
-    With ``g = D_1 + theta D_2 + theta^2 D_3``, ``z(theta) = (1 - theta) z + theta z_new
-    + theta (1 - theta) g``, so ``dz/dt = (z_new - z + (1 - 2 theta) g + theta (1 - theta)
-    (D_2 + 2 theta D_3)) / dt``: an approximation of the rate (one order below the
-    interpolant's), which ``_sample_step`` uses only to tell where the law need not be
-    evaluated.
-    """
-    g = d_1 + theta * (d_2 + theta * d_3)
-    return (z_new_i - z_i + (1.0 - 2.0 * theta) * g
-            + theta * (1.0 - theta) * (d_2 + 2.0 * theta * d_3)) * inv_dt
-
-
-@njit(**ASSEMBLER)
-def _rosenbrock_dense(theta, z, z_new, Dk, z_k):
-    """The method's own dense output at ``t + theta dt`` into ``z_k`` (Rodas5: order 4).
-
-    ``z(theta) = (1 - theta) z + theta (z_new + (1 - theta) (D_1 + theta (D_2
-    + theta D_3)))`` with ``D_l = sum_j H[l, j] k_j`` in ``Dk`` (see
-    ``integrate.RosenbrockTableau``). Inlined into the grid loop by LLVM (``ASSEMBLER``):
-    called there once a point, a call of its own cost ``monte_carlo`` about 1 ms a run.
-    """
-    th1 = 1.0 - theta
-    for i in range(z.shape[0]):
-        z_k[i] = _dense_value(theta, th1, z[i], z_new[i], Dk[0, i], Dk[1, i], Dk[2, i])
+def _loop_jacobian(P, t, z, f0, law, J, f_t, z_pert, row):
+    """The loop's Jacobian for ``solvers.rosenbrock``: exact (``_jacobian_corrected``) for
+    the corrected law on the paper's configuration, else ``solvers.fd_jacobian``; returns
+    the right-hand side evaluations spent."""
+    # the exact Jacobian leaves out the dither (C7): where it may act, fall back to
+    # differences (h_hat as the law sees it, Remark 1)
+    h_seen = z[_state_index(P.plant)[2]]
+    h_sat = P.gains.h_sat
+    if h_sat > 0.0:
+        h_seen = min(max(h_seen, -h_sat), h_sat)
+    # the general path (any plant, any signal) always takes differences
+    if (_is_fast(P) and law == LAW_CORRECTED and STIFF_EXACT_JACOBIAN
+            and dither_weight(h_seen, P.model, P.gains) == 0.0):
+        _exact_jacobian(t, z, P, J, f_t)
+        return np.int64(0)
+    solvers.fd_jacobian(P, t, z, f0, law, J, f_t, z_pert, row)
+    return np.int64(z.shape[0] + 1)
 
 
 GRID_RATE_MARGIN = 2.0
@@ -1610,8 +1497,8 @@ def _sample_step(n_done, n_grid, t, t_new, dt, z, z_new, Dk, t0, dt_record, rot_
     """Grid points ``t0 + k dt_record`` in (t, t_new]: interpolate, record, score.
 
     The state at a point comes from the step's dense output ``Dk``
-    (``_rosenbrock_dense``: the method's own, or the cubic Hermite
-    polynomial in the same form, ``_hermite_dense``). The reference
+    (``solvers.dense_state``: the method's own, or the cubic Hermite
+    polynomial in the same form, ``solvers.hermite_dense``). The reference
     phase costs one ``sincos`` per step; the points after the first rotate it
     by ``w dt_record``. Returns the updated point count and metric
     accumulators (see ``integrate_stiff``).
@@ -1641,20 +1528,20 @@ def _sample_step(n_done, n_grid, t, t_new, dt, z, z_new, Dk, t0, dt_record, rot_
         else:
             s_phi, c_phi = s_phi * rot_c + c_phi * rot_s, c_phi * rot_c - s_phi * rot_s
         theta = (t_k - t) * inv_dt
-        if skim and GRID_RATE_MARGIN * abs(_dense_rate(
+        if skim and GRID_RATE_MARGIN * abs(solvers.dense_rate(
                 theta, z[i_u], z_new[i_u], Dk[0, i_u], Dk[1, i_u], Dk[2, i_u],
                 inv_dt)) < u_dot_max:
             # (1'-2') y = x and u from the dense output, y_d = x_d: no law needed
             th1 = 1.0 - theta
-            y = _dense_value(theta, th1, z[i_x], z_new[i_x], Dk[0, i_x], Dk[1, i_x],
+            y = solvers.dense_value(theta, th1, z[i_x], z_new[i_x], Dk[0, i_x], Dk[1, i_x],
                              Dk[2, i_x])
-            u = _dense_value(theta, th1, z[i_u], z_new[i_u], Dk[0, i_u], Dk[1, i_u],
+            u = solvers.dense_value(theta, th1, z[i_u], z_new[i_u], Dk[0, i_u], Dk[1, i_u],
                              Dk[2, i_u])
             y_d = _ref_eval(P.ref, t_k, s_phi, c_phi)[0]
             u_dot = 0.0
         else:
             # (1) the state there, from the step's dense output
-            _rosenbrock_dense(theta, z, z_new, Dk, z_k)
+            solvers.dense_state(theta, z, z_new, Dk, z_k)
             # (2) the law's outputs
             y, y_d, u, u_dot, h_d = _outputs(t_k, z_k, s_phi, c_phi, P, law)
             if n_done < rec_t.shape[0]:
@@ -1671,190 +1558,55 @@ def _sample_step(n_done, n_grid, t, t_new, dt, z, z_new, Dk, t0, dt_record, rot_
     return n_done, err_max, err_sq, err_count, u_max, u_dot_max
 
 
-@njit(**JIT)
-def _integrate_rosenbrock(gamma, A, CC, C, D, H, order_err, z0, t0, t_end, dt_record, n_grid,
-                          rtol, atol, dt_first, dt_max, max_steps, P, law,
-                          bound, metrics_from, rec_t, rec_z, rec_o, z_end, counters, metrics):
-    """The error-controlled Rosenbrock driver of ``integrate_stiff``, for any tableau.
+@njit(**INLINE)
+def _loop_dense(P, law, sink, acc, n_done, n_grid, t, t_new, dt, z, z_new, Dk, t0, dt_record,
+                out, z_k):
+    """The loop's grid hook for ``solvers.rosenbrock``: record and score the grid points of
+    a step (``_sample_step``); ``sink = (rot_c, rot_s, metrics_from, rec_t, rec_z, rec_o)``,
+    ``acc`` the metrics' accumulators ``(err_max, err_sq, err_count, u_max, u_dot_max)``."""
+    rot_c, rot_s, metrics_from, rec_t, rec_z, rec_o = sink
+    err_max, err_sq, err_count, u_max, u_dot_max = acc
+    n_done, err_max, err_sq, err_count, u_max, u_dot_max = _sample_step(
+        n_done, n_grid, t, t_new, dt, z, z_new, Dk, t0, dt_record, rot_c, rot_s, P, law,
+        metrics_from, rec_t, rec_z, rec_o, z_k, err_max, err_sq, err_count, u_max, u_dot_max)
+    return n_done, (err_max, err_sq, err_count, u_max, u_dot_max)
 
-    ``gamma, A, CC, C, D, H, order_err``: the method (``integrate.RosenbrockTableau``
-    ``gamma, a, C, c, d, H, order_embedded``); the other arguments are those of
-    ``integrate_stiff``.
-    """
-    n = z0.shape[0]
-    n_stages = C.shape[0]
-    z = z0.copy()
-    z_new = np.empty(n)
-    z_stage = np.empty(n)
-    z_k = np.empty(n)
-    kk = np.empty((n_stages, n))
-    Dk = np.zeros((3, n))  # the dense output of a step, D_1..D_3
-    f = np.empty((2, n))  # f(t, z) and f(t_new, z_new)
-    row = np.empty((1, n))
-    J = np.empty((n, n))
-    W = np.empty((n, n))
-    f_t = np.empty(n)
-    piv = np.empty(n, dtype=np.int64)
+
+# The loop's record is a system of the generic drivers: args = the law code, no update
+# (no discrete memory), so f(t, z) of a record doubles as the next step's first stage;
+# the stages in this loop's own summation order (solvers.fixed, Notes: Section V's bits);
+# for solvers.rosenbrock its exact Jacobian and its grid hook (record and score).
+solvers.register(Loop, _loop_rhs, outputs_impl=_loop_outputs, rows=True,
+                 scale_after_sum=True, jacobian_impl=_loop_jacobian, dense_impl=_loop_dense)
+
+
+@njit(**INLINE)
+def _integrate_rosenbrock(tab, z0, t0, t_end, dt_record, n_grid, rtol, atol, dt_first, dt_max,
+                          max_steps, P, law, bound, metrics_from, rec_t, rec_z, rec_o, z_end,
+                          counters, metrics):
+    """``solvers.rosenbrock`` on the loop's record, its metrics into ``metrics`` (the body
+    of the cached wrappers below; ``tab`` from ``solvers.rosenbrock_tableau``'s fields)."""
     w_r = _ref_w(P.ref)
-    rot_c, rot_s = math.cos(w_r * dt_record), math.sin(w_r * dt_record)
-    expo = 1.0 / (order_err + 1.0)
-    t = t0
-    _rhs_row(t, z, P, law, f, np.int64(0))
-    for i in range(n):
-        f[1, i] = f[0, i]
-        z_new[i] = z[i]
+    sink = (math.cos(w_r * dt_record), math.sin(w_r * dt_record), metrics_from, rec_t, rec_z,
+            rec_o)
     # metrics of the core contract, on the fly: max |y - y_d| and the sum of
     # (y - y_d)^2 with its count over t >= metrics_from, max |u|, max |u_dot|
-    err_max = 0.0
-    err_sq = 0.0
-    err_count = np.int64(0)
-    u_max = 0.0
-    u_dot_max = 0.0
-    n_done = np.int64(0)
-    t_new = t0
-    n_accept = 0
-    n_reject = 0
-    n_jac = 0
-    # (0) the first grid point is the initial state (a step of length 0)
-    n_done, err_max, err_sq, err_count, u_max, u_dot_max = _sample_step(
-        n_done, n_grid, t, t, 1.0, z, z_new, Dk, t0, dt_record, rot_c, rot_s, P, law,
-        metrics_from, rec_t, rec_z, rec_o, z_k, err_max, err_sq, err_count, u_max, u_dot_max,
-        )
-    n_eval = 1
-    status = _check(z, bound)
-    dt = dt_first
-    need_jac = True
-    max_factor = STIFF_MAX_FACTOR
-    dt_acc = 0.0   # the last accepted step and its error (predictive controller)
-    err_acc = 1.0
-    while status == STATUS_OK and t < t_end:
-        if n_accept >= max_steps:
-            status = STATUS_MAX_STEPS
-            break
-        dt = min(dt, dt_max, t_end - t)
-        if dt < 1e-14 * max(1.0, abs(t)):
-            status = STATUS_STEP_COLLAPSE
-            break
-        # (1) Jacobian at (t, z), once per accepted step
-        if need_jac:
-            # the exact Jacobian leaves out the dither (C7): where it may act,
-            # fall back to differences (h_hat as the law sees it, Remark 1)
-            h_seen = z[_state_index(P.plant)[2]]
-            h_sat = P.gains.h_sat
-            if h_sat > 0.0:
-                h_seen = min(max(h_seen, -h_sat), h_sat)
-            # the general path (any plant, any signal) always takes differences
-            if (_is_fast(P) and law == LAW_CORRECTED and STIFF_EXACT_JACOBIAN
-                    and dither_weight(h_seen, P.model, P.gains) == 0.0):
-                _exact_jacobian(t, z, P, J, f_t)
-            else:
-                _jacobian(t, z, f[0], P, law, J, f_t, z_stage, row)
-                n_eval += n + 1
-            n_jac += 1
-            need_jac = False
-        # (2) W = I/(gamma dt) - J, factorised once for all stages
-        for i in range(n):
-            for j in range(n):
-                W[i, j] = -J[i, j]
-            W[i, i] += 1.0 / (gamma * dt)
-        if not _lu_factor(W, piv):
-            dt *= 0.5
-            max_factor = 1.0
-            continue
-        # (3) the stages
-        for s in range(n_stages):
-            if s == 0:
-                for i in range(n):
-                    kk[0, i] = f[0, i]
-            else:
-                for i in range(n):
-                    acc = 0.0
-                    for j in range(s):
-                        acc += A[s, j] * kk[j, i]
-                    z_stage[i] = z[i] + acc
-                _rhs_row(t + C[s] * dt, z_stage, P, law, kk, s)
-                n_eval += 1
-            for i in range(n):
-                acc = 0.0
-                for j in range(s):
-                    acc += CC[s, j] * kk[j, i]
-                kk[s, i] += acc / dt + dt * D[s] * f_t[i]
-            _lu_solve(W, piv, kk[s])
-        # (4) the solution (last stage point plus k_s) and its error k_s
-        acc_err = 0.0
-        for i in range(n):
-            z_new[i] = z_stage[i] + kk[n_stages - 1, i]
-            scale = atol + rtol * max(abs(z[i]), abs(z_new[i]))
-            acc_err += (kk[n_stages - 1, i] / scale) ** 2
-        err_norm = math.sqrt(acc_err / n)
-        if not math.isfinite(err_norm):
-            err_norm = 1e10
-        if err_norm > 1.0:
-            dt *= max(STIFF_MIN_FACTOR, STIFF_SAFETY * err_norm ** (-expo))
-            max_factor = 1.0
-            n_reject += 1
-            continue
-        # (5) accepted: f at the new point serves the interpolant and the next step
-        t_new = t + dt
-        if t_end - t_new < 1e-12 * max(1.0, abs(t_end)):
-            t_new = t_end
-        _rhs_row(t_new, z_new, P, law, f, np.int64(1))
-        n_eval += 1
-        if n_done < n_grid and t0 + n_done * dt_record <= t_new + 1e-12 * dt_record:
-            if H.shape[0] == 0:
-                _hermite_dense(dt, z, z_new, f[0], f[1], Dk)
-            else:
-                for m in range(3):
-                    for i in range(n):
-                        acc = 0.0
-                        for j in range(n_stages):
-                            acc += H[m, j] * kk[j, i]
-                        Dk[m, i] = acc
-            n_done, err_max, err_sq, err_count, u_max, u_dot_max = _sample_step(
-                n_done, n_grid, t, t_new, dt, z, z_new, Dk, t0, dt_record, rot_c, rot_s, P,
-                law, metrics_from, rec_t, rec_z, rec_o, z_k, err_max, err_sq, err_count, u_max,
-                u_dot_max)
-        t = t_new
-        for i in range(n):
-            z[i] = z_new[i]
-            f[0, i] = f[1, i]
-        n_accept += 1
-        need_jac = True
-        status = _check(z, bound)
-        # (6) the next step: elementary controller, and Gustafsson's predictive one
-        if err_norm == 0.0:
-            factor = max_factor
-        elif STIFF_CONTROLLER == 2 and n_accept > 1:
-            factor = STIFF_SAFETY * err_norm ** (-STIFF_PI_ALPHA * expo) * err_acc ** (
-                STIFF_PI_BETA * expo)
-            factor = min(max_factor, max(STIFF_MIN_FACTOR, factor))
-        else:
-            factor = min(max_factor, STIFF_SAFETY * err_norm ** (-expo))
-            if STIFF_CONTROLLER == 1 and n_accept > 1:
-                pred = STIFF_SAFETY * (dt / dt_acc) * (err_acc / (err_norm * err_norm)) ** expo
-                factor = min(factor, max(STIFF_MIN_FACTOR, pred))
-        dt_acc = dt
-        err_acc = max(STIFF_ERR_FLOOR, err_norm)
-        max_factor = STIFF_MAX_FACTOR
-        dt *= factor
-    for i in range(n):
-        z_end[i] = z[i]
-    metrics[0] = err_max
-    metrics[1] = err_sq
-    metrics[2] = err_count
-    metrics[3] = u_max
-    metrics[4] = u_dot_max
-    counters[0] = n_accept
-    counters[1] = n_eval
-    counters[2] = n_reject
-    counters[3] = n_jac
+    acc = (0.0, 0.0, np.int64(0), 0.0, 0.0)
+    n_done, status, t, acc = solvers.rosenbrock(
+        P, z0, t0, t_end, dt_record, n_grid, law, tab, rtol, atol, dt_first, dt_max,
+        max_steps, bound, np.empty(0), sink, acc, z_end, counters)
+    metrics[0] = acc[0]
+    metrics[1] = acc[1]
+    metrics[2] = acc[2]
+    metrics[3] = acc[3]
+    metrics[4] = acc[4]
     return n_done, status, t
 
 
 @njit(**JIT)
 def integrate_rodas5p(z0, t0, t_end, dt_record, n_grid, rtol, atol, dt_first, dt_max,
                       max_steps, P, law, bound, metrics_from,
-                     rec_t, rec_z, rec_o, z_end, counters, metrics):
+                      rec_t, rec_z, rec_o, z_end, counters, metrics):
     """Error-controlled Rodas5P (order 5(4), L-stable) with on-the-fly metrics.
 
     ``solver="stiff"`` (``integrate_stiff`` is this kernel). Eight stages per
@@ -1863,7 +1615,8 @@ def integrate_rodas5p(z0, t0, t_end, dt_record, n_grid, rtol, atol, dt_first, dt
     order 4. See ``integrate_rodas4`` for the arguments and returns.
     """
     return _integrate_rosenbrock(
-        RODAS5P_GAMMA, RODAS5P_A, RODAS5P_CC, RODAS5P_C, RODAS5P_D, RODAS5P_H, RODAS5P_ORDER_ERR,
+        (RODAS5P_GAMMA, RODAS5P_A, RODAS5P_CC, RODAS5P_C, RODAS5P_D, RODAS5P_H,
+         RODAS5P_ORDER_ERR),
         z0, t0, t_end, dt_record, n_grid, rtol, atol, dt_first, dt_max, max_steps, P, law,
         bound, metrics_from, rec_t, rec_z, rec_o, z_end, counters, metrics)
 
@@ -1879,7 +1632,7 @@ def integrate_rodas5(z0, t0, t_end, dt_record, n_grid, rtol, atol, dt_first, dt_
     ``integrate_rodas5p`` otherwise.
     """
     return _integrate_rosenbrock(
-        RODAS5_GAMMA, RODAS5_A, RODAS5_CC, RODAS5_C, RODAS5_D, RODAS5_H, RODAS5_ORDER_ERR,
+        (RODAS5_GAMMA, RODAS5_A, RODAS5_CC, RODAS5_C, RODAS5_D, RODAS5_H, RODAS5_ORDER_ERR),
         z0, t0, t_end, dt_record, n_grid, rtol, atol, dt_first, dt_max, max_steps, P, law,
         bound, metrics_from, rec_t, rec_z, rec_o, z_end, counters, metrics)
 
@@ -1908,12 +1661,12 @@ def integrate_rodas4(z0, t0, t_end, dt_record, n_grid, rtol, atol, dt_first, dt_
     Rosenbrock stages need one LU of the 6 x 6 matrix
     ``W = I/(gamma h) - J`` per step and no Newton iterations. ``J`` is
     exact for the corrected law (``_jacobian_corrected``) and a forward
-    difference otherwise (``_jacobian``, 7 evaluations). The law's kinks
+    difference otherwise (``solvers.fd_jacobian``, 7 evaluations). The law's kinks
     (``|u_dot|``, ``sgn``) are continuous in ``f``: the error control
     shortens the few steps that straddle them.
     """
     return _integrate_rosenbrock(
-        RODAS4_GAMMA, RODAS4_A, RODAS4_CC, RODAS4_C, RODAS4_D, RODAS4_H, RODAS4_ORDER_ERR,
+        (RODAS4_GAMMA, RODAS4_A, RODAS4_CC, RODAS4_C, RODAS4_D, RODAS4_H, RODAS4_ORDER_ERR),
         z0, t0, t_end, dt_record, n_grid, rtol, atol, dt_first, dt_max, max_steps, P, law,
         bound, metrics_from, rec_t, rec_z, rec_o, z_end, counters, metrics)
 

@@ -69,7 +69,7 @@ import numpy as np
 from numba import njit, types
 from numba.extending import overload
 
-from ._jit import ASSEMBLER
+from ._jit import ASSEMBLER, INLINE, JIT
 from .integrate import DORMAND_PRINCE
 
 STATUS_OK, STATUS_NONFINITE, STATUS_BOUND, STATUS_STEP_COLLAPSE, STATUS_MAX_STEPS = \
@@ -79,6 +79,8 @@ DBL_MAX = float(np.finfo(np.float64).max)
 _DRIVER = dict(cache=False, nogil=True)   # compiled into each block's cached wrapper
 _DRIVER_INLINE = dict(_DRIVER, inline="always")
 _GLUE = dict(ASSEMBLER, cache=False)      # the per-record overloads: pasted by LLVM
+_HELPER = dict(JIT, cache=False)          # compiled into (and cached with) the wrappers
+_LEAF = dict(INLINE, cache=False)
 
 ODE5 = (np.ascontiguousarray(DORMAND_PRINCE.a), np.ascontiguousarray(DORMAND_PRINCE.b),
         np.ascontiguousarray(DORMAND_PRINCE.c))
@@ -97,7 +99,7 @@ _DP_E = np.ascontiguousarray(DORMAND_PRINCE.e)
 def rhs(system, t, z, args, K, s):
     """Write ``K[s] = f(t, z)`` of ``system`` (implemented per record class by
     :func:`register`)."""
-    rhs_impl, _, _, rows, _ = _REGISTERED[type(system)]
+    rhs_impl, _, _, rows = _REGISTERED[type(system)][:4]
     if rows:
         rhs_impl(system, t, z, args, K, s)
     else:
@@ -117,6 +119,31 @@ def outputs(system, t, z, args, K, out):
     return False if outputs_impl is None else outputs_impl(system, t, z, args, K, out)
 
 
+def jacobian(system, t, z, f0, args, J, f_t, z_pert, row):
+    """``J = df/dz`` and ``f_t = df/dt`` at ``(t, z)`` (``f0 = f(t, z)``); returns the
+    right-hand side evaluations it spent. The record's own Jacobian where registered
+    (``register(..., jacobian_impl=...)``), else :func:`fd_jacobian`."""
+    jac_impl = _REGISTERED[type(system)][5]
+    if jac_impl is None:
+        fd_jacobian(system, t, z, f0, args, J, f_t, z_pert, row)
+        return z.shape[0] + 1
+    return jac_impl(system, t, z, f0, args, J, f_t, z_pert, row)
+
+
+def dense(system, args, sink, acc, n_done, n_grid, t, t_new, dt, z, z_new, Dk, t0, dt_record,
+          out, z_k):
+    """The grid points ``t0 + k dt_record`` in ``(t, t_new]`` of an accepted step of
+    :func:`rosenbrock`, from its dense output ``Dk``: the record's own hook where registered
+    (``register(..., dense_impl=...)``, the continuous loop's: record and score), else
+    :func:`record_dense` (``sink = (rec_t, rec_z, rec_o)``). Returns ``(n_done, acc)``."""
+    dense_impl = _REGISTERED[type(system)][6]
+    if dense_impl is None:
+        return record_dense(sink, acc, n_done, n_grid, t, dt, z, z_new, Dk, t0, dt_record,
+                            t_new, out, z_k)
+    return dense_impl(system, args, sink, acc, n_done, n_grid, t, t_new, dt, z, z_new, Dk, t0,
+                      dt_record, out, z_k)
+
+
 def scales_after_sum(system):
     """Whether :func:`fixed` forms a stage as ``z + dt (sum a K)`` for ``system``
     (``register(..., scale_after_sum=True)``) rather than ``z + sum (dt a) K``."""
@@ -131,7 +158,7 @@ def _is_record(system, cls):
 
 
 def register(cls, rhs_impl, update_impl=None, *, outputs_impl=None, rows=False,
-             scale_after_sum=False):
+             scale_after_sum=False, jacobian_impl=None, dense_impl=None):
     """Make compiled functions the equations of records of class ``cls``.
 
     Parameters
@@ -149,12 +176,22 @@ def register(cls, rhs_impl, update_impl=None, *, outputs_impl=None, rows=False,
         module's notes); without it ``out`` holds what ``update`` wrote.
     scale_after_sum : bool
         The order of :func:`fixed`'s stage sums for this record (see its Notes).
+    jacobian_impl : compiled function, optional
+        ``jacobian_impl(s, t, z, f0, args, J, f_t, z_pert, row) -> int`` for
+        :func:`rosenbrock`: ``J = df/dz``, ``f_t = df/dt`` at ``(t, z)``, returning the
+        right-hand side evaluations spent (an exact Jacobian: 0; it may fall back to
+        :func:`fd_jacobian`, ``n + 1``). Without it, :func:`fd_jacobian`.
+    dense_impl : compiled function, optional
+        ``dense_impl(s, args, sink, acc, n_done, n_grid, t, t_new, dt, z, z_new, Dk, t0,
+        dt_record, out, z_k) -> (n_done, acc)``: what :func:`rosenbrock` does with the grid
+        points of an accepted step (see :func:`dense`). Without it, :func:`record_dense`.
 
     Registering a class twice is refused: one home per equation.
     """
     if cls in _REGISTERED:
         raise ValueError(f"solvers.register: {cls.__name__} is already registered")
-    _REGISTERED[cls] = (rhs_impl, update_impl, outputs_impl, rows, bool(scale_after_sum))
+    _REGISTERED[cls] = (rhs_impl, update_impl, outputs_impl, rows, bool(scale_after_sum),
+                        jacobian_impl, dense_impl)
 
     @overload(rhs, jit_options=_GLUE)
     def _rhs(system, t, z, args, K, s):
@@ -179,6 +216,33 @@ def register(cls, rhs_impl, update_impl=None, *, outputs_impl=None, rows=False,
         if outputs_impl is None:
             return lambda system, t, z, args, K, out: False
         return lambda system, t, z, args, K, out: outputs_impl(system, t, z, args, K, out)
+
+    @overload(jacobian, jit_options=_GLUE)
+    def _jacobian(system, t, z, f0, args, J, f_t, z_pert, row):
+        if not _is_record(system, cls):
+            return None
+        if jacobian_impl is None:
+            def fd(system, t, z, f0, args, J, f_t, z_pert, row):
+                fd_jacobian(system, t, z, f0, args, J, f_t, z_pert, row)
+                return z.shape[0] + 1
+            return fd
+        return lambda system, t, z, f0, args, J, f_t, z_pert, row: jacobian_impl(
+            system, t, z, f0, args, J, f_t, z_pert, row)
+
+    @overload(dense, jit_options=_GLUE)
+    def _dense(system, args, sink, acc, n_done, n_grid, t, t_new, dt, z, z_new, Dk, t0,
+               dt_record, out, z_k):
+        if not _is_record(system, cls):
+            return None
+        if dense_impl is None:
+            return (lambda system, args, sink, acc, n_done, n_grid, t, t_new, dt, z, z_new,
+                    Dk, t0, dt_record, out, z_k: record_dense(
+                        sink, acc, n_done, n_grid, t, dt, z, z_new, Dk, t0, dt_record, t_new,
+                        out, z_k))
+        return (lambda system, args, sink, acc, n_done, n_grid, t, t_new, dt, z, z_new, Dk,
+                t0, dt_record, out, z_k: dense_impl(
+                    system, args, sink, acc, n_done, n_grid, t, t_new, dt, z, z_new, Dk, t0,
+                    dt_record, out, z_k))
 
     @overload(scales_after_sum, inline="always")
     def _scales_after_sum(system):
@@ -454,3 +518,373 @@ def dopri(system, z0, t_out, mem, n_out, rtol, atol, h_max, max_steps):
 _DP_A_FULL = np.zeros((7, 7))
 _DP_A_FULL[:6, :6] = _DP_A
 _DP_A_FULL[6, :6] = _DP_B
+
+
+# --- Rosenbrock methods: Rodas5P, Rodas5 (order 5(4)) and Rodas4 (order 4(3)) -
+# Hairer & Wanner, Solving ODEs II, 2nd ed., Sect. IV.7, in the form with
+# W = I/(gamma h) - J:  W k_i = f(t + c_i h, z + sum_j a_ij k_j)
+#   + sum_j (c_ij / h) k_j + h d_i f_t,   z_new = z + sum_j a_sj k_j + k_s,
+# where k_s (the last correction) is the error estimate of the embedded
+# solution. The last stages sit at t + h (stiffly accurate). The tableaux and
+# their checks are in integrate.py (RosenbrockTableau); rosenbrock() takes one as
+# data, the tuple rosenbrock_tableau() makes.
+#
+# Step-size control (Hairer & Wanner IV.8, eq. (8.21), and their code RODAS):
+# the elementary factor SAFETY * err^(-1/(p_err + 1)) clipped to [MIN_FACTOR,
+# MAX_FACTOR]; with STIFF_CONTROLLER = 1 (the default), from the second
+# accepted step on, Gustafsson's predictive controller (Gustafsson 1994)
+# SAFETY * (h / h_old) * (err_old / err^2)^(1/(p_err + 1)) when smaller;
+# STIFF_CONTROLLER = 2 is the PI controller SAFETY * err^(-ALPHA/(p_err + 1))
+# * err_old^(BETA/(p_err + 1)) (Hairer & Wanner I.II.4, eq. (4.13)) and 0 the
+# elementary one alone. err_old is floored at STIFF_ERR_FLOOR; after a
+# rejection the next step does not grow. Measured (docs/performance.md):
+# Rodas4 at 1e-8, 41 -> 34 rejections; Rodas5P unchanged.
+STIFF_SAFETY, STIFF_MIN_FACTOR, STIFF_MAX_FACTOR = 0.9, 0.2, 6.0
+STIFF_CONTROLLER = 1
+STIFF_PI_ALPHA, STIFF_PI_BETA = 0.7, 0.4
+STIFF_ERR_FLOOR = 1e-2
+FD_REL = 1.4901161193847656e-08  # sqrt(machine epsilon): finite-difference step
+
+
+def rosenbrock_tableau(tab):
+    """``(gamma, a, C, c, d, H, order_embedded)`` of an ``integrate.RosenbrockTableau``:
+    the method as :func:`rosenbrock` takes it (one type for every tableau, so one
+    compilation of the driver serves Rodas5P, Rodas5 and Rodas4)."""
+    return (float(tab.gamma), np.ascontiguousarray(tab.a), np.ascontiguousarray(tab.C),
+            np.ascontiguousarray(tab.c), np.ascontiguousarray(tab.d),
+            np.ascontiguousarray(tab.H), float(tab.order_embedded))
+
+
+# The LU pair is written out (partial pivoting, in place) rather than taken from
+# numpy.linalg: numba's ``np.linalg.solve`` allocates and calls LAPACK through a copy
+# per call, on a 6 x 6 system solved eight times a step; scipy's ``lu_factor`` is not
+# callable from compiled code.
+@njit(**_HELPER)
+def lu_factor(M, piv):
+    """In-place LU factorisation with partial pivoting (M = P L U); False if singular."""
+    n = M.shape[0]
+    for k in range(n):
+        p = k
+        big = abs(M[k, k])
+        for i in range(k + 1, n):
+            if abs(M[i, k]) > big:
+                big = abs(M[i, k])
+                p = i
+        piv[k] = p
+        if p != k:
+            for j in range(n):
+                tmp = M[k, j]
+                M[k, j] = M[p, j]
+                M[p, j] = tmp
+        if M[k, k] == 0.0:
+            return False
+        inv = 1.0 / M[k, k]
+        for i in range(k + 1, n):
+            M[i, k] *= inv
+            m = M[i, k]
+            if m != 0.0:
+                for j in range(k + 1, n):
+                    M[i, j] -= m * M[k, j]
+    return True
+
+
+@njit(**_HELPER)
+def lu_solve(M, piv, x):
+    """Solve M x = b in place (``x`` holds b on entry) with :func:`lu_factor`'s output."""
+    n = M.shape[0]
+    for k in range(n):
+        p = piv[k]
+        if p != k:
+            tmp = x[k]
+            x[k] = x[p]
+            x[p] = tmp
+    for i in range(1, n):
+        acc = x[i]
+        for j in range(i):
+            acc -= M[i, j] * x[j]
+        x[i] = acc
+    for i in range(n - 1, -1, -1):
+        acc = x[i]
+        for j in range(i + 1, n):
+            acc -= M[i, j] * x[j]
+        x[i] = acc / M[i, i]
+
+
+@njit(**_HELPER)
+def fd_jacobian(system, t, z, f0, args, J, f_t, z_pert, row):
+    """Forward-difference Jacobian df/dz (into ``J``) and df/dt (into ``f_t``) of the
+    registered ``rhs``; ``f0 = f(t, z)``, ``z_pert`` (n,) and ``row`` (1, n) scratch.
+
+    The one finite-difference Jacobian of the package: ``n + 1`` evaluations, the step
+    ``FD_REL max(1, |z_j|)`` as taken in floating point.
+    """
+    n = z.shape[0]
+    for j in range(n):
+        z_pert[j] = z[j]
+    for j in range(n):
+        delta = FD_REL * max(1.0, abs(z[j]))
+        z_pert[j] = z[j] + delta
+        delta = z_pert[j] - z[j]  # the step actually taken, in floating point
+        rhs(system, t, z_pert, args, row, np.int64(0))
+        for i in range(n):
+            J[i, j] = (row[0, i] - f0[i]) / delta
+        z_pert[j] = z[j]
+    t_pert = t + FD_REL * max(1.0, abs(t))
+    delta_t = t_pert - t
+    rhs(system, t_pert, z, args, row, np.int64(0))
+    for i in range(n):
+        f_t[i] = (row[0, i] - f0[i]) / delta_t
+
+
+@njit(**_HELPER)
+def hermite_dense(dt, z, z_new, f0, f1, Dk):
+    """The cubic Hermite interpolant of a step, in the form of :func:`dense_state`.
+
+    ``D_1 = h f0 - (z_new - z)``, ``D_2 = 2 (z_new - z) - h (f0 + f1)``,
+    ``D_3 = 0``: third order from the end values and slopes, which every step
+    has already computed (no extra evaluations).
+    """
+    for i in range(z.shape[0]):
+        dz = z_new[i] - z[i]
+        Dk[0, i] = dt * f0[i] - dz
+        Dk[1, i] = 2.0 * dz - dt * (f0[i] + f1[i])
+        Dk[2, i] = 0.0
+
+
+@njit(**_LEAF)
+def dense_value(theta, th1, z_i, z_new_i, d_1, d_2, d_3):
+    """One component of the dense output (:func:`dense_state`); ``th1 = 1 - theta``."""
+    return th1 * z_i + theta * (z_new_i + th1 * (d_1 + theta * (d_2 + theta * d_3)))
+
+
+@njit(**_LEAF)
+def dense_rate(theta, z_i, z_new_i, d_1, d_2, d_3, inv_dt):
+    """d/dt of one component of the dense output, from its polynomial.
+
+    With ``g = D_1 + theta D_2 + theta^2 D_3``, ``z(theta) = (1 - theta) z + theta z_new
+    + theta (1 - theta) g``, so ``dz/dt = (z_new - z + (1 - 2 theta) g + theta (1 - theta)
+    (D_2 + 2 theta D_3)) / dt``: an approximation of the rate (one order below the
+    interpolant's).
+    """
+    g = d_1 + theta * (d_2 + theta * d_3)
+    return (z_new_i - z_i + (1.0 - 2.0 * theta) * g
+            + theta * (1.0 - theta) * (d_2 + 2.0 * theta * d_3)) * inv_dt
+
+
+@njit(**_GLUE)
+def dense_state(theta, z, z_new, Dk, z_k):
+    """The step's dense output at ``t + theta dt`` into ``z_k`` (Rodas5: order 4).
+
+    ``z(theta) = (1 - theta) z + theta (z_new + (1 - theta) (D_1 + theta (D_2
+    + theta D_3)))`` with ``D_l = sum_j H[l, j] k_j`` in ``Dk`` (see
+    ``integrate.RosenbrockTableau``). Inlined into the grid loop by LLVM (``ASSEMBLER``):
+    called there once a point, a call of its own cost ``monte_carlo`` about 1 ms a run.
+    """
+    th1 = 1.0 - theta
+    for i in range(z.shape[0]):
+        z_k[i] = dense_value(theta, th1, z[i], z_new[i], Dk[0, i], Dk[1, i], Dk[2, i])
+
+
+@njit(**_HELPER)
+def record_dense(sink, acc, n_done, n_grid, t, dt, z, z_new, Dk, t0, dt_record, t_new, out,
+                 z_k):
+    """The default grid hook of :func:`rosenbrock`: the dense state at each grid point
+    in ``(t, t_new]`` into ``sink = (rec_t, rec_z, rec_o)``, with the outputs ``out`` of
+    the step's end (what ``update`` wrote there); ``acc`` passed through."""
+    rec_t, rec_z, rec_o = sink
+    inv_dt = 1.0 / dt
+    while n_done < n_grid:
+        t_k = t0 + n_done * dt_record
+        if t_k > t_new + 1e-12 * dt_record:
+            break
+        dense_state((t_k - t) * inv_dt, z, z_new, Dk, z_k)
+        rec_t[n_done] = t_k
+        _put(rec_z, n_done, z_k)
+        _put(rec_o, n_done, out)
+        n_done += 1
+    return n_done, acc
+
+
+@njit(**_DRIVER)
+def rosenbrock(system, z0, t0, t_end, dt_record, n_grid, args, tab, rtol, atol, dt_first,
+               dt_max, max_steps, bound, out, sink, acc, z_end, counters):
+    """Error-controlled Rosenbrock integration of a registered record, any tableau.
+
+    Parameters
+    ----------
+    system : registered record
+        Its ``rhs``, ``jacobian`` (its own or :func:`fd_jacobian`), ``update`` (after each
+        accepted step and at ``t0``) and ``dense`` (the grid points) overloads.
+    z0 : (n,) array
+        State at ``t0``.
+    t0, t_end, dt_record, n_grid : float, float, float, int
+        The run, and its grid ``t0 + k dt_record``, ``k < n_grid``, sampled from each
+        accepted step's dense output (the method's own, ``H``, or the cubic Hermite
+        polynomial where ``H`` has no rows): no step is shortened to land on it.
+    args
+        Passed to the registered functions untouched (the continuous loop's law code).
+    tab : tuple
+        :func:`rosenbrock_tableau` of an ``integrate.RosenbrockTableau``.
+    rtol, atol, dt_first, dt_max, max_steps, bound
+        The RMS error norm of ``k_s / (atol + rtol max(|z|, |z_new|))``, the first and
+        largest step, the most accepted steps (``STATUS_MAX_STEPS``), :func:`check`'s bound.
+    out : (n_out,) array
+        The outputs ``update`` writes (zero length where it writes none).
+    sink, acc
+        What the ``dense`` hook records into and accumulates (its own types; the default
+        hook :func:`record_dense` takes ``(rec_t, rec_z, rec_o)`` and passes ``acc`` on).
+    z_end : (n,) array
+        Receives the state reached.
+    counters : (4,) array
+        On exit: accepted steps, right-hand side evaluations, rejected steps, Jacobians.
+
+    Returns
+    -------
+    (n_done, status, t, acc) : grid points given to ``dense``, ``STATUS_*``, the time
+    reached, the hook's accumulator.
+
+    The solver holds no metric: what a grid point is worth (a record, a score) is the
+    record's ``dense`` hook (``_kernels``: the continuous loop's metrics on the fly).
+    """
+    gamma, A, CC, C, D, H, order_err = tab
+    n = z0.shape[0]
+    n_stages = C.shape[0]
+    z = z0.copy()
+    z_new = np.empty(n)
+    z_stage = np.empty(n)
+    z_k = np.empty(n)
+    kk = np.empty((n_stages, n))
+    Dk = np.zeros((3, n))  # the dense output of a step, D_1..D_3
+    f = np.empty((2, n))  # f(t, z) and f(t_new, z_new)
+    row = np.empty((1, n))
+    J = np.empty((n, n))
+    W = np.empty((n, n))
+    f_t = np.empty(n)
+    piv = np.empty(n, dtype=np.int64)
+    expo = 1.0 / (order_err + 1.0)
+    t = t0
+    update(system, t, z, args, out)
+    rhs(system, t, z, args, f, np.int64(0))
+    for i in range(n):
+        f[1, i] = f[0, i]
+        z_new[i] = z[i]
+    n_done = np.int64(0)
+    t_new = t0
+    n_accept = 0
+    n_reject = 0
+    n_jac = 0
+    # (0) the first grid point is the initial state (a step of length 0)
+    n_done, acc = dense(system, args, sink, acc, n_done, n_grid, t, t, 1.0, z, z_new, Dk, t0,
+                        dt_record, out, z_k)
+    n_eval = 1
+    status = check(z, bound)
+    dt = dt_first
+    need_jac = True
+    max_factor = STIFF_MAX_FACTOR
+    dt_acc = 0.0   # the last accepted step and its error (predictive controller)
+    err_acc = 1.0
+    while status == STATUS_OK and t < t_end:
+        if n_accept >= max_steps:
+            status = STATUS_MAX_STEPS
+            break
+        dt = min(dt, dt_max, t_end - t)
+        if dt < 1e-14 * max(1.0, abs(t)):
+            status = STATUS_STEP_COLLAPSE
+            break
+        # (1) Jacobian at (t, z), once per accepted step
+        if need_jac:
+            n_eval += jacobian(system, t, z, f[0], args, J, f_t, z_stage, row)
+            n_jac += 1
+            need_jac = False
+        # (2) W = I/(gamma dt) - J, factorised once for all stages
+        for i in range(n):
+            for j in range(n):
+                W[i, j] = -J[i, j]
+            W[i, i] += 1.0 / (gamma * dt)
+        if not lu_factor(W, piv):
+            dt *= 0.5
+            max_factor = 1.0
+            continue
+        # (3) the stages
+        for s in range(n_stages):
+            if s == 0:
+                for i in range(n):
+                    kk[0, i] = f[0, i]
+            else:
+                for i in range(n):
+                    a_acc = 0.0
+                    for j in range(s):
+                        a_acc += A[s, j] * kk[j, i]
+                    z_stage[i] = z[i] + a_acc
+                rhs(system, t + C[s] * dt, z_stage, args, kk, s)
+                n_eval += 1
+            for i in range(n):
+                c_acc = 0.0
+                for j in range(s):
+                    c_acc += CC[s, j] * kk[j, i]
+                kk[s, i] += c_acc / dt + dt * D[s] * f_t[i]
+            lu_solve(W, piv, kk[s])
+        # (4) the solution (last stage point plus k_s) and its error k_s
+        acc_err = 0.0
+        for i in range(n):
+            z_new[i] = z_stage[i] + kk[n_stages - 1, i]
+            scale = atol + rtol * max(abs(z[i]), abs(z_new[i]))
+            acc_err += (kk[n_stages - 1, i] / scale) ** 2
+        err_norm = math.sqrt(acc_err / n)
+        if not math.isfinite(err_norm):
+            err_norm = 1e10
+        if err_norm > 1.0:
+            dt *= max(STIFF_MIN_FACTOR, STIFF_SAFETY * err_norm ** (-expo))
+            max_factor = 1.0
+            n_reject += 1
+            continue
+        # (5) accepted: the discrete part, then f at the new point, which serves the
+        #     interpolant and the next step
+        t_new = t + dt
+        if t_end - t_new < 1e-12 * max(1.0, abs(t_end)):
+            t_new = t_end
+        update(system, t_new, z_new, args, out)
+        rhs(system, t_new, z_new, args, f, np.int64(1))
+        n_eval += 1
+        if n_done < n_grid and t0 + n_done * dt_record <= t_new + 1e-12 * dt_record:
+            if H.shape[0] == 0:
+                hermite_dense(dt, z, z_new, f[0], f[1], Dk)
+            else:
+                for m in range(3):
+                    for i in range(n):
+                        h_acc = 0.0
+                        for j in range(n_stages):
+                            h_acc += H[m, j] * kk[j, i]
+                        Dk[m, i] = h_acc
+            n_done, acc = dense(system, args, sink, acc, n_done, n_grid, t, t_new, dt, z,
+                                z_new, Dk, t0, dt_record, out, z_k)
+        t = t_new
+        for i in range(n):
+            z[i] = z_new[i]
+            f[0, i] = f[1, i]
+        n_accept += 1
+        need_jac = True
+        status = check(z, bound)
+        # (6) the next step: elementary controller, and Gustafsson's predictive one
+        if err_norm == 0.0:
+            factor = max_factor
+        elif STIFF_CONTROLLER == 2 and n_accept > 1:
+            factor = STIFF_SAFETY * err_norm ** (-STIFF_PI_ALPHA * expo) * err_acc ** (
+                STIFF_PI_BETA * expo)
+            factor = min(max_factor, max(STIFF_MIN_FACTOR, factor))
+        else:
+            factor = min(max_factor, STIFF_SAFETY * err_norm ** (-expo))
+            if STIFF_CONTROLLER == 1 and n_accept > 1:
+                pred = STIFF_SAFETY * (dt / dt_acc) * (err_acc / (err_norm * err_norm)) ** expo
+                factor = min(factor, max(STIFF_MIN_FACTOR, pred))
+        dt_acc = dt
+        err_acc = max(STIFF_ERR_FLOOR, err_norm)
+        max_factor = STIFF_MAX_FACTOR
+        dt *= factor
+    for i in range(n):
+        z_end[i] = z[i]
+    counters[0] = n_accept
+    counters[1] = n_eval
+    counters[2] = n_reject
+    counters[3] = n_jac
+    return n_done, status, t, acc
