@@ -12,6 +12,8 @@ import numpy as np
 import pytest
 from scipy.integrate import solve_ivp
 
+from piezoloop import solvers
+from piezoloop.integrate import RODAS5P
 from piezoloop.laws.dahl_backstepping import backstepping_u
 from piezoloop.laws.dahl_baselines import pid_u, smc_u
 from piezoloop.letters import dahl as D
@@ -139,6 +141,40 @@ def test_the_loop_agrees_with_scipy_on_a_hand_written_rhs():
     assert ref.success
     scale = np.max(np.abs(ref.y.T), axis=0) + 1e-3
     assert np.max(np.abs(Z - ref.y.T) / scale) < 1e-6
+
+
+@pytest.mark.parametrize("method", ["LSODA", pytest.param("Radau", marks=pytest.mark.slow)])
+def test_the_stiff_driver_runs_the_letters_loop_within_its_tolerance(method):
+    """The generic Rosenbrock driver (``solvers.rosenbrock``: Rodas5P, the one
+    finite-difference Jacobian, the default grid hook) on the registered loop, against
+    scipy at 1e-12 on :func:`_reference_rhs` over the first 4 ms (both reversals of
+    sgn(x2), at 0.4 and 1.2 ms; Radau takes 8 s there, slow): within its tolerance, closer
+    at a tighter one, and its counters are the method's (8 stages of which 7 new
+    evaluations, f at the accepted point, n + 1 per Jacobian, one per accepted step)."""
+    s = D.build("variations")
+    x0 = np.array([0.25, 1.0, 2.0])
+    z0 = np.concatenate([x0, np.zeros(5), x0])
+    tab = solvers.rosenbrock_tableau(RODAS5P)
+    t_end, dt_out = 4e-3, 2e-4
+    t_grid = np.arange(21) * dt_out
+    ref = solve_ivp(lambda tt, zz: _reference_rhs(s, tt, zz, np.zeros(3)), (0, t_end), z0,
+                    method=method, t_eval=t_grid, rtol=1e-12, atol=1e-12)
+    assert ref.success
+    scale = np.max(np.abs(ref.y.T), axis=0) + 1e-3
+    errors = []
+    for tol in (1e-7, 1e-10):
+        t, Z, Y, counters, status = D.simulate_loop_stiff(s, z0, t_end, dt_out, np.zeros(3),
+                                                          tab, tol, tol, t_end, 10 ** 6)
+        assert status == solvers.STATUS_OK
+        np.testing.assert_allclose(t, t_grid, rtol=0, atol=1e-15)
+        errors.append(np.max(np.abs(Z - ref.y.T) / scale))
+        accepted, evaluations, rejected, jacobians = counters
+        assert jacobians == accepted and rejected < accepted
+        assert evaluations == 1 + 7 * (accepted + rejected) + accepted + 12 * jacobians
+        # the outputs are those of the loop's update at the step's end: x1_d of a point
+        # lies within one step of its own time
+        assert np.max(np.abs(Y[:, 3] - 80.0 * np.sin(s.freq * t))) < 80.0 * s.freq * t_end
+    assert errors[0] < 1e-4 and errors[1] < 1e-7 and errors[1] < 1e-2 * errors[0]
 
 
 def test_the_dahl_state_follows_its_exact_solution_and_bound():

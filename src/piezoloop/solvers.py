@@ -888,3 +888,25 @@ def rosenbrock(system, z0, t0, t_end, dt_record, n_grid, args, tab, rtol, atol, 
     counters[2] = n_reject
     counters[3] = n_jac
     return n_done, status, t, acc
+
+
+@njit(**_DRIVER_INLINE)
+def rosenbrock_grid(system, z0, t0, t_end, dt_record, args, n_out, tab, rtol, atol, dt_max,
+                    max_steps):
+    """:func:`rosenbrock` into new arrays on the grid ``t0 + k dt_record`` up to ``t_end``,
+    with the default grid hook (:func:`record_dense`) and the first step ``1e-6`` s.
+
+    Returns ``(T, Z, Y, counters, status)``: rows ``floor((t_end - t0) / dt_record) + 1``
+    (NaN after a stop), ``Y`` the outputs ``update`` wrote at the end of the step that
+    holds each point, ``counters`` as :func:`rosenbrock`'s.
+    """
+    rows = int(math.floor((t_end - t0) / dt_record + 1e-9)) + 1
+    T = np.full(rows, np.nan)
+    Z = np.full((rows, z0.size), np.nan)
+    Y = np.full((rows, n_out), np.nan)
+    z_end = np.empty(z0.size)
+    counters = np.zeros(4)
+    _, status, _, _ = rosenbrock(system, z0, t0, t_end, dt_record, np.int64(rows), args, tab,
+                                 rtol, atol, 1e-6, dt_max, max_steps, np.inf,
+                                 np.zeros(n_out), (T, Z, Y), 0.0, z_end, counters)
+    return T, Z, Y, counters, status

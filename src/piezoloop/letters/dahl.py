@@ -204,6 +204,15 @@ def simulate_loop(s, z0, t_out, mem, rtol, atol, h_max, max_steps):
     return solvers.dopri(s, z0, t_out, mem, 5, rtol, atol, h_max, max_steps)
 
 
+@njit(cache=True, nogil=True)
+def simulate_loop_stiff(s, z0, t_end, dt_out, mem, tab, rtol, atol, dt_max, max_steps):
+    """The loop ``s`` from ``z0`` on the grid ``k dt_out`` by the generic Rosenbrock driver
+    (``solvers.rosenbrock_grid``; ``tab = solvers.rosenbrock_tableau(integrate.RODAS5P)``,
+    finite-difference Jacobian). Returns ``(t, Z, Y, counters, status)``."""
+    return solvers.rosenbrock_grid(s, z0, 0.0, t_end, dt_out, mem, 5, tab, rtol, atol, dt_max,
+                                   max_steps)
+
+
 class DahlRun(NamedTuple):
     """One simulated case: the recording (µm, µm/s, V, s) and the solver's counters."""
 
