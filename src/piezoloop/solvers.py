@@ -127,7 +127,8 @@ def jacobian(system, t, z, f0, args, J, f_t, z_pert, row):
     if jac_impl is None:
         fd_jacobian(system, t, z, f0, args, J, f_t, z_pert, row)
         return z.shape[0] + 1
-    return jac_impl(system, t, z, f0, args, J, f_t, z_pert, row)
+    # the hook's Python body (a compiled hook called from Python would compile apart)
+    return getattr(jac_impl, "py_func", jac_impl)(system, t, z, f0, args, J, f_t, z_pert, row)
 
 
 def dense(system, args, sink, acc, n_done, n_grid, t, t_new, dt, z, z_new, Dk, t0, dt_record,
@@ -140,8 +141,9 @@ def dense(system, args, sink, acc, n_done, n_grid, t, t_new, dt, z, z_new, Dk, t
     if dense_impl is None:
         return record_dense(sink, acc, n_done, n_grid, t, dt, z, z_new, Dk, t0, dt_record,
                             t_new, out, z_k)
-    return dense_impl(system, args, sink, acc, n_done, n_grid, t, t_new, dt, z, z_new, Dk, t0,
-                      dt_record, out, z_k)
+    return getattr(dense_impl, "py_func", dense_impl)(
+        system, args, sink, acc, n_done, n_grid, t, t_new, dt, z, z_new, Dk, t0, dt_record, out,
+        z_k)
 
 
 def scales_after_sum(system):
