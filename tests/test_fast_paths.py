@@ -18,6 +18,7 @@ import sys
 import numpy as np
 import pytest
 from numba import njit
+from scipy.integrate import solve_ivp
 
 import piezoloop as pl
 from piezoloop import _kernels as K
@@ -152,6 +153,30 @@ def test_integrate_stiff_compiled_equals_py_func():
     for x, y in zip(a[2], b[2]):
         np.testing.assert_allclose(x, y, rtol=1e-12, atol=1e-12)
     np.testing.assert_array_equal(a[3], b[3])
+
+
+@pytest.mark.parametrize("controller,set_number,disturbance", [
+    ("corrected", 1, "paper"), ("published", 2, "paper"),
+    pytest.param("corrected", 3, "none", marks=pytest.mark.slow)])
+def test_stiff_driver_within_its_tolerance_of_radau(controller, set_number, disturbance):
+    """``solver="stiff"`` (the generic ``solvers.rosenbrock`` on the loop's record; the exact
+    Jacobian for the corrected law, differences for the published) against scipy's Radau at
+    1e-12 on ``tests/reference.py``'s right-hand side over the first 20 ms (the initial
+    transient of the inner loop): within its tolerance, and 100x closer at 1000x tighter."""
+    sc = pl.make_scenario(set_number, controller, disturbance, warn=False)
+    t = np.arange(21) * 1e-3
+    ref = solve_ivp(lambda tt, z: R.closed_loop_rhs(tt, z, sc.plant, sc.model, sc.gains,
+                                                    sc.reference, sc.disturbance,
+                                                    controller)[0],
+                    (0.0, t[-1]), sc.initial.to_state(), method="Radau", rtol=1e-12,
+                    atol=1e-12, t_eval=t)
+    assert ref.success
+    err = {}
+    for tol in (1e-7, 1e-10):
+        r = pl.api.run(sc, t_end=t[-1], dt=1e-3, solver="stiff", rtol=tol, atol=tol)
+        np.testing.assert_allclose(r.t, t, rtol=0, atol=1e-15)
+        err[tol] = np.max(np.abs(r.states - ref.y.T))
+    assert err[1e-7] < 5e-6 and err[1e-10] < 5e-9 and err[1e-10] < 1e-2 * err[1e-7]
 
 
 def test_integrate_stiff_metrics_only_equal_recorded():
