@@ -1243,12 +1243,8 @@ def integrate_adaptive(z0, t0, t_end, dt_record, a, b, c, e, P_dense, rtol, atol
     status = _check(z, bound)
     dt = dt_first
     while status == STATUS_OK and t < t_end:
-        if n_accept >= max_steps:
-            status = STATUS_MAX_STEPS
-            break
-        dt = min(dt, dt_max, t_end - t)
-        if dt < 1e-14 * max(1.0, abs(t)):
-            status = STATUS_STEP_COLLAPSE
+        dt, status = solvers.next_step(dt, dt_max, t, t_end, n_accept, max_steps)
+        if status != STATUS_OK:
             break
         # (1) one Dormand-Prince step; stage 7 is f(t + dt, z_new) (FSAL)
         _rk_stages(t, z, dt, a, c, P, law, K, z_stage)

@@ -707,6 +707,19 @@ def record_dense(sink, acc, n_done, n_grid, t, dt, z, z_new, Dk, t0, dt_record, 
     return n_done, acc
 
 
+@njit(**_LEAF)
+def next_step(dt, dt_max, t, t_end, n_accept, max_steps):
+    """The step an error-controlled driver tries next, clipped to ``dt_max`` and the end,
+    and ``STATUS_OK``, or why there is none (``STATUS_MAX_STEPS`` after ``max_steps``
+    accepted steps, ``STATUS_STEP_COLLAPSE`` below ``1e-14 max(1, |t|)``)."""
+    if n_accept >= max_steps:
+        return dt, STATUS_MAX_STEPS
+    dt = min(dt, dt_max, t_end - t)
+    if dt < 1e-14 * max(1.0, abs(t)):
+        return dt, STATUS_STEP_COLLAPSE
+    return dt, STATUS_OK
+
+
 @njit(**_DRIVER)
 def rosenbrock(system, z0, t0, t_end, dt_record, n_grid, args, tab, rtol, atol, dt_first,
                dt_max, max_steps, bound, out, sink, acc, z_end, counters):
@@ -786,12 +799,8 @@ def rosenbrock(system, z0, t0, t_end, dt_record, n_grid, args, tab, rtol, atol, 
     dt_acc = 0.0   # the last accepted step and its error (predictive controller)
     err_acc = 1.0
     while status == STATUS_OK and t < t_end:
-        if n_accept >= max_steps:
-            status = STATUS_MAX_STEPS
-            break
-        dt = min(dt, dt_max, t_end - t)
-        if dt < 1e-14 * max(1.0, abs(t)):
-            status = STATUS_STEP_COLLAPSE
+        dt, status = next_step(dt, dt_max, t, t_end, n_accept, max_steps)
+        if status != STATUS_OK:
             break
         # (1) Jacobian at (t, z), once per accepted step
         if need_jac:
