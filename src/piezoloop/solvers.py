@@ -23,8 +23,11 @@ record class, with :func:`register`::
 
 The drivers (:func:`fixed`, any explicit tableau of ``integrate.FIXED_SOLVERS``, the
 ``ode5`` of Simulink among them, and :func:`rk_fixed`, its allocating front; :func:`dopri`,
-Dormand-Prince 5(4) with step control) call :func:`rhs`, :func:`update` and
-:func:`outputs`, whose implementation numba picks at compile time from the record's class
+Dormand-Prince 5(4) with step control; :func:`rosenbrock`, the stiff driver, for any
+Rosenbrock tableau given as data, with :func:`rosenbrock_grid`, its allocating front) call
+:func:`rhs`, :func:`update` and :func:`outputs` (the stiff driver also :func:`jacobian`
+and :func:`dense`, its two hooks: a record's exact Jacobian or :func:`fd_jacobian`, and what
+a grid point of the dense output is worth to it), whose implementation numba picks at compile time from the record's class
 (an ``@overload`` per class), so a driver compiled for one system holds that system's
 equations and nothing else, and no call goes through a function pointer. The overloads
 carry LLVM's ``alwaysinline`` (``_jit.ASSEMBLER``): the registered functions are pasted
