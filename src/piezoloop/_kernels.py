@@ -46,7 +46,7 @@ from llvmlite import ir
 
 from .integrate import RODAS4 as _RODAS4, RODAS5 as _RODAS5, RODAS5P as _RODAS5P
 from . import solvers
-from .solvers import check as _check, tableau_entry as _tableau_entry
+from .solvers import check as _check
 
 # The options (JIT, INLINE, ASSEMBLER: the two ways to inline) and sgn live in _jit.py,
 # and (1a) in the Bouc-Wen block's kernel module, which _kernels cannot import from
@@ -1133,23 +1133,6 @@ def _store(k, t, z, y_d, u, u_dot, h_d, rec_t, rec_z, rec_o):
     rec_o[k, O_H_D] = h_d
 
 
-@njit(**ASSEMBLER)
-def _rk_stages(t, z, dt, a, c, P, law, K, z_stage):
-    """Stages 2..s of an explicit RK step into ``K[1:]`` (``K[0]`` = f(t, z)).
-
-    ``a`` and ``c`` are ``ButcherTableau.stages``: tuples, whose lengths are
-    compile-time constants so that the loops over stages unroll, or arrays.
-    """
-    n = z.shape[0]
-    for s in range(1, len(a)):
-        for i in range(n):
-            acc = 0.0
-            for j in range(s):
-                acc += _tableau_entry(a, s, j) * K[j, i]
-            z_stage[i] = z[i] + dt * acc
-        _rhs_row(t + c[s] * dt, z_stage, P, law, K, s)
-
-
 @njit(**INLINE)
 def _loop_rhs(P, t, z, law, K, s):
     """The continuous loop's right-hand side for ``solvers``: the assembler into ``K[s]``."""
@@ -1195,115 +1178,25 @@ def integrate_fixed(z0, t0, dt, n_steps, record_every, a, b, c,
 
 
 @njit(**JIT)
-def _error_norm(err, z, z_new, rtol, atol):
-    acc = 0.0
-    n = z.shape[0]
-    for i in range(n):
-        scale = atol + rtol * max(abs(z[i]), abs(z_new[i]))
-        acc += (err[i] / scale) ** 2
-    return math.sqrt(acc / n)
-
-
-@njit(**JIT)
 def integrate_adaptive(z0, t0, t_end, dt_record, a, b, c, e, P_dense, rtol, atol,
                        dt_first, dt_max, max_steps, P, law,
                        bound, rec_t, rec_z, rec_o, z_end, counters):
     """Error-controlled Dormand-Prince 5(4) with dense output on a fixed grid.
 
-    ``a, b, c, e, P_dense`` is the tableau as tuples (``ButcherTableau.adaptive_stages``,
-    ``P_dense`` its ``P``); ``P`` is the loop's record (:class:`Loop`).
-
-    Step control is scipy's RK45 (``SAFETY``, ``MIN_FACTOR``, ``MAX_FACTOR``
-    from ``integrate.py`` arrive through ``counters[2:5]``); the 4th-order
-    continuous extension ``P_dense`` of Dormand & Prince samples the solution at
-    ``t0 + k dt_record`` without shortening steps.
+    The cached wrapper of the generic ``solvers.adaptive`` on the loop's record ``P``
+    (:class:`Loop`; ``law`` its ``LAW_*`` code). ``a, b, c, e, P_dense`` is the tableau as
+    tuples (``ButcherTableau.adaptive_stages``, ``P_dense`` its ``P``); step control is
+    scipy's RK45 (``SAFETY``, ``MIN_FACTOR``, ``MAX_FACTOR`` from ``integrate.py`` arrive
+    through ``counters[2:5]``); the 4th-order continuous extension of Dormand & Prince
+    samples the solution at ``t0 + k dt_record`` without shortening steps, the law's
+    outputs (``O_*``) recorded there.
 
     ``counters`` on exit: [accepted steps, rhs evaluations, ...].
     Returns ``(n_rec, status, t_reached)`` like ``integrate_fixed``.
     """
-    safety = counters[2]
-    min_factor = counters[3]
-    max_factor = counters[4]
-    n = z0.shape[0]
-    n_stages = len(b)
-    order_err = 4.0  # error estimator order: step factor err^(-1/(order_err+1))
-    K = np.empty((n_stages + 1, n))
-    z = z0.copy()
-    z_stage = np.empty(n)
-    z_new = np.empty(n)
-    err = np.empty(n)
-    dz = np.empty((1, n))
-    n_rec_max = rec_t.shape[0]
-    t = t0
-    y_d, u, u_dot, h_d = _rhs_row(t, z, P, law, K, np.int64(0))
-    _store(np.int64(0), t, z, y_d, u, u_dot, h_d, rec_t, rec_z, rec_o)
-    n_rec = np.int64(1)   # not the literal 1: see _rhs_row's row argument
-    n_eval = 2  # the first record and f(t0, z0) were two calls before reuse
-    n_accept = 0
-    status = _check(z, bound)
-    dt = dt_first
-    while status == STATUS_OK and t < t_end:
-        dt, status = solvers.next_step(dt, dt_max, t, t_end, n_accept, max_steps)
-        if status != STATUS_OK:
-            break
-        # (1) one Dormand-Prince step; stage 7 is f(t + dt, z_new) (FSAL)
-        _rk_stages(t, z, dt, a, c, P, law, K, z_stage)
-        for i in range(n):
-            acc = 0.0
-            for j in range(n_stages):
-                acc += b[j] * K[j, i]
-            z_new[i] = z[i] + dt * acc
-        _rhs_row(t + dt, z_new, P, law, K, np.int64(n_stages))
-        n_eval += n_stages
-        # (2) embedded error estimate, weights e over all n_stages + 1 stages
-        for i in range(n):
-            acc = 0.0
-            for j in range(n_stages + 1):
-                acc += e[j] * K[j, i]
-            err[i] = dt * acc
-        err_norm = _error_norm(err, z, z_new, rtol, atol)
-        if not math.isfinite(err_norm):
-            err_norm = 1e10
-        if err_norm > 1.0:
-            dt *= max(min_factor, safety * err_norm ** (-1.0 / (order_err + 1.0)))
-            continue
-        # (3) accepted: sample the dense output on the recording grid
-        t_new = t + dt
-        while n_rec < n_rec_max:
-            t_k = t0 + n_rec * dt_record
-            if t_k > t_new + 1e-12 * dt_record:
-                break
-            sigma = (t_k - t) / dt
-            for i in range(n):
-                q_i = 0.0
-                s_pow = sigma
-                for m in range(len(P_dense[0])):
-                    acc = 0.0
-                    for j in range(n_stages + 1):
-                        acc += K[j, i] * P_dense[j][m]
-                    q_i += acc * s_pow
-                    s_pow *= sigma
-                z_stage[i] = z[i] + dt * q_i
-            y_d, u, u_dot, h_d = _rhs_row(t_k, z_stage, P, law, dz, np.int64(0))
-            _store(n_rec, t_k, z_stage, y_d, u, u_dot, h_d, rec_t, rec_z, rec_o)
-            n_eval += 1
-            n_rec += 1
-        t = t_new
-        for i in range(n):
-            z[i] = z_new[i]
-            K[0, i] = K[n_stages, i]
-        n_accept += 1
-        status = _check(z, bound)
-        if err_norm == 0.0:
-            factor = max_factor
-        else:
-            factor = min(max_factor, safety * err_norm ** (-1.0 / (order_err + 1.0)))
-        dt *= factor
-    for i in range(n):
-        z_end[i] = z[i]
-    counters[0] = n_accept
-    counters[1] = n_eval
-    return n_rec, status, t
+    return solvers.adaptive(P, z0, t0, t_end, dt_record, law, a, b, c, e, P_dense, rtol, atol,
+                            dt_first, dt_max, max_steps, bound, rec_t, rec_z, rec_o, z_end,
+                            counters)
 
 
 @njit(**JIT)

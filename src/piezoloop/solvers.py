@@ -924,3 +924,136 @@ def rosenbrock_grid(system, z0, t0, t_end, dt_record, args, n_out, tab, rtol, at
                                  rtol, atol, 1e-6, dt_max, max_steps, np.inf,
                                  np.zeros(n_out), (T, Z, Y), 0.0, z_end, counters)
     return T, Z, Y, counters, status
+
+
+@njit(**_HELPER)
+def error_norm(err, z, z_new, rtol, atol):
+    """RMS of ``err / (atol + rtol max(|z|, |z_new|))`` (Hairer, Norsett and Wanner's)."""
+    acc = 0.0
+    n = z.shape[0]
+    for i in range(n):
+        scale = atol + rtol * max(abs(z[i]), abs(z_new[i]))
+        acc += (err[i] / scale) ** 2
+    return math.sqrt(acc / n)
+
+
+@njit(**_DRIVER)
+def adaptive(system, z0, t0, t_end, dt_record, args, a, b, c, e, P_dense, rtol, atol,
+             dt_first, dt_max, max_steps, bound, rec_t, rec_z, rec_o, z_end, counters):
+    """Error-controlled explicit Runge-Kutta with dense output on a fixed grid (scipy's RK45).
+
+    For a registered record with no discrete memory (its ``update`` is not called: the
+    first-same-as-last stage is reused across steps). ``a, b, c, e, P_dense`` is the
+    tableau as tuples (``ButcherTableau.adaptive_stages``); step control is scipy's RK45
+    (``SAFETY``, ``MIN_FACTOR``, ``MAX_FACTOR`` from ``integrate.py`` arrive through
+    ``counters[2:5]``); the continuous extension ``P_dense`` samples the solution at
+    ``t0 + k dt_record`` without shortening steps, where the record's ``outputs`` give the
+    recorded outputs (``rec_o``). Unlike :func:`dopri`, which steps onto every output time.
+
+    ``counters`` on exit: [accepted steps, rhs evaluations, ...]. Returns ``(n_rec,
+    status, t_reached)`` like :func:`fixed`; ``z_end`` holds the state reached.
+    """
+    safety = counters[2]
+    min_factor = counters[3]
+    max_factor = counters[4]
+    n = z0.shape[0]
+    n_stages = len(b)
+    order_err = 4.0  # error estimator order: step factor err^(-1/(order_err+1))
+    K = np.empty((n_stages + 1, n))
+    z = z0.copy()
+    z_stage = np.empty(n)
+    z_new = np.empty(n)
+    err = np.empty(n)
+    dz = np.empty((1, n))
+    out = np.zeros(rec_o.shape[1])
+    n_rec_max = rec_t.shape[0]
+    t = t0
+    # (0) the first record; f(t0, z0) in K[0]
+    if not outputs(system, t, z, args, K, out):
+        rhs(system, t, z, args, K, np.int64(0))
+    rec_t[0] = t
+    _put(rec_z, np.int64(0), z)
+    _put(rec_o, np.int64(0), out)
+    n_rec = np.int64(1)
+    n_eval = 2  # the first record and f(t0, z0) were two calls before reuse
+    n_accept = 0
+    status = check(z, bound)
+    dt = dt_first
+    while status == STATUS_OK and t < t_end:
+        dt, status = next_step(dt, dt_max, t, t_end, n_accept, max_steps)
+        if status != STATUS_OK:
+            break
+        # (1) one step; the last stage is f(t + dt, z_new) (FSAL)
+        for s in range(1, len(a)):
+            if scales_after_sum(system):
+                for i in range(n):
+                    acc = 0.0
+                    for j in range(s):
+                        acc += tableau_entry(a, s, j) * K[j, i]
+                    z_stage[i] = z[i] + dt * acc
+            else:
+                for i in range(n):
+                    acc = z[i]
+                    for j in range(s):
+                        acc += dt * tableau_entry(a, s, j) * K[j, i]
+                    z_stage[i] = acc
+            rhs(system, t + c[s] * dt, z_stage, args, K, s)
+        for i in range(n):
+            acc = 0.0
+            for j in range(n_stages):
+                acc += b[j] * K[j, i]
+            z_new[i] = z[i] + dt * acc
+        rhs(system, t + dt, z_new, args, K, np.int64(n_stages))
+        n_eval += n_stages
+        # (2) embedded error estimate, weights e over all n_stages + 1 stages
+        for i in range(n):
+            acc = 0.0
+            for j in range(n_stages + 1):
+                acc += e[j] * K[j, i]
+            err[i] = dt * acc
+        err_norm = error_norm(err, z, z_new, rtol, atol)
+        if not math.isfinite(err_norm):
+            err_norm = 1e10
+        if err_norm > 1.0:
+            dt *= max(min_factor, safety * err_norm ** (-1.0 / (order_err + 1.0)))
+            continue
+        # (3) accepted: sample the dense output on the recording grid
+        t_new = t + dt
+        while n_rec < n_rec_max:
+            t_k = t0 + n_rec * dt_record
+            if t_k > t_new + 1e-12 * dt_record:
+                break
+            sigma = (t_k - t) / dt
+            for i in range(n):
+                q_i = 0.0
+                s_pow = sigma
+                for m in range(len(P_dense[0])):
+                    acc = 0.0
+                    for j in range(n_stages + 1):
+                        acc += K[j, i] * P_dense[j][m]
+                    q_i += acc * s_pow
+                    s_pow *= sigma
+                z_stage[i] = z[i] + dt * q_i
+            if not outputs(system, t_k, z_stage, args, dz, out):
+                rhs(system, t_k, z_stage, args, dz, np.int64(0))
+            rec_t[n_rec] = t_k
+            _put(rec_z, n_rec, z_stage)
+            _put(rec_o, n_rec, out)
+            n_eval += 1
+            n_rec += 1
+        t = t_new
+        for i in range(n):
+            z[i] = z_new[i]
+            K[0, i] = K[n_stages, i]
+        n_accept += 1
+        status = check(z, bound)
+        if err_norm == 0.0:
+            factor = max_factor
+        else:
+            factor = min(max_factor, safety * err_norm ** (-1.0 / (order_err + 1.0)))
+        dt *= factor
+    for i in range(n):
+        z_end[i] = z[i]
+    counters[0] = n_accept
+    counters[1] = n_eval
+    return n_rec, status, t
