@@ -1,9 +1,9 @@
-"""The stiff solvers of the continuous loop on two trees: bits, or within the method's error.
+"""The error-controlled solvers of the continuous loop on two trees: bits, or how far apart.
 
 Runs the 16 closed loops of Section V (sets 1-4 x corrected/published x no/paper
-disturbances, 10 s, record 1e-4 s) with ``solver="stiff"`` (Rodas5P), ``rodas5`` and
-``rodas4`` at rtol = atol = 1e-8, and one run of the general path (a ``Sine`` reference
-with a signal disturbance, finite-difference Jacobian) and a ``monte_carlo`` of 8 plants
+disturbances, 10 s, record 1e-4 s) with ``solver="stiff"`` (Rodas5P), ``rodas5``,
+``rodas4`` and ``adaptive`` at rtol = atol = 1e-8, one run of the general path (a MultiSine
+reference, the paper's disturbances, finite-difference Jacobian) and a ``monte_carlo`` of 8 plants
 through ``integrate_stiff_rows`` (3 s: its max_abs_error_um and max_abs_u_V). ``--save FILE`` writes y (and the divergence times) to
 an npz; ``--against FILE`` compares this tree's with a saved one (made on another tree:
 ``PYTHONPATH=<that tree>/src python benchmarks/stiff_parity.py --save main.npz``) and prints
@@ -22,7 +22,7 @@ import piezoloop as pl
 from piezoloop import signals as S
 from piezoloop.api import make_scenario, run
 
-SOLVERS = ("stiff", "rodas5", "rodas4")
+SOLVERS = ("stiff", "rodas5", "rodas4", "adaptive")
 
 
 def runs(quick=False):
