@@ -18,13 +18,15 @@ import sys
 import numpy as np
 import pytest
 from numba import njit
+from scipy.integrate import solve_ivp
 
 import piezoloop as pl
 from piezoloop import _kernels as K
+from piezoloop import solvers as S
 from piezoloop.integrate import DORMAND_PRINCE, FIXED_SOLVERS
 
 import reference as R
-from driver_helpers import integrate_fixed
+from driver_helpers import integrate_fixed, integrate_stiff
 
 LAWS = ("corrected", "published", "open-loop")
 
@@ -137,7 +139,7 @@ def _stiff(kernel, sc, t_end, rtol, dt_record=1e-4, n_store=None):
     n_store = n_grid if n_store is None else n_store
     rec = [np.empty(n_store), np.empty((n_store, 6)), np.empty((n_store, 5))]
     counters, scores, z_end = np.zeros(4), np.zeros(5), np.empty(6)
-    n, status, t = kernel(K.integrate_stiff)(
+    n, status, t = integrate_stiff(kernel)(
         sc.initial.to_state(), 0.0, t_end, dt_record, n_grid, rtol, rtol, 1e-6, t_end, 10**7,
         P, sc.law, 1e6, 2.0, *rec, z_end, counters, scores)
     return n, status, rec, counters, scores
@@ -151,6 +153,30 @@ def test_integrate_stiff_compiled_equals_py_func():
     for x, y in zip(a[2], b[2]):
         np.testing.assert_allclose(x, y, rtol=1e-12, atol=1e-12)
     np.testing.assert_array_equal(a[3], b[3])
+
+
+@pytest.mark.parametrize("controller,set_number,disturbance", [
+    ("corrected", 1, "paper"), ("published", 2, "paper"),
+    pytest.param("corrected", 3, "none", marks=pytest.mark.slow)])
+def test_stiff_driver_within_its_tolerance_of_radau(controller, set_number, disturbance):
+    """``solver="stiff"`` (the generic ``solvers.rosenbrock`` on the loop's record; the exact
+    Jacobian for the corrected law, differences for the published) against scipy's Radau at
+    1e-12 on ``tests/reference.py``'s right-hand side over the first 20 ms (the initial
+    transient of the inner loop): within its tolerance, and 100x closer at 1000x tighter."""
+    sc = pl.make_scenario(set_number, controller, disturbance, warn=False)
+    t = np.arange(21) * 1e-3
+    ref = solve_ivp(lambda tt, z: R.closed_loop_rhs(tt, z, sc.plant, sc.model, sc.gains,
+                                                    sc.reference, sc.disturbance,
+                                                    controller)[0],
+                    (0.0, t[-1]), sc.initial.to_state(), method="Radau", rtol=1e-12,
+                    atol=1e-12, t_eval=t)
+    assert ref.success
+    err = {}
+    for tol in (1e-7, 1e-10):
+        r = pl.api.run(sc, t_end=t[-1], dt=1e-3, solver="stiff", rtol=tol, atol=tol)
+        np.testing.assert_allclose(r.t, t, rtol=0, atol=1e-15)
+        err[tol] = np.max(np.abs(r.states - ref.y.T))
+    assert err[1e-7] < 5e-6 and err[1e-10] < 5e-9 and err[1e-10] < 1e-2 * err[1e-7]
 
 
 def test_integrate_stiff_metrics_only_equal_recorded():
@@ -211,9 +237,9 @@ def test_lu_solve_inverts(kernel, rng):
         M = rng.normal(size=(6, 6)) + 3.0 * np.eye(6)
         b = rng.normal(size=6)
         LU, piv = M.copy(), np.empty(6, dtype=np.int64)
-        assert kernel(K._lu_factor)(LU, piv)
+        assert kernel(S.lu_factor)(LU, piv)
         x = b.copy()
-        kernel(K._lu_solve)(LU, piv, x)
+        kernel(S.lu_solve)(LU, piv, x)
         np.testing.assert_allclose(M @ x, b, rtol=1e-12, atol=1e-12)
 
 
