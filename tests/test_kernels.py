@@ -33,9 +33,9 @@ gains = st.builds(Gains, k_1=fl(0.0, 50.0), k_2=fl(0.0, 50.0), kappa_1=fl(1.0, 1
                   dither_V=st.sampled_from([0.0, 0.05, 1.0]), dither_hz=fl(1.0, 1000.0),
                   b_warn=fl(0.0, 2.0),
                   # the sampled-data laws' internal model (docs/digital.md section 10)
-                  # and corrected-notch's observer, feedforward and held measurement (sections
-                  # 15-17): no continuous
-                  # law has them, and validate_gains refuses them there
+                  # and corrected-notch's observer, held measurement and feedforward
+                  # (sections 15-17): no continuous law has them, and validate_gains
+                  # refuses them there
                   internal_model_rate=st.just(0.0), internal_model_hz=st.just(0.0),
                   dob_hz=st.just(0.0), two_dof=st.just(0.0),
                   observer_mid_y=st.just(0.0))
