@@ -291,6 +291,40 @@ def _tableau_entry_overload(a, s, j):
     return lambda a, s, j: a[s][j]
 
 
+@njit(**ASSEMBLER)
+def stage_state(system, a, s, z, K, dt, z_stage):
+    """Stage ``s``'s state ``z_stage = z + dt sum_j a[s, j] K[j]`` of an explicit tableau,
+    summed in the record's order (:func:`scales_after_sum`: ``z + dt (sum a K)`` or ``z +
+    sum dt a K``), for :func:`fixed` and :func:`adaptive` alike. ``scales_after_sum`` is a
+    constant of the record class, folded away; LLVM pastes this into the stage loop
+    (``ASSEMBLER``), so the drivers' code is what it was written out in each."""
+    n = z.size
+    if scales_after_sum(system):
+        for i in range(n):
+            acc = 0.0
+            for j in range(s):
+                acc += tableau_entry(a, s, j) * K[j, i]
+            z_stage[i] = z[i] + dt * acc
+    else:
+        for i in range(n):
+            acc = z[i]
+            for j in range(s):
+                acc += dt * tableau_entry(a, s, j) * K[j, i]
+            z_stage[i] = acc
+
+
+@njit(**ASSEMBLER)
+def step_state(b, n_stages, z, K, dt, z_out):
+    """The step's state ``z_out = z + dt (sum_j b[j] K[j])`` over the tableau's first
+    ``n_stages`` rows (``z_out`` may be ``z``: element by element), for :func:`fixed` and
+    :func:`adaptive`; pasted by LLVM (``ASSEMBLER``)."""
+    for i in range(z.size):
+        acc = 0.0
+        for j in range(n_stages):
+            acc += b[j] * K[j, i]
+        z_out[i] = z[i] + dt * acc
+
+
 @njit(**_DRIVER)
 def _finite(z):
     for v in z:
@@ -381,26 +415,9 @@ def fixed(system, z0, t0, dt, n_steps, every, args, a, b, c, bound, rec_t, rec_z
         if not have_f:
             rhs(system, t, z, args, K, np.int64(0))
         for s in range(1, len(a)):
-            # a constant of the record class, folded away; one loop per order measured
-            # no cheaper cold (an overload choosing the loop while typing compiled it apart)
-            if scales_after_sum(system):
-                for i in range(n):
-                    acc = 0.0
-                    for j in range(s):
-                        acc += tableau_entry(a, s, j) * K[j, i]
-                    z_stage[i] = z[i] + dt * acc
-            else:
-                for i in range(n):
-                    acc = z[i]
-                    for j in range(s):
-                        acc += dt * tableau_entry(a, s, j) * K[j, i]
-                    z_stage[i] = acc
+            stage_state(system, a, s, z, K, dt, z_stage)
             rhs(system, t + c[s] * dt, z_stage, args, K, s)
-        for i in range(n):
-            acc = 0.0
-            for j in range(n_stages):
-                acc += b[j] * K[j, i]
-            z[i] = z[i] + dt * acc
+        step_state(b, n_stages, z, K, dt, z)
         t = t0 + (step0 + step) * dt
         have_f = False
         status = check(z, bound)
@@ -985,24 +1002,9 @@ def adaptive(system, z0, t0, t_end, dt_record, args, a, b, c, e, P_dense, rtol, 
             break
         # (1) one step; the last stage is f(t + dt, z_new) (FSAL)
         for s in range(1, len(a)):
-            if scales_after_sum(system):
-                for i in range(n):
-                    acc = 0.0
-                    for j in range(s):
-                        acc += tableau_entry(a, s, j) * K[j, i]
-                    z_stage[i] = z[i] + dt * acc
-            else:
-                for i in range(n):
-                    acc = z[i]
-                    for j in range(s):
-                        acc += dt * tableau_entry(a, s, j) * K[j, i]
-                    z_stage[i] = acc
+            stage_state(system, a, s, z, K, dt, z_stage)
             rhs(system, t + c[s] * dt, z_stage, args, K, s)
-        for i in range(n):
-            acc = 0.0
-            for j in range(n_stages):
-                acc += b[j] * K[j, i]
-            z_new[i] = z[i] + dt * acc
+        step_state(b, n_stages, z, K, dt, z_new)
         rhs(system, t + dt, z_new, args, K, np.int64(n_stages))
         n_eval += n_stages
         # (2) embedded error estimate, weights e over all n_stages + 1 stages
