@@ -402,16 +402,14 @@ def validate_gains(g, controller):
         if not vals["kappa_I"] > 0.0:
             raise PiezoloopError(f"dob_hz needs kappa_I > 0 (got {vals['kappa_I']}): the "
                                  "estimate enters v_d through the integral's gain")
-    if vals["two_dof"] not in (0.0, 1.0):
-        raise PiezoloopError(f"two_dof must be 0 or 1 (got {vals['two_dof']})")
-    if vals["two_dof"] != 0.0 and controller != "corrected-notch":
-        raise PiezoloopError(f"two_dof (the two-degree-of-freedom feedforward) is an option "
-                             f"of the sampled-data law corrected-notch, not of {controller!r}")
-    if vals["observer_mid_y"] not in (0.0, 1.0):
-        raise PiezoloopError(f"observer_mid_y must be 0 or 1 (got {vals['observer_mid_y']})")
-    if vals["observer_mid_y"] != 0.0 and controller != "corrected-notch":
-        raise PiezoloopError(f"observer_mid_y (the observer's mean measurement) is an option of "
-                             f"the sampled-data law corrected-notch, not of {controller!r}")
+    for name, what in (("two_dof", "the two-degree-of-freedom feedforward"),
+                       ("observer_mid_y", "the observer's mean measurement")):
+        # corrected-notch's switches (steps (3f) and (1y)): 0 or 1, and that law's only
+        if vals[name] not in (0.0, 1.0):
+            raise PiezoloopError(f"{name} must be 0 or 1 (got {vals[name]})")
+        if vals[name] != 0.0 and controller != "corrected-notch":
+            raise PiezoloopError(f"{name} ({what}) is an option of the sampled-data law "
+                                 f"corrected-notch, not of {controller!r}")
     if controller in ("corrected",) + INTERNAL_MODEL_LAWS:
         if vals["b_min"] <= 0.0:
             raise PiezoloopError(f"b_min must be > 0 (got {vals['b_min']}): it is the divisor "
