@@ -579,11 +579,14 @@ class CorrectedLawReference:
     ``a, b_Ts`` the ZOH of (1b) over one sample and ``h_hat`` the observer's after the
     level's jump, and (3d) the law's ``v_d`` less ``w``, its ``v_d_dot`` less the
     increment's rate; with ``gains.observer_mid_y`` (section 16) (1y) the observer's ZOH
-    holds ``(y_prev + y) / 2``, ``y`` the sample's raw measurement, instead of ``y_prev``.
+    holds ``(y_prev + y) / 2``, ``y`` the sample's raw measurement, instead of ``y_prev``;
+    with ``gains.dac_shaping`` (section 18) (4q) the command is the DAC code nearest
+    ``u_cmd + c_1 e_1 + c_2 e_2``, ``c_1 = -2 cos(w_m Ts)``, ``c_2 = 1`` (``w_m`` the notched
+    mode, ``notch_hz``), ``e`` the code's last two rounding errors.
     """
 
     def __init__(self, model, gains, Ts, delay, amplifier, ref, x_hat0, h_hat0, u0,
-                 law="corrected", notch_ba=None, im_lines=(), im_rate=0.0):
+                 law="corrected", notch_ba=None, im_lines=(), im_rate=0.0, notch_hz=None):
         import types
         self.m, self.Ts, self.delay, self.ref = model, Ts, delay, ref
         self.law, self.gains = law, gains
@@ -624,6 +627,13 @@ class CorrectedLawReference:
         self.w = 0.0
         # (1y) the observer holds the sample's mean measurement (docs/digital.md section 16)
         self.mid_y = law == "corrected-notch" and getattr(gains, "observer_mid_y", 0.0) != 0.0
+        # (4q) the command requantised with its DAC error fed back, NTF zeros at the
+        #      notched mode (docs/digital.md section 18): taps and the last two errors
+        self.ns = None
+        if (law == "corrected-notch" and getattr(gains, "dac_shaping", 0.0) != 0.0
+                and self.amp[2] > 0.0):
+            self.ns = (-2.0 * math.cos(2.0 * math.pi * notch_hz * Ts), 1.0)
+        self.ns_e = [0.0, 0.0]
 
     def step(self, y, u_applied):
         m, Ts = self.m, self.Ts
@@ -695,6 +705,13 @@ class CorrectedLawReference:
         u_cmd = u_new
         if self.midpoint:                                      # (4m)
             u_cmd = min(max(self.u + 0.5 * (u_new - self.u), self.u_min), self.u_max)
+        if self.ns is not None:                                # (4q)
+            v = u_cmd + self.ns[0] * self.ns_e[0] + self.ns[1] * self.ns_e[1]
+            v = min(max(v, self.u_min), self.u_max)
+            lvl = converter(v, self.u_min, self.u_max, self.amp[2])
+            e = lvl - v if abs(lvl - v) <= 0.5 * self.amp[2] else 0.0
+            self.ns_e = [e, self.ns_e[0]]
+            u_cmd = lvl
         if self.delay:
             self.line = self.line[1:] + [u_cmd]
         self.u, self.u_dot, self.k = u_new, u_dot, self.k + 1

@@ -69,7 +69,7 @@ def reference_loop(sc, n, reference=None, method="zoh"):
         ctrl = R.CorrectedLawReference(sc.model, sc.gains, sc.sample_time, sc.delay_samples,
                                        sc.amplifier, ref, ic.x_hat, ic.h_hat, ic.u,
                                        law=sc.controller, notch_ba=ba, im_lines=lines,
-                                       im_rate=g_im)
+                                       im_rate=g_im, notch_hz=sc.notch[0] if sc.notch else None)
     else:
         tu = sc.gains
         ba = (R.notch_tustin(tu.notch_hz, tu.notch_zeta, 0.5, sc.sample_time)

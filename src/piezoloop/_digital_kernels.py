@@ -74,7 +74,10 @@ CP_DAC_INV_Q, CP_DAC_N_MAX = 62, 63   # the controller's DAC model (model_level)
 #                     and the top code (hi - lo)/q - 1 rounded (0, 0 without a DAC)
 CP_FF = 64           # (3f) 1: the two-degree-of-freedom feedforward (``Gains.two_dof``)
 CP_OBS_MID_Y = 65    # 1: the observer (1) holds (y_{k-1} + y_k) / 2 over the sample (1y)
-CP_IM = 66           # IM_MAX x 3 slots: each line's (cos, sin) of w Ts and w (rad/s)
+CP_NS_ON = 66        # (4q) 1: the command requantised to the DAC's codes, its error fed back
+CP_NS = 67           # NS_MAX slots: the taps c_j of (4q), NTF(z) = 1 + c_1 z^-1 + c_2 z^-2
+NS_MAX = 2
+CP_IM = CP_NS + NS_MAX           # IM_MAX x 3 slots: each line's (cos, sin) of w Ts and w (rad/s)
 IM_MAX = 8
 """Most lines of the internal model (3i): 2 state slots and 3 pack slots each."""
 CP_REF = CP_IM + 3 * IM_MAX   # the reference's signal pack follows
@@ -95,7 +98,8 @@ CS_J_H0, CS_J_DU, CS_J_H1 = 19, 20, 21   # (2p): the preview's first jump, h0 an
 #                     which is the next sample's observer jump (1) when the level is modelled
 CS_DOB = 22          # (1d): the disturbance observer's estimate w_hat (µm of v)
 CS_FF_H = 23         # (3f): the feedforward's model hysteresis h_f, along its own voltage (µm)
-CS_IM = 24           # (3i): IM_MAX x 2 slots, each line's phasor (p, q), c = p
+CS_NS = 24           # (4q): NS_MAX slots, the requantised command's last two DAC errors, newest first
+CS_IM = CS_NS + NS_MAX           # (3i): IM_MAX x 2 slots, each line's phasor (p, q), c = p
 CS_BUF = CS_IM + 2 * IM_MAX   # delay_samples slots: commands not yet applied, oldest first
 N_CS_FIXED = CS_BUF
 
@@ -994,6 +998,9 @@ def _controller_step(cs, cp, y, u_applied):
     (3f) With ``cp[CP_FF] != 0`` (``Gains.two_dof``, ``corrected-notch``): the reference's
     share of the law's rate inverted on the feedforward's own model path ``h_f``, the
     residual on the law's slope (:func:`two_dof_rate`, docs/digital.md section 17).
+    (4q) With ``cp[CP_NS_ON]`` (``Gains.dac_shaping``, ``corrected-notch``): the command
+    requantised to the DAC's codes with its error fed back, zeros of the error's spectrum
+    at the notched mode (docs/digital.md section 18).
     (4) Slew clamp ``|u_dot| <= slew``; forward-Euler integrator
     ``u += Ts u_dot`` (Remark 2), clipped to [u_min, u_max]; the integral
     ``xi += Ts x_tilde`` is frozen while ``u`` sits at a limit; (4s) with ``corrected-notch``
@@ -1255,6 +1262,24 @@ def _controller_step(cs, cp, y, u_applied):
         else:
             u_mid = u + 0.5 * (u_new - u)
         u_new = min(max(u_mid, cp[CP_U_MIN]), cp[CP_U_MAX])
+    # (4q) ``Gains.dac_shaping`` (docs/digital.md section 18): the command requantised to
+    #      the DAC's codes with its quantisation error e fed back (error feedback, a
+    #      noise-shaping quantiser): the levels are u + NTF(z) e, NTF = 1 + c_1 z^-1 +
+    #      c_2 z^-2, zeros at the notched mode, so the DAC's one-code steps do not ring it;
+    #      |e| <= q / 2 whatever u does (the levels stay within 2 q of u); at a rail the
+    #      error is not fed back
+    if cp[CP_NS_ON] != 0.0:
+        v_q = u_new + cp[CP_NS] * cs[CS_NS] + cp[CP_NS + 1] * cs[CS_NS + 1]
+        v_q = min(max(v_q, cp[CP_U_MIN]), cp[CP_U_MAX])
+        n_q = math.floor((v_q - cp[CP_U_MIN]) * cp[CP_DAC_INV_Q] + 0.5)
+        n_q = min(max(n_q, 0.0), cp[CP_DAC_N_MAX])
+        lvl_q = cp[CP_U_MIN] + n_q * cp[CP_DAC_Q]
+        e_q = lvl_q - v_q
+        if abs(e_q) > 0.5 * cp[CP_DAC_Q]:
+            e_q = 0.0
+        cs[CS_NS + 1] = cs[CS_NS]
+        cs[CS_NS] = e_q
+        u_new = lvl_q
     cs[CS_Y_D] = y_d_now
     cs[CS_H_D] = h_d
     # (5) the command enters the delay line; the model of what will be applied

@@ -99,6 +99,8 @@ DIGITAL_FIELDS = (
     ("dac_n_max", DK.CP_DAC_N_MAX, 1, "DAC model (model_level): the top code"),
     ("ff", DK.CP_FF, 1, "1: the two-degree-of-freedom feedforward (3f)"),
     ("obs_mid_y", DK.CP_OBS_MID_Y, 1, "1: the observer holds (y_prev + y) / 2 (1y)"),
+    ("ns_on", DK.CP_NS_ON, 1, "1: the command requantised, its DAC error fed back (4q)"),
+    ("ns", DK.CP_NS, DK.NS_MAX, "DAC noise shaping (4q): taps c_1, c_2 of NTF"),
     ("im_n", DK.CP_IM_N, 1, "internal model (3i): lines in use (0: off)"),
     ("im_g", DK.CP_IM_G, 1, "internal model (3i): input gain 2 g Ts"),
     ("im", DK.CP_IM, 3 * DK.IM_MAX, "internal model (3i): per line cos(w Ts), sin(w Ts), w"),
@@ -226,6 +228,7 @@ DIGITAL_STATE = (("x_hat", DK.CS_X_HAT, 1, "real"), ("h_hat", DK.CS_H_HAT, 1, "r
                  ("j_h0", DK.CS_J_H0, 1, "real"), ("j_du", DK.CS_J_DU, 1, "real"),
                  ("j_h1", DK.CS_J_H1, 1, "real"),
                  ("dob", DK.CS_DOB, 1, "real"), ("ff_h", DK.CS_FF_H, 1, "real"),
+                 ("ns_e", DK.CS_NS, DK.NS_MAX, "real"),
                  ("im", DK.CS_IM, 2 * DK.IM_MAX, "real"),
                  ("buf", DK.CS_BUF, None, "real"))
 """The state struct of the digital law: (field, CS_* slot, slots or None for the rest,

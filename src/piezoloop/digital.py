@@ -778,6 +778,11 @@ def controller_pack(model, gains, sample_time, delay_samples, amplifier, referen
         cp[DK.CP_NB0:DK.CP_NA2 + 1] = _notch(notch[0], notch[1], Ts)
         # (1y) the observer's measurement held at the sample's mean (section 16)
         cp[DK.CP_OBS_MID_Y] = g.observer_mid_y
+        if g.dac_shaping != 0.0 and amp.quantum_V > 0.0:
+            # (4q) the DAC's error fed back through NTF(z) = 1 - 2 cos(w_m Ts) z^-1 + z^-2,
+            #      zeros at the notched mode (section 18)
+            cp[DK.CP_NS_ON] = 1.0
+            cp[DK.CP_NS], cp[DK.CP_NS + 1] = -2.0 * math.cos(2.0 * math.pi * notch[0] * Ts), 1.0
     if g.dob_hz > 0.0:
         # (1d) the disturbance observer: its first-order filter at w_d, the model's
         #      one-sample inverse 1 / b_Ts, and B / kappa_I (v_d - w through xi's slot)

@@ -177,6 +177,12 @@ class Gains(NamedTuple):
         ``corrected-notch`` (sampled-data) only: 1 holds the sample's mean measurement
         ``(y_{k-1} + y_k) / 2`` in the observer (4)'s step instead of ``y_{k-1}`` (step
         (1y), docs/digital.md section 16); 0 (default) the ZOH of (4) as derived.
+    dac_shaping : float
+        ``corrected-notch`` (sampled-data) only: 1 requantises the command to the DAC's
+        codes with its quantisation error fed back so that the error's spectrum has zeros
+        at the notched mode (a noise-shaping quantiser, step (4q), docs/digital.md section
+        18); it acts only where the controller's amplifier model has a DAC (``bits``);
+        0 (default) off.
 
     Notes
     -----
@@ -206,6 +212,7 @@ class Gains(NamedTuple):
     dob_hz: float = 0.0
     two_dof: float = 0.0
     observer_mid_y: float = 0.0
+    dac_shaping: float = 0.0
 
 
 class InitialConditions(NamedTuple):
@@ -369,10 +376,11 @@ def validate_plant(p):
 INTERNAL_MODEL_LAWS = ("corrected-notch", "corrected-preview")
 """The laws with the internal model of the reference (``Gains.internal_model_rate``)."""
 INTERNAL_MODEL_FIELDS = ("internal_model_rate", "internal_model_hz", "dob_hz", "two_dof",
-                         "observer_mid_y")
+                         "observer_mid_y", "dac_shaping")
 """The :class:`Gains` fields of the sampled laws' internal model (and of
 ``corrected-notch``'s disturbance observer, ``dob_hz``, feedforward, ``two_dof``, and
-its observer's measurement hold, ``observer_mid_y``) only: no continuous law
+its observer's measurement hold, ``observer_mid_y``, and its DAC's noise shaping,
+``dac_shaping``) only: no continuous law
 (``piezoloop.laws``) has them, so the command line has no flag for them (set them through
 ``pl.simulate``, ``pl.Controller`` or ``gains=``)."""
 
@@ -403,8 +411,9 @@ def validate_gains(g, controller):
             raise PiezoloopError(f"dob_hz needs kappa_I > 0 (got {vals['kappa_I']}): the "
                                  "estimate enters v_d through the integral's gain")
     for name, what in (("two_dof", "the two-degree-of-freedom feedforward"),
-                       ("observer_mid_y", "the observer's mean measurement")):
-        # corrected-notch's switches (steps (3f) and (1y)): 0 or 1, and that law's only
+                       ("observer_mid_y", "the observer's mean measurement"),
+                       ("dac_shaping", "the DAC's noise shaping")):
+        # corrected-notch's switches (steps (3f), (1y), (4q)): 0 or 1, and that law's only
         if vals[name] not in (0.0, 1.0):
             raise PiezoloopError(f"{name} must be 0 or 1 (got {vals[name]})")
         if vals[name] != 0.0 and controller != "corrected-notch":
