@@ -629,3 +629,98 @@ def test_the_mean_measurement_is_an_option_of_corrected_notch_only():
     with pytest.raises(pl.PiezoloopError, match="0 or 1"):
         pl.simulate(set=2, controller="corrected-notch", t_end=0.01, notch_hz=1000.0,
                     sample_time=1e-4, gains=digital.NOTCH_GAINS._replace(observer_mid_y=0.5))
+
+
+# --- (4q) the DAC's error fed back, zeros at the notched mode (docs/digital.md section 18) --
+
+def _shaped_controller(g, r):
+    R = digital.REALISTIC
+    return pl.Controller("corrected-notch", model=pl.TABLE_I[3], sample_time=R["sample_time"],
+                         amplifier=R["amplifier"], delay_samples=R["delay_samples"],
+                         notch_hz=R["modes"][0][0], notch_zeta=R["modes"][0][1], gains=g,
+                         reference=Sine(40.0, 0.1), initial=REST)
+
+
+def test_the_shaped_command_is_a_dac_code_whose_error_has_a_zero_at_the_mode():
+    """Set 3's measurements of a realistic 0.1 Hz sine replayed through Controller.step:
+    with (4q) every command is a DAC code, the rounding error e stays within q / 2, the
+    command is the code nearest the law's mid-sample voltage (4m) plus c_1 e_{k-1} +
+    c_2 e_{k-2}, and the command's departure from that voltage has (almost) no 1 kHz
+    content: its DFT there is the edges' few q, against the plain rounding's sqrt(N) q."""
+    from piezoloop import _digital_kernels as DK
+
+    g = digital.NOTCH_GAINS_BY_SET[3]._replace(dac_shaping=1.0)
+    R = digital.REALISTIC
+    r = pl.simulate(set=3, controller="corrected-notch", t_end=2.0, metrics_from=1.0,
+                    gains=g, reference=Sine(40.0, 0.1), initial=REST, **R)
+    q = R["amplifier"].quantum_V
+    w_m = 2.0 * math.pi * R["modes"][0][0] * R["sample_time"]
+    c_1 = -2.0 * math.cos(w_m)
+    ctrl = _shaped_controller(g, r)
+    n = r.t.size
+    cmd, mid, err = np.empty(n), np.empty(n), np.empty(n)
+    ua = np.concatenate([[0.0], r.u[:-1]])
+    for k in range(n):
+        u0 = ctrl.state[DK.CS_U]
+        cmd[k] = ctrl.step(float(r.y_meas[k]), float(ua[k]))
+        mid[k] = 0.5 * (u0 + ctrl.state[DK.CS_U])            # (4m) off the limits
+        err[k] = ctrl.state[DK.CS_NS]
+    np.testing.assert_array_equal(cmd, r.u_cmd)          # the loop's own commands
+    codes = (cmd - R["amplifier"].u_min) / q
+    np.testing.assert_allclose(codes, np.round(codes), atol=1e-6)
+    assert np.max(np.abs(err)) <= 0.5 * q * (1 + 1e-9)
+    e1 = np.concatenate([[0.0], err[:-1]])
+    e2 = np.concatenate([[0.0, 0.0], err[:-2]])
+    target = mid + c_1 * e1 + e2
+    np.testing.assert_allclose(cmd, target + err, atol=1e-9)
+    assert np.max(np.abs(cmd - target)) <= 0.5 * q * (1 + 1e-9)
+    ph = np.exp(-1j * w_m * np.arange(n))
+    shaped = abs(np.sum((cmd - mid) * ph))
+    plain_err = R["amplifier"].u_min + q * np.round((mid - R["amplifier"].u_min) / q) - mid
+    plain = abs(np.sum(plain_err * ph))
+    assert shaped < 4.0 * q                 # |1 + c_1 + c_2| q / 2 at each end and rounding
+    assert plain > 10.0 * shaped
+
+
+def test_dac_shaping_takes_the_modes_ringing_out_of_set_3s_slow_rows():
+    """Set 3 (d_p 10 µm/V: one DAC code is 0.044 µm) realistic 0.1 Hz sine: without (4q)
+    most of the error's power sits at the 1 kHz mode (the DAC's one-code steps ringing it)
+    and its max |e| is above the feedforward-pi's; with it the mode's band loses most of
+    its power and the max |e| falls below half the feedforward-pi's."""
+    from piezoloop import benchmark_suite as bs
+
+    case = bs.references()[0]
+    g = digital.NOTCH_GAINS_BY_SET[3]
+
+    def run(controller, **kw):
+        r = bs.run_one(controller, case, "realistic", 3, **kw)
+        m = np.asarray(r.t) >= bs.METRICS_FROM_S
+        e = (np.asarray(r.y) - np.asarray(r.y_d))[m]
+        P = np.abs(np.fft.rfft(e)) ** 2
+        f = np.fft.rfftfreq(e.size, 1e-4)
+        return np.max(np.abs(e)), P[(f > 700) & (f < 1500)].sum() / P.sum()
+
+    off, band_off = run("corrected-notch", gains=g._replace(dac_shaping=0.0))
+    on, band_on = run("corrected-notch", gains=g._replace(dac_shaping=1.0))
+    ff, _ = run("feedforward-pi")
+    assert band_off > 0.5 and band_on < 0.5 * band_off
+    assert off > ff and on < 0.5 * ff
+
+
+def test_dac_shaping_is_an_option_of_corrected_notch_only_and_exports():
+    """Refused on another law and off {0, 1}; the realistic loop with it equals
+    tests/reference.py's step and the exported C replays it, with faults, bit for bit; the
+    rule's linear loop (no DAC in it) does not see it."""
+    with pytest.raises(pl.PiezoloopError, match="dac_shaping"):
+        pl.Controller("corrected", dac_shaping=1.0)
+    with pytest.raises(pl.PiezoloopError, match="dac_shaping"):
+        pl.Controller("corrected-notch", notch_hz=1000.0, dac_shaping=0.5)
+    g = digital.NOTCH_GAINS_BY_SET[3]._replace(dac_shaping=1.0)
+    _assert_loop_and_export_replay(3, g)
+    R = digital.REALISTIC
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")
+        ms = [analysis.loop(pl.TABLE_I[3], gg, 1e-4, 1, R["modes"], creep=R["creep"],
+                            controller="corrected-notch").peak_sensitivity
+              for gg in (g, g._replace(dac_shaping=0.0))]
+    assert ms[0] == ms[1]
