@@ -69,7 +69,7 @@ NOTCH_GAINS_BY_SET = {
     2: Gains(kappa_1=2000.0, kappa_I=1000000.0, lambda_=80.0, theta=300.0,
              internal_model_rate=0.0, dob_hz=10.0, observer_mid_y=1.0),
     3: Gains(kappa_1=3000.0, kappa_I=2250000.0, lambda_=600.0, theta=100.0,
-             internal_model_rate=20.0, dob_hz=100.0, observer_mid_y=1.0),
+             internal_model_rate=20.0, dob_hz=100.0, observer_mid_y=1.0, dac_shaping=1.0),
 }
 """``corrected-notch`` gains of the benchmark for each Table I set (the baselines are tuned
 per set too), with the internal model of the reference's lines (3i), by the baselines'
@@ -106,7 +106,11 @@ Every set holds the observer's measurement at the sample's mean (``observer_mid_
 (1y), docs/digital.md section 16: it removes a half-sample lag of the observer's
 discretisation, so it is on for all three alike): the rule passes it (set 1 95.9 Hz, Ms
 1.29 / 1.33; set 2 21.2 Hz, 1.06 / 1.35; set 3 111.2 Hz, 1.27 / 1.35) and ``notch_design``
-from these gains with it finds no faster neighbour on any set."""
+from these gains with it finds no faster neighbour on any set. Set 3 requantises its command
+with the DAC's error fed back (``dac_shaping``, step (4q), docs/digital.md section 18): there
+one DAC code is 0.044 µm of position (d_p 10 µm/V) and its one-code steps ringing the 1 kHz
+mode were 75-87 % of the slow rows' error; the rule's linear loop has no DAC and does not see
+it (Ms the same), so the gains stay the rule's."""
 """Default gains of the digital law (``sample_time > 0``); derivation in docs/digital.md.
 
 The continuous-time mode keeps the paper's gains (:class:`~piezoloop.Gains`)."""

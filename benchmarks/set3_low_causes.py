@@ -1,0 +1,192 @@
+"""Why set 3's realistic low-frequency rows are 5-8x set 1's, and what (4q) does (docs/digital.md
+section 18).
+
+    python benchmarks/set3_low_causes.py [--part shares|where|loop|shaping|all]
+
+``shares``: corrected-notch and feedforward-pi on sets 3 and 1, realistic 0.1 Hz sine, 1 Hz
+triangle, 0.1-20 Hz multi-sine, max |e| and RMS (µm) with one element of the realistic
+condition removed at a time (the sensor's noise, the ADC's or the DAC's quantisation, the
+creep, the modes), both converters' and the noise together, and the ideal condition (the
+exact-model floor: the hysteresis model's own error at the reversals).
+``where``: the error's power by band, where in the reference's period its max sits, the
+DAC's code in µm of position (the model's slope times q), the DAC's level changes a second,
+the observer's h_hat - h.
+``loop``: |S(j w)| of both loops at 0.1-1 Hz (``benchmark_suite.predicted_loop``, the
+realistic linear elements with creep) and the feedforward-pi without its integral (its
+|S| and its rows).
+``shaping``: the rows with (4q) ``Gains.dac_shaping`` off and on (zeros of the DAC error's
+spectrum at the first mode, at 1 and 3 kHz, and at DC), every other field the suite's.
+"""
+
+import argparse
+import dataclasses
+import math
+import os
+import time
+import warnings
+
+import numpy as np
+
+from piezoloop import TABLE_I, benchmark_suite as bs, digital
+from piezoloop.digital import Amplifier, Sensor
+
+R = digital.REALISTIC
+REFS = bs.references()
+ROWS = (0, 4, 5)                       # sine 0.1 Hz, triangle 1 Hz, multi-sine 0.1-20 Hz
+CONTROLLERS = ("corrected-notch", "feedforward-pi")
+BANDS_HZ = ((0, 2), (2, 50), (50, 300), (300, 700), (700, 1500), (1500, 5000))
+
+
+def _quiet_sensor():
+    S = R["sensor"]
+    return Sensor(noise_um=0.0, bits=S.bits, range_um=S.range_um, seed=S.seed)
+
+
+def _plain_amplifier():
+    A = R["amplifier"]
+    return Amplifier(u_min=A.u_min, u_max=A.u_max, slew_V_per_ms=A.slew_V_per_ms, bits=None)
+
+
+def ablations():
+    S = R["sensor"]
+    return {
+        "realistic": {},
+        "no noise": dict(sensor=_quiet_sensor()),
+        "no ADC quantisation": dict(sensor=Sensor(noise_um=S.noise_um, bits=None,
+                                                  range_um=S.range_um, seed=S.seed)),
+        "no DAC quantisation": dict(amplifier=_plain_amplifier()),
+        "no creep": dict(creep=()),
+        "no modes": dict(modes=()),
+        "no noise, no DAC": dict(sensor=_quiet_sensor(), amplifier=_plain_amplifier()),
+    }
+
+
+def window(r):
+    t = np.asarray(r.t)
+    m = t >= bs.METRICS_FROM_S
+    return t[m], (np.asarray(r.y) - np.asarray(r.y_d))[m], m
+
+
+def err(r):
+    _, e, _ = window(r)
+    return np.max(np.abs(e)), math.sqrt(np.mean(e ** 2))
+
+
+def shares():
+    print("max |e| / RMS (µm): " + ", ".join(REFS[k].name for k in ROWS))
+    for s in (3, 1):
+        g = digital.NOTCH_GAINS_BY_SET[s]
+        runs = [("corrected-notch, (4q) off", "corrected-notch", dict(gains=g._replace(
+            dac_shaping=0.0)))]
+        if g.dac_shaping:
+            runs.append(("corrected-notch (4q)", "corrected-notch", {}))
+        runs.append(("feedforward-pi", "feedforward-pi", {}))
+        for label, c, kw in runs:
+            for name, extra in ablations().items():
+                cells = [f"{e:.4f} / {q:.4f}" for e, q in
+                         (err(bs.run_one(c, REFS[k], "realistic", s, **kw, **extra))
+                          for k in ROWS)]
+                print(f"  set {s} {label:26s} {name:20s} " + " | ".join(cells), flush=True)
+            cells = [f"{err(bs.run_one(c, REFS[k], 'ideal', s, **kw))[0]:.2g}" for k in ROWS]
+            print(f"  set {s} {label:26s} {'ideal condition':20s} " + " | ".join(cells))
+
+
+def where():
+    q = R["amplifier"].quantum_V
+    for s in (3, 1):
+        m_ = TABLE_I[s]
+        b_lo, b_hi = m_.d_p - m_.A_bw - abs(m_.B_bw) * 60, m_.d_p - m_.A_bw + abs(m_.B_bw) * 60
+        print(f"set {s}: DAC code {q * 1e3:.3f} mV = {q * (m_.d_p - m_.A_bw):.4f} µm at the "
+              f"slope about h = 0 (d_p - A_bw {m_.d_p - m_.A_bw:.3f} µm/V)")
+        for c in CONTROLLERS:
+            for k in ROWS:
+                r = bs.run_one(c, REFS[k], "realistic", s)
+                t, e, m = window(r)
+                n = e.size
+                P = np.abs(np.fft.rfft(e)) ** 2
+                f = np.fft.rfftfreq(n, R["sample_time"])
+                band = " ".join(f"{lo}-{hi} Hz {100 * P[(f >= lo) & (f < hi)].sum() / P.sum():.0f}%"
+                                for lo, hi in BANDS_HZ)
+                i = int(np.argmax(np.abs(e)))
+                u = np.asarray(r.u)[m]
+                y_d = np.asarray(r.y_d)[m]
+                period = 1.0 / REFS[k].frequency_hz if REFS[k].frequency_hz > 0 else math.nan
+                phase = (t[i] % period) / period if period == period else math.nan
+                changes = np.count_nonzero(np.diff(u)) / (n * R["sample_time"])
+                dh = (np.asarray(r.h_hat) - np.asarray(r.h))[m]
+                print(f"  {c:16s} {REFS[k].name:22s} max {abs(e[i]):.4f} at t {t[i]:.4f} s "
+                      f"(phase {phase:.3f} of the period), y_d {y_d[i]:.2f} µm; level changes "
+                      f"{changes:.0f}/s; h_hat - h rms {math.sqrt(np.mean(dh ** 2)):.3f} µm, "
+                      f"max {np.max(np.abs(dh)):.3f}", flush=True)
+                print(f"      power: {band}")
+
+
+def loop():
+    from piezoloop import baselines
+
+    f_grid = (0.1, 0.2, 0.5, 1.0)
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")
+        loops = {c: bs.predicted_loop(c, 3) for c in CONTROLLERS}
+        tu = bs.baseline_tuning("feedforward-pi", 3)
+        no_i = dataclasses.replace(tu, ki=0.0)
+        loops["feedforward-pi, ki = 0"] = baselines.loop_analysis(
+            no_i, TABLE_I[3], modes=R["modes"], creep=R["creep"]).L
+    print(f"set 3 |S(j w)| at {', '.join(f'{f:g}' for f in f_grid)} Hz "
+          f"(feedforward-pi: kp {tu.kp:.3g}, ki {tu.ki:.4g} 1/s)")
+    for name, L in loops.items():
+        cells = []
+        for f in f_grid:
+            z = np.exp(1j * 2.0 * math.pi * f * R["sample_time"])
+            Lz = complex(np.asarray(L(z)).ravel()[0])
+            cells.append(f"{abs(1.0 / (1.0 + Lz)):.3g}")
+        print(f"  {name:24s} " + "  ".join(cells))
+    cells = []
+    for k in ROWS:
+        cells.append("%.4f / %.4f" % err(bs.run_one("feedforward-pi", REFS[k], "realistic", 3,
+                                                     tuning=no_i)))
+    print("  feedforward-pi, ki = 0, rows max / RMS: " + " | ".join(cells))
+
+
+def shaping():
+    g = digital.NOTCH_GAINS_BY_SET[3]
+    Ts, f_m = R["sample_time"], R["modes"][0][0]
+    print("corrected-notch, max |e| / RMS (µm), realistic: " + ", ".join(
+        REFS[k].name for k in ROWS) + "; the mode's band 700-1500 Hz share of the 0.1 Hz row")
+    for s in (3, 1):
+        g = digital.NOTCH_GAINS_BY_SET[s]
+        for name, on in (("off", 0.0), ("(4q): zeros at the first mode", 1.0)):
+            cells, share = [], ""
+            for k in ROWS:
+                r = bs.run_one("corrected-notch", REFS[k], "realistic", s,
+                               gains=g._replace(dac_shaping=on))
+                cells.append("%.4f / %.4f" % err(r))
+                if k == 0:
+                    _, e, _ = window(r)
+                    P = np.abs(np.fft.rfft(e)) ** 2
+                    f = np.fft.rfftfreq(e.size, Ts)
+                    share = f"{100 * P[(f >= 700) & (f < 1500)].sum() / P.sum():.0f}%"
+            print(f"  set {s} {name:34s} " + " | ".join(cells) + f"; mode band {share}",
+                  flush=True)
+    ff = [err(bs.run_one("feedforward-pi", REFS[k], "realistic", 3)) for k in ROWS]
+    print("  set 3 feedforward-pi                      " + " | ".join(
+        "%.4f / %.4f" % x for x in ff))
+    print(f"  |NTF| of (4q) at 0 / 1 / 3 / 5 kHz: " + " / ".join(
+        f"{abs(1 - 2 * math.cos(2 * math.pi * f_m * Ts) * z + z * z):.3f}"
+        for z in (np.exp(-2j * math.pi * f * Ts) for f in (0.0, 1000.0, 3000.0, 5000.0))))
+
+
+def main(argv=None):
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--part", default="all", choices=("shares", "where", "loop", "shaping",
+                                                      "all"))
+    a = ap.parse_args(argv)
+    print(f"load {os.getloadavg()[0]:.2f}")
+    t0 = time.perf_counter()
+    for part in (("shares", "where", "loop", "shaping") if a.part == "all" else (a.part,)):
+        globals()[part]()
+    print(f"{time.perf_counter() - t0:.1f} s")
+
+
+if __name__ == "__main__":
+    main()
