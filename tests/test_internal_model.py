@@ -30,10 +30,15 @@ def test_the_lines_are_the_references_own_above_the_lowest():
     ms = MultiSine((30.0, 8.0, 4.0, 2.0, 1.0), (0.1, 2.0, 5.0, 10.0, 50.0), (0.0,) * 5)
     assert _hz(lines(pack(ms))) == pytest.approx([5.0, 10.0], rel=1e-12)
     assert lines(pack(Sine(60.0, 1.0))) == ()          # fundamental below 5 Hz: none
-    # a triangle's (or a given) fundamental below 5 Hz: its first three odd harmonics from 5 Hz
-    assert _hz(lines(pack(Triangle(60.0, 1.0)))) == pytest.approx([5.0, 7.0, 9.0], rel=1e-12)
-    assert _hz(lines(pack(Triangle(60.0, 2.0)))) == pytest.approx([6.0, 10.0, 14.0], rel=1e-12)
-    assert _hz(lines(pack(Sine(60.0, 1.0)), f0_hz=1.0)) == pytest.approx([5.0, 7.0, 9.0],
+    # a triangle's (or a given) fundamental in [1, 5) Hz: its first four odd harmonics from
+    # itself (up to 20 Hz); below 1 Hz its first three odd harmonics from 5 Hz
+    assert _hz(lines(pack(Triangle(60.0, 1.0)))) == pytest.approx([1.0, 3.0, 5.0, 7.0],
+                                                                   rel=1e-12)
+    assert _hz(lines(pack(Triangle(60.0, 2.0)))) == pytest.approx([2.0, 6.0, 10.0, 14.0],
+                                                                   rel=1e-12)
+    assert _hz(lines(pack(Triangle(60.0, 4.0)))) == pytest.approx([4.0, 12.0, 20.0], rel=1e-12)
+    assert _hz(lines(pack(Triangle(60.0, 0.5)))) == pytest.approx([5.5, 6.5, 7.5], rel=1e-12)
+    assert _hz(lines(pack(Sine(60.0, 1.0)), f0_hz=1.0)) == pytest.approx([1.0, 3.0, 5.0, 7.0],
                                                                           rel=1e-12)
     assert _hz(lines(pack(Sine(20.0, 50.0)))) == pytest.approx([50.0], rel=1e-12)  # alone
     assert lines(pack(Triangle(64.0, 100.0))) == ()    # above the highest fundamental

@@ -540,14 +540,29 @@ harmonics 5.0-5.7 Hz the realistic max error grew from 7.5 to 8.6 nm at g = 10 1
 
 
 INTERNAL_MODEL_LOW_ODD = 3
-"""A fundamental below :data:`INTERNAL_MODEL_MIN_HZ` given as ``internal_model_hz``, or a
-triangle's (a periodic piecewise polynomial's), gives its first three odd harmonics from
-:data:`INTERNAL_MODEL_MIN_HZ` on (a 1 Hz triangle: 5, 7, 9 Hz); a sine's gives none. The
+"""A fundamental below :data:`INTERNAL_MODEL_ODD_FROM_HZ` given as ``internal_model_hz``, or
+a triangle's (a periodic piecewise polynomial's), gives its first three odd harmonics from
+:data:`INTERNAL_MODEL_MIN_HZ` on (a 0.5 Hz triangle: 5.5, 6.5, 7.5 Hz); a sine's gives none.
+(Until docs/digital.md section 18 this held from 1 Hz too: a 1 Hz triangle had 5, 7, 9 Hz.) The
 triangle and the hysteresis loop are half-wave symmetric (their even harmonics vanish), so
 the odd ones are the error's, 2 f0 apart. Three by the rule (``tuning.notch_rule``, set 1
 with g = 5: Ms 1.340 at the highest corner slope; five lines, 5-13 Hz: 1.356, over):
 the 1 Hz triangle on set 3's corners 0.209 -> 0.104 µm, set 1's 0.994 -> 0.631 µm
 (docs/digital.md section 10)."""
+
+
+INTERNAL_MODEL_ODD_FROM_HZ = 1.0
+"""A triangle's (or a given) fundamental from this frequency up to
+:data:`INTERNAL_MODEL_MIN_HZ` gives its first :data:`INTERNAL_MODEL_FUNDAMENTAL_ODD` odd
+harmonics from the fundamental itself (a 1 Hz triangle: 1, 3, 5, 7 Hz), lines 2 f0 apart;
+below it, :data:`INTERNAL_MODEL_LOW_ODD` from :data:`INTERNAL_MODEL_MIN_HZ` on. On a ±20 %
+corner the 1 Hz triangle's error sits at its fundamental (set 3's worst corner: 0.130 of
+its 0.143 µm), which lines from 5 Hz left to the loop gain (docs/digital.md section 18)."""
+INTERNAL_MODEL_FUNDAMENTAL_ODD = 4
+"""Odd harmonics of a fundamental in [:data:`INTERNAL_MODEL_ODD_FROM_HZ`,
+:data:`INTERNAL_MODEL_MIN_HZ`): four by the rule (``tuning.notch_rule``, the 1 Hz line set:
+1, 3, 5, 7 Hz pass on sets 1 and 3, Ms 1.331 / 1.346 at r_hi; five, to 9 Hz, fail on set 1,
+1.398; docs/digital.md section 18)."""
 
 
 def internal_model_lines(ref, f0_hz=0.0, f_max_hz=None, f_min_hz=None):
@@ -557,8 +572,9 @@ def internal_model_lines(ref, f0_hz=0.0, f_max_hz=None, f_min_hz=None):
     (a triangle's) harmonics of its period; none for the others (steps). Lines outside
     ``[f_min_hz, f_max_hz]`` are left out, and a sine's fundamental below ``f_min_hz`` gives
     none (its harmonics would be closer than ``f_min_hz``); a given or a triangle's
-    fundamental below ``f_min_hz`` gives its first :data:`INTERNAL_MODEL_LOW_ODD` odd
-    harmonics from ``f_min_hz`` on; a fundamental above
+    fundamental below ``f_min_hz`` gives its first :data:`INTERNAL_MODEL_FUNDAMENTAL_ODD` odd
+    harmonics from itself if at least :data:`INTERNAL_MODEL_ODD_FROM_HZ`, else its first
+    :data:`INTERNAL_MODEL_LOW_ODD` from ``f_min_hz`` on; a fundamental above
     ``f_max_hz`` and up to :data:`INTERNAL_MODEL_FUNDAMENTAL_MAX_HZ` is the one line. Defaults:
     :data:`INTERNAL_MODEL_MAX_HZ`, :data:`INTERNAL_MODEL_MIN_HZ`."""
     f_max_hz = INTERNAL_MODEL_MAX_HZ if f_max_hz is None else f_max_hz
@@ -581,7 +597,11 @@ def internal_model_lines(ref, f0_hz=0.0, f_max_hz=None, f_min_hz=None):
     if not w0 >= w_min:
         if not (low_odd and w0 > 0.0):
             return ()
-        odd = [k * w0 for k in range(1, 10_000, 2) if k * w0 >= w_min][:INTERNAL_MODEL_LOW_ODD]
+        if f0_hz >= INTERNAL_MODEL_ODD_FROM_HZ * (1.0 - 1e-12):
+            odd = [k * w0 for k in range(1, 2 * INTERNAL_MODEL_FUNDAMENTAL_ODD, 2)]
+        else:
+            odd = [k * w0 for k in range(1, 10_000, 2)
+                   if k * w0 >= w_min][:INTERNAL_MODEL_LOW_ODD]
         return tuple(w for w in odd if w <= w_max)
     if w_max < w0 <= 2.0 * math.pi * INTERNAL_MODEL_FUNDAMENTAL_MAX_HZ:
         return (w0,)

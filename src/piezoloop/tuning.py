@@ -181,8 +181,9 @@ NOTCH_RULE_LINES_HZ = (5.0, 50.0, 1.0)
 """The internal model's line sets the rule checks ``corrected-notch`` with
 (``internal_model_hz``): the harmonics of 5 Hz (lines 5, 10, 15, 20 Hz, which hold every
 line set of the suite's references below 20 Hz but the 1 Hz triangles'), the one 50 Hz
-line of the 50 Hz sine, and a 1 Hz fundamental's odd harmonics 5, 7, 9 Hz (the 1 Hz
-triangles', ``digital.INTERNAL_MODEL_LOW_ODD``)."""
+line of the 50 Hz sine, and a 1 Hz fundamental's odd harmonics 1, 3, 5, 7 Hz (the 1 Hz
+triangles', ``digital.INTERNAL_MODEL_FUNDAMENTAL_ODD``; 5, 7, 9 Hz before docs/digital.md
+section 18)."""
 
 
 def notch_rule(model, gains, *, controller="corrected-notch", lines_hz=NOTCH_RULE_LINES_HZ,
