@@ -1,7 +1,7 @@
 """Why set 3's realistic low-frequency rows are 5-8x set 1's, and what (4q) does (docs/digital.md
 section 18).
 
-    python benchmarks/set3_low_causes.py [--part shares|where|loop|shaping|all]
+    python benchmarks/set3_low_causes.py [--part shares|where|loop|shaping|corners|lines|all]
 
 ``shares``: corrected-notch and feedforward-pi on sets 3 and 1, realistic 0.1 Hz sine, 1 Hz
 triangle, 0.1-20 Hz multi-sine, max |e| and RMS (µm) with one element of the realistic
@@ -15,7 +15,13 @@ the observer's h_hat - h.
 realistic linear elements with creep) and the feedforward-pi without its integral (its
 |S| and its rows).
 ``shaping``: the rows with (4q) ``Gains.dac_shaping`` off and on (zeros of the DAC error's
-spectrum at the first mode, at 1 and 3 kHz, and at DC), every other field the suite's.
+spectrum at the first mode), every other field the suite's.
+``corners``: set 3's 1 Hz triangle on the 32 ±20 % corners: the worst corner of
+corrected-notch and feedforward-pi, where in the period, the error's lines at the odd
+harmonics 1-19 Hz; the worst corner again with one knob of the suite's gains moved.
+``lines``: the internal model's lines of a 1 Hz triangle (``digital.internal_model_lines``
+replaced in this process by each candidate): the rule's verdict on sets 1 and 3's suite
+gains (``tuning.notch_rule``, its 1 Hz line set the same lines) and the 1 Hz triangles' rows.
 """
 
 import argparse
@@ -176,14 +182,127 @@ def shaping():
         for z in (np.exp(-2j * math.pi * f * Ts) for f in (0.0, 1000.0, 3000.0, 5000.0))))
 
 
+def corners(set_no=3, k=4, variants=True):
+    plants = digital.corner_plants(TABLE_I[set_no])
+    g = digital.NOTCH_GAINS_BY_SET[set_no]
+
+    def worst(c, **kw):
+        runs = []
+        for j, p in enumerate(plants):
+            t, e, _ = window(bs.run_one(c, REFS[k], "corners", set_no, params=p, **kw))
+            runs.append((np.max(np.abs(e)), j, t, e))
+        e_max, j, t, e = max(runs, key=lambda x: x[0])
+        E = 2.0 * np.abs(np.fft.rfft(e)) / e.size
+        f = np.fft.rfftfreq(e.size, R["sample_time"])
+        lines = " ".join(f"{h}: {E[np.argmin(np.abs(f - h))]:.4f}" for h in range(1, 20, 2))
+        i = int(np.argmax(np.abs(e)))
+        signs = format(j, f"0{len(digital.CORNER_FIELDS)}b").replace("0", "-").replace("1", "+")
+        return (f"worst corner {j} ({' '.join(digital.CORNER_FIELDS)} {signs}) {e_max:.4f} µm "
+                f"at phase {t[i] % 1.0:.3f}, median {np.median([x[0] for x in runs]):.4f}; "
+                f"lines (Hz: µm) {lines}")
+
+    print(f"set {set_no} corners, {REFS[k].name}")
+    library = digital.internal_model_lines
+    digital.internal_model_lines = _lines_before(library)
+    try:
+        print(f"  corrected-notch, lines 5, 7, 9 Hz (before) {worst('corrected-notch')}",
+              flush=True)
+        for name, gg in (("g 0", g._replace(internal_model_rate=0.0)),
+                         ("theta 300", g._replace(theta=300.0))):
+            print(f"  corrected-notch, lines 5, 7, 9 Hz, {name:9s} "
+                  f"{worst('corrected-notch', gains=gg)}", flush=True)
+    finally:
+        digital.internal_model_lines = library
+    for c in CONTROLLERS:
+        print(f"  {c:16s} {worst(c)}", flush=True)
+    if not variants:
+        return
+    for name, gg in (("g 10", g._replace(internal_model_rate=10.0)),
+                     ("g 0", g._replace(internal_model_rate=0.0)),
+                     ("dob_hz 60", g._replace(dob_hz=60.0)),
+                     ("theta 300", g._replace(theta=300.0))):
+        print(f"  corrected-notch, {name:10s} {worst('corrected-notch', gains=gg)}", flush=True)
+
+
+def _lines_before(library):
+    """The lines before section 18: a 1-5 Hz fundamental's odd harmonics from 5 Hz."""
+    def fn(ref, f0_hz=0.0, f_max_hz=None, f_min_hz=None):
+        saved = digital.INTERNAL_MODEL_ODD_FROM_HZ
+        digital.INTERNAL_MODEL_ODD_FROM_HZ = math.inf
+        try:
+            return library(ref, f0_hz, f_max_hz, f_min_hz)
+        finally:
+            digital.INTERNAL_MODEL_ODD_FROM_HZ = saved
+    return fn
+
+
+def _triangle_lines(n, step):
+    """``digital.internal_model_lines`` with a 1-5 Hz fundamental's lines ``k f0``, k = 1,
+    1 + step, ... (n of them); the others as the library's."""
+    from piezoloop import _digital_kernels as DK
+    library = digital.internal_model_lines
+
+    def lines(ref, f0_hz=0.0, f_max_hz=None, f_min_hz=None):
+        f0 = f0_hz
+        if f0 <= 0.0 and ref[0] == DK.SIG_PPOLY and ref[1] > 0.0:
+            f0 = 1.0 / float(ref[1])
+        if 1.0 <= f0 < digital.INTERNAL_MODEL_MIN_HZ and (f0_hz > 0.0 or ref[0] == DK.SIG_PPOLY):
+            w0 = 2.0 * math.pi * f0
+            return tuple(k * w0 for k in range(1, 100, step))[:n]
+        return library(ref, f0_hz, f_max_hz, f_min_hz)
+    return lines
+
+
+def lines():
+    from piezoloop import tuning
+
+    library = digital.internal_model_lines
+    candidates = (("5, 7, 9 (before)", None), ("3, 5, 7", "357"), ("1, 3, 5", (3, 2)),
+                  ("1, 3, 5, 7 (the library's)", library), ("1, 3, ..., 9", (5, 2)),
+                  ("1, 2, ..., 5", (5, 1)), ("1, 2, ..., 8", (8, 1)))
+    print("1 Hz triangle's lines: rule on the suite's gains (crossover, Ms nominal / r_hi) and "
+          "max |e| (µm) corners / realistic, triangle 1 Hz | triangle 1 Hz 80 %")
+    for name, how in candidates:
+        if how is None:
+            fn = _lines_before(library)
+        elif how == "357":
+            base = _triangle_lines(4, 2)
+
+            def fn(ref, f0_hz=0.0, f_max_hz=None, f_min_hz=None, base=base):
+                out = base(ref, f0_hz, f_max_hz, f_min_hz)
+                return out[1:] if len(out) == 4 and abs(out[0] - 2 * math.pi) < 1e-9 else out
+        elif how is library:
+            fn = library
+        else:
+            fn = _triangle_lines(*how)
+        digital.internal_model_lines = fn
+        try:
+            got = [round(w / (2 * math.pi), 2) for w in fn(digital._signal_pack(REFS[4].signal))]
+            print(f"  {name} -> {got}")
+            for s in (1, 3):
+                with warnings.catch_warnings():
+                    warnings.simplefilter("ignore")
+                    v = tuning.notch_rule(TABLE_I[s], digital.NOTCH_GAINS_BY_SET[s])
+                cells = []
+                for k in (4, 7):
+                    a = bs.run_task(("corrected-notch", k, "corners", s))["max_abs_error_um"]
+                    b = bs.run_task(("corrected-notch", k, "realistic", s))["max_abs_error_um"]
+                    cells.append(f"{a:.4f} / {b:.4f}")
+                print(f"    set {s}: {v['crossover_low_hz']:.2f} Hz, Ms {v['ms_nominal']:.4f} / "
+                      f"{v['ms_high']:.4f} {'passes' if v['passed'] else 'fails'}; "
+                      + " | ".join(cells), flush=True)
+        finally:
+            digital.internal_model_lines = library
+
+
 def main(argv=None):
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    ap.add_argument("--part", default="all", choices=("shares", "where", "loop", "shaping",
-                                                      "all"))
+    parts = ("shares", "where", "loop", "shaping", "corners", "lines")
+    ap.add_argument("--part", default="all", choices=parts + ("all",))
     a = ap.parse_args(argv)
     print(f"load {os.getloadavg()[0]:.2f}")
     t0 = time.perf_counter()
-    for part in (("shares", "where", "loop", "shaping") if a.part == "all" else (a.part,)):
+    for part in (parts if a.part == "all" else (a.part,)):
         globals()[part]()
     print(f"{time.perf_counter() - t0:.1f} s")
 
