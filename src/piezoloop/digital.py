@@ -69,7 +69,7 @@ NOTCH_GAINS_BY_SET = {
     2: Gains(kappa_1=2000.0, kappa_I=1000000.0, lambda_=80.0, theta=300.0,
              internal_model_rate=0.0, dob_hz=10.0, observer_mid_y=1.0),
     3: Gains(kappa_1=3000.0, kappa_I=2250000.0, lambda_=600.0, theta=100.0,
-             internal_model_rate=20.0, dob_hz=100.0, observer_mid_y=1.0),
+             internal_model_rate=20.0, dob_hz=100.0, observer_mid_y=1.0, dac_shaping=1.0),
 }
 """``corrected-notch`` gains of the benchmark for each Table I set (the baselines are tuned
 per set too), with the internal model of the reference's lines (3i), by the baselines'
@@ -106,7 +106,11 @@ Every set holds the observer's measurement at the sample's mean (``observer_mid_
 (1y), docs/digital.md section 16: it removes a half-sample lag of the observer's
 discretisation, so it is on for all three alike): the rule passes it (set 1 95.9 Hz, Ms
 1.29 / 1.33; set 2 21.2 Hz, 1.06 / 1.35; set 3 111.2 Hz, 1.27 / 1.35) and ``notch_design``
-from these gains with it finds no faster neighbour on any set."""
+from these gains with it finds no faster neighbour on any set. Set 3 requantises its command
+with the DAC's error fed back (``dac_shaping``, step (4q), docs/digital.md section 18): there
+one DAC code is 0.044 µm of position (d_p 10 µm/V) and its one-code steps ringing the 1 kHz
+mode were 75-87 % of the slow rows' error; the rule's linear loop has no DAC and does not see
+it (Ms the same), so the gains stay the rule's."""
 """Default gains of the digital law (``sample_time > 0``); derivation in docs/digital.md.
 
 The continuous-time mode keeps the paper's gains (:class:`~piezoloop.Gains`)."""
@@ -536,14 +540,29 @@ harmonics 5.0-5.7 Hz the realistic max error grew from 7.5 to 8.6 nm at g = 10 1
 
 
 INTERNAL_MODEL_LOW_ODD = 3
-"""A fundamental below :data:`INTERNAL_MODEL_MIN_HZ` given as ``internal_model_hz``, or a
-triangle's (a periodic piecewise polynomial's), gives its first three odd harmonics from
-:data:`INTERNAL_MODEL_MIN_HZ` on (a 1 Hz triangle: 5, 7, 9 Hz); a sine's gives none. The
+"""A fundamental below :data:`INTERNAL_MODEL_ODD_FROM_HZ` given as ``internal_model_hz``, or
+a triangle's (a periodic piecewise polynomial's), gives its first three odd harmonics from
+:data:`INTERNAL_MODEL_MIN_HZ` on (a 0.5 Hz triangle: 5.5, 6.5, 7.5 Hz); a sine's gives none.
+(Until docs/digital.md section 18 this held from 1 Hz too: a 1 Hz triangle had 5, 7, 9 Hz.) The
 triangle and the hysteresis loop are half-wave symmetric (their even harmonics vanish), so
 the odd ones are the error's, 2 f0 apart. Three by the rule (``tuning.notch_rule``, set 1
 with g = 5: Ms 1.340 at the highest corner slope; five lines, 5-13 Hz: 1.356, over):
 the 1 Hz triangle on set 3's corners 0.209 -> 0.104 µm, set 1's 0.994 -> 0.631 µm
 (docs/digital.md section 10)."""
+
+
+INTERNAL_MODEL_ODD_FROM_HZ = 1.0
+"""A triangle's (or a given) fundamental from this frequency up to
+:data:`INTERNAL_MODEL_MIN_HZ` gives its first :data:`INTERNAL_MODEL_FUNDAMENTAL_ODD` odd
+harmonics from the fundamental itself (a 1 Hz triangle: 1, 3, 5, 7 Hz), lines 2 f0 apart;
+below it, :data:`INTERNAL_MODEL_LOW_ODD` from :data:`INTERNAL_MODEL_MIN_HZ` on. On a ±20 %
+corner the 1 Hz triangle's error sits at its fundamental (set 3's worst corner: 0.130 of
+its 0.143 µm), which lines from 5 Hz left to the loop gain (docs/digital.md section 18)."""
+INTERNAL_MODEL_FUNDAMENTAL_ODD = 4
+"""Odd harmonics of a fundamental in [:data:`INTERNAL_MODEL_ODD_FROM_HZ`,
+:data:`INTERNAL_MODEL_MIN_HZ`): four by the rule (``tuning.notch_rule``, the 1 Hz line set:
+1, 3, 5, 7 Hz pass on sets 1 and 3, Ms 1.331 / 1.346 at r_hi; five, to 9 Hz, fail on set 1,
+1.398; docs/digital.md section 18)."""
 
 
 def internal_model_lines(ref, f0_hz=0.0, f_max_hz=None, f_min_hz=None):
@@ -553,8 +572,9 @@ def internal_model_lines(ref, f0_hz=0.0, f_max_hz=None, f_min_hz=None):
     (a triangle's) harmonics of its period; none for the others (steps). Lines outside
     ``[f_min_hz, f_max_hz]`` are left out, and a sine's fundamental below ``f_min_hz`` gives
     none (its harmonics would be closer than ``f_min_hz``); a given or a triangle's
-    fundamental below ``f_min_hz`` gives its first :data:`INTERNAL_MODEL_LOW_ODD` odd
-    harmonics from ``f_min_hz`` on; a fundamental above
+    fundamental below ``f_min_hz`` gives its first :data:`INTERNAL_MODEL_FUNDAMENTAL_ODD` odd
+    harmonics from itself if at least :data:`INTERNAL_MODEL_ODD_FROM_HZ`, else its first
+    :data:`INTERNAL_MODEL_LOW_ODD` from ``f_min_hz`` on; a fundamental above
     ``f_max_hz`` and up to :data:`INTERNAL_MODEL_FUNDAMENTAL_MAX_HZ` is the one line. Defaults:
     :data:`INTERNAL_MODEL_MAX_HZ`, :data:`INTERNAL_MODEL_MIN_HZ`."""
     f_max_hz = INTERNAL_MODEL_MAX_HZ if f_max_hz is None else f_max_hz
@@ -577,7 +597,11 @@ def internal_model_lines(ref, f0_hz=0.0, f_max_hz=None, f_min_hz=None):
     if not w0 >= w_min:
         if not (low_odd and w0 > 0.0):
             return ()
-        odd = [k * w0 for k in range(1, 10_000, 2) if k * w0 >= w_min][:INTERNAL_MODEL_LOW_ODD]
+        if f0_hz >= INTERNAL_MODEL_ODD_FROM_HZ * (1.0 - 1e-12):
+            odd = [k * w0 for k in range(1, 2 * INTERNAL_MODEL_FUNDAMENTAL_ODD, 2)]
+        else:
+            odd = [k * w0 for k in range(1, 10_000, 2)
+                   if k * w0 >= w_min][:INTERNAL_MODEL_LOW_ODD]
         return tuple(w for w in odd if w <= w_max)
     if w_max < w0 <= 2.0 * math.pi * INTERNAL_MODEL_FUNDAMENTAL_MAX_HZ:
         return (w0,)
@@ -778,6 +802,11 @@ def controller_pack(model, gains, sample_time, delay_samples, amplifier, referen
         cp[DK.CP_NB0:DK.CP_NA2 + 1] = _notch(notch[0], notch[1], Ts)
         # (1y) the observer's measurement held at the sample's mean (section 16)
         cp[DK.CP_OBS_MID_Y] = g.observer_mid_y
+        if g.dac_shaping != 0.0 and amp.quantum_V > 0.0:
+            # (4q) the DAC's error fed back through NTF(z) = 1 - 2 cos(w_m Ts) z^-1 + z^-2,
+            #      zeros at the notched mode (section 18)
+            cp[DK.CP_NS_ON] = 1.0
+            cp[DK.CP_NS], cp[DK.CP_NS + 1] = -2.0 * math.cos(2.0 * math.pi * notch[0] * Ts), 1.0
     if g.dob_hz > 0.0:
         # (1d) the disturbance observer: its first-order filter at w_d, the model's
         #      one-sample inverse 1 / b_Ts, and B / kappa_I (v_d - w through xi's slot)
