@@ -176,6 +176,34 @@ def test_c_step_has_the_bits_of_every_variant_of_the_corrected_law(tmp_path, run
     np.testing.assert_array_equal(_bits(lib.steps(y_f, ua_f)), _bits(reference))
 
 
+NOTCH_VARIANTS = {
+    # the benchmark suite's gains of set 1 (benchmarks/export_c.py's corrected-notch:suite):
+    # the disturbance observer (1d) and the observer's mean measurement (1y)
+    "suite-gains-set-1": digital.NOTCH_GAINS_BY_SET[1],
+    "two-dof": {"two_dof": 1.0},                                        # (3f)
+    "internal-model": {"internal_model_rate": 20.0, "internal_model_hz": 10.0},   # (3i)
+}
+
+
+@pytest.mark.parametrize("flags", [STRICT_FLAGS, NATIVE_FLAGS], ids=["O2", "O3-native"])
+@pytest.mark.parametrize("variant", list(NOTCH_VARIANTS))
+def test_c_step_has_the_bits_of_every_option_of_the_notch_law(tmp_path, runs, variant, flags):
+    """corrected-notch's own options, the suite's gains among them, replayed (with faults)
+    on the notch run's sequence at both builds."""
+    y, u_applied, _, _ = runs("corrected-notch")
+    ctrl = _controller("corrected-notch", gains=NOTCH_VARIANTS[variant])
+    pack = ctrl.pack
+    active = {"suite-gains-set-1": pack[DK.CP_DOB_A] != 0.0 and pack[DK.CP_OBS_MID_Y] == 1.0,
+              "two-dof": pack[DK.CP_FF] == 1.0,
+              "internal-model": pack[DK.CP_IM_N] >= 1.0}
+    assert active[variant]                        # the option is in the replayed step
+    y_f, ua_f = _with_faults(y, u_applied)
+    reference = _python_commands(ctrl, y_f, ua_f)
+    export_c(ctrl, tmp_path)
+    lib = compile_c(tmp_path, flags)
+    np.testing.assert_array_equal(_bits(lib.steps(y_f, ua_f)), _bits(reference))
+
+
 def test_the_timed_blocks_replay_what_the_plain_loop_does(tmp_path, runs):
     """benchmarks/export_c.py times the replay in blocks: the same commands, bit for bit,
     as one loop over the sequence (and as Controller.step), a time for each block."""
