@@ -32,8 +32,9 @@ kernel of this version).
 
 ``--icount``: instead of timing, the instructions of one step (inclusive of libm; valgrind's
 callgrind over one replay of the sequence, ``benchmarks/c/replay_main.c``) for each build,
-with its ratio to the ``--against`` build where there is one: a figure the other
-engineers' load does not move.
+with its ratio to the ``--against`` build where there is one, and the mispredicted
+conditional branches of a step (callgrind's branch simulation, a model of a predictor, not
+this CPU's): figures the other engineers' load does not move.
 """
 
 import argparse
@@ -114,19 +115,24 @@ REPLAY_MAIN = os.path.join(os.path.dirname(os.path.abspath(__file__)), "c", "rep
 
 
 def instructions_per_step(directory, flags, y, ua, work):
-    """Instructions of piezoloop_controller_step per call (callgrind, inclusive)."""
+    """(instructions, mispredicted conditional branches) of piezoloop_controller_step per
+    call (callgrind with its branch simulation, inclusive of libm)."""
     data = os.path.join(work, "yu.bin")
     np.stack([y, ua], axis=1).astype(np.float64).tofile(data)
     exe = os.path.join(work, "replay")
     subprocess.run(["cc", *flags, "-g", f"-I{directory}", "-o", exe, REPLAY_MAIN,
                     os.path.join(directory, codegen.SOURCE), "-lm"], check=True)
     out = os.path.join(work, "callgrind.out")
-    subprocess.run(["valgrind", "--tool=callgrind", f"--callgrind-out-file={out}", exe, data],
-                   check=True, capture_output=True)
+    subprocess.run(["valgrind", "--tool=callgrind", "--branch-sim=yes",
+                    f"--callgrind-out-file={out}", exe, data], check=True, capture_output=True)
     text = subprocess.run(["callgrind_annotate", "--inclusive=yes", out], check=True,
                           capture_output=True, text=True).stdout
-    m = re.search(r"^\s*([\d,]+)\s.*:piezoloop_controller_step\b", text, re.M)
-    return int(m.group(1).replace(",", "")) / y.size
+    events = re.search(r"^Events shown:\s+(.*)$", text, re.M).group(1).split()
+    line = re.search(r"^(.*):piezoloop_controller_step\b", text, re.M).group(1)
+    counts = dict(zip(events, (int(v.replace(",", "")) for v in
+                               re.findall(r"([\d,]+)(?:\s+\([\s\d.]+%\))?", line)
+                               if v.strip(","))))
+    return counts["Ir"] / y.size, counts["Bcm"] / y.size
 
 
 def _label(directory):
@@ -136,7 +142,8 @@ def _label(directory):
 
 
 def icount(args):
-    print(f"{'kind':<20} {'build':<26} {'instr/step':>10} {'vs against':>10}")
+    print(f"{'kind':<20} {'build':<26} {'instr/step':>10} {'vs against':>10} "
+          f"{'mispredicted/step':>17}")
     for kind in args.kinds.split(","):
         y, ua = sequence(kind)
         with tempfile.TemporaryDirectory() as tmp:
@@ -158,9 +165,10 @@ def icount(args):
                 os.makedirs(work)
                 counts[row] = instructions_per_step(directory, flags, y, ua, work)
             for row, _, _, against in builds:
+                ir, bcm = counts[row]
                 ref = counts.get(against)
-                r = f"{counts[row] / ref:10.2f}" if ref else f"{'-':>10}"
-                print(f"{kind:<20} {row:<26} {counts[row]:10.1f} {r}", flush=True)
+                r = f"{ir / ref[0]:10.2f}" if ref else f"{'-':>10}"
+                print(f"{kind:<20} {row:<26} {ir:10.1f} {r} {bcm:17.3f}", flush=True)
     return 0
 
 
