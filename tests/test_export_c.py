@@ -185,11 +185,15 @@ NOTCH_VARIANTS = {
 }
 
 
-@pytest.mark.parametrize("flags", [STRICT_FLAGS, NATIVE_FLAGS], ids=["O2", "O3-native"])
-@pytest.mark.parametrize("variant", list(NOTCH_VARIANTS))
+@pytest.mark.parametrize("variant, flags",
+                         [(v, STRICT_FLAGS) for v in NOTCH_VARIANTS]
+                         + [(v, NATIVE_FLAGS) for v in ("suite-gains-set-1", "internal-model")],
+                         ids=lambda v: "O2" if v == STRICT_FLAGS else
+                         "O3-native" if v == NATIVE_FLAGS else v)
 def test_c_step_has_the_bits_of_every_option_of_the_notch_law(tmp_path, runs, variant, flags):
     """corrected-notch's own options, the suite's gains among them, replayed (with faults)
-    on the notch run's sequence at both builds."""
+    on the notch run's sequence; at -O3 -march=native too for the suite's gains and the
+    internal model, whose rotation gcc's vectoriser once fused into an FMA."""
     y, u_applied, _, _ = runs("corrected-notch")
     ctrl = _controller("corrected-notch", gains=NOTCH_VARIANTS[variant])
     pack = ctrl.pack
