@@ -143,7 +143,7 @@ BASELINE_INITIAL = (("init_h_hat", BK.BS_H_FF, "compensator's h at reset, um"),
                     ("init_u", BK.BS_U, "voltage at reset, V"))
 
 DIGITAL_STRUCTURE = ("delay", "obs_command", "no_freeze", "law", "preview", "notch",
-                     "midpoint", "rot", "im_n", "ff", "obs_mid_y")
+                     "midpoint", "rot", "im_n", "ff")
 BASELINE_STRUCTURE = ("use_ff", "use_pi", "use_notch", "anti_windup", "delay", "lead", "rot",
                       "u_min", "u_max", "dac_q", "step_clamp")
 """The fields that are the kind's structure, not its numbers: the options it was built
@@ -159,10 +159,10 @@ compensator's step forms from them, which took a division off the feedforward-PI
 loop-carried chain and another off the shared divider (its step 50.9 against 56.8 ns for
 main's export, with the DAC model by a product). The digital law's stays in ``c->p``
 (compiled in, its steps were no faster: 55.5 against 55.0 ns for corrected-notch).
-``obs_mid_y`` (``Gains.observer_mid_y``, corrected-notch's observer measurement (1y), 0 or
-1) is a switch of the same kind: 4 instructions fewer a step of the suite's notch (557.5
--> 553.5, callgrind), its time unchanged within the machine's noise. The gains, the model
-and the reference stay in ``c->p``, changeable at run time."""
+``obs_mid_y`` (``Gains.observer_mid_y``, the notch's (1y) switch) stays there too: compiled
+in, it took 0.4-2 % of the instructions off every digital kind but the default notch's step
+was 2.4 ns slower in four runs of four (55.1 against 52.7 ns; code layout). The gains, the
+model and the reference stay in ``c->p``, changeable at run time."""
 
 _BLOCK = re.compile(r"/\*@BEGIN (\w+)@\*/\n(.*?)/\*@END \1@\*/\n", re.S)
 
