@@ -160,8 +160,11 @@ compiled in too: gcc folds the DAC model's constants (``1 / q``, the top code) t
 compensator's step forms from them, which took a division off the feedforward-PI's
 loop-carried chain and another off the shared divider (its step 50.9 against 56.8 ns for
 main's export, with the DAC model by a product). The digital law's stays in ``c->p``
-(compiled in, its steps were no faster: 55.5 against 55.0 ns for corrected-notch). The
-gains, the model and the reference stay in ``c->p``, changeable at run time."""
+(compiled in, its steps were no faster: 55.5 against 55.0 ns for corrected-notch).
+``obs_mid_y`` (``Gains.observer_mid_y``, the notch's (1y) switch) stays there too: compiled
+in, it took 0.4-2 % of the instructions off every digital kind but the default notch's step
+was 2.4 ns slower in four runs of four (55.1 against 52.7 ns; code layout). The gains, the
+model and the reference stay in ``c->p``, changeable at run time."""
 
 _BLOCK = re.compile(r"/\*@BEGIN (\w+)@\*/\n(.*?)/\*@END \1@\*/\n", re.S)
 
