@@ -9,7 +9,7 @@ import pytest
 
 import piezoloop as pl
 from piezoloop import analysis, digital, tuning
-from piezoloop.signals import Sine
+from piezoloop.signals import Sine, Steps
 
 REST = pl.InitialConditions(x=0.0, h=0.0, x_hat=0.0, h_hat=0.0, u=0.0)
 REF = Sine(40.0, 10.0)
@@ -419,7 +419,17 @@ def _assert_loop_and_export_replay(set_no, g):
     _assert_the_export_replays(g, r, set_no)
 
 
-def _assert_the_export_replays(g, r, set_no=1):
+def _realistic_ctrl(g, set_no=1, reference=None):
+    """corrected-notch with gains ``g`` on set ``set_no``'s realistic condition (``None``:
+    the default reference, as ``pl.simulate``'s)."""
+    R = digital.REALISTIC
+    return pl.Controller("corrected-notch", model=pl.TABLE_I[set_no],
+                         sample_time=R["sample_time"], amplifier=R["amplifier"],
+                         delay_samples=R["delay_samples"], notch_hz=R["modes"][0][0],
+                         notch_zeta=R["modes"][0][1], gains=g, reference=reference)
+
+
+def _assert_the_export_replays(g, r, set_no=1, reference=None):
     """The exported C step of corrected-notch with gains ``g`` (set ``set_no``, realistic)
     replays Controller.step bit for bit on the measurements of the run ``r``, with faults."""
     import shutil
@@ -428,11 +438,7 @@ def _assert_the_export_replays(g, r, set_no=1):
     if shutil.which("cc") is None and shutil.which("gcc") is None:
         pytest.skip("no C compiler")
     from piezoloop.codegen import compile_c, export_c
-    R = digital.REALISTIC
-    ctrl = pl.Controller("corrected-notch", model=pl.TABLE_I[set_no],
-                         sample_time=R["sample_time"], amplifier=R["amplifier"],
-                         delay_samples=R["delay_samples"], notch_hz=R["modes"][0][0],
-                         notch_zeta=R["modes"][0][1], gains=g)
+    ctrl = _realistic_ctrl(g, set_no, reference)
     y = r.y_meas.copy()
     ua = np.concatenate([[0.0], r.u[:-1]])
     y[100:103] = math.nan
@@ -540,6 +546,8 @@ def test_two_dof_is_an_option_of_corrected_notch_only_and_exports():
     r = pl.simulate(set=1, controller="corrected-notch", t_end=0.1, metrics_from=0.05,
                     gains=g, **digital.REALISTIC)
     _assert_the_export_replays(g, r)
+
+
 def test_the_dither_rule_puts_the_band_where_a_corner_slope_reaches_zero():
     # docs/digital.md section 16: b_warn is the model's smaller branch slope at the |h|
     # where the smallest slope over the ±20 % box reaches zero; checked here against the
@@ -629,3 +637,102 @@ def test_the_mean_measurement_is_an_option_of_corrected_notch_only():
     with pytest.raises(pl.PiezoloopError, match="0 or 1"):
         pl.simulate(set=2, controller="corrected-notch", t_end=0.01, notch_hz=1000.0,
                     sample_time=1e-4, gains=digital.NOTCH_GAINS._replace(observer_mid_y=0.5))
+
+
+# --- (3g) the feasible-reference governor, (4h) the hold after the slew clamp ------------
+# (docs/digital.md section 19)
+
+def _model_slope(m, h, s, b_min):
+    return max(m.d_p - m.A_bw + math.copysign(1.0, s) * m.B_bw * h + m.G_bw * abs(h), b_min)
+
+
+@pytest.mark.parametrize("compiled", [True, False])
+def test_the_governor_is_a_rate_limiter_at_the_models_slope(compiled):
+    """Within one sample's v_max Ts the reference passes as it is (its rate clipped at
+    v_max); beyond, r moves by v_max Ts towards it, v_max = rate_v b, b the model's slope
+    (1a) in the direction of the move at the law's h (clipped at h_sat)."""
+    from piezoloop import _digital_kernels as DK
+    from piezoloop._kernels import LawModel
+
+    f = DK.feasible_reference if compiled else DK.feasible_reference.py_func
+    p = pl.TABLE_I[1]
+    m = LawModel(p.d_p, p.A_bw, p.B_bw, p.G_bw, -1.0 / p.tau, 1.0 / p.tau)
+    Ts, rate_v, b_min = 1e-4, 5e3, 1e-2
+    for h, s in ((3.0, 1.0), (3.0, -1.0), (-4.0, 1.0)):
+        v_max = rate_v * _model_slope(p, h, s, b_min)
+        # far: one sample's feasible move
+        r, r_dot, r_ddot = f(10.0, 10.0 + s * 5.0, 7.0, 3.0, h, rate_v, Ts, m, b_min, 0.0)
+        assert (r, r_dot, r_ddot) == (10.0 + s * v_max * Ts, s * v_max, 0.0)
+        # near, slow: the reference itself, bit for bit
+        near = 10.0 + s * 0.5 * v_max * Ts
+        assert f(10.0, near, 0.5 * v_max, 3.0, h, rate_v, Ts, m, b_min, 0.0) == (
+            near, 0.5 * v_max, 3.0)
+        # near, fast: its position, the rate clipped
+        assert f(10.0, near, 2.0 * v_max, 3.0, h, rate_v, Ts, m, b_min, 0.0) == (
+            near, v_max, 0.0)
+    # h_sat: the slope at the clipped h
+    v_sat = rate_v * _model_slope(p, 2.0, 1.0, b_min)
+    assert f(0.0, 5.0, 0.0, 0.0, 3.0, rate_v, Ts, m, b_min, 2.0)[0] == pytest.approx(
+        v_sat * Ts, rel=1e-15)
+
+
+def test_the_slew_hold_keeps_the_observer_after_a_clamped_sample_only():
+    """(4h) One step of a state with the disturbance observer's estimate at 0.3 µm: after a
+    slew-clamped sample the estimate is held to the bit; without the hold, or without the
+    flag, it moves; the step sets the flag where its own clamp cut the law's rate."""
+    from piezoloop import _digital_kernels as DK
+
+    g = digital.NOTCH_GAINS_BY_SET[1]._replace(internal_model_rate=0.0)
+    ctrl = _realistic_ctrl(g)
+    cs0 = ctrl.state.copy()
+    cs0[DK.CS_K], cs0[DK.CS_DOB], cs0[DK.CS_SLEWED] = 5.0, 0.3, 1.0
+    cp_on = ctrl.pack.copy()
+    cp_on[DK.CP_SLEW_HOLD] = 1.0
+    held, free, unflagged = cs0.copy(), cs0.copy(), cs0.copy()
+    unflagged[DK.CS_SLEWED] = 0.0
+    y = 40.0            # far from the state: the law's rate is past the slew limit
+    DK.controller_step(held, cp_on, y, math.nan)
+    DK.controller_step(free, ctrl.pack, y, math.nan)
+    DK.controller_step(unflagged, cp_on, y, math.nan)
+    assert held[DK.CS_DOB] == 0.3
+    assert free[DK.CS_DOB] != 0.3 and unflagged[DK.CS_DOB] == free[DK.CS_DOB]
+    assert abs(held[DK.CS_U] - cs0[DK.CS_U]) == pytest.approx(
+        ctrl.pack[DK.CP_SLEW] * 1e-4, rel=1e-9)                   # this step was clamped
+    assert held[DK.CS_SLEWED] == 1.0 and free[DK.CS_SLEWED] == 1.0   # the hold's flag only
+    assert free[DK.CS_SLEWED] == cs0[DK.CS_SLEWED]
+
+
+def test_the_governor_and_the_slew_hold_are_options_of_corrected_notch_only_and_export():
+    """Refused on another law, below 0 and off {0, 1}; with both on, on a run where the
+    governor binds and the slew clamp acts, the exported C step replays Controller.step bit
+    for bit with faults; with the governor at a fraction the reference never asks for,
+    the run is the run without it, bit for bit."""
+    from piezoloop import _digital_kernels as DK
+
+    with pytest.raises(pl.PiezoloopError, match="ref_slew"):
+        pl.Controller("corrected", ref_slew=0.5)
+    with pytest.raises(pl.PiezoloopError, match="ref_slew"):
+        pl.Controller("corrected-notch", notch_hz=1000.0, ref_slew=-0.5)
+    with pytest.raises(pl.PiezoloopError, match="slew_hold"):
+        pl.Controller("corrected-notch", notch_hz=1000.0, slew_hold=0.5)
+    with pytest.raises(pl.PiezoloopError, match="slew_hold"):
+        pl.Controller("corrected", slew_hold=1.0)
+    base = digital.NOTCH_GAINS_BY_SET[1]._replace(internal_model_rate=0.0)
+    r0 = pl.simulate(set=1, controller="corrected-notch", t_end=0.1, metrics_from=0.05,
+                     gains=base, **digital.REALISTIC)
+    r1 = pl.simulate(set=1, controller="corrected-notch", t_end=0.1, metrics_from=0.05,
+                     gains=base._replace(ref_slew=10.0), **digital.REALISTIC)
+    np.testing.assert_array_equal(r1.u, r0.u)
+    g = base._replace(ref_slew=0.5, slew_hold=1.0)
+    step = Steps(times=[0.03], levels=[60.0], rise_time=0.005, initial=0.0)
+    r = pl.simulate(set=1, controller="corrected-notch", t_end=0.1, metrics_from=0.05,
+                    gains=g, reference=step, **digital.REALISTIC)
+    # not vacuous: the governor's r leaves the reference, the clamp acts
+    ctrl = _realistic_ctrl(g, reference=step)
+    gov, slewed = [], []
+    for y_k in r.y_meas:
+        ctrl.step(float(y_k))
+        gov.append(ctrl.state[DK.CS_GOV_R] - ctrl.state[DK.CS_Y_D])
+        slewed.append(ctrl.state[DK.CS_SLEWED])
+    assert max(abs(v) for v in gov) > 1.0 and sum(slewed) > 0
+    _assert_the_export_replays(g, r, reference=step)

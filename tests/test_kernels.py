@@ -33,12 +33,13 @@ gains = st.builds(Gains, k_1=fl(0.0, 50.0), k_2=fl(0.0, 50.0), kappa_1=fl(1.0, 1
                   dither_V=st.sampled_from([0.0, 0.05, 1.0]), dither_hz=fl(1.0, 1000.0),
                   b_warn=fl(0.0, 2.0),
                   # the sampled-data laws' internal model (docs/digital.md section 10)
-                  # and corrected-notch's observer, held measurement and feedforward
-                  # (sections 15-17): no continuous law has them, and validate_gains
+                  # and corrected-notch's observer, held measurement, feedforward, governor
+                  # and slew hold (sections 15-19): no continuous law has them, and validate_gains
                   # refuses them there
                   internal_model_rate=st.just(0.0), internal_model_hz=st.just(0.0),
                   dob_hz=st.just(0.0), two_dof=st.just(0.0),
-                  observer_mid_y=st.just(0.0))
+                  observer_mid_y=st.just(0.0), ref_slew=st.just(0.0),
+                  slew_hold=st.just(0.0))
 references = st.builds(Reference, amplitude=fl(-100.0, 100.0), frequency=fl(0.0, 5.0),
                        offset=fl(-20.0, 20.0), phase=fl(-math.pi, math.pi))
 disturbances = st.builds(Disturbance, *[fl(-50.0, 50.0)] * 8)

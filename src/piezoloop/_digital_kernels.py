@@ -74,7 +74,11 @@ CP_DAC_INV_Q, CP_DAC_N_MAX = 62, 63   # the controller's DAC model (model_level)
 #                     and the top code (hi - lo)/q - 1 rounded (0, 0 without a DAC)
 CP_FF = 64           # (3f) 1: the two-degree-of-freedom feedforward (``Gains.two_dof``)
 CP_OBS_MID_Y = 65    # 1: the observer (1) holds (y_{k-1} + y_k) / 2 over the sample (1y)
-CP_IM = 66           # IM_MAX x 3 slots: each line's (cos, sin) of w Ts and w (rad/s)
+CP_GOV = 66          # (3g) the feasible-reference governor: the fraction of the slew limit the
+#                     law's reference may ask for (``Gains.ref_slew``; 0: off)
+CP_SLEW_HOLD = 67    # (4h) 1: the disturbance observer and the internal model held after a
+#                     slew-clamped sample (``Gains.slew_hold``)
+CP_IM = 68           # IM_MAX x 3 slots: each line's (cos, sin) of w Ts and w (rad/s)
 IM_MAX = 8
 """Most lines of the internal model (3i): 2 state slots and 3 pack slots each."""
 CP_REF = CP_IM + 3 * IM_MAX   # the reference's signal pack follows
@@ -95,7 +99,9 @@ CS_J_H0, CS_J_DU, CS_J_H1 = 19, 20, 21   # (2p): the preview's first jump, h0 an
 #                     which is the next sample's observer jump (1) when the level is modelled
 CS_DOB = 22          # (1d): the disturbance observer's estimate w_hat (µm of v)
 CS_FF_H = 23         # (3f): the feedforward's model hysteresis h_f, along its own voltage (µm)
-CS_IM = 24           # (3i): IM_MAX x 2 slots, each line's phasor (p, q), c = p
+CS_GOV_R = 24        # (3g): the governor's reference r (µm) at the last sample's law time
+CS_SLEWED = 25       # (4h): 1 when the last sample's slew clamp cut the law's rate
+CS_IM = 26           # (3i): IM_MAX x 2 slots, each line's phasor (p, q), c = p
 CS_BUF = CS_IM + 2 * IM_MAX   # delay_samples slots: commands not yet applied, oldest first
 N_CS_FIXED = CS_BUF
 
@@ -904,6 +910,55 @@ def two_dof_rate(u_dot, h_law, h_f, du_last, x_r_dot, x_r_ddot, m, b_min, h_sat)
 
 
 @njit(**JIT)
+def feasible_reference(r_prev, x_d, x_d_dot, x_d_ddot, h, rate_v, Ts, m, b_min, h_sat):
+    """(3g) The governor's reference ``(r, r_dot, r_ddot)`` (µm, µm/s, µm/s^2): the law's
+    reference moved at most as fast as the model says the amplifier can move the stage;
+    docs/digital.md section 19.
+
+    Parameters
+    ----------
+    r_prev : float
+        The governor's reference at the last sample (µm).
+    x_d, x_d_dot, x_d_ddot : float
+        The reference and its derivatives at the law's time (previewed), µm, µm/s, µm/s^2.
+    h : float
+        The hysteresis the law sees (``h_pred``, µm; clipped at ``h_sat`` as the law clips it).
+    rate_v : float
+        The voltage rate the reference may ask for (V/s): ``Gains.ref_slew`` times the slew
+        limit.
+    Ts : float
+        Sample time (s).
+    m : LawModel
+        The controller's model.
+    b_min, h_sat : float
+        The law's slope floor (µm/V) and its clip of h (µm, 0: none).
+
+    Notes
+    -----
+    (1) The model's slope in the direction ``s = sgn(x_d - r_prev)`` the reference moves,
+    ``b = max(d_p - A_bw + s B_bw h + G_bw |h|, b_min)`` (the law's (C5)), turns the voltage
+    rate into the stage's: ``v_max = rate_v b``. (2) A rate limiter: where the reference is
+    within one sample's ``v_max Ts`` of ``r_prev`` it is passed as it is (its rate clipped at
+    ``v_max``); otherwise ``r = r_prev + s v_max Ts``, ``r_dot = s v_max``, ``r_ddot = 0``,
+    until it has caught up. Where the limit never binds the law sees the reference itself.
+    The measured error stays against the reference, not against ``r``.
+    """
+    d_p, A_bw, B_bw, G_bw, A, B = m
+    h_s = h
+    if h_sat > 0.0:
+        h_s = min(max(h, -h_sat), h_sat)
+    dr = x_d - r_prev
+    s = sgn(dr)
+    b = max(d_p - A_bw + s * B_bw * h_s + G_bw * abs(h_s), b_min)
+    v_max = rate_v * b
+    if abs(dr) <= v_max * Ts:
+        if abs(x_d_dot) <= v_max:
+            return x_d, x_d_dot, x_d_ddot
+        return x_d, sgn(x_d_dot) * v_max, 0.0
+    return r_prev + s * (v_max * Ts), s * v_max, 0.0
+
+
+@njit(**JIT)
 def controller_step(cs, cp, y, u_applied):
     """One sample of the digital law (see :func:`_controller_step`); returns V."""
     return _controller_step(cs, cp, y, u_applied)
@@ -1067,7 +1122,10 @@ def _controller_step(cs, cp, y, u_applied):
     #      Held on a fault
     w_dot = 0.0
     w_hat = cs[CS_DOB]
-    if cp[CP_DOB_A] != 0.0 and valid and k > 0.0:
+    if cp[CP_DOB_A] != 0.0 and valid and k > 0.0 and not (cp[CP_SLEW_HOLD] != 0.0
+                                                           and cs[CS_SLEWED] != 0.0):
+        # (4h) ``Gains.slew_hold``: not after a slew-clamped sample (the law could not act
+        #      on it; docs/digital.md section 19)
         w_raw = (y - cp[CP_PRED_A] * cs[CS_Y_PREV]) * cp[CP_DOB_IB] - v_lvl
         w_new = w_hat + cp[CP_DOB_A] * (w_raw - w_hat)
         w_dot = (w_new - w_hat) * cp[CP_INV_TS]
@@ -1157,6 +1215,17 @@ def _controller_step(cs, cp, y, u_applied):
         y_d_now = x_d
         if t_law != t:
             y_d_now, _, _ = signal_eval(cp, CP_REF, t)
+    # (3g) ``Gains.ref_slew`` (docs/digital.md section 19): the law's reference moved no
+    #      faster than the model says the amplifier's slew lets the stage move; the
+    #      measured error (CS_Y_D, the internal model's) stays against the reference
+    if cp[CP_GOV] != 0.0:
+        if k == 0.0:
+            cs[CS_GOV_R] = x_d
+        m_g = LawModel(d_p, A_bw, B_bw, G_bw, A, B)
+        x_d, x_d_dot, x_d_ddot = feasible_reference(
+            cs[CS_GOV_R], x_d, x_d_dot, x_d_ddot, h_pred, cp[CP_GOV] * cp[CP_SLEW], Ts, m_g,
+            cp[CP_B_MIN], cp[CP_H_SAT])
+        cs[CS_GOV_R] = x_d
     x_r_dot = x_d_dot
     x_r_ddot = x_d_ddot
     # (3i) internal model of the reference's lines (``internal_model_rate``, docs/digital.md
@@ -1173,6 +1242,8 @@ def _controller_step(cs, cp, y, u_applied):
         gin = cp[CP_IM_G] * e_im
         if not (valid and cs[CS_SAT] == 0.0 and math.isfinite(gin)):
             gin = 0.0
+        if cp[CP_SLEW_HOLD] != 0.0 and cs[CS_SLEWED] != 0.0:
+            gin = 0.0       # (4h) held after a slew-clamped sample
         c_0 = 0.0
         c_1 = 0.0
         c_2 = 0.0
@@ -1240,6 +1311,8 @@ def _controller_step(cs, cp, y, u_applied):
     hold = sat
     if cp[CP_NOTCH] != 0.0 and u_dot != u_dot_law:
         hold = 1.0
+    if cp[CP_SLEW_HOLD] != 0.0:
+        cs[CS_SLEWED] = 1.0 if u_dot != u_dot_law else 0.0
     if valid and (hold == 0.0 or cp[CP_NO_FREEZE] != 0.0) and cp[CP_LAW] != LAW_PUBLISHED:
         cs[CS_XI] = xi + Ts * x_tilde
     cs[CS_SAT] = sat

@@ -99,6 +99,8 @@ DIGITAL_FIELDS = (
     ("dac_n_max", DK.CP_DAC_N_MAX, 1, "DAC model (model_level): the top code"),
     ("ff", DK.CP_FF, 1, "1: the two-degree-of-freedom feedforward (3f)"),
     ("obs_mid_y", DK.CP_OBS_MID_Y, 1, "1: the observer holds (y_prev + y) / 2 (1y)"),
+    ("gov", DK.CP_GOV, 1, "governor (3g): fraction of the slew limit (0: off)"),
+    ("slew_hold", DK.CP_SLEW_HOLD, 1, "1: observer (1d), model (3i) held after a slew clamp (4h)"),
     ("im_n", DK.CP_IM_N, 1, "internal model (3i): lines in use (0: off)"),
     ("im_g", DK.CP_IM_G, 1, "internal model (3i): input gain 2 g Ts"),
     ("im", DK.CP_IM, 3 * DK.IM_MAX, "internal model (3i): per line cos(w Ts), sin(w Ts), w"),
@@ -143,7 +145,7 @@ BASELINE_INITIAL = (("init_h_hat", BK.BS_H_FF, "compensator's h at reset, um"),
                     ("init_u", BK.BS_U, "voltage at reset, V"))
 
 DIGITAL_STRUCTURE = ("delay", "obs_command", "no_freeze", "law", "preview", "notch",
-                     "midpoint", "rot", "im_n", "ff")
+                     "midpoint", "rot", "im_n", "ff", "slew_hold")
 BASELINE_STRUCTURE = ("use_ff", "use_pi", "use_notch", "anti_windup", "delay", "lead", "rot",
                       "u_min", "u_max", "dac_q", "step_clamp")
 """The fields that are the kind's structure, not its numbers: the options it was built
@@ -209,7 +211,7 @@ def translated_functions(family):
         return [K.sgn, K._h_seen, K._dither_weight_partials, K.dither_wave_partials,
                 K.published_law, K.corrected_law, DK._bw_segment, DK.bw_jump,
                 DK.model_jump, DK.slew_limit, DK.model_level, DK.signal_eval, DK.sine_phase,
-                DK.two_dof_rate, DK.observer_measurement]
+                DK.two_dof_rate, DK.observer_measurement, DK.feasible_reference]
     return common + [BK.directed_jump, BK.compensate]
 
 
@@ -226,6 +228,7 @@ DIGITAL_STATE = (("x_hat", DK.CS_X_HAT, 1, "real"), ("h_hat", DK.CS_H_HAT, 1, "r
                  ("j_h0", DK.CS_J_H0, 1, "real"), ("j_du", DK.CS_J_DU, 1, "real"),
                  ("j_h1", DK.CS_J_H1, 1, "real"),
                  ("dob", DK.CS_DOB, 1, "real"), ("ff_h", DK.CS_FF_H, 1, "real"),
+                 ("gov_r", DK.CS_GOV_R, 1, "real"), ("slewed", DK.CS_SLEWED, 1, "real"),
                  ("im", DK.CS_IM, 2 * DK.IM_MAX, "real"),
                  ("buf", DK.CS_BUF, None, "real"))
 """The state struct of the digital law: (field, CS_* slot, slots or None for the rest,

@@ -785,6 +785,8 @@ def controller_pack(model, gains, sample_time, delay_samples, amplifier, referen
         cp[DK.CP_DOB_IB] = 1.0 / cp[DK.CP_PRED_B]
         cp[DK.CP_DOB_XI] = model.B / g.kappa_I
     cp[DK.CP_FF] = float(g.two_dof != 0.0)      # (3f) the two-degree-of-freedom feedforward
+    cp[DK.CP_GOV] = g.ref_slew                  # (3g) the feasible-reference governor
+    cp[DK.CP_SLEW_HOLD] = g.slew_hold           # (4h) the hold after the slew clamp
     ref = _signal_pack(reference)
     if g.internal_model_rate > 0.0:
         # (3i) the internal model of the reference's lines: z <- e^(i w Ts) (z + 2 g Ts e)

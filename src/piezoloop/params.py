@@ -178,6 +178,16 @@ class Gains(NamedTuple):
         ``(y_{k-1} + y_k) / 2`` in the observer (4)'s step instead of ``y_{k-1}`` (step
         (1y), docs/digital.md section 16); 0 (default) the ZOH of (4) as derived.
 
+    ref_slew : float
+        ``corrected-notch`` (sampled-data) only: the fraction of the amplifier's slew limit
+        (> 0) the law's reference may ask for; the reference is rate-limited at that fraction
+        times the model's slope (a feasible-reference governor, step (3g), docs/digital.md
+        section 19); 0 (default) off.
+    slew_hold : float
+        ``corrected-notch`` (sampled-data) only: 1 holds the disturbance observer and the
+        internal model after a sample where the slew clamp cut the law's rate (step (4h),
+        docs/digital.md section 19); 0 (default) off.
+
     Notes
     -----
     A shim for user code, kept on purpose (issue 16: "keep a shim only where user code
@@ -206,6 +216,8 @@ class Gains(NamedTuple):
     dob_hz: float = 0.0
     two_dof: float = 0.0
     observer_mid_y: float = 0.0
+    ref_slew: float = 0.0
+    slew_hold: float = 0.0
 
 
 class InitialConditions(NamedTuple):
@@ -369,7 +381,7 @@ def validate_plant(p):
 INTERNAL_MODEL_LAWS = ("corrected-notch", "corrected-preview")
 """The laws with the internal model of the reference (``Gains.internal_model_rate``)."""
 INTERNAL_MODEL_FIELDS = ("internal_model_rate", "internal_model_hz", "dob_hz", "two_dof",
-                         "observer_mid_y")
+                         "observer_mid_y", "ref_slew", "slew_hold")
 """The :class:`Gains` fields of the sampled laws' internal model (and of
 ``corrected-notch``'s disturbance observer, ``dob_hz``, feedforward, ``two_dof``, and
 its observer's measurement hold, ``observer_mid_y``) only: no continuous law
@@ -389,7 +401,7 @@ def validate_gains(g, controller):
             raise PiezoloopError(f"{name} must be >= 0 (got {vals[name]})")
     if vals["h_sat"] < 0.0:
         raise PiezoloopError(f"h_sat must be >= 0 (got {vals['h_sat']}); 0 disables it")
-    for name in ("internal_model_rate", "internal_model_hz", "dob_hz"):
+    for name in ("internal_model_rate", "internal_model_hz", "dob_hz", "ref_slew"):
         if vals[name] < 0.0:
             raise PiezoloopError(f"{name} must be >= 0 (got {vals[name]}); 0 disables it")
     if vals["internal_model_rate"] != 0.0 and controller not in INTERNAL_MODEL_LAWS:
@@ -402,8 +414,12 @@ def validate_gains(g, controller):
         if not vals["kappa_I"] > 0.0:
             raise PiezoloopError(f"dob_hz needs kappa_I > 0 (got {vals['kappa_I']}): the "
                                  "estimate enters v_d through the integral's gain")
+    if vals["ref_slew"] != 0.0 and controller != "corrected-notch":
+        raise PiezoloopError(f"ref_slew (the feasible-reference governor) is an option of the "
+                             f"sampled-data law corrected-notch, not of {controller!r}")
     for name, what in (("two_dof", "the two-degree-of-freedom feedforward"),
-                       ("observer_mid_y", "the observer's mean measurement")):
+                       ("observer_mid_y", "the observer's mean measurement"),
+                       ("slew_hold", "the hold after the slew clamp")):
         # corrected-notch's switches (steps (3f) and (1y)): 0 or 1, and that law's only
         if vals[name] not in (0.0, 1.0):
             raise PiezoloopError(f"{name} must be 0 or 1 (got {vals[name]})")
