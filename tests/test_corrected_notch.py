@@ -736,3 +736,42 @@ def test_the_governor_and_the_slew_hold_are_options_of_corrected_notch_only_and_
         slewed.append(ctrl.state[DK.CS_SLEWED])
     assert max(abs(v) for v in gov) > 1.0 and sum(slewed) > 0
     _assert_the_export_replays(g, r, reference=step)
+
+
+def test_the_pre_reversal_follows_only_a_move_the_law_did_not_follow():
+    """(3v) After a 30 µm move measured at 0 (the law's error E = 30 µm) the pre-reversal's
+    amplitude is sgn(D) min(a |D|, E) and it starts where the reference comes to rest;
+    after the same move measured on the reference (E = 0) there is none."""
+    from piezoloop import _digital_kernels as DK
+
+    a = 0.15
+    g = digital.NOTCH_GAINS_BY_SET[1]._replace(internal_model_rate=0.0, pre_reverse=a)
+    step = Steps(times=[0.002], levels=[-30.0], rise_time=0.005, initial=0.0)
+    lagging, following = _realistic_ctrl(g, reference=step), _realistic_ctrl(g, reference=step)
+    for k in range(100):                                 # 10 ms: the move ends at 7 ms
+        lagging.step(0.0)
+        following.step(float(step.evaluate(k * 1e-4)[0]))
+    assert lagging.state[DK.CS_PR_AMP] == pytest.approx(-a * 30.0, rel=1e-12)
+    t_rest = 0.007 - lagging.pack[DK.CP_PREVIEW_T]      # the law runs one preview ahead
+    assert 0.0 <= lagging.state[DK.CS_PR_T0] - (t_rest + 1e-4) < 1.5e-4
+    assert following.state[DK.CS_PR_AMP] == 0.0
+    assert following.state[DK.CS_PR_EMAX] < digital.PRE_REVERSE_MIN_ERROR * 30.0
+
+
+def test_the_pre_reversal_holds_the_level_at_a_smaller_voltage_and_exports():
+    """Set 1's slowest corner (run 9 of the benchmark's steps), an 80 µm edge the slew limit
+    cuts: with the pre-reversal the stage holds the new level (to 0.1 µm, 60 ms on) at a
+    smaller |u| than without (the reversal's inner branch); the exported C step replays it."""
+    g0 = digital.NOTCH_GAINS_BY_SET[1]
+    p = digital.corner_plants(pl.TABLE_I[1])[9]
+    step = Steps(times=[0.05, 0.15], levels=[40.0, -40.0], rise_time=0.02, initial=0.0)
+    u_rest = []
+    for g in (g0, g0._replace(pre_reverse=0.15)):
+        r = pl.simulate(set=1, controller="corrected-notch", t_end=0.25, metrics_from=0.0,
+                        gains=g, reference=step, params=p, **digital.REALISTIC)
+        t = np.asarray(r.t)
+        rest = (t > 0.23) & (t < 0.25)
+        assert np.max(np.abs(np.asarray(r.y)[rest] + 40.0)) < 0.1
+        u_rest.append(np.mean(np.abs(np.asarray(r.u)[rest])))
+    assert u_rest[1] < u_rest[0] - 1.0                     # V
+    _assert_the_export_replays(g, r, reference=step)

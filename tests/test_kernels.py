@@ -39,7 +39,8 @@ gains = st.builds(Gains, k_1=fl(0.0, 50.0), k_2=fl(0.0, 50.0), kappa_1=fl(1.0, 1
                   internal_model_rate=st.just(0.0), internal_model_hz=st.just(0.0),
                   dob_hz=st.just(0.0), two_dof=st.just(0.0),
                   observer_mid_y=st.just(0.0), ref_slew=st.just(0.0),
-                  slew_hold=st.just(0.0))
+                  slew_hold=st.just(0.0), pre_reverse=st.just(0.0),
+                  pre_reverse_ms=st.just(10.0))
 references = st.builds(Reference, amplitude=fl(-100.0, 100.0), frequency=fl(0.0, 5.0),
                        offset=fl(-20.0, 20.0), phase=fl(-math.pi, math.pi))
 disturbances = st.builds(Disturbance, *[fl(-50.0, 50.0)] * 8)

@@ -78,7 +78,11 @@ CP_GOV = 66          # (3g) the feasible-reference governor: the fraction of the
 #                     law's reference may ask for (``Gains.ref_slew``; 0: off)
 CP_SLEW_HOLD = 67    # (4h) 1: the disturbance observer and the internal model held after a
 #                     slew-clamped sample (``Gains.slew_hold``)
-CP_IM = 68           # IM_MAX x 3 slots: each line's (cos, sin) of w Ts and w (rad/s)
+CP_PR, CP_PR_T, CP_PR_EMIN = 68, 69, 70   # (3v) the pre-reversal: its amplitude as a
+#                     fraction of the edge just ended (``Gains.pre_reverse``; 0: off), its
+#                     duration (s), and the error (a fraction of the edge) below which it
+#                     is not made
+CP_IM = 71           # IM_MAX x 3 slots: each line's (cos, sin) of w Ts and w (rad/s)
 IM_MAX = 8
 """Most lines of the internal model (3i): 2 state slots and 3 pack slots each."""
 CP_REF = CP_IM + 3 * IM_MAX   # the reference's signal pack follows
@@ -101,7 +105,11 @@ CS_DOB = 22          # (1d): the disturbance observer's estimate w_hat (µm of v
 CS_FF_H = 23         # (3f): the feedforward's model hysteresis h_f, along its own voltage (µm)
 CS_GOV_R = 24        # (3g): the governor's reference r (µm) at the last sample's law time
 CS_SLEWED = 25       # (4h): 1 when the last sample's slew clamp cut the law's rate
-CS_IM = 26           # (3i): IM_MAX x 2 slots, each line's phasor (p, q), c = p
+CS_PR_REST, CS_PR_MOVING, CS_PR_T0, CS_PR_AMP = 26, 27, 28, 29   # (3v): the reference's
+#                     last level at rest (µm), 1 while it moves, the pre-reversal's start
+#                     (s, the law's time) and its signed amplitude (µm; 0: none)
+CS_PR_EMAX = 30      # (3v): the largest measured error of the move so far (µm)
+CS_IM = 31           # (3i): IM_MAX x 2 slots, each line's phasor (p, q), c = p
 CS_BUF = CS_IM + 2 * IM_MAX   # delay_samples slots: commands not yet applied, oldest first
 N_CS_FIXED = CS_BUF
 
@@ -1226,6 +1234,39 @@ def _controller_step(cs, cp, y, u_applied):
             cs[CS_GOV_R], x_d, x_d_dot, x_d_ddot, h_pred, cp[CP_GOV] * cp[CP_SLEW], Ts, m_g,
             cp[CP_B_MIN], cp[CP_H_SAT])
         cs[CS_GOV_R] = x_d
+    # (3v) ``Gains.pre_reverse`` (docs/digital.md section 19): where the reference comes to
+    #      rest after a move D, the law's reference overshoots by A = sgn(D) min(a |D|, E)
+    #      along a raised cosine of CP_PR_T and returns, so that the stage reaches the
+    #      level back along the reversal's inner branch, at a smaller |u| for the next
+    #      edge; E the largest measured error |y_d - y| of the move: the overshoot costs
+    #      no more error than the move has already made
+    if cp[CP_PR] != 0.0:
+        if k == 0.0:
+            cs[CS_PR_REST] = x_d
+        if x_d_dot != 0.0:
+            if cs[CS_PR_MOVING] == 0.0:
+                cs[CS_PR_MOVING] = 1.0
+                cs[CS_PR_EMAX] = 0.0
+            if valid:
+                cs[CS_PR_EMAX] = max(cs[CS_PR_EMAX], abs(y_d_now - y_meas))
+        else:
+            if cs[CS_PR_MOVING] != 0.0:
+                d_move = x_d - cs[CS_PR_REST]
+                cs[CS_PR_AMP] = 0.0
+                if cs[CS_PR_EMAX] > cp[CP_PR_EMIN] * abs(d_move):
+                    # not after a move the law followed (E under CP_PR_EMIN of it)
+                    cs[CS_PR_AMP] = sgn(d_move) * min(cp[CP_PR] * abs(d_move),
+                                                      cs[CS_PR_EMAX])
+                cs[CS_PR_T0] = t_law
+                cs[CS_PR_MOVING] = 0.0
+            cs[CS_PR_REST] = x_d
+        tau_b = t_law - cs[CS_PR_T0]
+        if cs[CS_PR_AMP] != 0.0 and tau_b < cp[CP_PR_T]:
+            w_b = 2.0 * math.pi / cp[CP_PR_T]
+            half = 0.5 * cs[CS_PR_AMP]
+            x_d += half * (1.0 - math.cos(w_b * tau_b))
+            x_d_dot += half * w_b * math.sin(w_b * tau_b)
+            x_d_ddot += half * w_b * w_b * math.cos(w_b * tau_b)
     x_r_dot = x_d_dot
     x_r_ddot = x_d_ddot
     # (3i) internal model of the reference's lines (``internal_model_rate``, docs/digital.md

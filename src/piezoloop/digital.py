@@ -521,6 +521,12 @@ reference-to-position response keeps the phase under 90 degrees that the interna
 convergence needs (docs/digital.md section 10; lines above it are left out)."""
 
 
+PRE_REVERSE_MIN_ERROR = 0.01
+"""(3v) The pre-reversal (``Gains.pre_reverse``) follows only a move whose largest measured
+error exceeds this fraction of the move: after a move the law followed (the realistic
+steps, 0.05 µm on 80 µm) an overshoot would be all cost (docs/digital.md section 19)."""
+
+
 INTERNAL_MODEL_FUNDAMENTAL_MAX_HZ = 60.0
 """A one-sine or periodic reference's fundamental above :data:`INTERNAL_MODEL_MAX_HZ` is still
 a line of the internal model up to this frequency, alone (its harmonics are not): one line
@@ -787,6 +793,9 @@ def controller_pack(model, gains, sample_time, delay_samples, amplifier, referen
     cp[DK.CP_FF] = float(g.two_dof != 0.0)      # (3f) the two-degree-of-freedom feedforward
     cp[DK.CP_GOV] = g.ref_slew                  # (3g) the feasible-reference governor
     cp[DK.CP_SLEW_HOLD] = g.slew_hold           # (4h) the hold after the slew clamp
+    cp[DK.CP_PR] = g.pre_reverse                # (3v) the pre-reversal
+    cp[DK.CP_PR_T] = 1e-3 * g.pre_reverse_ms
+    cp[DK.CP_PR_EMIN] = PRE_REVERSE_MIN_ERROR
     ref = _signal_pack(reference)
     if g.internal_model_rate > 0.0:
         # (3i) the internal model of the reference's lines: z <- e^(i w Ts) (z + 2 g Ts e)

@@ -187,6 +187,13 @@ class Gains(NamedTuple):
         ``corrected-notch`` (sampled-data) only: 1 holds the disturbance observer and the
         internal model after a sample where the slew clamp cut the law's rate (step (4h),
         docs/digital.md section 19); 0 (default) off.
+    pre_reverse : float
+        ``corrected-notch`` (sampled-data) only: where the reference comes to rest after a
+        move ``D``, the law's reference overshoots by ``pre_reverse D`` along a raised cosine
+        of ``pre_reverse_ms`` and returns (step (3v), docs/digital.md section 19); 0
+        (default) off.
+    pre_reverse_ms : float
+        The pre-reversal's duration, ms (> 0).
 
     Notes
     -----
@@ -218,6 +225,8 @@ class Gains(NamedTuple):
     observer_mid_y: float = 0.0
     ref_slew: float = 0.0
     slew_hold: float = 0.0
+    pre_reverse: float = 0.0
+    pre_reverse_ms: float = 10.0
 
 
 class InitialConditions(NamedTuple):
@@ -381,7 +390,8 @@ def validate_plant(p):
 INTERNAL_MODEL_LAWS = ("corrected-notch", "corrected-preview")
 """The laws with the internal model of the reference (``Gains.internal_model_rate``)."""
 INTERNAL_MODEL_FIELDS = ("internal_model_rate", "internal_model_hz", "dob_hz", "two_dof",
-                         "observer_mid_y", "ref_slew", "slew_hold")
+                         "observer_mid_y", "ref_slew", "slew_hold", "pre_reverse",
+                         "pre_reverse_ms")
 """The :class:`Gains` fields of the sampled laws' internal model (and of
 ``corrected-notch``'s disturbance observer, ``dob_hz``, feedforward, ``two_dof``, and
 its observer's measurement hold, ``observer_mid_y``) only: no continuous law
@@ -414,9 +424,13 @@ def validate_gains(g, controller):
         if not vals["kappa_I"] > 0.0:
             raise PiezoloopError(f"dob_hz needs kappa_I > 0 (got {vals['kappa_I']}): the "
                                  "estimate enters v_d through the integral's gain")
-    if vals["ref_slew"] != 0.0 and controller != "corrected-notch":
-        raise PiezoloopError(f"ref_slew (the feasible-reference governor) is an option of the "
-                             f"sampled-data law corrected-notch, not of {controller!r}")
+    for name, what in (("ref_slew", "the feasible-reference governor"),
+                       ("pre_reverse", "the pre-reversal")):
+        if vals[name] != 0.0 and controller != "corrected-notch":
+            raise PiezoloopError(f"{name} ({what}) is an option of the sampled-data law "
+                                 f"corrected-notch, not of {controller!r}")
+    if not vals["pre_reverse_ms"] > 0.0:
+        raise PiezoloopError(f"pre_reverse_ms must be > 0 (got {vals['pre_reverse_ms']})")
     for name, what in (("two_dof", "the two-degree-of-freedom feedforward"),
                        ("observer_mid_y", "the observer's mean measurement"),
                        ("slew_hold", "the hold after the slew clamp")):
