@@ -762,7 +762,7 @@ def test_the_pre_reversal_holds_the_level_at_a_smaller_voltage_and_exports():
     """Set 1's slowest corner (run 9 of the benchmark's steps), an 80 µm edge the slew limit
     cuts: with the pre-reversal the stage holds the new level (to 0.1 µm, 60 ms on) at a
     smaller |u| than without (the reversal's inner branch); the exported C step replays it."""
-    g0 = digital.NOTCH_GAINS_BY_SET[1]
+    g0 = digital.NOTCH_GAINS_BY_SET[1]._replace(pre_reverse=0.0)
     p = digital.corner_plants(pl.TABLE_I[1])[9]
     step = Steps(times=[0.05, 0.15], levels=[40.0, -40.0], rise_time=0.02, initial=0.0)
     u_rest = []

@@ -65,9 +65,9 @@ the nominal plant (1.21) and at the highest-slope ±20 % corner of set 1 (1.35),
 condition (the baselines' rule; docs/digital.md section 8, ``benchmarks/preview_design.py``)."""
 NOTCH_GAINS_BY_SET = {
     1: Gains(kappa_1=2000.0, kappa_I=1000000.0, lambda_=600.0, theta=200.0,
-             internal_model_rate=20.0, dob_hz=70.0, observer_mid_y=1.0),
+             internal_model_rate=20.0, dob_hz=70.0, observer_mid_y=1.0, pre_reverse=0.15),
     2: Gains(kappa_1=2000.0, kappa_I=1000000.0, lambda_=80.0, theta=300.0,
-             internal_model_rate=0.0, dob_hz=10.0, observer_mid_y=1.0),
+             internal_model_rate=0.0, dob_hz=10.0, observer_mid_y=1.0, pre_reverse=0.15),
     3: Gains(kappa_1=3000.0, kappa_I=2250000.0, lambda_=600.0, theta=100.0,
              internal_model_rate=20.0, dob_hz=100.0, observer_mid_y=1.0),
 }
@@ -106,7 +106,12 @@ Every set holds the observer's measurement at the sample's mean (``observer_mid_
 (1y), docs/digital.md section 16: it removes a half-sample lag of the observer's
 discretisation, so it is on for all three alike): the rule passes it (set 1 95.9 Hz, Ms
 1.29 / 1.33; set 2 21.2 Hz, 1.06 / 1.35; set 3 111.2 Hz, 1.27 / 1.35) and ``notch_design``
-from these gains with it finds no faster neighbour on any set."""
+from these gains with it finds no faster neighbour on any set.
+Sets 1 and 2 pre-reverse after a move the law did not follow (``pre_reverse`` 0.15, step
+(3v), docs/digital.md section 19): the rule's figures are the same to the last digit with
+it (``python benchmarks/slew_rule.py pre_reverse=0.15``), and of the rows it moves six
+fall (the step rows lost on the ramp) and none rises. Set 3's entry is left as it is.
+"""
 """Default gains of the digital law (``sample_time > 0``); derivation in docs/digital.md.
 
 The continuous-time mode keeps the paper's gains (:class:`~piezoloop.Gains`)."""
@@ -521,7 +526,7 @@ reference-to-position response keeps the phase under 90 degrees that the interna
 convergence needs (docs/digital.md section 10; lines above it are left out)."""
 
 
-PRE_REVERSE_MIN_ERROR = 0.01
+PRE_REVERSE_MIN_ERROR = 0.05
 """(3v) The pre-reversal (``Gains.pre_reverse``) follows only a move whose largest measured
 error exceeds this fraction of the move: after a move the law followed (the realistic
 steps, 0.05 µm on 80 µm) an overshoot would be all cost (docs/digital.md section 19)."""
