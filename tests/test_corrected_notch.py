@@ -176,7 +176,7 @@ def test_the_law_sees_its_model_at_its_own_voltage_across_reversals():
     assert law["max_abs_error_um"] < ff["max_abs_error_um"]
 
 
-def test_the_integral_holds_while_the_slew_limit_cuts_the_law():
+def test_the_integral_holds_while_the_slew_limit_cuts_the_law(monkeypatch):
     """(4s): on the suite's 80 % steps (128 µm in 20 ms, set 1 realistic) the law asks more
     than the amplifier's 10 V/ms for most of each ramp; were the integral to run on through
     the clamp it would overshoot after every ramp (30.4 µm max, settling to 1 % in 33 ms
@@ -184,16 +184,23 @@ def test_the_integral_holds_while_the_slew_limit_cuts_the_law():
     position settles within 1 % by 23 ms after each ramp's start (under 22 ms with section
     15.1's gains, 22.2 ms with 15.2's; 23.9 µm max), below the feedforward's and the
     feedforward-pi's error on the same row. Same record types and driver as the suite's
-    triangle rows: no new compilation."""
+    triangle rows: no new compilation. The settling is the law's without the pre-reversal
+    (3v), whose overshoot after each ramp is its purpose (section 19); with it (the suite's
+    gains) the max error falls further."""
     from piezoloop import benchmark_suite as S
 
     case = S.references()[12]
     assert case.name == "steps 80 %"
+    suite = S.row_metrics(case, S.run_one("corrected-notch", case, "realistic", 1))
+    g = digital.NOTCH_GAINS_BY_SET[1]
+    assert g.pre_reverse > 0.0
+    monkeypatch.setitem(digital.NOTCH_GAINS_BY_SET, 1, g._replace(pre_reverse=0.0))
     law = S.row_metrics(case, S.run_one("corrected-notch", case, "realistic", 1))
     ramps = sum(1 for t0 in case.signal.times if t0 >= S.METRICS_FROM_S)
     ramp_pct = 100.0 * ramps * case.signal.rise_time / (case.t_end - S.METRICS_FROM_S)
     assert law["slew_limited_pct"] > 0.5 * ramp_pct     # clamped over most of the ramps
     assert law["settling_time_s"] < case.signal.rise_time + 3e-3      # 33 ms without (4s)
+    assert suite["max_abs_error_um"] < law["max_abs_error_um"]          # (3v): 23.9 -> 20.5
     for kind in ("feedforward", "feedforward-pi"):
         other = S.row_metrics(case, S.run_one(kind, case, "realistic", 1))
         assert law["max_abs_error_um"] < other["max_abs_error_um"], kind
