@@ -951,7 +951,7 @@ def feasible_reference(r_prev, x_d, x_d_dot, x_d_ddot, h, rate_v, Ts, m, b_min, 
     until it has caught up. Where the limit never binds the law sees the reference itself.
     The measured error stays against the reference, not against ``r``.
     """
-    d_p, A_bw, B_bw, G_bw, A, B = m
+    d_p, A_bw, B_bw, G_bw = m.d_p, m.A_bw, m.B_bw, m.G_bw
     h_s = h
     if h_sat > 0.0:
         h_s = min(max(h, -h_sat), h_sat)
