@@ -936,10 +936,9 @@ def feasible_reference(r_prev, x_d, x_d_dot, x_d_ddot, h, rate_v, Ts, m, b_min, 
         limit.
     Ts : float
         Sample time (s).
-    m : LawModel
-        The controller's model.
-    b_min, h_sat : float
-        The law's slope floor (µm/V) and its clip of h (µm, 0: none).
+    m, b_min, h_sat
+        The controller's model, the law's slope floor and its clip of h, as
+        :func:`two_dof_rate`'s.
 
     Notes
     -----
