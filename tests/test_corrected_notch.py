@@ -9,7 +9,7 @@ import pytest
 
 import piezoloop as pl
 from piezoloop import analysis, digital, tuning
-from piezoloop.signals import Sine
+from piezoloop.signals import Sine, Steps
 
 REST = pl.InitialConditions(x=0.0, h=0.0, x_hat=0.0, h_hat=0.0, u=0.0)
 REF = Sine(40.0, 10.0)
@@ -176,7 +176,7 @@ def test_the_law_sees_its_model_at_its_own_voltage_across_reversals():
     assert law["max_abs_error_um"] < ff["max_abs_error_um"]
 
 
-def test_the_integral_holds_while_the_slew_limit_cuts_the_law():
+def test_the_integral_holds_while_the_slew_limit_cuts_the_law(monkeypatch):
     """(4s): on the suite's 80 % steps (128 µm in 20 ms, set 1 realistic) the law asks more
     than the amplifier's 10 V/ms for most of each ramp; were the integral to run on through
     the clamp it would overshoot after every ramp (30.4 µm max, settling to 1 % in 33 ms
@@ -184,16 +184,23 @@ def test_the_integral_holds_while_the_slew_limit_cuts_the_law():
     position settles within 1 % by 23 ms after each ramp's start (under 22 ms with section
     15.1's gains, 22.2 ms with 15.2's; 23.9 µm max), below the feedforward's and the
     feedforward-pi's error on the same row. Same record types and driver as the suite's
-    triangle rows: no new compilation."""
+    triangle rows: no new compilation. The settling is the law's without the pre-reversal
+    (3v), whose overshoot after each ramp is its purpose (section 19); with it (the suite's
+    gains) the max error falls further."""
     from piezoloop import benchmark_suite as S
 
     case = S.references()[12]
     assert case.name == "steps 80 %"
+    suite = S.row_metrics(case, S.run_one("corrected-notch", case, "realistic", 1))
+    g = digital.NOTCH_GAINS_BY_SET[1]
+    assert g.pre_reverse > 0.0
+    monkeypatch.setitem(digital.NOTCH_GAINS_BY_SET, 1, g._replace(pre_reverse=0.0))
     law = S.row_metrics(case, S.run_one("corrected-notch", case, "realistic", 1))
     ramps = sum(1 for t0 in case.signal.times if t0 >= S.METRICS_FROM_S)
     ramp_pct = 100.0 * ramps * case.signal.rise_time / (case.t_end - S.METRICS_FROM_S)
     assert law["slew_limited_pct"] > 0.5 * ramp_pct     # clamped over most of the ramps
     assert law["settling_time_s"] < case.signal.rise_time + 3e-3      # 33 ms without (4s)
+    assert suite["max_abs_error_um"] < law["max_abs_error_um"]          # (3v): 23.9 -> 20.5
     for kind in ("feedforward", "feedforward-pi"):
         other = S.row_metrics(case, S.run_one(kind, case, "realistic", 1))
         assert law["max_abs_error_um"] < other["max_abs_error_um"], kind
@@ -419,7 +426,17 @@ def _assert_loop_and_export_replay(set_no, g):
     _assert_the_export_replays(g, r, set_no)
 
 
-def _assert_the_export_replays(g, r, set_no=1):
+def _realistic_ctrl(g, set_no=1, reference=None):
+    """corrected-notch with gains ``g`` on set ``set_no``'s realistic condition (``None``:
+    the default reference, as ``pl.simulate``'s)."""
+    R = digital.REALISTIC
+    return pl.Controller("corrected-notch", model=pl.TABLE_I[set_no],
+                         sample_time=R["sample_time"], amplifier=R["amplifier"],
+                         delay_samples=R["delay_samples"], notch_hz=R["modes"][0][0],
+                         notch_zeta=R["modes"][0][1], gains=g, reference=reference)
+
+
+def _assert_the_export_replays(g, r, set_no=1, reference=None):
     """The exported C step of corrected-notch with gains ``g`` (set ``set_no``, realistic)
     replays Controller.step bit for bit on the measurements of the run ``r``, with faults."""
     import shutil
@@ -428,11 +445,7 @@ def _assert_the_export_replays(g, r, set_no=1):
     if shutil.which("cc") is None and shutil.which("gcc") is None:
         pytest.skip("no C compiler")
     from piezoloop.codegen import compile_c, export_c
-    R = digital.REALISTIC
-    ctrl = pl.Controller("corrected-notch", model=pl.TABLE_I[set_no],
-                         sample_time=R["sample_time"], amplifier=R["amplifier"],
-                         delay_samples=R["delay_samples"], notch_hz=R["modes"][0][0],
-                         notch_zeta=R["modes"][0][1], gains=g)
+    ctrl = _realistic_ctrl(g, set_no, reference)
     y = r.y_meas.copy()
     ua = np.concatenate([[0.0], r.u[:-1]])
     y[100:103] = math.nan
@@ -540,6 +553,8 @@ def test_two_dof_is_an_option_of_corrected_notch_only_and_exports():
     r = pl.simulate(set=1, controller="corrected-notch", t_end=0.1, metrics_from=0.05,
                     gains=g, **digital.REALISTIC)
     _assert_the_export_replays(g, r)
+
+
 def test_the_dither_rule_puts_the_band_where_a_corner_slope_reaches_zero():
     # docs/digital.md section 16: b_warn is the model's smaller branch slope at the |h|
     # where the smallest slope over the ±20 % box reaches zero; checked here against the
@@ -724,3 +739,139 @@ def test_dac_shaping_is_an_option_of_corrected_notch_only_and_exports():
                             controller="corrected-notch").peak_sensitivity
               for gg in (g, g._replace(dac_shaping=0.0))]
     assert ms[0] == ms[1]
+# --- (3g) the feasible-reference governor, (4h) the hold after the slew clamp ------------
+# (docs/digital.md section 19)
+
+def _model_slope(m, h, s, b_min):
+    return max(m.d_p - m.A_bw + math.copysign(1.0, s) * m.B_bw * h + m.G_bw * abs(h), b_min)
+
+
+@pytest.mark.parametrize("compiled", [True, False])
+def test_the_governor_is_a_rate_limiter_at_the_models_slope(compiled):
+    """Within one sample's v_max Ts the reference passes as it is (its rate clipped at
+    v_max); beyond, r moves by v_max Ts towards it, v_max = rate_v b, b the model's slope
+    (1a) in the direction of the move at the law's h (clipped at h_sat)."""
+    from piezoloop import _digital_kernels as DK
+    from piezoloop._kernels import LawModel
+
+    f = DK.feasible_reference if compiled else DK.feasible_reference.py_func
+    p = pl.TABLE_I[1]
+    m = LawModel(p.d_p, p.A_bw, p.B_bw, p.G_bw, -1.0 / p.tau, 1.0 / p.tau)
+    Ts, rate_v, b_min = 1e-4, 5e3, 1e-2
+    for h, s in ((3.0, 1.0), (3.0, -1.0), (-4.0, 1.0)):
+        v_max = rate_v * _model_slope(p, h, s, b_min)
+        # far: one sample's feasible move
+        r, r_dot, r_ddot = f(10.0, 10.0 + s * 5.0, 7.0, 3.0, h, rate_v, Ts, m, b_min, 0.0)
+        assert (r, r_dot, r_ddot) == (10.0 + s * v_max * Ts, s * v_max, 0.0)
+        # near, slow: the reference itself, bit for bit
+        near = 10.0 + s * 0.5 * v_max * Ts
+        assert f(10.0, near, 0.5 * v_max, 3.0, h, rate_v, Ts, m, b_min, 0.0) == (
+            near, 0.5 * v_max, 3.0)
+        # near, fast: its position, the rate clipped
+        assert f(10.0, near, 2.0 * v_max, 3.0, h, rate_v, Ts, m, b_min, 0.0) == (
+            near, v_max, 0.0)
+    # h_sat: the slope at the clipped h
+    v_sat = rate_v * _model_slope(p, 2.0, 1.0, b_min)
+    assert f(0.0, 5.0, 0.0, 0.0, 3.0, rate_v, Ts, m, b_min, 2.0)[0] == pytest.approx(
+        v_sat * Ts, rel=1e-15)
+
+
+def test_the_slew_hold_keeps_the_observer_after_a_clamped_sample_only():
+    """(4h) One step of a state with the disturbance observer's estimate at 0.3 µm: after a
+    slew-clamped sample the estimate is held to the bit; without the hold, or without the
+    flag, it moves; the step sets the flag where its own clamp cut the law's rate."""
+    from piezoloop import _digital_kernels as DK
+
+    g = digital.NOTCH_GAINS_BY_SET[1]._replace(internal_model_rate=0.0)
+    ctrl = _realistic_ctrl(g)
+    cs0 = ctrl.state.copy()
+    cs0[DK.CS_K], cs0[DK.CS_DOB], cs0[DK.CS_SLEWED] = 5.0, 0.3, 1.0
+    cp_on = ctrl.pack.copy()
+    cp_on[DK.CP_SLEW_HOLD] = 1.0
+    held, free, unflagged = cs0.copy(), cs0.copy(), cs0.copy()
+    unflagged[DK.CS_SLEWED] = 0.0
+    y = 40.0            # far from the state: the law's rate is past the slew limit
+    DK.controller_step(held, cp_on, y, math.nan)
+    DK.controller_step(free, ctrl.pack, y, math.nan)
+    DK.controller_step(unflagged, cp_on, y, math.nan)
+    assert held[DK.CS_DOB] == 0.3
+    assert free[DK.CS_DOB] != 0.3 and unflagged[DK.CS_DOB] == free[DK.CS_DOB]
+    assert abs(held[DK.CS_U] - cs0[DK.CS_U]) == pytest.approx(
+        ctrl.pack[DK.CP_SLEW] * 1e-4, rel=1e-9)                   # this step was clamped
+    assert held[DK.CS_SLEWED] == 1.0 and free[DK.CS_SLEWED] == 1.0   # the hold's flag only
+    assert free[DK.CS_SLEWED] == cs0[DK.CS_SLEWED]
+
+
+def test_the_governor_and_the_slew_hold_are_options_of_corrected_notch_only_and_export():
+    """Refused on another law, below 0 and off {0, 1}; with both on, on a run where the
+    governor binds and the slew clamp acts, the exported C step replays Controller.step bit
+    for bit with faults; with the governor at a fraction the reference never asks for,
+    the run is the run without it, bit for bit."""
+    from piezoloop import _digital_kernels as DK
+
+    with pytest.raises(pl.PiezoloopError, match="ref_slew"):
+        pl.Controller("corrected", ref_slew=0.5)
+    with pytest.raises(pl.PiezoloopError, match="ref_slew"):
+        pl.Controller("corrected-notch", notch_hz=1000.0, ref_slew=-0.5)
+    with pytest.raises(pl.PiezoloopError, match="slew_hold"):
+        pl.Controller("corrected-notch", notch_hz=1000.0, slew_hold=0.5)
+    with pytest.raises(pl.PiezoloopError, match="slew_hold"):
+        pl.Controller("corrected", slew_hold=1.0)
+    base = digital.NOTCH_GAINS_BY_SET[1]._replace(internal_model_rate=0.0)
+    r0 = pl.simulate(set=1, controller="corrected-notch", t_end=0.1, metrics_from=0.05,
+                     gains=base, **digital.REALISTIC)
+    r1 = pl.simulate(set=1, controller="corrected-notch", t_end=0.1, metrics_from=0.05,
+                     gains=base._replace(ref_slew=10.0), **digital.REALISTIC)
+    np.testing.assert_array_equal(r1.u, r0.u)
+    g = base._replace(ref_slew=0.5, slew_hold=1.0)
+    step = Steps(times=[0.03], levels=[60.0], rise_time=0.005, initial=0.0)
+    r = pl.simulate(set=1, controller="corrected-notch", t_end=0.1, metrics_from=0.05,
+                    gains=g, reference=step, **digital.REALISTIC)
+    # not vacuous: the governor's r leaves the reference, the clamp acts
+    ctrl = _realistic_ctrl(g, reference=step)
+    gov, slewed = [], []
+    for y_k in r.y_meas:
+        ctrl.step(float(y_k))
+        gov.append(ctrl.state[DK.CS_GOV_R] - ctrl.state[DK.CS_Y_D])
+        slewed.append(ctrl.state[DK.CS_SLEWED])
+    assert max(abs(v) for v in gov) > 1.0 and sum(slewed) > 0
+    _assert_the_export_replays(g, r, reference=step)
+
+
+def test_the_pre_reversal_follows_only_a_move_the_law_did_not_follow():
+    """(3v) After a 30 µm move measured at 0 (the law's error E = 30 µm) the pre-reversal's
+    amplitude is sgn(D) min(a |D|, E) and it starts where the reference comes to rest;
+    after the same move measured on the reference (E = 0) there is none."""
+    from piezoloop import _digital_kernels as DK
+
+    a = 0.15
+    g = digital.NOTCH_GAINS_BY_SET[1]._replace(internal_model_rate=0.0, pre_reverse=a)
+    step = Steps(times=[0.002], levels=[-30.0], rise_time=0.005, initial=0.0)
+    lagging, following = _realistic_ctrl(g, reference=step), _realistic_ctrl(g, reference=step)
+    for k in range(100):                                 # 10 ms: the move ends at 7 ms
+        lagging.step(0.0)
+        following.step(float(step.evaluate(k * 1e-4)[0]))
+    assert lagging.state[DK.CS_PR_AMP] == pytest.approx(-a * 30.0, rel=1e-12)
+    t_rest = 0.007 - lagging.pack[DK.CP_PREVIEW_T]      # the law runs one preview ahead
+    assert 0.0 <= lagging.state[DK.CS_PR_T0] - (t_rest + 1e-4) < 1.5e-4
+    assert following.state[DK.CS_PR_AMP] == 0.0
+    assert following.state[DK.CS_PR_EMAX] < digital.PRE_REVERSE_MIN_ERROR * 30.0
+
+
+def test_the_pre_reversal_holds_the_level_at_a_smaller_voltage_and_exports():
+    """Set 1's slowest corner (run 9 of the benchmark's steps), an 80 µm edge the slew limit
+    cuts: with the pre-reversal the stage holds the new level (to 0.1 µm, 60 ms on) at a
+    smaller |u| than without (the reversal's inner branch); the exported C step replays it."""
+    g0 = digital.NOTCH_GAINS_BY_SET[1]._replace(pre_reverse=0.0)
+    p = digital.corner_plants(pl.TABLE_I[1])[9]
+    step = Steps(times=[0.05, 0.15], levels=[40.0, -40.0], rise_time=0.02, initial=0.0)
+    u_rest = []
+    for g in (g0, g0._replace(pre_reverse=0.15)):
+        r = pl.simulate(set=1, controller="corrected-notch", t_end=0.25, metrics_from=0.0,
+                        gains=g, reference=step, params=p, **digital.REALISTIC)
+        t = np.asarray(r.t)
+        rest = (t > 0.23) & (t < 0.25)
+        assert np.max(np.abs(np.asarray(r.y)[rest] + 40.0)) < 0.1
+        u_rest.append(np.mean(np.abs(np.asarray(r.u)[rest])))
+    assert u_rest[1] < u_rest[0] - 1.0                     # V
+    _assert_the_export_replays(g, r, reference=step)

@@ -65,9 +65,9 @@ the nominal plant (1.21) and at the highest-slope ±20 % corner of set 1 (1.35),
 condition (the baselines' rule; docs/digital.md section 8, ``benchmarks/preview_design.py``)."""
 NOTCH_GAINS_BY_SET = {
     1: Gains(kappa_1=2000.0, kappa_I=1000000.0, lambda_=600.0, theta=200.0,
-             internal_model_rate=20.0, dob_hz=70.0, observer_mid_y=1.0),
+             internal_model_rate=20.0, dob_hz=70.0, observer_mid_y=1.0, pre_reverse=0.15),
     2: Gains(kappa_1=2000.0, kappa_I=1000000.0, lambda_=80.0, theta=300.0,
-             internal_model_rate=0.0, dob_hz=10.0, observer_mid_y=1.0),
+             internal_model_rate=0.0, dob_hz=10.0, observer_mid_y=1.0, pre_reverse=0.15),
     3: Gains(kappa_1=3000.0, kappa_I=2250000.0, lambda_=600.0, theta=100.0,
              internal_model_rate=20.0, dob_hz=100.0, observer_mid_y=1.0, dac_shaping=1.0),
 }
@@ -106,7 +106,11 @@ Every set holds the observer's measurement at the sample's mean (``observer_mid_
 (1y), docs/digital.md section 16: it removes a half-sample lag of the observer's
 discretisation, so it is on for all three alike): the rule passes it (set 1 95.9 Hz, Ms
 1.29 / 1.33; set 2 21.2 Hz, 1.06 / 1.35; set 3 111.2 Hz, 1.27 / 1.35) and ``notch_design``
-from these gains with it finds no faster neighbour on any set. Set 3 requantises its command
+from these gains with it finds no faster neighbour on any set.
+Sets 1 and 2 pre-reverse after a move the law did not follow (``pre_reverse`` 0.15, step
+(3v), docs/digital.md section 19): the rule's figures are the same to the last digit with
+it (``python benchmarks/slew_rule.py pre_reverse=0.15``), and of the rows it moves six
+fall (the step rows lost on the ramp) and none rises. Set 3 requantises its command
 with the DAC's error fed back (``dac_shaping``, step (4q), docs/digital.md section 18): there
 one DAC code is 0.044 µm of position (d_p 10 µm/V) and its one-code steps ringing the 1 kHz
 mode were 75-87 % of the slow rows' error; the rule's linear loop has no DAC and does not see
@@ -525,6 +529,12 @@ reference-to-position response keeps the phase under 90 degrees that the interna
 convergence needs (docs/digital.md section 10; lines above it are left out)."""
 
 
+PRE_REVERSE_MIN_ERROR = 0.05
+"""(3v) The pre-reversal (``Gains.pre_reverse``) follows only a move whose largest measured
+error exceeds this fraction of the move: after a move the law followed (the realistic
+steps, 0.05 µm on 80 µm) an overshoot would be all cost (docs/digital.md section 19)."""
+
+
 INTERNAL_MODEL_FUNDAMENTAL_MAX_HZ = 60.0
 """A one-sine or periodic reference's fundamental above :data:`INTERNAL_MODEL_MAX_HZ` is still
 a line of the internal model up to this frequency, alone (its harmonics are not): one line
@@ -814,6 +824,11 @@ def controller_pack(model, gains, sample_time, delay_samples, amplifier, referen
         cp[DK.CP_DOB_IB] = 1.0 / cp[DK.CP_PRED_B]
         cp[DK.CP_DOB_XI] = model.B / g.kappa_I
     cp[DK.CP_FF] = float(g.two_dof != 0.0)      # (3f) the two-degree-of-freedom feedforward
+    cp[DK.CP_GOV] = g.ref_slew                  # (3g) the feasible-reference governor
+    cp[DK.CP_SLEW_HOLD] = g.slew_hold           # (4h) the hold after the slew clamp
+    cp[DK.CP_PR] = g.pre_reverse                # (3v) the pre-reversal
+    cp[DK.CP_PR_T] = 1e-3 * g.pre_reverse_ms
+    cp[DK.CP_PR_EMIN] = PRE_REVERSE_MIN_ERROR
     ref = _signal_pack(reference)
     if g.internal_model_rate > 0.0:
         # (3i) the internal model of the reference's lines: z <- e^(i w Ts) (z + 2 g Ts e)

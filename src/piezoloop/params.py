@@ -183,6 +183,22 @@ class Gains(NamedTuple):
         at the notched mode (a noise-shaping quantiser, step (4q), docs/digital.md section
         18); it acts only where the controller's amplifier model has a DAC (``bits``);
         0 (default) off.
+    ref_slew : float
+        ``corrected-notch`` (sampled-data) only: the fraction of the amplifier's slew limit
+        (> 0) the law's reference may ask for; the reference is rate-limited at that fraction
+        times the model's slope (a feasible-reference governor, step (3g), docs/digital.md
+        section 19); 0 (default) off.
+    slew_hold : float
+        ``corrected-notch`` (sampled-data) only: 1 holds the disturbance observer and the
+        internal model after a sample where the slew clamp cut the law's rate (step (4h),
+        docs/digital.md section 19); 0 (default) off.
+    pre_reverse : float
+        ``corrected-notch`` (sampled-data) only: where the reference comes to rest after a
+        move ``D``, the law's reference overshoots by ``pre_reverse D`` along a raised cosine
+        of ``pre_reverse_ms`` and returns (step (3v), docs/digital.md section 19); 0
+        (default) off.
+    pre_reverse_ms : float
+        The pre-reversal's duration, ms (> 0).
 
     Notes
     -----
@@ -212,6 +228,10 @@ class Gains(NamedTuple):
     dob_hz: float = 0.0
     two_dof: float = 0.0
     observer_mid_y: float = 0.0
+    ref_slew: float = 0.0
+    slew_hold: float = 0.0
+    pre_reverse: float = 0.0
+    pre_reverse_ms: float = 10.0
     dac_shaping: float = 0.0
 
 
@@ -376,7 +396,8 @@ def validate_plant(p):
 INTERNAL_MODEL_LAWS = ("corrected-notch", "corrected-preview")
 """The laws with the internal model of the reference (``Gains.internal_model_rate``)."""
 INTERNAL_MODEL_FIELDS = ("internal_model_rate", "internal_model_hz", "dob_hz", "two_dof",
-                         "observer_mid_y", "dac_shaping")
+                         "observer_mid_y", "ref_slew", "slew_hold", "pre_reverse",
+                         "pre_reverse_ms", "dac_shaping")
 """The :class:`Gains` fields of the sampled laws' internal model (and of
 ``corrected-notch``'s disturbance observer, ``dob_hz``, feedforward, ``two_dof``, and
 its observer's measurement hold, ``observer_mid_y``, and its DAC's noise shaping,
@@ -397,7 +418,7 @@ def validate_gains(g, controller):
             raise PiezoloopError(f"{name} must be >= 0 (got {vals[name]})")
     if vals["h_sat"] < 0.0:
         raise PiezoloopError(f"h_sat must be >= 0 (got {vals['h_sat']}); 0 disables it")
-    for name in ("internal_model_rate", "internal_model_hz", "dob_hz"):
+    for name in ("internal_model_rate", "internal_model_hz", "dob_hz", "ref_slew"):
         if vals[name] < 0.0:
             raise PiezoloopError(f"{name} must be >= 0 (got {vals[name]}); 0 disables it")
     if vals["internal_model_rate"] != 0.0 and controller not in INTERNAL_MODEL_LAWS:
@@ -410,10 +431,18 @@ def validate_gains(g, controller):
         if not vals["kappa_I"] > 0.0:
             raise PiezoloopError(f"dob_hz needs kappa_I > 0 (got {vals['kappa_I']}): the "
                                  "estimate enters v_d through the integral's gain")
+    for name, what in (("ref_slew", "the feasible-reference governor"),
+                       ("pre_reverse", "the pre-reversal")):
+        if vals[name] != 0.0 and controller != "corrected-notch":
+            raise PiezoloopError(f"{name} ({what}) is an option of the sampled-data law "
+                                 f"corrected-notch, not of {controller!r}")
+    if not vals["pre_reverse_ms"] > 0.0:
+        raise PiezoloopError(f"pre_reverse_ms must be > 0 (got {vals['pre_reverse_ms']})")
     for name, what in (("two_dof", "the two-degree-of-freedom feedforward"),
                        ("observer_mid_y", "the observer's mean measurement"),
+                       ("slew_hold", "the hold after the slew clamp"),
                        ("dac_shaping", "the DAC's noise shaping")):
-        # corrected-notch's switches (steps (3f), (1y), (4q)): 0 or 1, and that law's only
+        # corrected-notch's switches (steps (3f), (1y), (4h), (4q)): 0 or 1, and that law's only
         if vals[name] not in (0.0, 1.0):
             raise PiezoloopError(f"{name} must be 0 or 1 (got {vals[name]})")
         if vals[name] != 0.0 and controller != "corrected-notch":
