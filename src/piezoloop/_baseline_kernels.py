@@ -40,8 +40,9 @@ import math
 
 from numba import njit
 
-from ._digital_kernels import (MODEL_SERIES_SHORT, SIG_SINES, _F2, _F3, _F4, _F5,  # noqa: F401
-                               bw_jump, model_jump, model_level, signal_eval, sine_phase)
+from ._digital_kernels import (MODEL_SERIES_SHORT, NS_MAX, SIG_SINES, _F2, _F3, _F4, _F5,  # noqa: F401
+                               bw_jump, dac_shape, model_jump, model_level, signal_eval,
+                               sine_phase)
 from ._kernels import INLINE, JIT, sgn
 
 # --- baseline controller pack ----------------------------------------------------------
@@ -55,7 +56,9 @@ BP_Y_MIN, BP_Y_MAX = 23, 24  # a measurement outside [y_min, y_max] (µm) is a f
 BP_ROT, BP_ROT_C, BP_ROT_S = 25, 26, 27   # 1: one sine reference, its phase by a rotation of
 #                                            (cos, sin)(w Ts) a sample (_digital_kernels (3r))
 BP_ROT_PC, BP_ROT_PS = 28, 29   # with the feedforward: (cos, sin)(w delay Ts), its preview
-BP_REF = 30                  # the reference's signal pack follows
+BP_NS_ON, BP_NS = 30, 31     # (4q) 1: the command requantised with its DAC error fed back
+#                              (_digital_kernels.dac_shape); NS_MAX slots: its taps c_1, c_2
+BP_REF = BP_NS + NS_MAX      # the reference's signal pack follows
 N_BP_FIXED = BP_REF
 
 # --- baseline controller state ---------------------------------------------------------
@@ -63,7 +66,8 @@ BS_K, BS_XI, BS_H_FF, BS_LEVEL, BS_N1, BS_N2 = 0, 1, 2, 3, 4, 5
 BS_Y_D, BS_W, BS_C, BS_U, BS_U_DOT, BS_SAT = 6, 7, 8, 9, 10, 11
 BS_FAULTS = 12               # samples not used (see _baseline_step)
 BS_SIN, BS_COS, BS_ROT_K, BS_ROT_LEFT = 13, 14, 15, 16   # the rotation (1r), as CS_SIN ...
-N_BS = 17
+BS_NS = 17                   # (4q): NS_MAX slots, the last two DAC errors, newest first
+N_BS = BS_NS + NS_MAX
 
 NEWTON_ITERATIONS = 30
 NEWTON_TOL_UM = 1e-12
@@ -259,6 +263,10 @@ def _baseline_step(cs, cp, y, u_applied):
     follows the modelled amplifier level of ``u`` exactly.
     (4) Anti-windup by conditional integration: the integral advances
     unless ``u`` sits at an amplifier limit and the error pushes it further.
+    (4q) With ``cp[BP_NS_ON]`` (``tune(..., dac_shaping=True)``): the command requantised
+    to the DAC's codes with its error fed back, zeros of the error's spectrum at the
+    stage's first mode: the digital law's output stage, the same leaf
+    (``_digital_kernels.dac_shape``; docs/digital.md section 18, docs/baselines.md).
 
     Faults, as :func:`piezoloop._digital_kernels._controller_step`: a measurement
     that is not finite or outside ``[BP_Y_MIN, BP_Y_MAX]``, or a command that is not
@@ -311,6 +319,16 @@ def _baseline_step(cs, cp, y, u_applied):
     fault = not (y >= cp[BP_Y_MIN] and y <= cp[BP_Y_MAX] and math.isfinite(w_ff)
                  and math.isfinite(y_d))
     u, w, c, sat = cs[BS_U], cs[BS_W], cs[BS_C], cs[BS_SAT]
+    # the controller's DAC model's constants (model_level: the code by a product with 1 / q,
+    # as the digital law's; the division was on the feedforward's loop-carried chain),
+    # formed here (the baselines' pack has no slot for them; folded in the export, where
+    # the amplifier model is compiled in: codegen.BASELINE_STRUCTURE)
+    q = cp[BP_DAC_Q]
+    inv_q = 0.0
+    n_max = 0.0
+    if q > 0.0:
+        inv_q = 1.0 / q
+        n_max = math.floor((u_max - u_min) / q + 0.5) - 1.0
     s_ff = 1.0
     if not fault:
         # (2) PI (and notch)
@@ -351,20 +369,18 @@ def _baseline_step(cs, cp, y, u_applied):
             if use_pi:
                 if cp[BP_ANTI_WINDUP] == 0.0 or sat == 0.0 or sat * e < 0.0:
                     cs[BS_XI] = xi_new
+            # (4q) the DAC's noise shaping: the command is the code dac_shape picks (a held
+            #      command on a fault is already one: its errors stay)
+            if cp[BP_NS_ON] != 0.0:
+                u, e_q = dac_shape(u, cp[BP_NS], cp[BP_NS + 1], cs[BS_NS], cs[BS_NS + 1],
+                                   u_min, u_max, q, inv_q, n_max)
+                cs[BS_NS + 1] = cs[BS_NS]
+                cs[BS_NS] = e_q
     if fault:
         w, c = cs[BS_W], cs[BS_C]
         cs[BS_FAULTS] += 1.0
     # the compensator's model follows the level its command will produce: the controller's
-    # DAC model (model_level: the code by a product with 1 / q, as the digital law's; the
-    # division was on the feedforward's loop-carried chain), its constants formed here
-    # (the baselines' pack has no slot for them; folded in the export, where the
-    # amplifier model is compiled in: codegen.BASELINE_STRUCTURE)
-    q = cp[BP_DAC_Q]
-    inv_q = 0.0
-    n_max = 0.0
-    if q > 0.0:
-        inv_q = 1.0 / q
-        n_max = math.floor((u_max - u_min) / q + 0.5) - 1.0
+    # DAC model (the constants above)
     level = model_level(u, cs[BS_LEVEL], u_min, u_max, q, inv_q, n_max, cp[BP_STEP_CLAMP])
     if use_ff:
         cs[BS_H_FF] = directed_jump(cs[BS_H_FF], level - cs[BS_LEVEL], s_ff, cp[BP_A_BW],

@@ -408,6 +408,41 @@ def model_level(u_cmd, level_prev, u_min, u_max, dac_q, inv_q, n_max, slew_step)
     return slew_limit(level, level_prev, slew_step)
 
 
+def dac_shaping_taps(f_hz, Ts):
+    """The taps ``(c_1, c_2)`` of :func:`dac_shape` for zeros of the DAC error's spectrum at
+    ``f_hz`` (Hz) sampled at ``Ts`` (s): ``NTF(z) = 1 + c_1 z^-1 + c_2 z^-2 = (1 - e^(j w Ts)
+    z^-1) (1 - e^(-j w Ts) z^-1)``, ``c_1 = -2 cos(w Ts)``, ``c_2 = 1`` (step (4q),
+    docs/digital.md section 18; the baselines' option too, docs/baselines.md)."""
+    return -2.0 * math.cos(2.0 * math.pi * f_hz * Ts), 1.0
+
+
+@njit(**INLINE)
+def dac_shape(u, c_1, c_2, e_1, e_2, u_min, u_max, dac_q, inv_q, n_max):
+    """(4q) The command ``u`` (V) requantised to the DAC's codes with its quantisation error
+    fed back (error feedback, a noise-shaping quantiser): returns ``(level, e)``, the code's
+    level (V) and this sample's error ``e = level - v`` for the caller's error line (``e_1``,
+    ``e_2``: the last two, newest first).
+
+    ``v = u + c_1 e_1 + c_2 e_2`` clipped to the limits, its nearest code by the DAC model's
+    product with ``inv_q`` (:func:`model_level`'s expressions, ``n_max`` from
+    :func:`dac_model_constants`), so the levels are ``u + NTF(z) e`` with ``NTF = 1 + c_1
+    z^-1 + c_2 z^-2`` (:func:`dac_shaping_taps`: zeros at the notched mode, so the DAC's
+    one-code steps do not ring it). ``|e| <= q / 2`` whatever u does (the levels stay
+    within 2 q of u); at a rail (the clip or the top code) the error is not fed back (0).
+    One leaf for every step that has a DAC (the digital law's ``_controller_step``, the
+    baselines' ``_baseline_step``), so both exports carry the same C.
+    """
+    v_q = u + c_1 * e_1 + c_2 * e_2
+    v_q = min(max(v_q, u_min), u_max)
+    n_q = math.floor((v_q - u_min) * inv_q + 0.5)
+    n_q = min(max(n_q, 0.0), n_max)
+    lvl_q = u_min + n_q * dac_q
+    e_q = lvl_q - v_q
+    if abs(e_q) > 0.5 * dac_q:
+        e_q = 0.0
+    return lvl_q, e_q
+
+
 @njit(**INLINE)
 def amp_lag(u_a, level, dt, wc, slew):
     """First-order amplifier output after ``dt`` (s), rate clamped to ``slew`` (V/s), exactly.
@@ -1263,23 +1298,13 @@ def _controller_step(cs, cp, y, u_applied):
             u_mid = u + 0.5 * (u_new - u)
         u_new = min(max(u_mid, cp[CP_U_MIN]), cp[CP_U_MAX])
     # (4q) ``Gains.dac_shaping`` (docs/digital.md section 18): the command requantised to
-    #      the DAC's codes with its quantisation error e fed back (error feedback, a
-    #      noise-shaping quantiser): the levels are u + NTF(z) e, NTF = 1 + c_1 z^-1 +
-    #      c_2 z^-2, zeros at the notched mode, so the DAC's one-code steps do not ring it;
-    #      |e| <= q / 2 whatever u does (the levels stay within 2 q of u); at a rail the
-    #      error is not fed back
+    #      the DAC's codes with its error fed back, zeros at the notched mode (dac_shape)
     if cp[CP_NS_ON] != 0.0:
-        v_q = u_new + cp[CP_NS] * cs[CS_NS] + cp[CP_NS + 1] * cs[CS_NS + 1]
-        v_q = min(max(v_q, cp[CP_U_MIN]), cp[CP_U_MAX])
-        n_q = math.floor((v_q - cp[CP_U_MIN]) * cp[CP_DAC_INV_Q] + 0.5)
-        n_q = min(max(n_q, 0.0), cp[CP_DAC_N_MAX])
-        lvl_q = cp[CP_U_MIN] + n_q * cp[CP_DAC_Q]
-        e_q = lvl_q - v_q
-        if abs(e_q) > 0.5 * cp[CP_DAC_Q]:
-            e_q = 0.0
+        u_new, e_q = dac_shape(u_new, cp[CP_NS], cp[CP_NS + 1], cs[CS_NS], cs[CS_NS + 1],
+                               cp[CP_U_MIN], cp[CP_U_MAX], cp[CP_DAC_Q], cp[CP_DAC_INV_Q],
+                               cp[CP_DAC_N_MAX])
         cs[CS_NS + 1] = cs[CS_NS]
         cs[CS_NS] = e_q
-        u_new = lvl_q
     cs[CS_Y_D] = y_d_now
     cs[CS_H_D] = h_d
     # (5) the command enters the delay line; the model of what will be applied

@@ -218,6 +218,9 @@ class Tuning:
     lead : bool
         Feedforward target ``y_d + tau y_d_dot`` (True) or ``y_d``.
     sample_time : float
+    shaping_hz : float or None
+        (4q) The DAC's noise shaping: the frequency (Hz) of the zeros of the DAC error's
+        spectrum, the stage's first mode (the notch's); None: off (the default).
     """
 
     kind: str
@@ -231,6 +234,7 @@ class Tuning:
     anti_windup: bool
     lead: bool
     sample_time: float
+    shaping_hz: float | None = None
     # a sampled run's scenario holds the tuning where the corrected law's gains go;
     # sampled._wrap reads the dither (C7) from it: the baselines have none
     dither_V: ClassVar[float] = 0.0
@@ -241,7 +245,7 @@ class Tuning:
         return {"kind": self.kind, "crossover_hz": self.crossover_hz, "slope_um_per_V": self.slope,
                 "kp": self.kp, "ki": self.ki, "notch_hz": self.notch_hz,
                 "notch_zeta": self.notch_zeta, "anti_windup": self.anti_windup,
-                "lead": self.lead}
+                "lead": self.lead, "dac_shaping_hz": self.shaping_hz}
 
 
 def _table_i():
@@ -256,7 +260,8 @@ def _check_kind(kind):
 
 
 def tune(kind, model, crossover_hz=None, *, sample_time=DESIGN_CONDITION["sample_time"],
-         modes=DESIGN_CONDITION["modes"], notch_hz=None, anti_windup=True, lead=True):
+         modes=DESIGN_CONDITION["modes"], notch_hz=None, anti_windup=True, lead=True,
+         dac_shaping=False):
     """A baseline's gains from the model: the tuning rule of the module docstring.
 
     Parameters
@@ -275,6 +280,12 @@ def tune(kind, model, crossover_hz=None, *, sample_time=DESIGN_CONDITION["sample
     anti_windup : bool
     lead : bool
         Feedforward with the stage-lag inversion ``tau y_d_dot``.
+    dac_shaping : bool
+        (4q) The command requantised to the DAC's codes with its error fed back, zeros of
+        the error's spectrum at the notched mode (``notch_hz`` or the first of ``modes``,
+        for every kind): corrected-notch's output stage (``Gains.dac_shaping``,
+        docs/digital.md section 18), off by default. It acts where the amplifier has a
+        DAC (``Amplifier.quantum_V > 0``); the gains are the same either way.
 
     Returns
     -------
@@ -290,16 +301,25 @@ def tune(kind, model, crossover_hz=None, *, sample_time=DESIGN_CONDITION["sample
     use_notch = kind in ("pi-notch", "feedforward-pi")
     nf = nz = None
     coeffs = (1.0, 0.0, 0.0, 0.0, 0.0)
+    first = _finite("notch_hz", notch_hz) if notch_hz is not None else (
+        min(modes)[0] if modes else None)
     if use_notch:
         if notch_hz is not None:
-            nf, nz = _finite("notch_hz", notch_hz), 0.02
+            nf, nz = first, 0.02
         elif modes:
             nf, nz = min(modes)
         if nf is not None:
             coeffs = notch(nf, nz, Ts)
+    shaping_hz = None
+    if dac_shaping:
+        # (4q) zeros at the mode the notch goes on (the same for the kinds without a notch)
+        if first is None:
+            raise PiezoloopError("dac_shaping needs the mode its zeros go on: give modes= "
+                                 "(the first is used) or notch_hz=")
+        shaping_hz = first
     if not use_pi:
         return Tuning(kind, math.nan, 1.0, 0.0, 0.0, None, None, coeffs, bool(anti_windup),
-                      bool(lead), Ts)
+                      bool(lead), Ts, shaping_hz)
     b = 1.0 if kind == "feedforward-pi" else design_slope(model)
     if crossover_hz is None:
         table = {p: n for n, p in _table_i().items()}
@@ -312,7 +332,7 @@ def tune(kind, model, crossover_hz=None, *, sample_time=DESIGN_CONDITION["sample
         raise PiezoloopError(f"crossover_hz must be > 0, got {f_c}")
     w_c = 2.0 * math.pi * f_c
     return Tuning(kind, f_c, b, w_c * model.tau / b, w_c / b, nf, nz, coeffs,
-                  bool(anti_windup), bool(lead), Ts)
+                  bool(anti_windup), bool(lead), Ts, shaping_hz)
 
 
 # ======================================================================================
@@ -482,6 +502,7 @@ def controller_pack(tuning, model, delay_samples, amplifier, reference,
 
     ``measurement_range_um`` as :func:`piezoloop.digital.controller_pack`.
     """
+    from ._digital_kernels import dac_shaping_taps
     from .digital import IDEAL_AMPLIFIER, _signal_pack, check_measurement_range
 
     amp = amplifier or IDEAL_AMPLIFIER
@@ -499,6 +520,11 @@ def controller_pack(tuning, model, delay_samples, amplifier, reference,
     cp[BK.BP_DAC_Q] = amp.quantum_V
     cp[BK.BP_STEP_CLAMP] = amp.slew_V_per_s * tuning.sample_time
     cp[BK.BP_Y_MIN], cp[BK.BP_Y_MAX] = check_measurement_range(measurement_range_um)
+    if tuning.shaping_hz is not None and amp.quantum_V > 0.0:
+        # (4q) the DAC's error fed back, zeros at the notched mode (corrected-notch's taps)
+        cp[BK.BP_NS_ON] = 1.0
+        cp[BK.BP_NS], cp[BK.BP_NS + 1] = dac_shaping_taps(tuning.shaping_hz,
+                                                          tuning.sample_time)
     ref = _signal_pack(reference)
     if ref[0] == BK.SIG_SINES and ref[2] == 1.0:
         # (1r) one sine: its phase advanced by a rotation of w Ts a sample
@@ -519,7 +545,7 @@ def controller_state(initial=None):
 
 
 def _tuning_for(kind, model, sample_time, modes, tuning, crossover_hz, notch_hz, anti_windup,
-                lead):
+                lead, dac_shaping=False):
     if tuning is not None:
         if not isinstance(tuning, Tuning) or tuning.kind != kind:
             raise PiezoloopError(f"tuning must be a Tuning of kind {kind!r}, got {tuning!r}")
@@ -528,7 +554,8 @@ def _tuning_for(kind, model, sample_time, modes, tuning, crossover_hz, notch_hz,
                                  f"the loop runs at {sample_time}")
         return tuning
     return tune(kind, model, crossover_hz, sample_time=sample_time, modes=modes,
-                notch_hz=notch_hz, anti_windup=anti_windup, lead=lead)
+                notch_hz=notch_hz, anti_windup=anti_windup, lead=lead,
+                dac_shaping=dac_shaping)
 
 
 class BaselineController:
@@ -552,7 +579,7 @@ class BaselineController:
     tuning : Tuning, optional
         Default :func:`tune` with ``crossover_hz``, ``modes``, ``notch_hz``,
         ``anti_windup``, ``lead``.
-    crossover_hz, modes, notch_hz, anti_windup, lead
+    crossover_hz, modes, notch_hz, anti_windup, lead, dac_shaping
         See :func:`tune`; ``modes`` defaults to the realistic condition's.
     measurement_range_um : (float, float), optional
         As :class:`piezoloop.Controller`: a measurement outside it, NaN or inf,
@@ -572,7 +599,7 @@ class BaselineController:
     def __init__(self, kind="pi", *, model=None, sample_time=1e-4, reference=None,
                  amplifier=None, delay_samples=1, initial=None, tuning=None, crossover_hz=None,
                  modes=DESIGN_CONDITION["modes"], notch_hz=None, anti_windup=True, lead=True,
-                 measurement_range_um=None):
+                 measurement_range_um=None, dac_shaping=False):
         from .digital import Amplifier, _check_sampling, fast_step
 
         self.kind = _check_kind(kind)
@@ -581,7 +608,7 @@ class BaselineController:
         if amplifier is not None and not isinstance(amplifier, Amplifier):
             raise PiezoloopError(f"amplifier must be an Amplifier, got {amplifier!r}")
         self.tuning = _tuning_for(kind, self.model, self.sample_time, modes, tuning,
-                                  crossover_hz, notch_hz, anti_windup, lead)
+                                  crossover_hz, notch_hz, anti_windup, lead, dac_shaping)
         self.amplifier = amplifier
         self.initial = initial or InitialConditions()
         self.pack = controller_pack(self.tuning, self.model, self.delay_samples, amplifier,

@@ -140,6 +140,8 @@ BASELINE_FIELDS = (
     ("rot_s", BK.BP_ROT_S, 1, "rotation (1r): sin(w Ts)"),
     ("rot_pc", BK.BP_ROT_PC, 1, "rotation (1r) to the feedforward's preview: cos(w delay Ts)"),
     ("rot_ps", BK.BP_ROT_PS, 1, "rotation (1r) to the feedforward's preview: sin(w delay Ts)"),
+    ("ns_on", BK.BP_NS_ON, 1, "1: the command requantised, its DAC error fed back (4q)"),
+    ("ns", BK.BP_NS, DK.NS_MAX, "DAC noise shaping (4q): taps c_1, c_2 of NTF"),
 )
 BASELINE_INITIAL = (("init_h_hat", BK.BS_H_FF, "compensator's h at reset, um"),
                     ("init_u", BK.BS_U, "voltage at reset, V"))
@@ -147,7 +149,7 @@ BASELINE_INITIAL = (("init_h_hat", BK.BS_H_FF, "compensator's h at reset, um"),
 DIGITAL_STRUCTURE = ("delay", "obs_command", "no_freeze", "law", "preview", "notch",
                      "midpoint", "rot", "im_n", "ff")
 BASELINE_STRUCTURE = ("use_ff", "use_pi", "use_notch", "anti_windup", "delay", "lead", "rot",
-                      "u_min", "u_max", "dac_q", "step_clamp")
+                      "u_min", "u_max", "dac_q", "step_clamp", "ns_on")
 """The fields that are the kind's structure, not its numbers: the options it was built
 with (which law, which blocks, the delay, a one-sine reference). The step reads them
 from the constant table, not from ``c->p``, so gcc folds them and drops the paths of
@@ -206,11 +208,12 @@ def translated_functions(family):
     from . import _kernels as K
 
     common = [K.sgn, DK._bw_segment, DK.bw_jump, DK.model_jump, DK.slew_limit,
-              DK.model_level, DK.signal_eval, DK.sine_phase]
+              DK.model_level, DK.dac_shape, DK.signal_eval, DK.sine_phase]
     if family == "digital":
         return [K.sgn, K._h_seen, K._dither_weight_partials, K.dither_wave_partials,
                 K.published_law, K.corrected_law, DK._bw_segment, DK.bw_jump,
-                DK.model_jump, DK.slew_limit, DK.model_level, DK.signal_eval, DK.sine_phase,
+                DK.model_jump, DK.slew_limit, DK.model_level, DK.dac_shape, DK.signal_eval,
+                DK.sine_phase,
                 DK.two_dof_rate, DK.observer_measurement]
     return common + [BK.directed_jump, BK.compensate]
 
@@ -241,7 +244,8 @@ BASELINE_STATE = (("k", BK.BS_K, 1, "int64_t"), ("xi", BK.BS_XI, 1, "real"),
                   ("u_dot", BK.BS_U_DOT, 1, "real"), ("sat", BK.BS_SAT, 1, "real"),
                   ("faults", BK.BS_FAULTS, 1, "int64_t"),
                   ("sn", BK.BS_SIN, 1, "real"), ("cn", BK.BS_COS, 1, "real"),
-                  ("rot_k", BK.BS_ROT_K, 1, "real"), ("rot_left", BK.BS_ROT_LEFT, 1, "real"))
+                  ("rot_k", BK.BS_ROT_K, 1, "real"), ("rot_left", BK.BS_ROT_LEFT, 1, "real"),
+                  ("ns_e", BK.BS_NS, DK.NS_MAX, "real"))
 """The state struct of the baselines (BS_* slots)."""
 
 

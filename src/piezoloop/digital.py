@@ -806,7 +806,7 @@ def controller_pack(model, gains, sample_time, delay_samples, amplifier, referen
             # (4q) the DAC's error fed back through NTF(z) = 1 - 2 cos(w_m Ts) z^-1 + z^-2,
             #      zeros at the notched mode (section 18)
             cp[DK.CP_NS_ON] = 1.0
-            cp[DK.CP_NS], cp[DK.CP_NS + 1] = -2.0 * math.cos(2.0 * math.pi * notch[0] * Ts), 1.0
+            cp[DK.CP_NS], cp[DK.CP_NS + 1] = DK.dac_shaping_taps(notch[0], Ts)
     if g.dob_hz > 0.0:
         # (1d) the disturbance observer: its first-order filter at w_d, the model's
         #      one-sample inverse 1 / b_Ts, and B / kappa_I (v_d - w through xi's slot)
