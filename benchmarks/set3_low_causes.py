@@ -14,8 +14,10 @@ the observer's h_hat - h.
 ``loop``: |S(j w)| of both loops at 0.1-1 Hz (``benchmark_suite.predicted_loop``, the
 realistic linear elements with creep) and the feedforward-pi without its integral (its
 |S| and its rows).
-``shaping``: the rows with (4q) ``Gains.dac_shaping`` off and on (zeros of the DAC error's
-spectrum at the first mode), every other field the suite's.
+``shaping``: the rows (and the 1 Hz sine) with (4q) ``Gains.dac_shaping`` off and on (zeros
+of the DAC error's spectrum at the first mode), every other field the suite's; then every
+baseline with its (4q) option off and on (``baselines.tune(..., dac_shaping=...)``, issue 20:
+the same output stage for every controller; docs/baselines.md "4a, set 3's slow rows").
 ``corners``: set 3's 1 Hz triangle on the 32 ±20 % corners: the worst corner of
 corrected-notch and feedforward-pi, where in the period, the error's lines at the odd
 harmonics 1-19 Hz; the worst corner again with one knob of the suite's gains moved.
@@ -155,15 +157,18 @@ def loop():
 
 
 def shaping():
+    from piezoloop import baselines
+
     g = digital.NOTCH_GAINS_BY_SET[3]
     Ts, f_m = R["sample_time"], R["modes"][0][0]
+    rows = (0, 1) + ROWS[1:]
     print("corrected-notch, max |e| / RMS (µm), realistic: " + ", ".join(
-        REFS[k].name for k in ROWS) + "; the mode's band 700-1500 Hz share of the 0.1 Hz row")
+        REFS[k].name for k in rows) + "; the mode's band 700-1500 Hz share of the 0.1 Hz row")
     for s in (3, 1):
         g = digital.NOTCH_GAINS_BY_SET[s]
         for name, on in (("off", 0.0), ("(4q): zeros at the first mode", 1.0)):
             cells, share = [], ""
-            for k in ROWS:
+            for k in rows:
                 r = bs.run_one("corrected-notch", REFS[k], "realistic", s,
                                gains=g._replace(dac_shaping=on))
                 cells.append("%.4f / %.4f" % err(r))
@@ -174,9 +179,15 @@ def shaping():
                     share = f"{100 * P[(f >= 700) & (f < 1500)].sum() / P.sum():.0f}%"
             print(f"  set {s} {name:34s} " + " | ".join(cells) + f"; mode band {share}",
                   flush=True)
-    ff = [err(bs.run_one("feedforward-pi", REFS[k], "realistic", 3)) for k in ROWS]
-    print("  set 3 feedforward-pi                      " + " | ".join(
-        "%.4f / %.4f" % x for x in ff))
+    for s in (3, 1):
+        for kind in bs.BASELINE_KINDS:
+            for on in (False, True):
+                tu = baselines.tune(kind, TABLE_I[s], sample_time=Ts, modes=R["modes"],
+                                    dac_shaping=on)
+                cells = [err(bs.run_one(kind, REFS[k], "realistic", s, tuning=tu))
+                         for k in rows]
+                print(f"  set {s} {kind + (' (4q)' if on else ''):34s} " + " | ".join(
+                    "%.4f / %.4f" % x for x in cells), flush=True)
     print(f"  |NTF| of (4q) at 0 / 1 / 3 / 5 kHz: " + " / ".join(
         f"{abs(1 - 2 * math.cos(2 * math.pi * f_m * Ts) * z + z * z):.3f}"
         for z in (np.exp(-2j * math.pi * f * Ts) for f in (0.0, 1000.0, 3000.0, 5000.0))))

@@ -752,7 +752,10 @@ class BaselineReference:
     from the model's state across ``u - level`` (``scipy.optimize.brentq`` on the side of
     the move); u clipped to the rails; conditional integration (xi advances unless u sits
     at a rail and e pushes it further); the model's state follows the level the amplifier
-    model (DAC, clip, slew) gives the command.
+    model (DAC, clip, slew) gives the command. With ``tuning.shaping_hz`` (4q) the command is
+    the DAC code nearest ``u + c_1 e_1 + c_2 e_2`` (clipped), ``c_1 = -2 cos(w_m Ts)``,
+    ``c_2 = 1``, ``e`` the code's last two rounding errors (0 where it exceeds q / 2), as
+    :class:`CorrectedLawReference`'s.
     """
 
     def __init__(self, kind, tuning, model, Ts, delay, amplifier, ref, h_hat0, u0, notch_ba=None):
@@ -767,6 +770,10 @@ class BaselineReference:
         self.amp = (a.u_min, a.u_max, 0.0 if a.bits is None else (a.u_max - a.u_min) / 2 ** a.bits,
                     math.inf if a.slew_V_per_ms is None else 1e3 * a.slew_V_per_ms * Ts)
         self.u_dot = 0.0
+        f_s = getattr(tuning, "shaping_hz", None)
+        self.ns = ((-2.0 * math.cos(2.0 * math.pi * f_s * Ts), 1.0)
+                   if f_s is not None and self.amp[2] > 0.0 else None)
+        self.ns_e = [0.0, 0.0]
 
     def compensate(self, w):
         from scipy.optimize import brentq
@@ -806,6 +813,11 @@ class BaselineReference:
         u = min(max(u, u_min), u_max)
         if self.use_pi and (not self.t_.anti_windup or sat == 0.0 or sat * e < 0.0):
             self.xi = xi_new
+        if self.ns is not None:                                # (4q)
+            v = min(max(u + self.ns[0] * self.ns_e[0] + self.ns[1] * self.ns_e[1], u_min), u_max)
+            lvl = converter(v, u_min, u_max, q)
+            self.ns_e = [lvl - v if abs(lvl - v) <= 0.5 * q else 0.0, self.ns_e[0]]
+            u = lvl
         level = amplifier_level(u, self.level, u_min, u_max, q, slew_step)
         if self.use_ff:
             self.h_ff = bw_jump_closed_form(self.h_ff, level - self.level, m)

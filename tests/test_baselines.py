@@ -171,3 +171,60 @@ def test_the_baselines_rotated_reference_stays_within_its_bound_of_libm(kind):
         assert abs(cs[BK.BS_Y_D] - (off + a * sn)) <= tol, k
         rotated += cs[BK.BS_SIN] != sn
     assert rotated > 0                          # the rotation acted between the exact samples
+
+
+# --- (4q) the DAC's noise shaping as the baselines' option (docs/baselines.md 4a) ---------
+
+def test_the_dac_shaping_is_off_by_default_and_leaves_the_gains_as_they_are():
+    """Off by default (no slot set in the pack); on, the taps are NTF's zeros at the first
+    mode (the notch's, also for the kinds without one) and the gains are the same."""
+    R = digital.REALISTIC
+    for kind in B.KINDS:
+        off = B.tune(kind, pl.TABLE_I[3], sample_time=1e-4, modes=R["modes"])
+        on = B.tune(kind, pl.TABLE_I[3], sample_time=1e-4, modes=R["modes"], dac_shaping=True)
+        assert off.shaping_hz is None and on.shaping_hz == R["modes"][0][0]
+        assert (off.kp, off.ki, off.notch_coefficients) == (on.kp, on.ki, on.notch_coefficients)
+        p_off = B.controller_pack(off, pl.TABLE_I[3], 1, R["amplifier"], None)
+        p_on = B.controller_pack(on, pl.TABLE_I[3], 1, R["amplifier"], None)
+        assert p_off[BK.BP_NS_ON] == 0.0 and p_on[BK.BP_NS_ON] == 1.0
+        w = 2.0 * math.pi * R["modes"][0][0] * 1e-4
+        z = complex(math.cos(w), -math.sin(w))                 # z^-1 at the mode
+        ntf = 1.0 + p_on[BK.BP_NS] * z + p_on[BK.BP_NS + 1] * z * z
+        assert abs(ntf) < 1e-12
+        # without a DAC (the ideal amplifier) there is nothing to shape
+        assert B.controller_pack(on, pl.TABLE_I[3], 1, None, None)[BK.BP_NS_ON] == 0.0
+    with pytest.raises(pl.PiezoloopError, match="dac_shaping"):
+        B.tune("pi", pl.TABLE_I[3], sample_time=1e-4, modes=(), dac_shaping=True)
+
+
+def test_the_shaped_commands_are_codes_whose_error_has_no_line_at_the_mode():
+    """pi on a seeded random measurement (no rail): every command a DAC code, its rounding
+    error within q / 2; the command less the PI's output is the error through NTF(z) = 1 -
+    2 cos(w_m Ts) z^-1 + z^-2 (the recursion on the state's errors), whose spectrum at the
+    mode is orders below the plain rounding's (the DAC alone: code(c) - c)."""
+    R = digital.REALISTIC
+    amp = R["amplifier"]
+    q = amp.quantum_V
+    ctrl = B.BaselineController("pi", model=pl.TABLE_I[3], amplifier=amp, dac_shaping=True,
+                                reference=Constant(0.0))
+    rng = np.random.default_rng(7)
+    y = rng.normal(0.0, 0.3, 8192)
+    u, c, e = (np.empty(y.size) for _ in range(3))
+    for k in range(y.size):
+        u[k] = ctrl.step(y[k])
+        c[k], e[k] = ctrl.state[BK.BS_C], ctrl.state[BK.BS_NS]
+    assert np.max(np.abs(c)) < 100.0                          # off the rails
+    codes = (u - amp.u_min) / q
+    assert np.array_equal(codes, np.round(codes))
+    assert np.max(np.abs(e)) <= 0.5 * q
+    c_1 = -2.0 * math.cos(2.0 * math.pi * 1000.0 * 1e-4)
+    e_1 = np.concatenate([[0.0], e[:-1]])
+    e_2 = np.concatenate([[0.0, 0.0], e[:-2]])
+    np.testing.assert_allclose(u - c, e + c_1 * e_1 + e_2, rtol=0, atol=1e-9 * q)
+    plain = amp.u_min + np.round((c - amp.u_min) / q) * q - c
+
+    def at_mode(d):
+        P = np.abs(np.fft.rfft(d * np.hanning(d.size))) ** 2
+        f = np.fft.rfftfreq(d.size, 1e-4)
+        return P[(f > 990.0) & (f < 1010.0)].sum()
+    assert at_mode(u - c) < 1e-3 * at_mode(plain)

@@ -36,7 +36,7 @@ import numpy as np
 import pytest
 
 import piezoloop as pl
-from piezoloop import digital
+from piezoloop import TABLE_I, baselines as B, digital
 
 import reference as R
 
@@ -186,6 +186,22 @@ def test_realistic_loop_equals_the_reference_loop(kind):
     assert_same_loop(r, rows)
     assert r.metrics["dither_s"] == 0.0     # the reference law has no dither (C7)
     assert_same_metrics(r, reference_metrics(rows, y_d_of(rows), 0.05))
+
+
+@pytest.mark.parametrize("kind", ["pi-notch", "feedforward-pi"])
+def test_realistic_baseline_loop_with_the_dac_shaping_equals_the_reference_loop(kind):
+    # set 3 (one DAC code 0.044 µm), the baselines' (4q) option: the reference requantises
+    # by its own converter, taps written again from NTF's zeros at the first mode
+    tu = B.tune(kind, TABLE_I[3], sample_time=1e-4, modes=digital.REALISTIC["modes"],
+                dac_shaping=True)
+    assert tu.shaping_hz == digital.REALISTIC["modes"][0][0]
+    r = pl.simulate(set=3, controller=kind, t_end=T_SHORT, metrics_from=0.05, tuning=tu,
+                    **digital.REALISTIC)
+    rows = reference_loop(r.scenario, r.t.size)
+    q = 300.0 / 2 ** 16
+    codes = (rows[:, 3] + 150.0) / q
+    assert np.array_equal(codes, np.round(codes))            # every command a DAC code
+    assert_same_loop(r, rows)
 
 
 def test_realistic_corrected_loop_equals_the_fine_step_reference():

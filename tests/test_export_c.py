@@ -145,6 +145,24 @@ def test_c_step_has_the_bits_of_controller_step(tmp_path, runs, kind, set_number
     assert np.all(np.isfinite(reference))
 
 
+@pytest.mark.parametrize("kind", ["pi-notch", "feedforward-pi"])
+def test_c_step_has_the_bits_of_a_baseline_with_the_dac_shaping(tmp_path, runs, kind):
+    """The baselines' (4q) option (``dac_shaping``: corrected-notch's output stage, the
+    same ``dac_shape`` leaf) replayed on the kind's realistic run, with faults: the C's
+    commands are Controller.step's, bit for bit, and every one is a DAC code."""
+    y, u_applied, _, _ = runs(kind)
+    ctrl = _controller(kind, dac_shaping=True)
+    assert ctrl.pack[BK.BP_NS_ON] == 1.0
+    y_f, ua_f = _with_faults(y, u_applied)
+    reference = _python_commands(ctrl, y_f, ua_f)
+    amp = R["amplifier"]
+    codes = (reference - amp.u_min) / amp.quantum_V
+    assert np.array_equal(codes, np.round(codes))
+    export_c(ctrl, tmp_path)
+    lib = compile_c(tmp_path)
+    np.testing.assert_array_equal(_bits(lib.steps(y_f, ua_f)), _bits(reference))
+
+
 VARIANTS = {
     "observer-fed-the-command": dict(observer_input="command"),
     "no-freeze-no-slew-clamp": dict(freeze_integral=False, clamp_slew=False),

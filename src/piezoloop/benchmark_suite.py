@@ -49,6 +49,8 @@ from .signals import MultiSine, Sine, Steps, Triangle
 CONTROLLERS = ("corrected", "corrected-notch", "pi", "pi-notch", "feedforward", "feedforward-pi",
                "published")
 LAWS = ("corrected", "corrected-notch")
+BASELINE_KINDS = tuple(c for c in CONTROLLERS if c not in LAWS + ("published",))
+"""The baselines of the suite (``piezoloop.baselines.KINDS``)."""
 """piezoloop's laws in the suite; the margins compare the better of them with the best
 baseline (the published law is the paper's, not a contender)."""
 NOTCH_DESIGN = dict(zip(("notch_hz", "notch_zeta"), digital.REALISTIC["modes"][0]))
@@ -353,15 +355,26 @@ def law_gains(controller, set_no):
     raise PiezoloopError(f"law_gains: {controller!r} is not one of piezoloop's laws {LAWS}")
 
 
+def baseline_shaping(set_no):
+    """Whether the baselines' rows on set ``set_no`` run with the DAC's noise shaping (4q)
+    (``baselines.tune(..., dac_shaping=True)``): where corrected-notch's gains have it
+    (``Gains.dac_shaping`` of :data:`~piezoloop.digital.NOTCH_GAINS_BY_SET`), the same
+    output stage for every controller of the set (docs/baselines.md "4a, set 3's slow
+    rows", docs/digital.md section 18)."""
+    return law_gains("corrected-notch", set_no).dac_shaping != 0.0
+
+
 def baseline_tuning(kind, set_no):
     """The tuning a baseline's rows run with on set ``set_no`` in the realistic condition
     (what ``pl.simulate(controller=kind, **digital.REALISTIC)`` derives: ``baselines.tune``
-    of the set's model with the realistic modes at 10 kHz); the loop table analyses it."""
+    of the set's model with the realistic modes at 10 kHz, and the DAC's noise shaping
+    where :func:`baseline_shaping` says); the loop table analyses it (the shaping leaves
+    the linear loop as it is)."""
     from . import baselines
 
     R = digital.REALISTIC
     return baselines.tune(kind, TABLE_I[set_no], sample_time=R["sample_time"],
-                          modes=R["modes"])
+                          modes=R["modes"], dac_shaping=baseline_shaping(set_no))
 
 
 def run_one(controller, case, condition, set_no, params=None, metrics_from=METRICS_FROM_S,
@@ -373,6 +386,9 @@ def run_one(controller, case, condition, set_no, params=None, metrics_from=METRI
     opts = _options(condition)
     if controller == "corrected-notch":
         opts.update(NOTCH_DESIGN, gains=law_gains(controller, set_no))
+    elif condition != "ideal" and controller in BASELINE_KINDS and baseline_shaping(set_no):
+        # (4q) the set's output stage (the ideal condition has no DAC to shape)
+        opts.update(tuning=baseline_tuning(controller, set_no))
     opts.update(extra)
     if condition == "pi-plant" and params is None:
         params = pi_plant(set_no)
