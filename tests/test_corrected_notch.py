@@ -686,7 +686,10 @@ def test_dac_shaping_takes_the_modes_ringing_out_of_set_3s_slow_rows():
     """Set 3 (d_p 10 µm/V: one DAC code is 0.044 µm) realistic 0.1 Hz sine: without (4q)
     most of the error's power sits at the 1 kHz mode (the DAC's one-code steps ringing it)
     and its max |e| is above the feedforward-pi's; with it the mode's band loses most of
-    its power and the max |e| falls below half the feedforward-pi's."""
+    its power and the max |e| falls below half the feedforward-pi's without it. The
+    feedforward-pi with the same output stage (its (4q) option, the suite's on set 3: issue
+    20) has the same cause and the same cure: its mode's band and max |e| fall too."""
+    from piezoloop import baselines
     from piezoloop import benchmark_suite as bs
 
     case = bs.references()[0]
@@ -702,9 +705,13 @@ def test_dac_shaping_takes_the_modes_ringing_out_of_set_3s_slow_rows():
 
     off, band_off = run("corrected-notch", gains=g._replace(dac_shaping=0.0))
     on, band_on = run("corrected-notch", gains=g._replace(dac_shaping=1.0))
-    ff, _ = run("feedforward-pi")
+    ff, ff_band = run("feedforward-pi", tuning=baselines.tune(
+        "feedforward-pi", pl.TABLE_I[3], modes=digital.REALISTIC["modes"]))
+    ff_on, ff_band_on = run("feedforward-pi")
+    assert bs.baseline_shaping(3) and not bs.baseline_shaping(1)
     assert band_off > 0.5 and band_on < 0.5 * band_off
     assert off > ff and on < 0.5 * ff
+    assert ff_band_on < 0.5 * ff_band and ff_on < 0.5 * ff
 
 
 def test_dac_shaping_is_an_option_of_corrected_notch_only_and_exports():
