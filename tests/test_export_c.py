@@ -145,11 +145,13 @@ def test_c_step_has_the_bits_of_controller_step(tmp_path, runs, kind, set_number
     assert np.all(np.isfinite(reference))
 
 
-@pytest.mark.parametrize("kind", ["pi-notch", "feedforward-pi"])
-def test_c_step_has_the_bits_of_a_baseline_with_the_dac_shaping(tmp_path, runs, kind):
+def test_c_step_has_the_bits_of_a_baseline_with_the_dac_shaping(tmp_path, runs):
     """The baselines' (4q) option (``dac_shaping``: corrected-notch's output stage, the
-    same ``dac_shape`` leaf) replayed on the kind's realistic run, with faults: the C's
-    commands are Controller.step's, bit for bit, and every one is a DAC code."""
+    same ``dac_shape`` leaf) replayed on the realistic run, with faults: the C's commands
+    are Controller.step's, bit for bit, and every one is a DAC code. The feedforward-pi
+    (PI, notch and compensator: every block the shaping follows; pi-notch's loop with it
+    is tests/test_digital_reference.py's)."""
+    kind = "feedforward-pi"
     y, u_applied, _, _ = runs(kind)
     ctrl = _controller(kind, dac_shaping=True)
     assert ctrl.pack[BK.BP_NS_ON] == 1.0
