@@ -28,8 +28,9 @@ Every controller uses the same tuning in every condition (the corrected
 law its ``DIGITAL_GAINS``, corrected-notch ``digital.NOTCH_GAINS_BY_SET`` of
 the set (with the internal model and the disturbance observer the rule allows there,
 docs/digital.md sections 10 and 15), the published law the paper's gains, the
-baselines :func:`piezoloop.baselines.tune` for the realistic condition);
-every run starts at rest.
+baselines :func:`piezoloop.baselines.tune` for the realistic condition, with the DAC's
+noise shaping (4q) on the sets where corrected-notch has it: :func:`baseline_shaping`, the
+same output stage for every controller of a set); every run starts at rest.
 """
 
 import functools
