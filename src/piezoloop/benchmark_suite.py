@@ -1100,7 +1100,7 @@ def write(out_dir, quick=False, scheduler=None, workers=None, make_figures=True,
     rows = run_suite(quick, scheduler, workers, keep=traces)
     loops = loop_table(1)
     bandwidth = bandwidth_table(1, quick=quick, workers=_pool_size(workers))
-    tunings = {f"{k} set {s}": baselines.tune(k, TABLE_I[s]).summary()
+    tunings = {f"{k} set {s}": baseline_tuning(k, s).summary()     # (4q) where it runs
                for s in ((1,) if quick else (1, 2, 3)) for k in baselines.KINDS}
     doc = {"quick": bool(quick), "rows": rows, "loop_analysis": loops,
            "bandwidth": bandwidth, "stroke_um": STROKE_UM, "tunings": tunings,
