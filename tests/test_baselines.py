@@ -228,3 +228,25 @@ def test_the_shaped_commands_are_codes_whose_error_has_no_line_at_the_mode():
         f = np.fft.rfftfreq(d.size, 1e-4)
         return P[(f > 990.0) & (f < 1010.0)].sum()
     assert at_mode(u - c) < 1e-3 * at_mode(plain)
+
+
+def test_simulate_takes_dac_shaping_for_a_baseline_as_its_tuning_does():
+    """``pl.simulate(controller=kind, dac_shaping=1)`` runs the tuning
+    ``tune(..., dac_shaping=True)`` would give (the same commands, bit for bit, and not
+    those of the unshaped tuning); a value other than 0 or 1, or an unshaped tuning with
+    the option on, is refused."""
+    R = digital.REALISTIC
+    shaped = B.tune("pi-notch", pl.TABLE_I[3], sample_time=R["sample_time"], modes=R["modes"],
+                    dac_shaping=True)
+    run = dict(set=3, controller="pi-notch", t_end=0.02, **R)
+    a = pl.simulate(dac_shaping=1, **run)
+    b = pl.simulate(tuning=shaped, **run)
+    c = pl.simulate(**run)
+    np.testing.assert_array_equal(a.u_cmd, b.u_cmd)
+    assert not np.array_equal(a.u_cmd, c.u_cmd)
+    with pytest.raises(pl.PiezoloopError, match="dac_shaping must be 0 or 1"):
+        pl.simulate(dac_shaping=0.5, **run)
+    unshaped = B.tune("pi-notch", pl.TABLE_I[3], sample_time=R["sample_time"],
+                      modes=R["modes"])
+    with pytest.raises(pl.PiezoloopError, match="made without it"):
+        pl.simulate(dac_shaping=1, tuning=unshaped, **run)

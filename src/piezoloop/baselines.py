@@ -552,6 +552,9 @@ def _tuning_for(kind, model, sample_time, modes, tuning, crossover_hz, notch_hz,
         if tuning.sample_time != sample_time:
             raise PiezoloopError(f"tuning was made for sample_time {tuning.sample_time}, "
                                  f"the loop runs at {sample_time}")
+        if dac_shaping and tuning.shaping_hz is None:
+            raise PiezoloopError("dac_shaping is on but the tuning given was made without "
+                                 "it: pass tune(..., dac_shaping=True), or leave one out")
         return tuning
     return tune(kind, model, crossover_hz, sample_time=sample_time, modes=modes,
                 notch_hz=notch_hz, anti_windup=anti_windup, lead=lead,

@@ -226,7 +226,9 @@ def make_sampled_scenario(set=1, controller="corrected", disturbance="none", *, 
     tuning, crossover_hz, design_modes, anti_windup, lead
         The baselines only: a :class:`~piezoloop.baselines.Tuning`, or the options of
         :func:`piezoloop.baselines.tune` (``design_modes``: the modes the notch goes
-        on, default ``modes`` if given, else the realistic condition's).
+        on, default ``modes`` if given, else the realistic condition's; ``dac_shaping``
+        0 or 1, the one :class:`~piezoloop.Gains` field a baseline takes: its DAC's noise
+        shaping (4q), as ``baselines.tune(..., dac_shaping=True)``).
     **gain_options
         Any :class:`~piezoloop.Gains` field (the laws only); unknown keywords raise
         TypeError.
@@ -239,6 +241,13 @@ def make_sampled_scenario(set=1, controller="corrected", disturbance="none", *, 
     if unknown:
         raise TypeError(f"unknown option(s): {', '.join(unknown)}")
     baseline = controller in BASELINE_KINDS
+    shaping = False
+    if baseline and "dac_shaping" in gain_options:
+        # (4q) the one output-stage option a baseline shares with the laws' Gains field
+        shaping = gain_options.pop("dac_shaping")
+        if shaping not in (0, 1):
+            raise PiezoloopError(f"dac_shaping must be 0 or 1 (got {shaping!r})")
+        shaping = bool(shaping)
     given = dict(tuning=tuning, crossover_hz=crossover_hz, design_modes=design_modes,
                  anti_windup=anti_windup, lead=lead, gains=gains, notch_zeta=notch_zeta,
                  observer_input=None if observer_input == "applied" else observer_input,
@@ -264,7 +273,7 @@ def make_sampled_scenario(set=1, controller="corrected", disturbance="none", *, 
             design_modes = modes or B.DESIGN_CONDITION["modes"]
         g = B._tuning_for(controller, model, Ts, _modes(design_modes), tuning, crossover_hz,
                           notch_hz, True if anti_windup is None else anti_windup,
-                          True if lead is None else lead)
+                          True if lead is None else lead, dac_shaping=shaping)
         notch, law_options = None, ()
     else:
         g = _digital_gains(gains, gain_options, controller)
@@ -392,7 +401,8 @@ def simulate_sampled(set=1, controller="corrected", disturbance="none", t_end=10
         not the paper's) and every :class:`~piezoloop.Gains` field, the switches
         ``observer_input``, ``freeze_integral``, ``clamp_slew``, ``notch_hz``,
         ``notch_zeta``; for the baselines ``tuning``, ``crossover_hz``, ``notch_hz``,
-        ``design_modes``, ``anti_windup``, ``lead``. Unknown keywords raise TypeError.
+        ``design_modes``, ``anti_windup``, ``lead``, ``dac_shaping``. Unknown keywords
+        raise TypeError.
 
     Notes
     -----
