@@ -4,7 +4,8 @@
 ``.py_func`` would compile the driver again, uncached. The Python variant is the generic
 driver's ``.py_func`` (its loop in Python, calling the registered compiled equations), under
 ``integrate_fixed``'s signature. The same for the stiff driver (``solvers.rosenbrock``
-under ``integrate_stiff``'s).
+under ``integrate_stiff``'s; ``integrate_stiff`` binds the compiled ``integrate_rosenbrock``
+to Rodas5P in Python).
 """
 import math
 
@@ -41,4 +42,5 @@ def _stiff_py(z0, t0, t_end, dt_record, n_grid, rtol, atol, dt_first, dt_max, ma
 
 def integrate_stiff(kernel):
     """``K.integrate_stiff`` for the compiled variant of ``kernel``, else its Python twin."""
-    return K.integrate_stiff if kernel(K.integrate_stiff) is K.integrate_stiff else _stiff_py
+    compiled = kernel(K.integrate_rosenbrock) is K.integrate_rosenbrock
+    return K.integrate_stiff if compiled else _stiff_py

@@ -1258,9 +1258,9 @@ def plant_response(t, u, plant, x0, h0, substeps, out_x, out_h):
 # The driver is the generic ``solvers.rosenbrock`` (the method's equations, its step
 # control and the one finite-difference Jacobian are there); this module registers
 # the loop's exact Jacobian and its grid hook (record and score: the metrics of the
-# core contract) for ``Loop`` and compiles the cached wrappers below. The tableaux
-# (integrate.RosenbrockTableau) are module arrays, which numba freezes into the
-# wrappers as constants.
+# core contract) for ``Loop`` and compiles the one cached kernel below,
+# ``integrate_rosenbrock``, which takes the tableau (integrate.RosenbrockTableau, its
+# read-only arrays) as data.
 RODAS4_GAMMA = _RODAS4.gamma
 RODAS4_A = _RODAS4.a
 RODAS4_CC = _RODAS4.C
@@ -1469,12 +1469,28 @@ solvers.register(Loop, _loop_rhs, outputs_impl=_loop_outputs, rows=True,
                  scale_after_sum=True, jacobian_impl=_loop_jacobian, dense_impl=_loop_dense)
 
 
-@njit(**INLINE)
-def _integrate_rosenbrock(tab, z0, t0, t_end, dt_record, n_grid, rtol, atol, dt_first, dt_max,
-                          max_steps, P, law, bound, metrics_from, rec_t, rec_z, rec_o, z_end,
-                          counters, metrics):
-    """``solvers.rosenbrock`` on the loop's record, its metrics into ``metrics`` (the body
-    of the cached wrappers below; ``tab`` from ``solvers.rosenbrock_tableau``'s fields)."""
+RODAS5P_TAB = (RODAS5P_GAMMA, RODAS5P_A, RODAS5P_CC, RODAS5P_C, RODAS5P_D, RODAS5P_H,
+               RODAS5P_ORDER_ERR)
+RODAS5_TAB = (RODAS5_GAMMA, RODAS5_A, RODAS5_CC, RODAS5_C, RODAS5_D, RODAS5_H, RODAS5_ORDER_ERR)
+RODAS4_TAB = (RODAS4_GAMMA, RODAS4_A, RODAS4_CC, RODAS4_C, RODAS4_D, RODAS4_H, RODAS4_ORDER_ERR)
+"""The three methods as ``integrate_rosenbrock`` takes them (``solvers.rosenbrock_tableau``'s
+form; the tableaux' arrays are read-only, the type numba gives them frozen as globals too, so
+Python callers and compiled ones share one specialisation)."""
+
+
+@njit(**JIT)
+def integrate_rosenbrock(tab, z0, t0, t_end, dt_record, n_grid, rtol, atol, dt_first, dt_max,
+                         max_steps, P, law, bound, metrics_from, rec_t, rec_z, rec_o, z_end,
+                         counters, metrics):
+    """Error-controlled Rosenbrock integration of the loop with on-the-fly metrics, any tableau.
+
+    The one cached kernel of the stiff solvers: ``solvers.rosenbrock`` (inlined here at the
+    numba IR level) on the loop's record ``P``, with its exact Jacobian and its grid hook
+    (record and score: the metrics stay out of the solver). ``tab`` is ``RODAS5P_TAB``,
+    ``RODAS5_TAB`` or ``RODAS4_TAB``: one type, so one compilation per loop type serves the
+    three methods (``integrate_rodas5p``, ``integrate_rodas5``, ``integrate_rodas4`` bind
+    it). See ``integrate_rodas4`` for the other arguments and the returns.
+    """
     w_r = _ref_w(P.ref)
     sink = (math.cos(w_r * dt_record), math.sin(w_r * dt_record), metrics_from, rec_t, rec_z,
             rec_o)
@@ -1492,7 +1508,10 @@ def _integrate_rosenbrock(tab, z0, t0, t_end, dt_record, n_grid, rtol, atol, dt_
     return n_done, status, t
 
 
-@njit(**JIT)
+# The three methods bind the one kernel in Python (a compiled wrapper per method would link
+# the kernel's library and have LLVM optimise all of it once more: 2.3-2.9 s a method and a
+# loop type, measured in docs/performance.md, "The generic drivers' compile cost").
+
 def integrate_rodas5p(z0, t0, t_end, dt_record, n_grid, rtol, atol, dt_first, dt_max,
                       max_steps, P, law, bound, metrics_from,
                       rec_t, rec_z, rec_o, z_end, counters, metrics):
@@ -1501,16 +1520,14 @@ def integrate_rodas5p(z0, t0, t_end, dt_record, n_grid, rtol, atol, dt_first, dt
     ``solver="stiff"`` (``integrate_stiff`` is this kernel). Eight stages per
     step, seven new evaluations plus f at the new point (the next step's
     first stage); the grid is sampled from the method's dense output of
-    order 4. See ``integrate_rodas4`` for the arguments and returns.
+    order 4. ``integrate_rosenbrock`` on ``RODAS5P_TAB``; see ``integrate_rodas4`` for the
+    arguments and returns.
     """
-    return _integrate_rosenbrock(
-        (RODAS5P_GAMMA, RODAS5P_A, RODAS5P_CC, RODAS5P_C, RODAS5P_D, RODAS5P_H,
-         RODAS5P_ORDER_ERR),
-        z0, t0, t_end, dt_record, n_grid, rtol, atol, dt_first, dt_max, max_steps, P, law,
-        bound, metrics_from, rec_t, rec_z, rec_o, z_end, counters, metrics)
+    return integrate_rosenbrock(
+        RODAS5P_TAB, z0, t0, t_end, dt_record, n_grid, rtol, atol, dt_first, dt_max, max_steps,
+        P, law, bound, metrics_from, rec_t, rec_z, rec_o, z_end, counters, metrics)
 
 
-@njit(**JIT)
 def integrate_rodas5(z0, t0, t_end, dt_record, n_grid, rtol, atol, dt_first, dt_max,
                      max_steps, P, law, bound, metrics_from,
                      rec_t, rec_z, rec_o, z_end, counters, metrics):
@@ -1518,15 +1535,13 @@ def integrate_rodas5(z0, t0, t_end, dt_record, n_grid, rtol, atol, dt_first, dt_
 
     ``solver="rodas5"``: Di Marzo's coefficients, whose error estimate misses
     the paper loop's initial transient (``integrate.RODAS5P``). As
-    ``integrate_rodas5p`` otherwise.
+    ``integrate_rodas5p`` otherwise (``RODAS5_TAB``).
     """
-    return _integrate_rosenbrock(
-        (RODAS5_GAMMA, RODAS5_A, RODAS5_CC, RODAS5_C, RODAS5_D, RODAS5_H, RODAS5_ORDER_ERR),
-        z0, t0, t_end, dt_record, n_grid, rtol, atol, dt_first, dt_max, max_steps, P, law,
-        bound, metrics_from, rec_t, rec_z, rec_o, z_end, counters, metrics)
+    return integrate_rosenbrock(
+        RODAS5_TAB, z0, t0, t_end, dt_record, n_grid, rtol, atol, dt_first, dt_max, max_steps,
+        P, law, bound, metrics_from, rec_t, rec_z, rec_o, z_end, counters, metrics)
 
 
-@njit(**JIT)
 def integrate_rodas4(z0, t0, t_end, dt_record, n_grid, rtol, atol, dt_first, dt_max,
                      max_steps, P, law, bound, metrics_from,
                      rec_t, rec_z, rec_o, z_end, counters, metrics):
@@ -1554,16 +1569,16 @@ def integrate_rodas4(z0, t0, t_end, dt_record, n_grid, rtol, atol, dt_first, dt_
     (``|u_dot|``, ``sgn``) are continuous in ``f``: the error control
     shortens the few steps that straddle them.
     """
-    return _integrate_rosenbrock(
-        (RODAS4_GAMMA, RODAS4_A, RODAS4_CC, RODAS4_C, RODAS4_D, RODAS4_H, RODAS4_ORDER_ERR),
-        z0, t0, t_end, dt_record, n_grid, rtol, atol, dt_first, dt_max, max_steps, P, law,
-        bound, metrics_from, rec_t, rec_z, rec_o, z_end, counters, metrics)
+    return integrate_rosenbrock(
+        RODAS4_TAB, z0, t0, t_end, dt_record, n_grid, rtol, atol, dt_first, dt_max, max_steps,
+        P, law, bound, metrics_from, rec_t, rec_z, rec_o, z_end, counters, metrics)
 
 
 integrate_stiff = integrate_rodas5p
 """The kernel of ``solver="stiff"`` (Rodas5P: a fifth of Rodas4's steps at
 rtol = atol = 1e-8, more accurate, docs/performance.md); the others stay
-available by name."""
+available by name. Compiled code calls ``integrate_rosenbrock`` on ``RODAS5P_TAB``
+(``integrate_stiff_rows``)."""
 STIFF_KERNELS = {"rodas5p": integrate_rodas5p, "rodas5": integrate_rodas5,
                  "rodas4": integrate_rodas4}
 
@@ -1589,8 +1604,8 @@ def integrate_stiff_rows(plants, P, law, z0, t_end, dt_record, n_grid, rtol,
     for k in range(plants.shape[0]):
         for i in range(scores.shape[1]):
             scores[k, i] = 0.0
-        n_pts, st, t_reached = integrate_stiff(
-            z0, 0.0, t_end, dt_record, n_grid, rtol, atol, dt_first, dt_max, max_steps,
+        n_pts, st, t_reached = integrate_rosenbrock(
+            RODAS5P_TAB, z0, 0.0, t_end, dt_record, n_grid, rtol, atol, dt_first, dt_max, max_steps,
             _with_plant(P, plants[k]), law, bound, metrics_from, rec_t, rec_z, rec_o,
             z_end, counters[k], scores[k])
         status[k] = st

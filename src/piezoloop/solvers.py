@@ -740,7 +740,7 @@ def next_step(dt, dt_max, t, t_end, n_accept, max_steps):
     return dt, STATUS_OK
 
 
-@njit(**_DRIVER)
+@njit(**_DRIVER_INLINE)
 def rosenbrock(system, z0, t0, t_end, dt_record, n_grid, args, tab, rtol, atol, dt_first,
                dt_max, max_steps, bound, out, sink, acc, z_end, counters):
     """Error-controlled Rosenbrock integration of a registered record, any tableau.
@@ -954,7 +954,7 @@ def error_norm(err, z, z_new, rtol, atol):
     return math.sqrt(acc / n)
 
 
-@njit(**_DRIVER)
+@njit(**_DRIVER_INLINE)
 def adaptive(system, z0, t0, t_end, dt_record, args, a, b, c, e, P_dense, rtol, atol,
              dt_first, dt_max, max_steps, bound, rec_t, rec_z, rec_o, z_end, counters):
     """Error-controlled explicit Runge-Kutta with dense output on a fixed grid (scipy's RK45).
