@@ -130,6 +130,11 @@ def suite_main(files, old_src, old_first):
                 a, b = new[4].get(name, (0, 0.0)), old[4].get(name, (0, 0.0))
                 if a[0] != b[0]:
                     print(f"  {a[0]:3d} {a[1]:6.1f} s  / {b[0]:3d} {b[1]:6.1f} s  {name}")
+            print("the largest changes of own seconds among the others (this / old)")
+            same = [n for n in set(new[4]) & set(old[4]) if new[4][n][0] == old[4][n][0]]
+            for name in sorted(same, key=lambda n: -abs(new[4][n][1] - old[4][n][1]))[:8]:
+                a, b = new[4][name], old[4][name]
+                print(f"  {a[0]:3d} {a[1]:6.1f} s  / {b[0]:3d} {b[1]:6.1f} s  {name}")
 
 
 def main(argv=None):
