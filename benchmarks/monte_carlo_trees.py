@@ -3,19 +3,18 @@
     python benchmarks/monte_carlo_trees.py --old-src DIR [--rounds 3] [--runs 200]
 
 ``DIR`` is another tree's ``src`` (``git archive REV src | tar -x -C /tmp/old``); it runs
-with its own numba cache (``/tmp/nbc_monte_carlo_old``), this tree with the environment's.
+with its own numba cache (``$OLD_NUMBA_CACHE_DIR``, default ``/tmp/nbc_monte_carlo_old``),
+this tree with the environment's.
 Each process warms up, then times ``monte_carlo(runs, seed=0)`` on one thread (CPU time,
 less moved by other jobs than wall) and on every core (wall), seven times each, and prints
 the minimum and the median; the rounds alternate the trees so that a change of load falls
 on both. The last lines are the ratios of the medians (this tree / the other).
 """
 
-import argparse
 import os
 import statistics
-import subprocess
-import sys
-import time
+
+from tree_runs import SRC, alternate, numbers, parse, timed
 
 CHILD = """
 import os, statistics, sys, time
@@ -32,31 +31,19 @@ print(min(one), statistics.median(one), min(par), statistics.median(par), os.get
 """
 
 
-def run(src, cache, runs):
-    env = dict(os.environ, PYTHONPATH=src)
-    if cache:
-        env["NUMBA_CACHE_DIR"] = cache
-    out = subprocess.run([sys.executable, "-c", CHILD, str(runs)], env=env, check=True,
-                         capture_output=True, text=True).stdout.split()
-    return [float(v) for v in out]
+OLD_CACHE = os.environ.get("OLD_NUMBA_CACHE_DIR", "/tmp/nbc_monte_carlo_old")
 
 
 def main():
-    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    ap.add_argument("--old-src", required=True)
-    ap.add_argument("--rounds", type=int, default=3)
-    ap.add_argument("--runs", type=int, default=200)
-    a = ap.parse_args()
-    here = os.path.join(os.path.dirname(os.path.abspath(__file__)), "..", "src")
+    a = parse(__doc__, 3, 200)
+    here = SRC
     res = {"this": [], "old": []}
-    for k in range(a.rounds):
-        for name, src, cache in (("old", a.old_src, "/tmp/nbc_monte_carlo_old"),
-                                 ("this", here, None)):
-            r = run(src, cache, a.runs)
-            res[name].append(r)
-            print(f"round {k + 1} {name:4s}: 1 thread CPU min {r[0]:.3f} median {r[1]:.3f} s; "
-                  f"all cores wall min {r[2]:.3f} median {r[3]:.3f} s; load {r[4]:.2f}",
-                  flush=True)
+    trees = (("old", a.old_src, OLD_CACHE, a.runs), ("this", here, None, a.runs))
+    for k, name, r in alternate(a.rounds, trees, numbers(CHILD)):
+        res[name].append(r)
+        print(f"round {k} {name:4s}: 1 thread CPU min {r[0]:.3f} median {r[1]:.3f} s; "
+              f"all cores wall min {r[2]:.3f} median {r[3]:.3f} s; load {r[4]:.2f}",
+              flush=True)
     for i, label in ((1, "1 thread CPU"), (3, "all cores wall")):
         new = statistics.median(r[i] for r in res["this"])
         old = statistics.median(r[i] for r in res["old"])
@@ -65,6 +52,4 @@ def main():
 
 
 if __name__ == "__main__":
-    t0 = time.perf_counter()
-    main()
-    print(f"{time.perf_counter() - t0:.0f} s")
+    timed(main)

@@ -13,14 +13,12 @@ alternate over ``--rounds``, and the last line is the ratio of the medians (this
 ``DIR`` is another tree's ``src`` (``git archive REV src | tar -x -C /tmp/old``).
 """
 
-import argparse
 import json
 import os
 import statistics
-import subprocess
-import sys
 import tempfile
-import time
+
+from tree_runs import SRC, alternate, child, parse, timed
 
 HERE = os.path.dirname(os.path.abspath(__file__))
 
@@ -52,36 +50,27 @@ print(json.dumps({"own": ct.own, "count": ct.count, "wall": wall}))
 
 def run(src):
     cache = tempfile.mkdtemp(prefix="piezoloop-stiff-compile-")
-    env = dict(os.environ, PYTHONPATH=src, NUMBA_CACHE_DIR=cache)
-    out = subprocess.run([sys.executable, "-c", CHILD, os.path.join(HERE, "..", "tests")],
-                         env=env, check=True, capture_output=True, text=True).stdout
+    out = child(CHILD, src, cache, os.path.join(HERE, "..", "tests"))
     return json.loads(out.strip().splitlines()[-1])
 
 
 def main():
-    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    ap.add_argument("--old-src", required=True)
-    ap.add_argument("--rounds", type=int, default=2)
-    a = ap.parse_args()
-    here = os.path.join(HERE, "..", "src")
+    a = parse(__doc__, 2)
+    here = SRC
     tot = {"this": [], "old": []}
-    for k in range(a.rounds):
-        for name, src in (("old", a.old_src), ("this", here)):
-            r = run(src)
-            total = sum(r["own"].values())
-            tot[name].append(total)
-            top = sorted(r["own"].items(), key=lambda kv: -kv[1])[:6]
-            print(f"round {k + 1} {name:4s}: {total:6.1f} s CPU compiling, "
-                  f"{sum(r['count'].values())} compilations, wall {r['wall']:.1f} s, load "
-                  f"{os.getloadavg()[0]:.2f}; " + ", ".join(
-                      f"{n.rsplit('.', 1)[-1]} {s:.1f} ({r['count'][n]})" for n, s in top),
-                  flush=True)
+    for k, name, r in alternate(a.rounds, (("old", a.old_src), ("this", here)), run):
+        total = sum(r["own"].values())
+        tot[name].append(total)
+        top = sorted(r["own"].items(), key=lambda kv: -kv[1])[:6]
+        print(f"round {k} {name:4s}: {total:6.1f} s CPU compiling, "
+              f"{sum(r['count'].values())} compilations, wall {r['wall']:.1f} s, load "
+              f"{os.getloadavg()[0]:.2f}; " + ", ".join(
+                  f"{n.rsplit('.', 1)[-1]} {s:.1f} ({r['count'][n]})" for n, s in top),
+              flush=True)
     new, old = statistics.median(tot["this"]), statistics.median(tot["old"])
     print(f"compile CPU s, median of the rounds: this {new:.1f} against {old:.1f} "
           f"(x{new / old:.2f})")
 
 
 if __name__ == "__main__":
-    t0 = time.perf_counter()
-    main()
-    print(f"{time.perf_counter() - t0:.0f} s")
+    timed(main)

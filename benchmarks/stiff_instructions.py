@@ -19,29 +19,15 @@ import glob
 import os
 import re
 import subprocess
-import sys
 import tempfile
+
+from tree_runs import ROWS_SETUP, child
 
 HERE = os.path.dirname(os.path.abspath(__file__))
 
-CHILD = r"""
-import ctypes, math, sys
-import numpy as np
-import piezoloop as pl
-from piezoloop import _kernels as K
-from piezoloop.batch import draw_plants, monte_carlo
+CHILD = ROWS_SETUP + r"""
+import ctypes
 cg = ctypes.CDLL(sys.argv[2])
-n = int(sys.argv[1])
-sc = pl.make_scenario(1, "corrected")
-plants = np.ascontiguousarray(draw_plants(sc.plant, n, 0.2, seed=0))
-P, z0 = sc.loop(), sc.initial.to_state()
-
-def rows(record_dt):
-    n_grid = int(math.floor(10.0 / record_dt + 1e-9)) + 1
-    out = np.zeros((n, 5)), np.zeros(n, dtype=np.int64), np.zeros(n), np.zeros((n, 4))
-    K.integrate_stiff_rows(plants, P, sc.law, z0, 10.0, record_dt, n_grid, 1e-6, 1e-6,
-                           1e-6, 10.0, 10_000_000, 1e6, 2.0, *out)
-
 rows(1e-4), rows(1.0), monte_carlo(n_runs=2, workers=1)
 cg.cg_start()
 rows(1e-4)
@@ -55,15 +41,12 @@ cg.cg_stop()
 
 
 def instructions(src, cache, runs, lib, tmp, name):
-    env = dict(os.environ, PYTHONPATH=src)
-    if cache:
-        env["NUMBA_CACHE_DIR"] = cache
     base = os.path.join(tmp, f"cg.{name}")
     # warm the cache outside valgrind (a cold compile under it would take an hour)
-    subprocess.run([sys.executable, "-c", CHILD, str(runs), lib], env=env, check=True)
-    subprocess.run(["valgrind", "--tool=callgrind", "--instr-atstart=no",
-                    f"--callgrind-out-file={base}", sys.executable, "-c", CHILD, str(runs),
-                    lib], env=env, check=True, capture_output=True)
+    child(CHILD, src, cache, runs, lib)
+    child(CHILD, src, cache, runs, lib, prefix=("valgrind", "--tool=callgrind",
+                                                "--instr-atstart=no",
+                                                f"--callgrind-out-file={base}"))
     counts = []
     for path in sorted(glob.glob(base + ".*"), key=lambda p: int(p.rsplit(".", 1)[1])):
         with open(path) as f:

@@ -13,29 +13,10 @@ that equal work can be checked. The rounds alternate the trees; the last lines a
 ratios of the best times (this tree / the other) and whether the counters agree.
 """
 
-import argparse
-import os
-import subprocess
-import sys
-import time
+from tree_runs import ROWS_SETUP, SRC, alternate, numbers, parse, timed
 
-CHILD = r"""
-import math, os, sys, time
-import numpy as np
-import piezoloop as pl
-from piezoloop import _kernels as K
-from piezoloop.batch import draw_plants
-n = int(sys.argv[1])
-sc = pl.make_scenario(1, "corrected")
-plants = np.ascontiguousarray(draw_plants(sc.plant, n, 0.2, seed=0))
-P, z0 = sc.loop(), sc.initial.to_state()
-
-def rows(record_dt):
-    n_grid = int(math.floor(10.0 / record_dt + 1e-9)) + 1
-    out = np.zeros((n, 5)), np.zeros(n, dtype=np.int64), np.zeros(n), np.zeros((n, 4))
-    K.integrate_stiff_rows(plants, P, sc.law, z0, 10.0, record_dt, n_grid, 1e-6, 1e-6,
-                           1e-6, 10.0, 10_000_000, 1e6, 2.0, *out)
-    return out
+CHILD = ROWS_SETUP + r"""
+import os, time
 
 def best(record_dt):
     b = math.inf
@@ -50,32 +31,17 @@ print(grid, steps, *c, os.getloadavg()[0])
 """
 
 
-def run(src, cache, runs):
-    env = dict(os.environ, PYTHONPATH=src)
-    if cache:
-        env["NUMBA_CACHE_DIR"] = cache
-    out = subprocess.run([sys.executable, "-c", CHILD, str(runs)], env=env, check=True,
-                         capture_output=True, text=True).stdout.split()
-    return [float(v) for v in out]
-
-
 def main():
-    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    ap.add_argument("--old-src", required=True)
-    ap.add_argument("--rounds", type=int, default=3)
-    ap.add_argument("--runs", type=int, default=200)
-    a = ap.parse_args()
-    here = os.path.join(os.path.dirname(os.path.abspath(__file__)), "..", "src")
+    a = parse(__doc__, 3, 200)
+    here = SRC
     res = {"this": [], "old": []}
-    for k in range(a.rounds):
-        for name, src, cache in (("old", a.old_src, "/tmp/nbc_stiff_rows_old"),
-                                 ("this", here, None)):
-            r = run(src, cache, a.runs)
-            res[name].append(r)
-            print(f"round {k + 1} {name:4s}: 1e-4 s grid {r[0]:.4f} s, 1 s grid (steps) "
-                  f"{r[1]:.4f} s, grid share {r[0] - r[1]:.4f} s; accepted {r[2]:.0f}, "
-                  f"evaluations {r[3]:.0f}, rejected {r[4]:.0f}, Jacobians {r[5]:.0f}; "
-                  f"load {r[6]:.2f}", flush=True)
+    trees = (("old", a.old_src, "/tmp/nbc_stiff_rows_old", a.runs), ("this", here, None, a.runs))
+    for k, name, r in alternate(a.rounds, trees, numbers(CHILD)):
+        res[name].append(r)
+        print(f"round {k} {name:4s}: 1e-4 s grid {r[0]:.4f} s, 1 s grid (steps) "
+              f"{r[1]:.4f} s, grid share {r[0] - r[1]:.4f} s; accepted {r[2]:.0f}, "
+              f"evaluations {r[3]:.0f}, rejected {r[4]:.0f}, Jacobians {r[5]:.0f}; "
+              f"load {r[6]:.2f}", flush=True)
     new = [min(r[i] for r in res["this"]) for i in (0, 1)]
     old = [min(r[i] for r in res["old"]) for i in (0, 1)]
     for label, n_, o_ in (("kernel, 1e-4 s grid", new[0], old[0]),
@@ -88,6 +54,4 @@ def main():
 
 
 if __name__ == "__main__":
-    t0 = time.perf_counter()
-    main()
-    print(f"{time.perf_counter() - t0:.0f} s")
+    timed(main)

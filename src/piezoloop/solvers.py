@@ -32,10 +32,14 @@ a grid point of the dense output is worth to it), whose implementation numba pic
 equations and nothing else, and no call goes through a function pointer. The overloads
 carry LLVM's ``alwaysinline`` (``_jit.ASSEMBLER``): the registered functions are pasted
 into the stage loop, with no call and no reference count around their array arguments.
-:func:`fixed` and :func:`rk_fixed` are pasted into their two-line cached wrapper at the
-numba IR level (``inline="always"``): a compiled driver between wrapper and equations had
-LLVM optimise the whole loop once more (measured: docs/performance.md, "The generic
-fixed-step driver").
+Every driver (:func:`fixed`, :func:`rk_fixed`, :func:`rosenbrock`, :func:`rosenbrock_grid`,
+:func:`adaptive`) is pasted into its cached wrapper at the numba IR level
+(``inline="always"``): a driver compiled apart is linked into each wrapper, whose
+finalisation has LLVM optimise the whole linked loop once more (measured: docs/performance.md,
+"The generic fixed-step driver" and "The generic drivers' compile cost"). So one wrapper
+should serve every tableau of a method family: ``_kernels.integrate_rosenbrock`` takes the
+Rosenbrock tableau as data (:func:`rosenbrock_tableau`), one compilation per record type for
+Rodas5P, Rodas5 and Rodas4.
 
 ``args`` is what the registered functions take besides the record and pass through the
 driver untouched: the letters' discrete memory (an array ``update`` writes and ``rhs``
