@@ -60,13 +60,16 @@ def numbers(code):
     return lambda src, cache, *args: [float(v) for v in child(code, src, cache, *args).split()]
 
 
-def parse(doc, rounds, runs=None):
-    """``--old-src`` (required), ``--rounds`` and, with a default ``runs``, ``--runs``."""
+def parse(doc, rounds, runs=None, only=None):
+    """``--old-src`` (required), ``--rounds``, with a default ``runs`` ``--runs``, and with
+    the choices ``only`` ``--only`` (all of them by default)."""
     ap = argparse.ArgumentParser(description=doc.splitlines()[0])
     ap.add_argument("--old-src", required=True)
     ap.add_argument("--rounds", type=int, default=rounds)
     if runs is not None:
         ap.add_argument("--runs", type=int, default=runs)
+    if only is not None:
+        ap.add_argument("--only", nargs="+", choices=only, default=list(only))
     return ap.parse_args()
 
 
