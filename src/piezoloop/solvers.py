@@ -32,10 +32,14 @@ a grid point of the dense output is worth to it), whose implementation numba pic
 equations and nothing else, and no call goes through a function pointer. The overloads
 carry LLVM's ``alwaysinline`` (``_jit.ASSEMBLER``): the registered functions are pasted
 into the stage loop, with no call and no reference count around their array arguments.
-:func:`fixed` and :func:`rk_fixed` are pasted into their two-line cached wrapper at the
-numba IR level (``inline="always"``): a compiled driver between wrapper and equations had
-LLVM optimise the whole loop once more (measured: docs/performance.md, "The generic
-fixed-step driver").
+Every driver (:func:`fixed`, :func:`rk_fixed`, :func:`rosenbrock`, :func:`rosenbrock_grid`,
+:func:`adaptive`) is pasted into its cached wrapper at the numba IR level
+(``inline="always"``): a driver compiled apart is linked into each wrapper, whose
+finalisation has LLVM optimise the whole linked loop once more (measured: docs/performance.md,
+"The generic fixed-step driver" and "The generic drivers' compile cost"). So one wrapper
+should serve every tableau of a method family: ``_kernels.integrate_rosenbrock`` takes the
+Rosenbrock tableau as data (:func:`rosenbrock_tableau`), one compilation per record type for
+Rodas5P, Rodas5 and Rodas4.
 
 ``args`` is what the registered functions take besides the record and pass through the
 driver untouched: the letters' discrete memory (an array ``update`` writes and ``rhs``
@@ -740,7 +744,7 @@ def next_step(dt, dt_max, t, t_end, n_accept, max_steps):
     return dt, STATUS_OK
 
 
-@njit(**_DRIVER)
+@njit(**_DRIVER_INLINE)
 def rosenbrock(system, z0, t0, t_end, dt_record, n_grid, args, tab, rtol, atol, dt_first,
                dt_max, max_steps, bound, out, sink, acc, z_end, counters):
     """Error-controlled Rosenbrock integration of a registered record, any tableau.
@@ -954,7 +958,7 @@ def error_norm(err, z, z_new, rtol, atol):
     return math.sqrt(acc / n)
 
 
-@njit(**_DRIVER)
+@njit(**_DRIVER_INLINE)
 def adaptive(system, z0, t0, t_end, dt_record, args, a, b, c, e, P_dense, rtol, atol,
              dt_first, dt_max, max_steps, bound, rec_t, rec_z, rec_o, z_end, counters):
     """Error-controlled explicit Runge-Kutta with dense output on a fixed grid (scipy's RK45).
