@@ -6,7 +6,46 @@ re-exports every name here, and the modules that take them from ``_kernels`` kee
 doing so (docs/architecture.md, "Compilation").
 """
 
+import os
+
 from numba import njit
+from numba.core import config as _numba_config
+from numba.core.registry import cpu_target as _cpu_target
+
+# LLVM's CPU model for piezoloop's kernels (docs/performance.md, "The CPU model LLVM tunes
+# for"). numba compiles for the host's name (``znver1``, ``znver3``, ...) by default, which
+# selects both the instruction set and LLVM's scheduling model for that core. On an AMD
+# Zen 1 host (EPYC 7001, LLVM's ``znver1``) that scheduling model made the unrolled ode5
+# loop 2.27x a plain C loop of the same equations, against 1.22x under LLVM's ``generic``
+# model with the same host instruction set (numba keeps the host's features when only the
+# name is set: AVX2, FMA, ...), and the stiff driver 1.4x slower; the commands and states
+# are the same bits (no contraction to FMA either way). So piezoloop asks numba for the
+# ``generic`` model unless told otherwise:
+#   - ``NUMBA_CPU_NAME`` set by the user wins (numba reads it itself);
+#   - ``PIEZOLOOP_NUMBA_CPU=host`` keeps numba's default, any other value is the model's name;
+#   - if numba's CPU target was built before this import (another library compiled first),
+#     its machine is fixed for the process and nothing is changed: setting the name then
+#     would stamp cache files with a model their code was not compiled for.
+# numba re-reads its environment at every compilation (``config.reload_config``), so the
+# name is set in ``os.environ``, where it also reaches child processes.
+CPU_MODEL_DEFAULT = "generic"
+
+
+def _choose_cpu_model(environ=os.environ, built=None):
+    """Set ``NUMBA_CPU_NAME`` for piezoloop's kernels; return the model numba will use, or None (the host's)."""
+    if "NUMBA_CPU_NAME" in environ:
+        return environ["NUMBA_CPU_NAME"]
+    wanted = environ.get("PIEZOLOOP_NUMBA_CPU", CPU_MODEL_DEFAULT)
+    if built is None:
+        built = "_toplevel_target_context" in vars(_cpu_target)
+    if wanted == "host" or built:
+        return None
+    environ["NUMBA_CPU_NAME"] = wanted
+    _numba_config.reload_config()
+    return wanted
+
+
+CPU_MODEL = _choose_cpu_model()
 
 JIT = dict(cache=True, nogil=True, forceinline=False)
 # Two ways to inline, chosen per function (docs/performance.md, "Compile cost"):
