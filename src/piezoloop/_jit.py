@@ -20,11 +20,11 @@ from numba.core.registry import cpu_target as _cpu_target
 # model with the same host instruction set (numba keeps the host's features when only the
 # name is set: AVX2, FMA, ...); the stiff and sampled runs and the compile cost did not move
 # beyond the machine's spread, and the records are the same bits (no contraction to FMA
-# either way). So piezoloop asks numba for the
-# ``generic`` model unless told otherwise:
+# either way). So piezoloop asks numba for the ``generic`` model unless told otherwise:
 #   - ``NUMBA_CPU_NAME`` set by the user wins (numba reads it itself);
 #   - ``PIEZOLOOP_NUMBA_CPU=host`` keeps numba's default, any other value is the model's name;
-#   - if numba's CPU target was built before this import (another library compiled first),
+#   - if numba's CPU target was built before this import (another library decorated a
+#     function first: numba builds it at the first decoration),
 #     its machine is fixed for the process and nothing is changed: setting the name then
 #     would stamp cache files with a model their code was not compiled for.
 # numba re-reads its environment at every compilation (``config.reload_config``), so the
@@ -33,7 +33,7 @@ CPU_MODEL_DEFAULT = "generic"
 
 
 def _choose_cpu_model(environ=os.environ, built=None):
-    """Set ``NUMBA_CPU_NAME`` for piezoloop's kernels; return the model numba will use, or None (the host's)."""
+    """Set ``NUMBA_CPU_NAME`` for piezoloop's kernels; return the model, or None (the host's)."""
     if "NUMBA_CPU_NAME" in environ:
         return environ["NUMBA_CPU_NAME"]
     wanted = environ.get("PIEZOLOOP_NUMBA_CPU", CPU_MODEL_DEFAULT)
