@@ -18,9 +18,11 @@ from numba.core.registry import cpu_target as _cpu_target
 # Zen 1 host (EPYC 7001, LLVM's ``znver1``) that scheduling model made the unrolled ode5
 # loop 2.27x a plain C loop of the same equations, against 1.22x under LLVM's ``generic``
 # model with the same host instruction set (numba keeps the host's features when only the
-# name is set: AVX2, FMA, ...); the stiff and sampled runs and the compile cost did not move
-# beyond the machine's spread, and the records are the same bits (no contraction to FMA
-# either way). So piezoloop asks numba for the ``generic`` model unless told otherwise:
+# name is set: AVX2, FMA, ...); the stiff run and the compile cost did not move beyond the
+# machine's spread, the sampled loop was 1.06x and ``Controller.step``'s compiled loop
+# 1.04-1.22x slower, and the records are the same bits (no contraction to FMA either way).
+# The continuous loop's 1.8x decided it: piezoloop asks numba for the ``generic`` model
+# unless told otherwise:
 #   - ``NUMBA_CPU_NAME`` set by the user wins (numba reads it itself);
 #   - ``PIEZOLOOP_NUMBA_CPU=host`` keeps numba's default, any other value is the model's name;
 #   - if numba's CPU target was built before this import (another library decorated a
