@@ -5,8 +5,10 @@
 its own with an empty numba cache of its own, and the models alternate round after round so
 that the shared machine's load falls on both. Printed per model and round: the CPU seconds
 of the first calls (their compilation) of ode5, the stiff solver and the sampled realistic
-loop on Section V's set 1, the best of five warm runs of each (wall), and whether the
-records are the same bits as the other model's::
+loop on Section V's set 1, the best of five warm runs of each (wall), then the ns per step
+of the numba loop ``Controller.step`` runs (``export_c.numba_ns`` over ``export_c``'s 10 s
+realistic replay, best of five) for four kinds, and whether the records (the commands) are
+the same bits as the first model's::
 
     python benchmarks/cpu_model.py [--rounds 2] [--models host,generic,x86-64-v3]
 
@@ -24,7 +26,7 @@ import tempfile
 SRC = os.path.join(os.path.dirname(os.path.abspath(__file__)), "..", "src")
 
 CHILD = r"""
-import hashlib, json, time
+import hashlib, json, sys, time
 import piezoloop as pl
 from numba.core.registry import cpu_target
 runs = {"ode5": lambda: pl.simulate(set=1, t_end=10.0),
@@ -37,9 +39,21 @@ for name, f in runs.items():
     for _ in range(5):
         w = time.perf_counter(); f(); best = min(best, time.perf_counter() - w)
     out[name] = [first, best, hashlib.sha256(r.y.tobytes()).hexdigest()]
+sys.path.insert(0, BENCH)
+import numpy as np
+import export_c as E
+for kind in STEP_KINDS:
+    y, ua = E.sequence(kind)
+    ctrl, u = E.controller(kind), np.empty_like(y)
+    E.numba_ns(ctrl, y[:10], ua[:10], u[:10], 0)                  # compile or load
+    best = min(E.numba_ns(ctrl, y, ua, u, 0)[0] for _ in range(5)) / y.size
+    out["step " + kind] = [None, best, hashlib.sha256(u.tobytes()).hexdigest()]
 out["model"] = cpu_target.target_context.codegen().magic_tuple()[1]
 print(json.dumps(out))
 """
+STEP_KINDS = ("corrected", "corrected-notch", "pi", "feedforward-pi")
+BENCH = os.path.dirname(os.path.abspath(__file__))
+ROWS = ("ode5", "stiff", "sampled") + tuple("step " + k for k in STEP_KINDS)
 
 
 def run_model(model):
@@ -49,7 +63,8 @@ def run_model(model):
     env["PYTHONPATH"] = SRC + os.pathsep + env.get("PYTHONPATH", "")
     with tempfile.TemporaryDirectory() as cache:
         env["NUMBA_CACHE_DIR"] = cache
-        p = subprocess.run([sys.executable, "-c", CHILD], env=env, capture_output=True,
+        code = f"BENCH = {BENCH!r}; STEP_KINDS = {STEP_KINDS!r}\n" + CHILD
+        p = subprocess.run([sys.executable, "-c", code], env=env, capture_output=True,
                            text=True, check=True)
     return json.loads(p.stdout.strip().splitlines()[-1])
 
@@ -69,17 +84,23 @@ def main(argv=None):
             res[m].append(got)
             print(f"round {r + 1} {m:>10} (LLVM model {got['model']}): " + ", ".join(
                 f"{k} first call {got[k][0]:.1f} CPU s, run {got[k][1]:.4f} s"
-                for k in ("ode5", "stiff", "sampled")), flush=True)
+                for k in ROWS[:3]) + ", " + ", ".join(
+                f"{k} {got[k][1]:.1f} ns" for k in ROWS[3:]), flush=True)
     base = models[0]
     for m in models:
-        for k in ("ode5", "stiff", "sampled"):
-            first = min(g[k][0] for g in res[m])
+        for k in ROWS:
             run = min(g[k][1] for g in res[m])
-            b_first = min(g[k][0] for g in res[base])
             b_run = min(g[k][1] for g in res[base])
             same = all(g[k][2] == res[base][0][k][2] for g in res[m])
-            print(f"{m:>10} {k:>8}: first call {first:6.1f} CPU s (x{first / b_first:.2f}), "
-                  f"run {run:.4f} s (x{run / b_run:.2f} {base}), same bits as {base}: {same}")
+            if k in ROWS[:3]:
+                first = min(g[k][0] for g in res[m])
+                b_first = min(g[k][0] for g in res[base])
+                what = (f"first call {first:6.1f} CPU s (x{first / b_first:.2f}), "
+                        f"run {run:.4f} s")
+            else:
+                what = f"{run:6.1f} ns a step"
+            print(f"{m:>10} {k:>26}: {what} (x{run / b_run:.2f} {base}), "
+                  f"same bits as {base}: {same}")
 
 
 if __name__ == "__main__":

@@ -20,7 +20,7 @@ from numba.core.registry import cpu_target as _cpu_target
 # model with the same host instruction set (numba keeps the host's features when only the
 # name is set: AVX2, FMA, ...); the stiff run and the compile cost did not move beyond the
 # machine's spread, the sampled loop was 1.06x and ``Controller.step``'s compiled loop
-# 1.04-1.22x slower, and the records are the same bits (no contraction to FMA either way).
+# 1.04-1.28x slower, and the records are the same bits (no contraction to FMA either way).
 # The continuous loop's 1.8x decided it: piezoloop asks numba for the ``generic`` model
 # unless told otherwise:
 #   - ``NUMBA_CPU_NAME`` set by the user wins (numba reads it itself);
