@@ -395,10 +395,7 @@ def on_term(*args):
 
 signal.signal(signal.SIGTERM, on_term)
 sc = pl.make_scenario(1)
-pl.run(sc, t_end=0.01)
-pl.simulate(set=1, t_end=0.01, **pl.digital.REALISTIC)
-pl.hand.grasp(t_end=0.01)
-monte_carlo(n_runs=2, t_end=0.01)  # its kernels loaded before the signal: LLVM does not stop mid-compile
+{warm}  # the call's kernels loaded before the signal: LLVM does not stop mid-compile
 print("running", flush=True)
 try:
     {call}
@@ -407,14 +404,20 @@ except KeyboardInterrupt:
     sys.exit(130)
 print("finished", flush=True)
 """
+# (the run, the same call on a short horizon that loads its kernels first): each case loads
+# only its own (a case loading every path compiled, on a cold cache, the kernels the other
+# worker was compiling at the same time)
 LONG_CALLS = {
-    "ode5": "pl.run(sc, t_end=5000.0, record_dt=1e-2)",
-    "stiff": "pl.run(sc, t_end=1e6, dt=10.0, solver='stiff')",
-    "adaptive": "pl.run(sc, t_end=1e5, dt=10.0, solver='adaptive')",
-    "run_long": "run_long(t_end=1e5, progress=False)",
-    "monte_carlo": "monte_carlo(n_runs=10**6, t_end=10.0)",
-    "sampled": "pl.simulate(set=1, t_end=200.0, **pl.digital.REALISTIC)",
-    "hand": "pl.hand.grasp(t_end=300.0, record_every=100)",
+    "ode5": ("pl.run(sc, t_end=5000.0, record_dt=1e-2)", "pl.run(sc, t_end=0.01)"),
+    "stiff": ("pl.run(sc, t_end=1e6, dt=10.0, solver='stiff')",
+              "pl.run(sc, t_end=20.0, dt=10.0, solver='stiff')"),
+    "adaptive": ("pl.run(sc, t_end=1e5, dt=10.0, solver='adaptive')",
+                 "pl.run(sc, t_end=20.0, dt=10.0, solver='adaptive')"),
+    "run_long": ("run_long(t_end=1e5, progress=False)", "run_long(t_end=0.01, progress=False)"),
+    "monte_carlo": ("monte_carlo(n_runs=10**6, t_end=10.0)", "monte_carlo(n_runs=2, t_end=0.01)"),
+    "sampled": ("pl.simulate(set=1, t_end=200.0, **pl.digital.REALISTIC)",
+                "pl.simulate(set=1, t_end=0.01, **pl.digital.REALISTIC)"),
+    "hand": ("pl.hand.grasp(t_end=300.0, record_every=100)", "pl.hand.grasp(t_end=0.01)"),
 }
 
 
@@ -445,18 +448,19 @@ def _interrupt(cmd, sig, ready=None, settle=0.5, wait=10):
 def test_a_signal_stops_a_long_run(what, sig, code):
     """Exits with 130 (SIGINT) or 143 (SIGTERM) within 10 s; the run alone would take minutes."""
     rc, out, err, sent = _interrupt(
-        [sys.executable, "-c", SNIPPET.format(call=LONG_CALLS[what])], sig, ready="running")
+        [sys.executable, "-c", SNIPPET.format(call=LONG_CALLS[what][0], warm=LONG_CALLS[what][1])],
+        sig, ready="running")
     assert rc == code, err
     assert "finished" not in out
     stopped = [float(line.split()[1]) for line in err.splitlines() if line.startswith("stopped")]
     assert len(stopped) == 1 and stopped[0] >= sent
 
 
-@pytest.mark.parametrize("argv", [
-    "['simulate', '--solver', 'stiff', '--t-end', '1e6', '--dt', '10']",
-    "['benchmark', '--out', {out!r}, '--quick']",
+@pytest.mark.parametrize("argv,warm", [
+    ("['simulate', '--solver', 'stiff', '--t-end', '1e6', '--dt', '10']", LONG_CALLS["stiff"][1]),
+    ("['benchmark', '--out', {out!r}, '--quick']", LONG_CALLS["sampled"][1]),
 ], ids=["simulate", "benchmark"])
-def test_ctrl_c_stops_the_command_line(argv, tmp_path):
+def test_ctrl_c_stops_the_command_line(argv, warm, tmp_path):
     """``piezoloop simulate`` and ``benchmark`` (cli.main, as the console script calls it) stop
     on SIGINT; the benchmark leaves no partial output."""
     out_dir = tmp_path / "bench"
@@ -464,7 +468,7 @@ def test_ctrl_c_stops_the_command_line(argv, tmp_path):
             f"sys.exit(main({argv.format(out=str(out_dir))}))")
     # the benchmark compiles kernels of its own after "running" (a compile in LLVM does not
     # see the signal until it returns): what is checked is that it stops, cleanly
-    rc, out, err, _ = _interrupt([sys.executable, "-c", SNIPPET.format(call=call)],
+    rc, out, err, _ = _interrupt([sys.executable, "-c", SNIPPET.format(call=call, warm=warm)],
                                  signal.SIGINT, ready="running", wait=120)
     assert not out_dir.exists() or not any(out_dir.iterdir())
     # the exit status of an interrupt is cli.main's business (130 once it maps click's Abort)
