@@ -104,6 +104,47 @@ SLOW_TESTS = {
     "test_reliability_run.py::test_a_signal_stops_a_long_run[stiff-SIGINT]",             # 4
     "test_reliability_io.py::test_corrupt_numba_cache_recovers_by_itself[truncate]",     # 12
     "test_stage_tuning.py::test_cli_tune_writes_a_scenario_that_simulate_runs",          # 16
+    # (2026-12-25, this slower machine: AMD EPYC Zen 1, a fresh clone's make test 11:14;
+    # warm seconds, each's cover in every run after the #)
+    "test_stage_identification.py::test_controller_tuned_from_the_identified_stage_on_the"
+    "_true_stage",                            # 31 # test_stage_tuning's miniature of the path
+    "test_stage_identification.py::test_recovers_a_generalized_stage",  # 15 # the CLI's case
+    "test_stage_identification.py::test_excite_on_the_simulated_instrument_then_identify"
+    "_recovers_its_stage",                    # 13 # seed 1's recovery; the instrument's hold
+    "test_stage_identification.py::test_recovers_the_stage[2]",         # 5 (each seed's fit)
+    "test_stage_identification.py::test_recovers_the_stage[3]",         # 5 # seed 1
+    "test_stage_identification.py::test_residual_is_the_noise_and_errors_are_sized[2]",
+    "test_stage_identification.py::test_residual_is_the_noise_and_errors_are_sized[3]",
+    "test_stage_identification.py::test_auto_recognises_the_class[generalized-bouc-wen]",  # 3
+    "test_hand_reference_modes.py::test_stiffness_and_both_estimators_equal_the_reference"
+    "[both]",                                                           # 7 # [stiffness]
+    "test_hand_reference_modes.py::test_realistic_digital_modes_equal_the_reference[both]",
+    "test_hand_reference_modes.py::test_realistic_digital_modes_equal_the_reference"
+    "[stiffness]",            # 3 each # the modes' shared block on the continuous hand, and
+    "test_hand_reference_modes.py::test_realistic_digital_modes_equal_the_reference"
+    "[profile]",              # the digital hand with [grasp regulation, push]
+    "test_hand_reference_modes.py::test_realistic_digital_calibration_and_object_equal_the"
+    "_reference[felt stiffness]",                                       # 3 # [deficit fit]
+    "test_hand_reference_modes.py::test_realistic_digital_calibration_and_object_equal_the"
+    "_reference[massive object, friction, push]",                       # 3 # [deficit fit]
+    "test_hand_reference_modes.py::test_step_push_under_finger_regulation_equals_the"
+    "_reference",                             # 6 # the grasp-regulated push
+    "test_hand_reference_modes.py::test_stiffness_estimator_with_the_true_stiffness_on_a"
+    "_softer_object",                         # 6 # the default object
+    "test_hand_reference.py::test_softer_object_stiffness_estimate_equals_the_reference",  # 4
+    "test_hand_reference_wholes.py::test_tracking_with_contact_equals_the_reference[True]",
+    "test_hand_reference_wholes.py::test_elastic_contact_on_the_realistic_digital_grasp"
+    "_equals_the_reference",                  # 5 # the continuous hand's elastic contact
+    "test_digital_reference.py::test_realistic_study_metrics_equal_the_reference[None]",
+    # 15 # every kind's realistic loop against the reference loop, on 0.05-0.2 s
+    "test_corrected_notch.py::test_the_suites_set_1_and_3_gains_are_interior_in_lambda_and_g"
+    "[3]",                                                              # 6 # [1]
+    "test_kernels.py::test_integrate_adaptive_dense_output_matches_solve_ivp[py_func]",  # 6
+    "test_plant.py::test_bouc_wen_state_stays_within_its_bound[py_func]",                # 5
+    "test_integrate.py::test_fixed_step_convergence_order[py_func-ode4]",  # 2 # [compiled-*]
+    "test_integrate.py::test_fixed_step_convergence_order[py_func-ode5]",  # 2
+    "test_fast_paths.py::test_rodas4_coefficients_have_their_order[True-3.0]",  # 3 # [False-4]
+    "test_cli_identify.py::test_console_script_subprocess",  # 8 # test_cli's console script
 }
 SLOW_PATTERNS = (
     # the C export's -O3 -march=native and constant-parameter builds of every kind but the

@@ -39,10 +39,22 @@ def record(experiment, seed):
     return t, u, quantize(y, 16, -100.0, 100.0)
 
 
+class _Identified(dict):
+    """``results[seed]``: the identification of that seed's record, fitted on first use (make
+    test runs seed 1; seeds 2 and 3 run in the slow tier, tests/conftest.py)."""
+
+    def __init__(self, experiment):
+        super().__init__()
+        self.experiment = experiment
+
+    def __missing__(self, seed):
+        self[seed] = pl.identify(*record(self.experiment, seed), modes=2, creep=1, seed=0)
+        return self[seed]
+
+
 @pytest.fixture(scope="module")
 def results(experiment):
-    return {seed: pl.identify(*record(experiment, seed), modes=2, creep=1, seed=0)
-            for seed in (1, 2, 3)}
+    return _Identified(experiment)
 
 
 def test_fit_model_agrees_with_the_independent_simulator(experiment):
