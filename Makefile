@@ -43,12 +43,13 @@ $(DOCS_STAMP): $(STAMP)
 demo: $(STAMP)
 	$(BIN)/piezoloop reproduce --out results/
 
-# Two workers (pytest-xdist), one test file each at a time (module fixtures computed once):
-# the suite is CPU-bound on one core per process, and this machine has two.
+# Two workers (pytest-xdist), one test file each at a time (module fixtures computed once;
+# the hand's files one group, tests/conftest.py HAND_GROUP): the suite is CPU-bound on one
+# core per process, and this machine has two.
 # `make test PYTEST_WORKERS=0` runs in one process.
 PYTEST_WORKERS ?= 2
 test: $(STAMP)
-	$(BIN)/python -m pytest -q $(if $(filter 0,$(PYTEST_WORKERS)),,-n $(PYTEST_WORKERS) --dist loadfile)
+	$(BIN)/python -m pytest -q $(if $(filter 0,$(PYTEST_WORKERS)),,-n $(PYTEST_WORKERS) --dist loadgroup)
 
 bench: $(STAMP)
 	$(BIN)/python benchmarks/run.py

@@ -145,6 +145,28 @@ SLOW_TESTS = {
     "test_integrate.py::test_fixed_step_convergence_order[py_func-ode5]",  # 2
     "test_fast_paths.py::test_rodas4_coefficients_have_their_order[True-3.0]",  # 3 # [False-4]
     "test_cli_identify.py::test_console_script_subprocess",  # 8 # test_cli's console script
+    "test_benchmark_suite.py::test_quick_has_a_row_for_every_controller_and_reference",
+    "test_benchmark_suite.py::test_summary_tables_render_on_github",  # 37 for the quick run
+    # they share # test_baselines_reference's rows against their reference, the suite's parts
+    "test_reliability_io.py::test_summary_tables_have_the_same_columns_on_every_row",  # 13
+    # (a second reproduce run, umask 002) # the hand's tables; test_reproduce's run
+    "test_hand_reference_wholes.py::test_monte_carlo_rows_equal_the_reference_grasps_of_their"
+    "_draws[None]",                           # 14 # test_hand_models' seeded Monte Carlo runs
+    "test_import_graph.py::test_each_loop_module_imports_alone_in_a_fresh_interpreter[api]",
+    "test_import_graph.py::test_each_loop_module_imports_alone_in_a_fresh_interpreter"
+    "[result]",               # 2-3 each # the graph's test; [sampled], [digital] alone
+    "test_import_graph.py::test_each_loop_module_imports_alone_in_a_fresh_interpreter"
+    "[analysis]",
+    "test_import_graph.py::test_each_loop_module_imports_alone_in_a_fresh_interpreter"
+    "[baselines]",
+    "test_gbw_sampled.py::test_the_jump_is_g1_integrated_in_u[0.7-2e-08]",  # 3 # [1.0], [2.0]
+    "test_gbw_sampled.py::test_the_jump_is_g1_integrated_in_u[1.5-2e-08]",  # 3
+    "test_solvers.py::test_dopri_meets_its_tolerance_and_lands_on_every_output_time[0.0001]",
+    "test_corrected_notch.py::test_the_suites_gains_meet_the_baselines_rule[3]",  # 3 # [1], [2]
+    "test_export_c.py::test_every_sampled_example_scenario_exports_to_its_simulation"
+    "[corrected-notch]",      # 2 each # the -O2 bits of every kind; the CLI's export
+    "test_export_c.py::test_every_sampled_example_scenario_exports_to_its_simulation"
+    "[corrected-preview]",
 }
 SLOW_PATTERNS = (
     # the C export's -O3 -march=native and constant-parameter builds of every kind but the
@@ -158,11 +180,23 @@ SLOW_KEEP = ("test_export_c.py::test_c_step_has_the_bits_of_controller_step[corr
 every one runs in CI, none is dropped."""
 
 
+HAND_GROUP = ("test_hand.py", "test_hand_models.py", "test_hand_reference.py",
+              "test_hand_reference_modes.py", "test_hand_reference_wholes.py",
+              "test_reliability_sampled.py")
+"""The files that run the realistic (digital) grasp: one ``xdist_group``, so one worker
+compiles ``integrate_hand_digital`` (make test's ``--dist loadgroup``; both workers
+compiled it at once under ``loadfile``, docs/hand.md "The cold suite's ..."). Every other
+file is a group of its own, which is ``--dist loadfile`` for it: a file's module fixtures
+are computed once."""
+
+
 def pytest_collection_modifyitems(config, items):
     slow_run = os.environ.get("PIEZOLOOP_SLOW") == "1"
     skip = pytest.mark.skip(reason="slow: PIEZOLOOP_SLOW=1 runs it (.ci/run does)")
     for item in items:
         nodeid = item.nodeid.split("tests/", 1)[-1]
+        path = nodeid.split("::", 1)[0]
+        item.add_marker(pytest.mark.xdist_group("hand" if path in HAND_GROUP else path))
         patterned = (any(nodeid.startswith(a) and nodeid.endswith(b) for a, b in SLOW_PATTERNS)
                      and not nodeid.startswith(SLOW_KEEP))
         if nodeid in SLOW_TESTS or patterned or item.get_closest_marker("slow") is not None:
