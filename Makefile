@@ -44,8 +44,8 @@ demo: $(STAMP)
 	$(BIN)/piezoloop reproduce --out results/
 
 # Two workers (pytest-xdist), one test file each at a time (module fixtures computed once;
-# the hand's files one group, tests/conftest.py HAND_GROUP): the suite is CPU-bound on one
-# core per process, and this machine has two.
+# the sampled loop's and the hand's files are one group, tests/conftest.py SAMPLED_GROUP):
+# the suite is CPU-bound on one core per process, and this machine has two.
 # `make test PYTEST_WORKERS=0` runs in one process.
 PYTEST_WORKERS ?= 2
 test: $(STAMP)

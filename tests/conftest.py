@@ -180,14 +180,17 @@ SLOW_KEEP = ("test_export_c.py::test_c_step_has_the_bits_of_controller_step[corr
 every one runs in CI, none is dropped."""
 
 
-HAND_GROUP = ("test_hand.py", "test_hand_models.py", "test_hand_reference.py",
-              "test_hand_reference_modes.py", "test_hand_reference_wholes.py",
-              "test_reliability_sampled.py")
-"""The files that run the realistic (digital) grasp: one ``xdist_group``, so one worker
-compiles ``integrate_hand_digital`` (make test's ``--dist loadgroup``; both workers
-compiled it at once under ``loadfile``, docs/hand.md "The cold suite's ..."). Every other
-file is a group of its own, which is ``--dist loadfile`` for it: a file's module fixtures
-are computed once."""
+SAMPLED_GROUP = ("test_digital.py", "test_hand.py", "test_hand_models.py",
+                 "test_hand_reference.py", "test_hand_reference_modes.py",
+                 "test_hand_reference_wholes.py", "test_reliability_sampled.py")
+"""The sampled loop's first file and the files that run the realistic (digital) grasp: one
+``xdist_group`` (make test's ``--dist loadgroup``), so one worker compiles
+``_controller_step`` and ``integrate_hand_digital``. Under ``loadfile`` both workers
+compiled the hand's kernel at once (docs/hand.md "The cold suite's ..."); with the hand's
+files alone in a group, the two largest groups, that one and ``test_digital.py``, started
+together and both compiled ``_controller_step`` (2x, 56.8 s, a fresh clone). xdist hands out
+the largest groups first. Every other file is a group of its own, which is ``--dist
+loadfile`` for it: a file's module fixtures are computed once."""
 
 
 def pytest_collection_modifyitems(config, items):
@@ -196,7 +199,7 @@ def pytest_collection_modifyitems(config, items):
     for item in items:
         nodeid = item.nodeid.split("tests/", 1)[-1]
         path = nodeid.split("::", 1)[0]
-        item.add_marker(pytest.mark.xdist_group("hand" if path in HAND_GROUP else path))
+        item.add_marker(pytest.mark.xdist_group("sampled" if path in SAMPLED_GROUP else path))
         patterned = (any(nodeid.startswith(a) and nodeid.endswith(b) for a, b in SLOW_PATTERNS)
                      and not nodeid.startswith(SLOW_KEEP))
         if nodeid in SLOW_TESTS or patterned or item.get_closest_marker("slow") is not None:
