@@ -104,7 +104,7 @@ SLOW_TESTS = {
     "test_reliability_run.py::test_a_signal_stops_a_long_run[stiff-SIGINT]",             # 4
     "test_reliability_io.py::test_corrupt_numba_cache_recovers_by_itself[truncate]",     # 12
     "test_stage_tuning.py::test_cli_tune_writes_a_scenario_that_simulate_runs",          # 16
-    # (2026-12-25, this slower machine: AMD EPYC Zen 1, a fresh clone's make test 11:14;
+    # (2026-12-25, this slower machine: AMD EPYC Zen 1, a fresh clone's pytest 11:14;
     # warm seconds, each's cover in every run after the #)
     "test_stage_identification.py::test_controller_tuned_from_the_identified_stage_on_the"
     "_true_stage",                            # 31 # test_stage_tuning's miniature of the path

@@ -447,9 +447,9 @@ def _interrupt(cmd, sig, ready=None, settle=0.5, wait=10):
                          + ["ode5-SIGTERM", "stiff-SIGTERM"])
 def test_a_signal_stops_a_long_run(what, sig, code):
     """Exits with 130 (SIGINT) or 143 (SIGTERM) within 10 s; the run alone would take minutes."""
+    call, warm = LONG_CALLS[what]
     rc, out, err, sent = _interrupt(
-        [sys.executable, "-c", SNIPPET.format(call=LONG_CALLS[what][0], warm=LONG_CALLS[what][1])],
-        sig, ready="running")
+        [sys.executable, "-c", SNIPPET.format(call=call, warm=warm)], sig, ready="running")
     assert rc == code, err
     assert "finished" not in out
     stopped = [float(line.split()[1]) for line in err.splitlines() if line.startswith("stopped")]
@@ -457,7 +457,8 @@ def test_a_signal_stops_a_long_run(what, sig, code):
 
 
 @pytest.mark.parametrize("argv,warm", [
-    ("['simulate', '--solver', 'stiff', '--t-end', '1e6', '--dt', '10']", LONG_CALLS["stiff"][1]),
+    ("['simulate', '--solver', 'stiff', '--t-end', '1e6', '--dt', '10']",
+     LONG_CALLS["stiff"][1]),
     ("['benchmark', '--out', {out!r}, '--quick']", LONG_CALLS["sampled"][1]),
 ], ids=["simulate", "benchmark"])
 def test_ctrl_c_stops_the_command_line(argv, warm, tmp_path):
