@@ -36,6 +36,7 @@ import pytest
 
 import piezoloop
 from piezoloop import _files, _numba_cache
+from piezoloop import cli as cli_module
 from piezoloop.cli import EXIT_INTERRUPTED, EXIT_TERMINATED, TRACEBACK_ENV, main
 from piezoloop.reproduce import MARKER
 
@@ -581,6 +582,44 @@ def test_sigterm_during_reproduce_keeps_previous_figures(marked_dir):
     for name, data in previous.items():
         assert (out / name).read_bytes() == data, name
     assert temporaries(out) == []
+
+
+@pytest.mark.parametrize("signal_exc,status,words", [
+    (cli_module.Terminated, EXIT_TERMINATED, "terminated by SIGTERM"),
+    (KeyboardInterrupt, EXIT_INTERRUPTED, "interrupted"),
+])
+def test_a_signal_inside_an_extensions_import_is_the_signal(monkeypatch, capsys, signal_exc,
+                                                             status, words):
+    """pybind11's modules (matplotlib's, imported while a figure is written) raise
+    ``ImportError("initialization failed")`` from the exception that interrupted their
+    initialisation: a SIGTERM there was an internal error with exit status 2 (a fresh
+    clone's make test, test_sigterm_during_reproduce_keeps_previous_figures)."""
+    def interrupted_import(argv):
+        try:
+            raise signal_exc()
+        except BaseException as exc:  # noqa: B902 -- as pybind11's PYBIND11_MODULE does
+            raise ImportError("initialization failed") from exc
+
+    monkeypatch.setattr(cli_module, "_invoke_recovering_cache", interrupted_import)
+    assert main(["simulate"]) == status
+    err = capsys.readouterr().err
+    assert err.startswith(f"error: {words}") and len(err.strip().splitlines()) == 1
+
+
+def test_an_error_in_the_clean_up_after_a_signal_is_its_own(monkeypatch, capsys):
+    """Only ``raise ... from`` makes an error the signal's: one raised while handling it (its
+    ``__context__``), by a clean-up that failed, is reported as itself."""
+    monkeypatch.delenv(TRACEBACK_ENV, raising=False)
+
+    def failing_clean_up(argv):
+        try:
+            raise cli_module.Terminated()
+        except BaseException:  # noqa: B902
+            raise ValueError("the clean-up failed")
+
+    monkeypatch.setattr(cli_module, "_invoke_recovering_cache", failing_clean_up)
+    assert main(["simulate"]) == 2
+    assert "internal error: ValueError: the clean-up failed" in capsys.readouterr().err
 
 
 def test_main_restores_the_sigterm_handler(capsys):

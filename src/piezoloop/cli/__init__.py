@@ -204,6 +204,25 @@ def _invoke_recovering_cache(argv):
     return _invoke(argv)
 
 
+def _signal_cause(exc):
+    """``exc``, or the Ctrl-C or SIGTERM exception it was raised from.
+
+    An extension module's initialisation turns whatever interrupts it into its own error:
+    pybind11's modules (matplotlib's ``_image``, ``ft2font``, imported lazily while a
+    figure is written) raise ``ImportError("initialization failed")`` *from* the
+    :class:`Terminated` our handler raised, which would otherwise be reported as an
+    internal error with exit status 2. Only ``__cause__`` (``raise ... from``) is
+    followed: an error raised by a clean-up after the signal (``__context__``) is its own.
+    """
+    seen, cause = set(), exc
+    while cause is not None and id(cause) not in seen:
+        if isinstance(cause, KeyboardInterrupt):
+            return cause
+        seen.add(id(cause))
+        cause = cause.__cause__
+    return exc
+
+
 def _raise_terminated(signum, frame):
     # Once: a second SIGTERM must not interrupt the clean-up the first started.
     signal.signal(signal.SIGTERM, signal.SIG_IGN)
@@ -220,6 +239,7 @@ def main(argv=None):
     try:
         return _invoke_recovering_cache(argv)
     except BaseException as exc:  # noqa: B902 -- every failure becomes one line
+        exc = _signal_cause(exc)
         described = describe_error(exc)
         if described is None:  # SystemExit, GeneratorExit: not ours to report
             raise
