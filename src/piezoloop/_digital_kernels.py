@@ -39,6 +39,7 @@ from typing import NamedTuple
 import numpy as np
 from numba import njit
 
+from ._jit import LEAF
 from ._kernels import (INLINE, JIT, LawGains, LawModel, bouc_wen_rate,  # noqa: F401
                        corrected_law, plant_advance, published_law, sgn)
 
@@ -223,7 +224,7 @@ about 85, docs/deploy.md)."""
 # plant blocks
 # ======================================================================================
 
-@njit(**INLINE)
+@njit(**LEAF)
 def bw_jump(h, du, A_bw, B_bw, G_bw):
     """Bouc-Wen state after the voltage moves monotonically by ``du`` (V): eq. (1a) exactly.
 
@@ -300,7 +301,7 @@ _F2, _F3, _F4, _F5 = 1.0 / 2.0, 1.0 / 6.0, 1.0 / 24.0, 1.0 / 120.0
 _F6, _F7, _F8 = 1.0 / 720.0, 1.0 / 5040.0, 1.0 / 40320.0
 
 
-@njit(**INLINE)
+@njit(**LEAF)
 def model_jump(h, du, A_bw, B_bw, G_bw):
     """:func:`bw_jump` for the controllers' own model: the same move (1a), cheaper.
 
@@ -457,7 +458,7 @@ def dac_shape(u, c_1, c_2, e_1, e_2, u_min, u_max, dac_q, inv_q, n_max):
     return lvl_q, e_q
 
 
-@njit(**INLINE)
+@njit(**LEAF)
 def amp_lag(u_a, level, dt, wc, slew):
     """First-order amplifier output after ``dt`` (s), rate clamped to ``slew`` (V/s), exactly.
 
@@ -830,7 +831,7 @@ def plant_position(ps, v, mat):
 # reference
 # ======================================================================================
 
-@njit(**INLINE)
+@njit(**LEAF)
 def signal_eval(pack, o, t):
     """(v, v_dot, v_ddot) at t of the signal pack at ``pack[o]`` (docs/architecture.md)."""
     layout = pack[o]

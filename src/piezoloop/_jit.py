@@ -64,6 +64,11 @@ JIT = dict(cache=True, nogil=True, forceinline=False)
 # inherit it from whichever caller compiled it first.
 INLINE = dict(JIT, inline="always")
 ASSEMBLER = dict(JIT, forceinline=True, error_model="numpy")
+# LEAF: a helper called at several sites of the sample steps and plant advances, compiled
+# once and pasted by LLVM (``alwaysinline``), with the Python error model of its callers
+# (INLINE's IR inlining types it again at every site: ``model_jump`` at five sites made
+# ``_controller_step``'s cold compile 15.8 s against 5.5 s, docs/performance.md).
+LEAF = dict(JIT, forceinline=True)
 # A compiled function called with a literal int (``f(0)``, or a variable first
 # assigned 0) is typed for ``Literal[int](0)``: one signature, and one compilation of
 # the callee, per constant, beside the ``int64`` one a loop index gives. The drivers
