@@ -296,14 +296,17 @@ def _tableau_entry_overload(a, s, j):
 
 
 @njit(**ASSEMBLER)
-def stage_state(system, a, s, z, K, dt, z_stage):
+def stage_state(after_sum, a, s, z, K, dt, z_stage):
     """Stage ``s``'s state ``z_stage = z + dt sum_j a[s, j] K[j]`` of an explicit tableau,
-    summed in the record's order (:func:`scales_after_sum`: ``z + dt (sum a K)`` or ``z +
-    sum dt a K``), for :func:`fixed` and :func:`adaptive` alike. ``scales_after_sum`` is a
-    constant of the record class, folded away; LLVM pastes this into the stage loop
-    (``ASSEMBLER``), so the drivers' code is what it was written out in each."""
+    summed in the record's order (``after_sum``, the record's :func:`scales_after_sum`:
+    ``z + dt (sum a K)`` or ``z + sum dt a K``), for :func:`fixed` and :func:`adaptive`
+    alike. ``after_sum`` is a constant of the record class, which LLVM folds once it has
+    pasted this into the stage loop (``ASSEMBLER``), so the drivers' code is what it was
+    written out in each. The flag, not the record, is the argument: numba compiles this
+    once per tableau type instead of once per record class (11 compilations, 8.4 s, in a
+    cold test run)."""
     n = z.size
-    if scales_after_sum(system):
+    if after_sum:
         for i in range(n):
             acc = 0.0
             for j in range(s):
@@ -419,7 +422,7 @@ def fixed(system, z0, t0, dt, n_steps, every, args, a, b, c, bound, rec_t, rec_z
         if not have_f:
             rhs(system, t, z, args, K, np.int64(0))
         for s in range(1, len(a)):
-            stage_state(system, a, s, z, K, dt, z_stage)
+            stage_state(scales_after_sum(system), a, s, z, K, dt, z_stage)
             rhs(system, t + c[s] * dt, z_stage, args, K, s)
         step_state(b, n_stages, z, K, dt, z)
         t = t0 + (step0 + step) * dt
@@ -1006,7 +1009,7 @@ def adaptive(system, z0, t0, t_end, dt_record, args, a, b, c, e, P_dense, rtol, 
             break
         # (1) one step; the last stage is f(t + dt, z_new) (FSAL)
         for s in range(1, len(a)):
-            stage_state(system, a, s, z, K, dt, z_stage)
+            stage_state(scales_after_sum(system), a, s, z, K, dt, z_stage)
             rhs(system, t + c[s] * dt, z_stage, args, K, s)
         step_state(b, n_stages, z, K, dt, z_new)
         rhs(system, t + dt, z_new, args, K, np.int64(n_stages))
