@@ -695,9 +695,9 @@ def _plant_advance_pi(ps, pp, level, t0):
     ps[PS_U_A] = u_a
 
 
-_PLANT_STEP = dict(JIT, forceinline=True)
-"""``_plant_apply``'s options: LLVM's ``alwaysinline``, as ``ASSEMBLER`` but with the Python
-error model. A call of it passes the :class:`Plant` record as about 40 machine words where
+_PLANT_STEP = LEAF
+"""``_plant_apply``'s options (``LEAF``): LLVM's ``alwaysinline``, as ``ASSEMBLER`` but with
+the Python error model. A call of it passes the :class:`Plant` record as about 40 machine words where
 the flat pack was one array (docs/digital.md section 12)."""
 
 

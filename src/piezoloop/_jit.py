@@ -67,7 +67,7 @@ ASSEMBLER = dict(JIT, forceinline=True, error_model="numpy")
 # LEAF: a helper called at several sites of the sample steps and plant advances, compiled
 # once and pasted by LLVM (``alwaysinline``), with the Python error model of its callers
 # (INLINE's IR inlining types it again at every site: ``model_jump`` at five sites made
-# ``_controller_step``'s cold compile 15.8 s against 5.5 s, docs/performance.md).
+# ``_controller_step``'s cold compile 15.8 s against 5.3 s, docs/performance.md).
 LEAF = dict(JIT, forceinline=True)
 # A compiled function called with a literal int (``f(0)``, or a variable first
 # assigned 0) is typed for ``Literal[int](0)``: one signature, and one compilation of

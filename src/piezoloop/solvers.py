@@ -303,8 +303,8 @@ def stage_state(after_sum, a, s, z, K, dt, z_stage):
     alike. ``after_sum`` is a constant of the record class, which LLVM folds once it has
     pasted this into the stage loop (``ASSEMBLER``), so the drivers' code is what it was
     written out in each. The flag, not the record, is the argument: numba compiles this
-    once per tableau type instead of once per record class (11 compilations, 8.4 s, in a
-    cold test run)."""
+    once per flag and tableau type instead of once per record class (11 compilations,
+    8.4 s, in a cold test run)."""
     n = z.size
     if after_sum:
         for i in range(n):
