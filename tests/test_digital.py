@@ -560,6 +560,27 @@ def test_controller_step_py_func_equals_compiled():
 
 # --- loop analysis ---------------------------------------------------------------------------
 
+@pytest.mark.parametrize("controller, notch, Ts, d", [
+    ("corrected", None, 1e-4, 1), ("corrected-preview", None, 5e-5, 2),
+    ("corrected-notch", (1000.0, 0.02), 2e-4, 0)])
+def test_operating_point_is_the_loop_closed_by_hand(controller, notch, Ts, d):
+    """The compiled driver's operating point (``analysis.operating_point``) has the bits of
+    the same loop closed sample by sample from Python through ``SampledPlant`` and the
+    controller's ``step``, on a ±20 % corner (plant and model differ)."""
+    plant = digital.corner_plants(SET1, 0.2)[5]
+    gains = digital.NOTCH_GAINS if notch else None
+    cs, cp, y, h = analysis.operating_point(SET1, gains, Ts, d, plant, 0.3, controller, notch)
+    ctrl = digital.LawController(controller, model=SET1, sample_time=Ts, delay_samples=d,
+                                 gains=gains, **({"notch_hz": notch[0], "notch_zeta": notch[1]}
+                                                 if notch else {}))
+    n = int(round(0.3 / Ts))
+    stage = digital.SampledPlant(plant, Ts, d, n_samples=n + 1)
+    for _ in range(n):
+        stage.apply(ctrl.step(stage.measure(), stage.applied))
+    assert np.array_equal(cs, ctrl.state) and np.array_equal(cp, ctrl.pack)
+    assert (y, h) == (stage.measure(), stage.h) and ctrl.state[DK.CS_K] == n
+
+
 def test_controller_linearisation_predicts_the_step():
     cs, cp, y, _ = analysis.operating_point(SET1, digital.DIGITAL_GAINS, 1e-4, 1)
     A, B, C, D = analysis.controller_linearisation(cs, cp, y)

@@ -18,8 +18,10 @@ SET1 = plant_from_set(1)
 R = digital.REALISTIC
 
 
-def dense_ms(a, Ts, n=200_000):
-    """max |S| on a dense log grid by python-control's own frequency response."""
+def dense_ms(a, Ts, n=50_000):
+    """max |S| on a dense log grid by python-control's own frequency response (point by
+    point, 70 µs a point: 50 000 points, 5 000 a decade, find the three loops' peaks below
+    to 7e-5 relative of 200 000's)."""
     w = np.geomspace(2 * math.pi * 1e-6, math.pi / Ts, n)
     return float(np.max(np.abs(1.0 / (1.0 + np.asarray(a.L(np.exp(1j * w * Ts))).ravel()))))
 
@@ -65,9 +67,15 @@ def test_loop_margins_of_the_tuned_loop_agree_with_its_closed_loop_poles():
     realistic modes and creep, 10 kHz, the rule's p = 855.5), whose closed loop is stable
     from 0.001 to 22 times its gain."""
     a = analysis.loop(SET1, tuning.gains_for(855.5), 1e-4, 1, R["modes"], creep=R["creep"])
-    m = analysis.loop_margins(a.L, 1e-4, a.poles)
+    m = analysis.loop_margins(a.L, 1e-4, a.poles, factors=(a.K, a.P))
     assert m["gain_margin"] == a.gain_margin and a.gain_margin > 10.0
     _check_margins(a, m, 1e-4)
+    # L's own realisation in one solve, against its factors one by one (what loop uses)
+    whole = analysis.loop_margins(a.L, 1e-4, a.poles)
+    for key in ("gain_margin", "phase_margin_deg", "crossover_hz", "phase_crossover_hz"):
+        assert whole[key] == pytest.approx(m[key], rel=1e-9)
+    assert analysis.peak_sensitivity(a.L, 1e-4, a.poles) == pytest.approx(a.peak_sensitivity,
+                                                                            rel=1e-9)
 
 
 def test_baseline_tunings_report_the_margins_of_their_loops():

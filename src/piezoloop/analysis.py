@@ -22,6 +22,7 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from . import _digital_kernels as DK
+from . import _sampled_kernels as SK
 from .digital import (
     LawController, SampledPlant, _check_sampling, _creep, _digital_gains, _modes, linear_plant,
     notch_of,
@@ -122,8 +123,15 @@ def operating_point(model, gains, sample_time, delay_samples, plant=None, t_op=0
                       **({"notch_hz": notch[0], "notch_zeta": notch[1]} if notch else {}))
     n = int(round(t_op / sample_time))
     stage = SampledPlant(plant, sample_time, delay_samples, n_samples=n + 1)
-    for _ in range(n):
-        stage.apply(ctrl.step(stage.measure(), stage.applied))
+    # the n samples ``stage.apply(ctrl.step(stage.measure(), stage.applied))`` by the
+    # sampled loop's compiled driver, which calls the same functions in the same order
+    # (the same bits, tests/test_analysis.py; 5 µs a sample from Python, about 200 loops a
+    # tuning: benchmarks/tune_speed.py)
+    n_done, status = SK.simulate_law(n, ctrl.state, ctrl.pack, stage.ps, stage.pp,
+                                     stage.noise, math.inf, np.empty((n, DK.N_REC)))
+    if n_done != n or status != DK.STATUS_OK:
+        raise PiezoloopError(f"the loop of the operating point stopped at sample {n_done} of "
+                             f"{n}: a non-finite state")
     return ctrl.state.copy(), ctrl.pack, stage.measure(), stage.h
 
 
@@ -193,9 +201,21 @@ def _unit_circle_grid(sample_time, poles=(), f_min_hz=1e-6):
     return np.unique(np.concatenate(grids))
 
 
-def _frequency_response(L, sample_time):
-    """``w -> L(e^{j w Ts})`` by one batched complex solve."""
+def _frequency_response(L, sample_time, factors=None):
+    """``w -> L(e^{j w Ts})`` by batched complex solves.
+
+    With ``factors = (K, P)`` (``L = -K P``, both SISO) each factor is evaluated in its
+    own coordinates and the responses multiplied: the same function, two solves of 8 and
+    7 states instead of one of 15 on the realistic loop (2-3x faster), and as accurate
+    (against a 50-digit evaluation of ``L``'s own realisation, the larger relative error
+    of the two ways was the single solve's, 1e-16 to 4e-11 over the grid; a Schur or
+    Hessenberg form of ``L``'s matrix, O(n^2) a point, lost up to 45 % at 1e-6 Hz and 2e-8
+    at the peak: the transformation mixes the badly scaled integrator and creep states).
+    """
     Ts = float(sample_time)
+    if factors is not None:
+        k_resp, p_resp = (_frequency_response(f, Ts) for f in factors)
+        return lambda ww: -(k_resp(ww) * p_resp(ww))
     A, B, C, D = (np.asarray(m, dtype=float) for m in (L.A, L.B, L.C, L.D))
     eye = np.eye(A.shape[0])
 
@@ -208,7 +228,7 @@ def _frequency_response(L, sample_time):
     return response
 
 
-def peak_sensitivity(L, sample_time, poles=(), f_min_hz=1e-6):
+def peak_sensitivity(L, sample_time, poles=(), f_min_hz=1e-6, *, factors=None):
     """``max |1 / (1 + L(e^{j w Ts}))|`` over ``0 < w < pi / Ts``, to 1e-9 relative.
 
     A log-spaced grid from ``f_min_hz`` to the Nyquist frequency, a fine linear
@@ -216,12 +236,13 @@ def peak_sensitivity(L, sample_time, poles=(), f_min_hz=1e-6):
     a bounded scalar search about the largest value. Used in place of
     ``control.stability_margins``' own grid, which a slow creep pole nearly
     cancelled in ``L`` misleads (Ms 184 for a loop peaking at 1.18 at
-    Ts = 50 µs; ``tests/test_stage_tuning.py``).
+    Ts = 50 µs; ``tests/test_stage_tuning.py``). ``factors = (K, P)`` with ``L = -K P``
+    evaluates ``L`` factor by factor (faster; the loops of :func:`loop` pass theirs).
     """
     from scipy.optimize import minimize_scalar
 
     w = _unit_circle_grid(sample_time, poles, f_min_hz)
-    response = _frequency_response(L, sample_time)
+    response = _frequency_response(L, sample_time, factors)
 
     def mag(ww):
         return np.abs(1.0 / (1.0 + response(ww)))
@@ -236,7 +257,7 @@ def peak_sensitivity(L, sample_time, poles=(), f_min_hz=1e-6):
     return float(m[k])
 
 
-def loop_margins(L, sample_time, poles=(), f_min_hz=1e-6):
+def loop_margins(L, sample_time, poles=(), f_min_hz=1e-6, *, factors=None):
     """Gain and phase margins of the discrete loop ``L`` from a dense evaluation.
 
     Returns ``dict(gain_margin, gain_margin_low, phase_margin_deg, crossover_hz,
@@ -257,13 +278,14 @@ def loop_margins(L, sample_time, poles=(), f_min_hz=1e-6):
     high-order discrete ``L`` (creep's slow pole nearly cancelled) include spurious
     ones: it reported a gain margin of 0.29 for the tuned set-1 loop whose closed
     loop stays stable from 0.001 to 22 times the gain (``tests/test_stage_tuning.py``).
+    ``factors``: as :func:`peak_sensitivity`.
     """
     from scipy.optimize import brentq
 
     Ts = float(sample_time)
     w_n = math.pi / Ts
     w = _unit_circle_grid(Ts, poles, f_min_hz)
-    response = _frequency_response(L, Ts)
+    response = _frequency_response(L, Ts, factors)
     Lw = response(w)
 
     def im(x):
@@ -344,12 +366,12 @@ def loop_peak_sensitivity(model=None, gains=None, sample_time=1e-4, delay_sample
 
     Same arguments as :func:`loop`; Ms is NaN for an unstable closed loop.
     """
-    *_, L, poles, b = _linearised(model, gains, sample_time, delay_samples, modes, creep,
+    *_, K, P, L, poles, b = _linearised(model, gains, sample_time, delay_samples, modes, creep,
                                   plant, sensor_bandwidth_hz, t_op, controller, notch_hz,
                                   slope_ratio)
     if not float(np.max(np.abs(poles))) < 1.0:
         return False, math.nan
-    return True, peak_sensitivity(L, sample_time, poles)
+    return True, peak_sensitivity(L, sample_time, poles, factors=(K, P))
 
 
 def loop(model=None, gains=None, sample_time=1e-4, delay_samples=1, modes=(), *, creep=(),
@@ -403,7 +425,7 @@ def loop(model=None, gains=None, sample_time=1e-4, delay_samples=1, modes=(), *,
     # margins and Ms from a dense evaluation of L on the unit circle (``loop_margins``,
     # ``peak_sensitivity``), not python-control's crossings and grid, which the slow creep
     # pole misleads
-    margins = loop_margins(L, Ts, poles)
+    margins = loop_margins(L, Ts, poles, factors=(K, P))
     gm, pm, f_c = margins["gain_margin"], margins["phase_margin_deg"], margins["crossover_hz"]
     s_poles = np.log(poles.astype(complex)) / Ts
     fast = s_poles[np.abs(s_poles.imag) > 2 * math.pi * 100.0]
@@ -425,7 +447,7 @@ def loop(model=None, gains=None, sample_time=1e-4, delay_samples=1, modes=(), *,
                       UserWarning, stacklevel=2)
         gm = gm_low = pm = ms = math.nan
     else:
-        ms = peak_sensitivity(L, Ts, poles)
+        ms = peak_sensitivity(L, Ts, poles, factors=(K, P))
     return LoopAnalysis(L=L, K=K, P=P, gain_margin=gm, phase_margin_deg=pm,
                         crossover_hz=f_c, peak_sensitivity=ms, spectral_radius=rho,
                         poles=poles, branch_slope=float(b), mode_gains=mode_gains,

@@ -409,9 +409,9 @@ def loop_analysis(tuning, model, *, slope_ratio=1.0, delay_samples=1,
     cl = control.feedback(P, K, sign=1)
     poles = np.asarray(cl.poles())
     # the corrected law's loop analysis (``analysis.loop``): a dense evaluation of L
-    margins = loop_margins(L, Ts, poles)
+    margins = loop_margins(L, Ts, poles, factors=(K, P))
     gm, pm, f_cross = (margins[k] for k in ("gain_margin", "phase_margin_deg", "crossover_hz"))
-    Ms = peak_sensitivity(L, Ts, poles)
+    Ms = peak_sensitivity(L, Ts, poles, factors=(K, P))
     mode_gains = {}
     for f, _ in modes:
         ww = 2 * math.pi * np.linspace(0.95 * f, 1.05 * f, 201)

@@ -257,7 +257,8 @@ def notch_rule(model, gains, *, controller="corrected-notch", lines_hz=NOTCH_RUL
             if r == 1.0 and math.isnan(fc):
                 fc = a.crossover_hz
                 fc_low = (fc if q == 1.0 else
-                          analysis.loop_margins(q * a.L, sample_time, a.poles)["crossover_hz"])
+                          analysis.loop_margins(q * a.L, sample_time, a.poles,
+                                                       factors=(q * a.K, a.P))["crossover_hz"])
             if faster_than_hz is not None and not (fc_low > faster_than_hz
                                                    and ms[r] <= ms_max):
                 return result(False, True)
@@ -507,11 +508,18 @@ def tune(stage, sample_time=1e-4, delay_samples=1, sensor=None, amplifier=None,
                        "loops": 1})
         return value
 
+    corner_ms = {}      # (p, corner) -> Ms: the passing p's corners are reported below
+
+    def corner_loop(p, i):
+        if (p, i) not in corner_ms:
+            corner_ms[p, i] = worst_peak_sensitivity(model, gains_for(p), Ts, d, modes, creep,
+                                                     [corners[i]])
+        return corner_ms[p, i]
+
     def corners_pass(p):
         # the corner that failed last goes first: a failing p usually stops at one loop
         for n, i in enumerate(order):
-            if worst_peak_sensitivity(model, gains_for(p), Ts, d, modes, creep,
-                                      [corners[i]]) > ms_max:
+            if corner_loop(p, i) > ms_max:
                 order.insert(0, order.pop(n))
                 search.append({"p": float(p), "plants": "corners", "passed": False,
                                "loops": n + 1})
@@ -552,7 +560,7 @@ def tune(stage, sample_time=1e-4, delay_samples=1, sensor=None, amplifier=None,
     from . import analysis
 
     nominal = analysis.loop(model, gains, Ts, d, modes, creep=creep).summary()
-    worst = worst_peak_sensitivity(model, gains, Ts, d, modes, creep, corners)
+    worst = max(corner_loop(lo, i) for i in range(len(corners)))
     margins = dict(nominal, worst_corner_peak_sensitivity=worst,
                    ms_max=ms_max, uncertainty=uncertainty, corners=len(corners))
     base = baseline_tunings(model, Ts, d, modes, creep) if baselines else {}
