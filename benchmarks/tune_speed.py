@@ -2,7 +2,9 @@
 
 ``tuning.tune`` of Table I set 1 with the realistic modes, creep, sensor and amplifier at
 10 kHz and ±20 % corners (what ``piezoloop tune`` runs for an identified stage, and the
-fixture of ``tests/test_stage_tuning.py``), and one ``analysis.loop`` of the tuned gains.
+fixture of ``tests/test_stage_tuning.py``), one ``analysis.loop`` of the tuned gains, and
+the baselines' tunings for the same stage (``tuning.baseline_tunings``: ``tune(...,
+baselines=True)``).
 Each tree runs in its own child processes (``PYTHONPATH`` = its ``src``, its own numba
 cache under ``--cache-dir``, warmed by a first round that is not counted), the trees
 alternating over ``--rounds`` rounds so that the machine's load moves both alike. Prints
@@ -37,9 +39,14 @@ out["tune"] = time.perf_counter() - t
 t = time.perf_counter()
 a = analysis.loop(SET1, tu.gains, 1e-4, 1, R["modes"], creep=R["creep"])
 out["loop"] = time.perf_counter() - t
+t = time.perf_counter()
+base = tuning.baseline_tunings(SET1, 1e-4, 1, R["modes"], R["creep"])
+out["baselines"] = time.perf_counter() - t
 out["found"] = {"p": tu.p, "worst_corner_ms": tu.margins["worst_corner_peak_sensitivity"],
                 "loops": sum(s["loops"] for s in tu.search),
-                "loop_ms": a.peak_sensitivity, "loop_gm": a.gain_margin}
+                "loop_ms": a.peak_sensitivity, "loop_gm": a.gain_margin,
+                "baseline_crossovers_hz": {k: round(v["margins"]["crossover_hz"], 9)
+                                           for k, v in base.items() if "margins" in v}}
 print(json.dumps(out))
 '''
 
@@ -66,7 +73,7 @@ def main(argv=None):
             if rnd:
                 runs[k].append(got)
     print(f"{'workload':10s} {'this tree':>10s} {'old tree':>10s} {'new/old':>8s}")
-    for name in ("tune", "loop"):
+    for name in ("tune", "loop", "baselines"):
         n, o = (min(r[name] for r in runs[k]) for k in ("new", "old"))
         print(f"{name:10s} {n:9.3f}s {o:9.3f}s {n / o:8.2f}")
     for k in trees:
