@@ -116,6 +116,12 @@ def operating_point(model, gains, sample_time, delay_samples, plant=None, t_op=0
     -------
     (cs, cp, y, h) : the controller state before the step at ``t_op``, its
     pack, the measurement there (µm) and the true plant's h (µm).
+
+    Raises
+    ------
+    PiezoloopError
+        The loop's state is not finite before ``t_op`` (no operating point to linearise
+        about; the tuner counts such a loop as failing its bound).
     """
     plant = plant or model
     ctrl = LawController(controller, model=model, sample_time=sample_time,
