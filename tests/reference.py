@@ -849,17 +849,30 @@ def sensor_noise(sensor, n):
     return np.random.default_rng(sensor.seed).standard_normal(n) * sensor.noise_um
 
 
-def limit_cycle_line(t, err, metrics_from=2.0, f_min=200.0):
+def limit_cycle_line(t, err, metrics_from=2.0, f_min=200.0, reference_hz=None):
     """(amplitude µm, frequency Hz) of the largest line of ``err`` above ``f_min``, as
     docs/digital.md section 6 defines it: Hann-windowed FFT (``numpy.hanning``) over the last
     2^n samples of ``t >= metrics_from``, the mean removed, scaled ``2 |X| / sum(w)`` so that
-    a sine's amplitude is read back (no dither and no reference harmonics masked: the
-    callers' runs have neither above 200 Hz)."""
-    e = np.asarray(err)[np.asarray(t) >= metrics_from - 1e-12]
-    e = e[e.size - 2 ** int(math.log2(e.size)):]
+    a sine's amplitude is read back (no dither masked: the callers' runs have none above
+    200 Hz). With ``reference_hz`` whose period is a whole number ``n`` of samples and at
+    least two periods in the window: the last ``m`` whole periods instead, their periodic
+    part removed by zeroing every ``m``-th bin of their rectangular DFT (the reference's
+    harmonics and the mean) and transforming back: the same operation as the library's
+    average period subtracted, by another path."""
+    t = np.asarray(t)
+    e = np.asarray(err)[t >= metrics_from - 1e-12]
+    dt = t[1] - t[0]
+    n = int(round(1.0 / (reference_hz * dt))) if reference_hz else 0
+    if n >= 2 and abs(n * dt * reference_hz - 1.0) <= 1e-9 and e.size >= 2 * n:
+        m = e.size // n
+        X = np.fft.fft(e[e.size - m * n:])
+        X[::m] = 0.0
+        e = np.fft.ifft(X).real
+    else:
+        e = e[e.size - 2 ** int(math.log2(e.size)):]
     w = np.hanning(e.size)
     spec = 2.0 * np.abs(np.fft.rfft((e - e.mean()) * w)) / w.sum()
-    f = np.fft.rfftfreq(e.size, t[1] - t[0])
+    f = np.fft.rfftfreq(e.size, dt)
     i = int(np.argmax(np.where(f >= f_min, spec, -1.0)))
     return float(spec[i]), float(f[i])
 

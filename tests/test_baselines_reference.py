@@ -53,7 +53,8 @@ def reference_row(r, case):
     row["rms_error_pct"] = 100.0 * row["rms_error_um"] / span
     row["max_abs_error_pct_stroke"] = 100.0 * row["max_abs_error_um"] / 160.0
     row["rms_error_pct_stroke"] = 100.0 * row["rms_error_um"] / 160.0
-    row["limit_cycle_um"], row["limit_cycle_hz"] = R.limit_cycle_line(t, y - y_d, 2.0)
+    row["limit_cycle_um"], row["limit_cycle_hz"] = R.limit_cycle_line(
+        t, y - y_d, 2.0, reference_hz=case.frequency_hz)
     last = m & (t >= t[-1] - 1.0 / case.frequency_hz)
     row["hysteresis_ratio"] = BS.hysteresis_ratio(y_d[last], y[last], y_d_dot[last])
     return rows, row
@@ -72,7 +73,7 @@ def test_quick_suite_row_equals_the_reference(controller):
     for key, value in mine.items():
         assert lib_row[key] == pytest.approx(value, rel=RTOL, abs=1e-12), key
     # the 10 Hz reference's harmonics are 4 bins apart in the 4096-sample window (2.44 Hz),
-    # under the 8 the limit-cycle search needs to mask them: the reference masks none
+    # under the 8 the bin mask needs: both remove them over the window's whole periods
     assert 10.0 < 8 * (1.0 / (4096 * 1e-4))
     lc = mine["limit_cycle_um"]
     assert lib_row["oscillating"] is (lc > 0.002 and lc > 0.1 * mine["rms_error_um"])

@@ -460,6 +460,41 @@ def test_the_references_harmonics_are_not_a_limit_cycle_but_a_line_between_them_
     assert amp == pytest.approx(0.003, rel=0.16) and f == pytest.approx(730.0, abs=1.0)
 
 
+@pytest.mark.parametrize("n_periods, offset", [(5, 0.5), (2, 0.5), (2, 0.2), (9, 0.1)])
+def test_dense_harmonics_are_averaged_out_and_a_line_between_them_is_kept(n_periods, offset):
+    """A 10 Hz reference's harmonics 10 Hz apart in a short window (4 bins apart at
+    0.5 s: too dense for the bin mask) are the periodic part of the error and are removed
+    by averaging the window's periods; a line a fraction ``offset`` of the way between two
+    harmonics keeps at least |sin(pi offset)| of its amplitude (all of it at 0.5)."""
+    t = np.arange(1000 * n_periods + 37) * 1e-4         # not a whole number of periods
+    harmonics = sum(0.1 / k * np.sin(2 * np.pi * 10.0 * k * t + k)
+                    for k in range(1, 60, 2))           # odd harmonics to 590 Hz
+    amp, f = digital.limit_cycle(t, harmonics, 0.0)
+    assert amp > digital.LIMIT_CYCLE_UM                 # unmasked: a false oscillation
+    amp, _ = digital.limit_cycle(t, harmonics, 0.0, reference_hz=10.0)
+    assert amp < 1e-12
+    f_line = 10.0 * (31 + offset)
+    cycle = harmonics + 0.005 * np.sin(2 * np.pi * f_line * t + 0.3)
+    amp, f = digital.limit_cycle(t, cycle, 0.0, reference_hz=10.0)
+    assert f == pytest.approx(f_line, abs=10.0 / n_periods)
+    kept = math.sin(math.pi * offset) if n_periods == 2 else 0.8
+    assert 0.85 * kept * 0.005 <= amp <= 1.16 * 0.005
+
+
+def test_ten_hz_triangle_rows_do_not_oscillate():
+    """Regression (issue 20): every controller's 10 Hz triangle over 80 % of the stroke was
+    flagged oscillating at 209.96 Hz, the reference's 21st harmonic (8-28 nm), the open-loop
+    feedforward's too; what is left above 200 Hz after the periods' average is 0.3 nm of
+    noise for the closed loops."""
+    from piezoloop import benchmark_suite as S
+    case = next(c for c in S.references() if c.name == "triangle 10 Hz 80 %")
+    for controller in ("feedforward", "corrected-notch"):
+        r = S.run_one(controller, case, "realistic", 2)
+        assert r.metrics["oscillating"] is False
+        assert S.row_metrics(case, r)["oscillating"] is False
+        assert r.metrics["limit_cycle_um"] < 0.25 * digital.LIMIT_CYCLE_UM
+
+
 def test_open_loop_feedforward_on_the_pi_plant_does_not_oscillate():
     """Regression: the benchmark flagged the open-loop feedforward's 50 Hz row on the
     Prandtl-Ishlinskii plant as oscillating, at 249 Hz (the reference's 5th harmonic)."""

@@ -1380,19 +1380,35 @@ def limit_cycle(t, err, metrics_from=2.0, f_min=LIMIT_CYCLE_HZ, exclude_hz=None,
     ``exclude_hz``: a commanded line (the dither) whose harmonics, ±2 %, are
     not counted. ``reference_hz``: the fundamental of a periodic reference
     (:func:`piezoloop.signals.fundamental_hz`), whose harmonics are the
-    tracking error's own lines, not a limit cycle: the bins within 3 bins of each
-    harmonic are not counted where the harmonics are at least 8 bins apart (a
-    slower reference's harmonics are too dense to mask and too weak above
-    ``f_min`` to matter). ``(None, None)`` when nothing can be measured: fewer than
-    :data:`LIMIT_CYCLE_MIN_SAMPLES` samples in the window, or no frequency
-    above ``f_min`` below the Nyquist frequency.
+    tracking error's own lines, not a limit cycle. Where its period is a whole
+    number of samples and the window holds at least two periods, the window's
+    last whole periods are taken and their average period subtracted from each
+    (synchronous averaging): what repeats with the reference, every harmonic
+    however dense, is removed exactly, and a line at a fraction ``x`` of the way
+    between two harmonics keeps at least ``|sin(pi x)|`` of its amplitude (two
+    periods; nearly all of it with more). Otherwise the bins within 3 bins of
+    each harmonic are not counted where the harmonics are at least 8 bins apart
+    (a slower reference's harmonics are too dense to mask). Before the averaging,
+    a 10 Hz triangle over 80 % of the stroke (a 0.5 s window: harmonics 4 bins
+    apart, unmasked) was flagged at its 21st harmonic, 8-28 nm, for every
+    controller, the open-loop feedforward too (issue 20,
+    ``tests/test_benchmark_suite.py``). ``(None, None)`` when nothing can be
+    measured: fewer than :data:`LIMIT_CYCLE_MIN_SAMPLES` samples in the window, or
+    no frequency above ``f_min`` below the Nyquist frequency.
     """
     mask = t >= metrics_from - 1e-12
     e = err[mask]
     if e.size < LIMIT_CYCLE_MIN_SAMPLES:
         return None, None
-    e = e[e.size - 2 ** int(math.log2(e.size)):]   # a power of two: a fast FFT
     dt = t[1] - t[0]
+    n_per = round(1.0 / (reference_hz * dt)) if reference_hz else 0
+    averaged = (n_per >= 2 and abs(n_per * dt * reference_hz - 1.0) <= 1e-9
+                and e.size >= 2 * n_per)
+    if averaged:
+        periods = e[e.size - (e.size // n_per) * n_per:].reshape(-1, n_per)
+        e = (periods - periods.mean(axis=0)).ravel()
+    else:
+        e = e[e.size - 2 ** int(math.log2(e.size)):]   # a power of two: a fast FFT
     w, w_sum = _hann(e.size)
     spec = np.abs(np.fft.rfft((e - e.mean()) * w)) * 2.0 / w_sum
     f = np.fft.rfftfreq(e.size, dt)
@@ -1401,7 +1417,7 @@ def limit_cycle(t, err, metrics_from=2.0, f_min=LIMIT_CYCLE_HZ, exclude_hz=None,
         harmonic = np.round(f / exclude_hz)
         band &= ~((harmonic >= 1) & (np.abs(f - harmonic * exclude_hz) <= 0.02 * f))
     df = f[1] - f[0] if f.size > 1 else math.inf
-    if reference_hz and reference_hz >= 8.0 * df:
+    if reference_hz and not averaged and reference_hz >= 8.0 * df:
         harmonic = np.round(f / reference_hz)
         band &= ~((harmonic >= 1) & (np.abs(f - harmonic * reference_hz) <= 3.0 * df))
     if not band.any():
