@@ -4,8 +4,8 @@
 10 kHz and ±20 % corners (what ``piezoloop tune`` runs for an identified stage, and the
 fixture of ``tests/test_stage_tuning.py``), one ``analysis.loop`` of the tuned gains, and
 the baselines' tunings for the same stage (``tuning.baseline_tunings``: ``tune(...,
-baselines=True)``).
-Each tree runs in its own child processes (``PYTHONPATH`` = its ``src``, its own numba
+baselines=True)``), and the loop analysis' operating point alone (best of 10 after a
+first call). Each tree runs in its own child processes (``PYTHONPATH`` = its ``src``, its own numba
 cache under ``--cache-dir``, warmed by a first round that is not counted), the trees
 alternating over ``--rounds`` rounds so that the machine's load moves both alike. Prints
 each workload's best time per tree, the ratio new / old, and what each tree found (the
@@ -32,6 +32,14 @@ from piezoloop import analysis, digital, tuning
 from piezoloop.params import plant_from_set
 SET1, R = plant_from_set(1), digital.REALISTIC
 out = {}
+g = tuning.gains_for(855.5)
+analysis.operating_point(SET1, g, 1e-4, 1)
+times = []
+for _ in range(10):
+    t = time.perf_counter()
+    analysis.operating_point(SET1, g, 1e-4, 1)
+    times.append(time.perf_counter() - t)
+out["operating_point"] = min(times)
 t = time.perf_counter()
 tu = tuning.tune({"params": SET1, "modes": R["modes"], "creep": R["creep"]}, sample_time=1e-4,
                  delay_samples=1, sensor=R["sensor"], amplifier=R["amplifier"], uncertainty=0.2)
@@ -73,7 +81,7 @@ def main(argv=None):
             if rnd:
                 runs[k].append(got)
     print(f"{'workload':10s} {'this tree':>10s} {'old tree':>10s} {'new/old':>8s}")
-    for name in ("tune", "loop", "baselines"):
+    for name in ("tune", "loop", "baselines", "operating_point"):
         n, o = (min(r[name] for r in runs[k]) for k in ("new", "old"))
         print(f"{name:10s} {n:9.3f}s {o:9.3f}s {n / o:8.2f}")
     for k in trees:

@@ -131,7 +131,7 @@ def operating_point(model, gains, sample_time, delay_samples, plant=None, t_op=0
     stage = SampledPlant(plant, sample_time, delay_samples, n_samples=n + 1)
     # the n samples ``stage.apply(ctrl.step(stage.measure(), stage.applied))`` by the
     # sampled loop's compiled driver, which calls the same functions in the same order
-    # (the same bits, tests/test_analysis.py; 5 µs a sample from Python, about 200 loops a
+    # (the same bits, tests/test_digital.py; 5 µs a sample from Python, about 180 loops a
     # tuning: benchmarks/tune_speed.py)
     n_done, status = SK.simulate_law(n, ctrl.state, ctrl.pack, stage.ps, stage.pp,
                                      stage.noise, math.inf, np.empty((n, DK.N_REC)))
@@ -372,9 +372,9 @@ def loop_peak_sensitivity(model=None, gains=None, sample_time=1e-4, delay_sample
 
     Same arguments as :func:`loop`; Ms is NaN for an unstable closed loop.
     """
-    *_, K, P, L, poles, b = _linearised(model, gains, sample_time, delay_samples, modes, creep,
-                                  plant, sensor_bandwidth_hz, t_op, controller, notch_hz,
-                                  slope_ratio)
+    *_, K, P, L, poles, b = _linearised(model, gains, sample_time, delay_samples, modes,
+                                        creep, plant, sensor_bandwidth_hz, t_op, controller,
+                                        notch_hz, slope_ratio)
     if not float(np.max(np.abs(poles))) < 1.0:
         return False, math.nan
     return True, peak_sensitivity(L, sample_time, poles, factors=(K, P))

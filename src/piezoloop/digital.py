@@ -1392,7 +1392,7 @@ def limit_cycle(t, err, metrics_from=2.0, f_min=LIMIT_CYCLE_HZ, exclude_hz=None,
     a 10 Hz triangle over 80 % of the stroke (a 0.5 s window: harmonics 4 bins
     apart, unmasked) was flagged at its 21st harmonic, 8-28 nm, for every
     controller, the open-loop feedforward too (issue 20,
-    ``tests/test_benchmark_suite.py``). ``(None, None)`` when nothing can be
+    ``tests/test_digital.py``). ``(None, None)`` when nothing can be
     measured: fewer than :data:`LIMIT_CYCLE_MIN_SAMPLES` samples in the window, or
     no frequency above ``f_min`` below the Nyquist frequency.
     """

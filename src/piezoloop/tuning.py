@@ -258,7 +258,7 @@ def notch_rule(model, gains, *, controller="corrected-notch", lines_hz=NOTCH_RUL
                 fc = a.crossover_hz
                 fc_low = (fc if q == 1.0 else
                           analysis.loop_margins(q * a.L, sample_time, a.poles,
-                                                       factors=(q * a.K, a.P))["crossover_hz"])
+                                                factors=(q * a.K, a.P))["crossover_hz"])
             if faster_than_hz is not None and not (fc_low > faster_than_hz
                                                    and ms[r] <= ms_max):
                 return result(False, True)
