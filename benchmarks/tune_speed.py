@@ -80,10 +80,10 @@ def main(argv=None):
             got = child(src, root / k)
             if rnd:
                 runs[k].append(got)
-    print(f"{'workload':10s} {'this tree':>10s} {'old tree':>10s} {'new/old':>8s}")
+    print(f"{'workload':15s} {'this tree':>10s} {'old tree':>10s} {'new/old':>8s}")
     for name in ("tune", "loop", "baselines", "operating_point"):
         n, o = (min(r[name] for r in runs[k]) for k in ("new", "old"))
-        print(f"{name:10s} {n:9.3f}s {o:9.3f}s {n / o:8.2f}")
+        print(f"{name:15s} {n:9.4f}s {o:9.4f}s {n / o:8.2f}")
     for k in trees:
         print(f"found ({k}): {json.dumps(runs[k][-1]['found'])}")
 
