@@ -213,10 +213,10 @@ def _frequency_response(L, sample_time, factors=None):
     With ``factors = (K, P)`` (``L = -K P``, both SISO) each factor is evaluated in its
     own coordinates and the responses multiplied: the same function, two solves of 8 and
     7 states instead of one of 15 on the realistic loop (2-3x faster), and as accurate
-    (against a 50-digit evaluation of ``L``'s own realisation, the larger relative error
-    of the two ways was the single solve's, 1e-16 to 4e-11 over the grid; a Schur or
-    Hessenberg form of ``L``'s matrix, O(n^2) a point, lost up to 45 % at 1e-6 Hz and 2e-8
-    at the peak: the transformation mixes the badly scaled integrator and creep states).
+    (against a 50-digit evaluation of ``L``'s own realisation on nine loops, at most
+    1.9e-11 relative against the single solve's 2.4e-11, docs/identification.md; a Schur
+    or Hessenberg form of ``L``'s matrix, O(n^2) a point, lost up to 45 % at 1e-6 Hz and
+    2e-8 at the peak: the transformation mixes the badly scaled integrator and creep states).
     """
     Ts = float(sample_time)
     if factors is not None:
