@@ -2,12 +2,12 @@
 
 ``tuning.tune`` of Table I set 1 with the realistic modes, creep, sensor and amplifier at
 10 kHz and ±20 % corners (what ``piezoloop tune`` runs for an identified stage, and the
-fixture of ``tests/test_stage_tuning.py``), one ``analysis.loop`` of the tuned gains, and
-the baselines' tunings for the same stage (``tuning.baseline_tunings``: ``tune(...,
+fixture of ``tests/test_stage_tuning.py``), one ``analysis.loop`` of the tuned gains, the
+baselines' tunings for the same stage (``tuning.baseline_tunings``: ``tune(...,
 baselines=True)``), and the loop analysis' operating point alone (best of 10 after a
-first call). Each tree runs in its own child processes (``PYTHONPATH`` = its ``src``, its own numba
-cache under ``--cache-dir``, warmed by a first round that is not counted), the trees
-alternating over ``--rounds`` rounds so that the machine's load moves both alike. Prints
+first call). Each tree runs in its own child processes (``PYTHONPATH`` = its ``src``, its
+own numba cache under ``--cache-dir``, warmed by a first round that is not counted), the
+trees alternating over ``--rounds`` rounds so that the machine's load moves both alike. Prints
 each workload's best time per tree, the ratio new / old, and what each tree found (the
 tuned ``p``, the worst corner's Ms, the loop's Ms and gain margin): the same problem at
 the same accuracy.
