@@ -29,9 +29,12 @@ def build(cc=None, flags=("-O2",)):
         raise RuntimeError("no C compiler (cc) on PATH")
     tmp = Path(tempfile.mkdtemp(prefix="piezoloop-c-"))
     lib = tmp / "corrected_ode5.so"
-    subprocess.run([cc, *flags, "-shared", "-fPIC", "-o", str(lib), str(SOURCE), "-lm"],
-                   check=True)
-    f = ctypes.CDLL(str(lib)).run_ode5
+    try:
+        subprocess.run([cc, *flags, "-shared", "-fPIC", "-o", str(lib), str(SOURCE), "-lm"],
+                       check=True)
+        f = ctypes.CDLL(str(lib)).run_ode5
+    finally:
+        shutil.rmtree(tmp, ignore_errors=True)   # loaded: the file is not needed (POSIX)
     f.restype = ctypes.c_long
     f.argtypes = [_DP, _DP, ctypes.c_double, ctypes.c_long, ctypes.c_double, _DP, _DP, _DP, _DP]
     return f

@@ -16,6 +16,7 @@ import math
 import types
 import re
 import shutil
+import tempfile
 from pathlib import Path
 
 import numpy as np
@@ -240,6 +241,26 @@ def test_the_timed_blocks_replay_what_the_plain_loop_does(tmp_path, runs):
     lib.reset()
     np.testing.assert_array_equal(_bits(out), _bits(lib.steps(y, u_applied)))
     np.testing.assert_array_equal(_bits(out), _bits(commands))
+
+
+def test_a_build_without_a_directory_leaves_nothing_behind(tmp_path, monkeypatch, runs):
+    """compile_c's own temporary build is removed once the library is loaded (it was left
+    in the temporary folder, one per build), and the loaded library still runs; a build
+    that fails is removed too, and a given build_dir is kept."""
+    scratch = tmp_path / "scratch"
+    scratch.mkdir()
+    monkeypatch.setattr(tempfile, "tempdir", str(scratch))
+    y, u_applied, commands, _ = runs("corrected")
+    export_c(_controller("corrected"), tmp_path / "export")
+    lib = compile_c(tmp_path / "export")
+    assert list(scratch.iterdir()) == []
+    np.testing.assert_array_equal(_bits(lib.steps(y[:2000], u_applied[:2000])),
+                                  _bits(commands[:2000]))
+    with pytest.raises(pl.PiezoloopError, match="failed"):
+        compile_c(tmp_path / "export", ("-O2", "-std=c99", "-fno-such-flag"))
+    assert list(scratch.iterdir()) == []
+    compile_c(tmp_path / "export", build_dir=tmp_path / "kept")
+    assert any(p.suffix == ".so" for p in (tmp_path / "kept").iterdir())
 
 
 def test_contraction_changes_the_commands_by_far_less_than_a_dac_step(tmp_path, runs):

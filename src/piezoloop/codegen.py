@@ -491,7 +491,9 @@ def compile_c(directory, flags=STRICT_FLAGS, *, single=False, cc=None, build_dir
     cc : str, optional
         The compiler; default ``$CC``, else ``cc`` on PATH.
     build_dir : str or Path, optional
-        Where the library goes (default: a new temporary directory).
+        Where the library goes and stays (made if missing). Default: a new temporary directory, removed
+        once the library is loaded (a loaded library needs no file on POSIX systems;
+        where it does, as on Windows, the directory is left).
 
     Returns
     -------
@@ -507,18 +509,23 @@ def compile_c(directory, flags=STRICT_FLAGS, *, single=False, cc=None, build_dir
     if cc is None:
         raise PiezoloopError("no C compiler: set CC or put cc on PATH")
     directory = Path(directory)
-    build = Path(build_dir) if build_dir is not None else Path(
-        tempfile.mkdtemp(prefix="piezoloop-c-"))
+    temporary = build_dir is None
+    build = Path(tempfile.mkdtemp(prefix="piezoloop-c-")) if temporary else Path(build_dir)
+    build.mkdir(parents=True, exist_ok=True)
     harness = build / "piezoloop_harness.c"
     harness.write_text(_template("piezoloop_harness.c"), encoding="utf-8")
     lib = build / f"piezoloop_controller_{abs(hash((tuple(flags), single))):x}.so"
     cmd = [cc, *flags, *(["-DPIEZOLOOP_SINGLE"] if single else []), "-Wall", "-Wextra",
            "-fPIC", "-shared", f"-I{directory}", "-o", str(lib),
            str(directory / SOURCE), str(harness), "-lm"]
-    proc = subprocess.run(cmd, capture_output=True, text=True)
-    if proc.returncode != 0:
-        raise PiezoloopError(f"{' '.join(cmd)} failed: {proc.stderr.strip()}")
-    return CompiledController(ctypes.CDLL(str(lib)), single)
+    try:
+        proc = subprocess.run(cmd, capture_output=True, text=True)
+        if proc.returncode != 0:
+            raise PiezoloopError(f"{' '.join(cmd)} failed: {proc.stderr.strip()}")
+        return CompiledController(ctypes.CDLL(str(lib)), single)
+    finally:
+        if temporary:       # every test's build was left in /tmp before (1468 in one day)
+            shutil.rmtree(build, ignore_errors=True)
 
 
 def controller_from_scenario(scenario):
