@@ -31,6 +31,7 @@ functions use, and anything else is refused (``TranslationError``) rather than g
 """
 
 import ast
+import functools
 import inspect
 import io
 import math
@@ -137,6 +138,22 @@ STRUCT_TYPES = {"LawModel": "pl_law_model", "LawGains": "pl_law_gains"}
 """The law units' records, constructed as C compound literals."""
 
 
+@functools.lru_cache(maxsize=None)
+def _source(py):
+    """``(source, first line, {line: [comments]})`` of a kernel's Python function.
+
+    Kept for the process: ``inspect`` and ``tokenize`` were two thirds of an export's
+    0.45 s, the same for every export of a kernel (the comments are read, never written).
+    """
+    src = textwrap.dedent(inspect.getsource(py))
+    first_line = inspect.getsourcelines(py)[1]
+    comments = {}
+    for tok in tokenize.generate_tokens(io.StringIO(src).readline):
+        if tok.type == tokenize.COMMENT:
+            comments.setdefault(tok.start[0], []).append(tok.string[1:].strip())
+    return src, first_line, comments
+
+
 class Function:
     """One kernel function parsed for translation."""
 
@@ -147,8 +164,7 @@ class Function:
         self.name = self.py.__name__
         self.cname = c_name(self.name)
         self.globals = self.py.__globals__
-        src = textwrap.dedent(inspect.getsource(self.py))
-        self.first_line = inspect.getsourcelines(self.py)[1]
+        src, self.first_line, self.comments = _source(self.py)
         self.tree = ast.parse(src).body[0]
         # inlined where numba inlines it (``INLINE``'s IR inlining, ``ASSEMBLER``'s
         # forceinline): ``PL_INLINE`` of the template, always_inline under GNU C; without
@@ -161,10 +177,6 @@ class Function:
         self.inline = ((opts.get("inline") == "always" or bool(opts.get("forceinline")))
                        and not any(isinstance(n, (ast.For, ast.While))
                                    for n in ast.walk(self.tree)))
-        self.comments = {}
-        for tok in tokenize.generate_tokens(io.StringIO(src).readline):
-            if tok.type == tokenize.COMMENT:
-                self.comments.setdefault(tok.start[0], []).append(tok.string[1:].strip())
         self.args = [a.arg for a in self.tree.args.args]
         if public is not None:
             self.cname = public[0]
@@ -288,9 +300,12 @@ class Translator:
                 return
             assigned.setdefault(name, []).append(t)
 
+        nodes = [node for node in ast.walk(fn.tree)
+                 if isinstance(node, (ast.Assign, ast.AugAssign, ast.For))]
         for _ in range(8):              # to a fixed point: a variable's type uses others'
             assigned.clear()
-            for node in ast.walk(fn.tree):
+            before = dict(env)
+            for node in nodes:
                 if isinstance(node, ast.Assign):
                     for target in node.targets:
                         self._note_targets(fn, target, node.value, env, note)
@@ -306,6 +321,8 @@ class Translator:
                     t = _join(t, x)
                 if t is not None:
                     env[name] = t
+            if env == before:           # reached: another pass notes the same types
+                break
         for name in assigned:
             env.setdefault(name, REAL)
         return {k: v for k, v in env.items() if k not in fn.args}
