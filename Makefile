@@ -31,9 +31,13 @@ endif
 	@echo "creating $(VENV) with $(PYTHON) ($$($(PYTHON) -c 'import sys; print(sys.version.split()[0])'))"
 	$(PYTHON) -m venv $(VENV)
 
+# pip byte-compiles what it installs one file at a time; compileall writes the same files
+# on every core (-j 0): 42 against 61 s for the install on this 2-core machine
+# (docs/performance.md). Like pip, a file that does not compile is skipped silently.
 $(STAMP): $(BIN)/python pyproject.toml
 	$(BIN)/python -m pip install --quiet --upgrade pip
-	$(BIN)/python -m pip install --quiet -e '.[test]'
+	$(BIN)/python -m pip install --quiet --no-compile -e '.[test]'
+	$(BIN)/python -m compileall -qq -j 0 $(VENV)/lib || true
 	@touch $(STAMP)
 
 $(DOCS_STAMP): $(STAMP)
