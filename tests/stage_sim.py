@@ -71,6 +71,23 @@ def _bouc_wen_fine(u, S, A_bw, B_bw, G_bw):
 
 
 @njit(cache=True)
+def _linear_rhs(z, vv, tau, g, T, w, zeta, d):
+    """The rates of :func:`_linear_rk4`'s state into ``d``."""
+    M = g.shape[0]
+    d[0] = (-z[0] + vv) / tau
+    ww = z[0]
+    for i in range(M):
+        d[1 + i] = (g[i] * vv - z[1 + i]) / T[i]
+        ww += z[1 + i]
+    inp = ww
+    for j in range(w.shape[0]):
+        p = 1 + M + 2 * j
+        d[p] = z[p + 1]
+        d[p + 1] = w[j] * w[j] * (inp - z[p]) - 2.0 * zeta[j] * w[j] * z[p + 1]
+        inp = z[p]
+
+
+@njit(cache=True)
 def _linear_rk4(v, dt, S, tau, g, T, f, zeta, held):
     """RK4 of the state [x, c_1..c_M, q_1, qd_1, ..., q_N, qd_N] driven by v (fine grid);
     ``held``: v holds one value per sample interval, v[k] over [t_k, t_{k+1})."""
@@ -83,22 +100,12 @@ def _linear_rk4(v, dt, S, tau, g, T, f, zeta, held):
     z = np.zeros(n)
     out[0] = 0.0
     w = 2.0 * math.pi * f
-
-    def rhs(z, vv):
-        d = np.empty(n)
-        d[0] = (-z[0] + vv) / tau
-        ww = z[0]
-        for i in range(M):
-            d[1 + i] = (g[i] * vv - z[1 + i]) / T[i]
-            ww += z[1 + i]
-        inp = ww
-        for j in range(N):
-            p = 1 + M + 2 * j
-            d[p] = z[p + 1]
-            d[p + 1] = w[j] * w[j] * (inp - z[p]) - 2.0 * zeta[j] * w[j] * z[p + 1]
-            inp = z[p]
-        return d
-
+    k1 = np.empty(n)
+    k2 = np.empty(n)
+    k3 = np.empty(n)
+    k4 = np.empty(n)
+    zt = np.empty(n)
+    # one stage at a time, written out (a closure called four times is typed four times)
     idx = 0
     for k in range(n_out - 1):
         for s in range(S):
@@ -106,11 +113,18 @@ def _linear_rk4(v, dt, S, tau, g, T, f, zeta, held):
                 va = vm = vb = v[k]
             else:
                 va, vm, vb = v[idx], v[idx + 1], v[idx + 2]
-            k1 = rhs(z, va)
-            k2 = rhs(z + 0.5 * h * k1, vm)
-            k3 = rhs(z + 0.5 * h * k2, vm)
-            k4 = rhs(z + h * k3, vb)
-            z = z + h * (k1 + 2.0 * k2 + 2.0 * k3 + k4) / 6.0
+            _linear_rhs(z, va, tau, g, T, w, zeta, k1)
+            for i in range(n):
+                zt[i] = z[i] + 0.5 * h * k1[i]
+            _linear_rhs(zt, vm, tau, g, T, w, zeta, k2)
+            for i in range(n):
+                zt[i] = z[i] + 0.5 * h * k2[i]
+            _linear_rhs(zt, vm, tau, g, T, w, zeta, k3)
+            for i in range(n):
+                zt[i] = z[i] + h * k3[i]
+            _linear_rhs(zt, vb, tau, g, T, w, zeta, k4)
+            for i in range(n):
+                z[i] = z[i] + h * (k1[i] + 2.0 * k2[i] + 2.0 * k3[i] + k4[i]) / 6.0
             idx += 2
         out[k + 1] = z[1 + M + 2 * (N - 1)] if N > 0 else _w(z, M)
     return out

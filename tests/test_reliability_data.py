@@ -176,10 +176,10 @@ def test_reading_keeps_memory_near_the_size_of_the_columns(tmp_path, rng):
     """A ~20 MB file: tracemalloc's peak stays below 3x the float64 columns."""
     path = tmp_path / "big.csv"
     n = 600_000
-    with open(path, "w") as fh:
-        fh.write("t,u,y\n")
-        np.savetxt(fh, np.column_stack([np.arange(n) * 1e-4, rng.normal(size=n),
-                                        rng.normal(size=n)]), delimiter=",", fmt="%.17g")
+    columns = (np.arange(n) * 1e-4, rng.normal(size=n), rng.normal(size=n))
+    # as np.savetxt(fmt="%.17g") writes it, in half its time (it formats row by row)
+    path.write_text("t,u,y\n" + "\n".join(map("{:.17g},{:.17g},{:.17g}".format,
+                                              *(c.tolist() for c in columns))) + "\n")
     assert path.stat().st_size > 20e6
     tracemalloc.start()
     try:
