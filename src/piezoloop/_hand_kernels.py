@@ -959,6 +959,16 @@ def _object_rhs(xs, z, hand, dz, P):
 
 
 @njit(**JIT)
+def _finger_apply(ps, pp, u_cmd):
+    """``_digital_kernels._plant_apply`` behind a call: that one is ``LEAF`` (LLVM pastes
+    it, with every registered model's advance, into its caller), which the sampled loop's
+    drivers want and the hand's sample, three fingers and an object's RK4, does not: the
+    same bits and run time (0.112 against 0.111-0.117 s for the realistic grasp), and LLVM
+    optimises the advance once instead of again inside :func:`integrate_hand_digital`."""
+    return DK._plant_apply(ps, pp, u_cmd)
+
+
+@njit(**JIT)
 def integrate_hand_digital(z, n_samples, n_obj, hand, dsc, ps, pp, cs, cp, fm, noise,
                            bound, rec_t, rec_z, rec_o, info, fsig, psig):
     """The grasp on the sampled-data loop of ``piezoloop.digital``, one row per sample.
@@ -1114,7 +1124,7 @@ def integrate_hand_digital(z, n_samples, n_obj, hand, dsc, ps, pp, cs, cp, fm, n
             out[i, O_EXCESS] = dsc[i, D_EXCESS]
             out[i, O_CUSUM] = dsc[i, D_CUSUM]
             # (5) delay line, amplifier, plant over [t_k, t_{k+1})
-            level = DK._plant_apply(ps[i], pp[i], u_cmd)
+            level = _finger_apply(ps[i], pp[i], u_cmd)
             x1[i] = DK._plant_output(ps[i], pp[i], 0)
             lvl_prev[i] = level_prev
             lvl[i] = level
