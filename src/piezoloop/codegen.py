@@ -491,9 +491,9 @@ def compile_c(directory, flags=STRICT_FLAGS, *, single=False, cc=None, build_dir
     cc : str, optional
         The compiler; default ``$CC``, else ``cc`` on PATH.
     build_dir : str or Path, optional
-        Where the library goes and stays (made if missing). Default: a new temporary directory, removed
-        once the library is loaded (a loaded library needs no file on POSIX systems;
-        where it does, as on Windows, the directory is left).
+        Where the library goes and stays (made if missing). Default: a new temporary
+        directory, removed once the library is loaded (a loaded library needs no file on
+        POSIX systems; where it does, as on Windows, the directory is left).
 
     Returns
     -------
@@ -524,7 +524,7 @@ def compile_c(directory, flags=STRICT_FLAGS, *, single=False, cc=None, build_dir
             raise PiezoloopError(f"{' '.join(cmd)} failed: {proc.stderr.strip()}")
         return CompiledController(ctypes.CDLL(str(lib)), single)
     finally:
-        if temporary:       # every test's build was left in /tmp before (1468 in one day)
+        if temporary:       # before, one folder was left behind per call
             shutil.rmtree(build, ignore_errors=True)
 
 
