@@ -263,6 +263,24 @@ def test_a_build_without_a_directory_leaves_nothing_behind(tmp_path, monkeypatch
     assert any(p.suffix == ".so" for p in (tmp_path / "kept").iterdir())
 
 
+def test_two_exports_built_in_one_folder_each_run_their_own_code(tmp_path, runs):
+    """The library's name is of its sources and flags: two kinds built into one build_dir
+    with the same flags are two libraries (named by the flags alone, the second load
+    returned the first library, and the corrected law's commands were the PI's)."""
+    y, u_applied, commands, _ = runs("corrected")
+    pi = tmp_path / "pi"
+    corrected = tmp_path / "corrected"
+    export_c(_controller("pi"), pi)
+    export_c(_controller("corrected"), corrected)
+    first = compile_c(pi, build_dir=tmp_path / "build")
+    second = compile_c(corrected, build_dir=tmp_path / "build")
+    assert first.library._handle != second.library._handle
+    np.testing.assert_array_equal(_bits(second.steps(y[:2000], u_applied[:2000])),
+                                  _bits(commands[:2000]))
+    again = compile_c(corrected, build_dir=tmp_path / "build")    # the same inputs: the same
+    assert again.library._handle == second.library._handle        # library, loaded once
+
+
 def test_contraction_changes_the_commands_by_far_less_than_a_dac_step(tmp_path, runs):
     """With a*b + c contracted into FMA (-ffp-contract=fast, where the CPU has FMA) the
     bits may differ; over the 10 s run the commands stay within 1e-9 V of

@@ -23,6 +23,7 @@ so the double build reads exactly the float64 values of the controller's pack.
 Units: µm, V, s.
 """
 
+import hashlib
 import math
 import re
 from importlib import resources
@@ -514,7 +515,13 @@ def compile_c(directory, flags=STRICT_FLAGS, *, single=False, cc=None, build_dir
     build.mkdir(parents=True, exist_ok=True)
     harness = build / "piezoloop_harness.c"
     harness.write_text(_template("piezoloop_harness.c"), encoding="utf-8")
-    lib = build / f"piezoloop_controller_{abs(hash((tuple(flags), single))):x}.so"
+    # named by what it is built from: the dynamic loader hands back a library already loaded
+    # under the same path, so a name of the flags alone gave a second export built into the
+    # same build_dir the first one's code
+    digest = hashlib.sha256(repr((cc, tuple(flags), single)).encode())
+    for path in (directory / HEADER, directory / SOURCE, harness):
+        digest.update(path.read_bytes() if path.exists() else b"")   # else cc says so
+    lib = build / f"piezoloop_controller_{digest.hexdigest()[:16]}.so"
     cmd = [cc, *flags, *(["-DPIEZOLOOP_SINGLE"] if single else []), "-Wall", "-Wextra",
            "-fPIC", "-shared", f"-I{directory}", "-o", str(lib),
            str(directory / SOURCE), str(harness), "-lm"]
