@@ -145,8 +145,8 @@ def _source(py):
     Kept for the process: ``inspect`` and ``tokenize`` were two thirds of an export's
     0.45 s, the same for every export of a kernel (the comments are read, never written).
     """
-    src = textwrap.dedent(inspect.getsource(py))
-    first_line = inspect.getsourcelines(py)[1]
+    lines, first_line = inspect.getsourcelines(py)
+    src = textwrap.dedent("".join(lines))            # what inspect.getsource returns
     comments = {}
     for tok in tokenize.generate_tokens(io.StringIO(src).readline):
         if tok.type == tokenize.COMMENT:
