@@ -212,6 +212,13 @@ def design():
               f"{w2:.4f} ({o2} osc.) | {wm:.4f} |", flush=True)
 
 
+def _record(dk, n):
+    """An empty sampled record of ``n`` samples in the layout of ``dk`` (a
+    ``_digital_kernels`` module): ``(N_REC, n)`` where it has ``new_record``, else the
+    ``(n, N_REC)`` of the trees before."""
+    return dk.new_record(n) if hasattr(dk, "new_record") else np.empty((n, dk.N_REC))
+
+
 def _kernel_job(pkg, kind, kw, t_end):
     """(compiled driver, its arguments) of one run in ``pkg``: the one driver's entry
     (``sampled._kernel_job``) where the package has it, else the two drivers of before
@@ -237,7 +244,8 @@ def _kernel_job(pkg, kind, kw, t_end):
     pp, ps = plant(set1, Ts, d, amp, sens, D._modes(opts["modes"]), D._creep(opts["creep"]),
                    pkg.Disturbance(), pkg.InitialConditions())
     cp = B.controller_pack(tuning, set1, d, None if amp is D.IDEAL_AMPLIFIER else amp, None)
-    args = (n, B.controller_state(), cp, ps, pp, sens.noise(n), 1e6, np.empty((n, DK.N_REC)))
+    args = (n, B.controller_state(), cp, ps, pp, sens.noise(n), 1e6,
+            _record(pkg._digital_kernels, n))
     return pkg._baseline_kernels.simulate_baseline, args
 
 

@@ -85,6 +85,23 @@ def test_the_record_columns_are_the_controller_state_slots_of_its_kind():
         np.testing.assert_allclose(last, [ctrl.state[s] for s in slots], rtol=0, atol=1e-9)
 
 
+def test_a_stopped_runs_columns_are_contiguous_and_end_at_its_last_sample():
+    """The record holds one quantity a row (``DK.new_record``): every column of the Result
+    is a contiguous array of the samples run, also when the run stopped early (the
+    published law past a small bound), and the divergence reports the last sample's
+    values."""
+    r = pl.simulate(1, "published", t_end=0.05, warn=False, bound=2.0, **R)
+    assert r.diverged and 0 < r.t.size < 501
+    for name in ("y", "y_d", "u", "u_dot", "x", "h", "x_hat", "h_hat", "h_d", "xi", "y_meas",
+                 "u_cmd"):
+        col = getattr(r, name)
+        assert col.shape == r.t.shape and col.flags.c_contiguous, name
+    d = r.divergence
+    assert d.time_s == r.t[-1]
+    assert (d.state["y"], d.state["h"], d.state["u"]) == (r.y[-1], r.h[-1], r.u_cmd[-1])
+    assert max(abs(r.y[-1]), abs(r.h[-1]), abs(r.u_cmd[-1])) > 2.0
+
+
 def test_both_loops_score_the_same_metrics_under_the_same_names():
     cont = pl.simulate(1, "corrected", t_end=0.4, metrics_from=0.2, warn=False)
     samp = pl.simulate(1, "corrected", t_end=0.4, metrics_from=0.2, warn=False, **R)

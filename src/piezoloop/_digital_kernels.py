@@ -201,9 +201,17 @@ PS_S = 4             # linear state (n), then work storage (n), then the delay l
                      # the model's own states (a Prandtl-Ishlinskii plant's plays p, n_op, V)
 N_PS_FIXED = PS_S
 
-# --- driver records (columns of rec) -------------------------------------------------
+# --- driver records (rows of rec: one quantity over the samples a row) ----------------
 R_Y, R_Y_MEAS, R_Y_D, R_U_CMD, R_U, R_U_DOT, R_H, R_X, R_X_HAT, R_H_HAT, R_XI, R_H_D = range(12)
 N_REC = 12
+
+
+def new_record(n):
+    """An empty record of ``n`` samples for the sampled drivers, ``(N_REC, n)``: each
+    quantity contiguous, so the Result's columns and the metrics read contiguous arrays
+    (strided columns of an ``(n, N_REC)`` record made ``sampled._wrap`` 3x slower)."""
+    return np.empty((N_REC, n))
+
 
 STATUS_OK, STATUS_NONFINITE, STATUS_BOUND = 0, 1, 2
 

@@ -74,8 +74,10 @@ def sample_loop(step, slots, n_samples, cs, cp, ps, pp, noise, bound, rec):
         Sensor noise per sample, µm.
     bound : float
         ``|y|``, ``|u|`` or ``|h|`` beyond it stops the run (µm, V).
-    rec : ndarray (n_samples, N_REC)
-        The record (``R_*`` columns), written row by row.
+    rec : ndarray (N_REC, n_samples)
+        The record: row ``R_*`` is one quantity over the samples (each a contiguous
+        array, as the :class:`~piezoloop.result.Result`'s columns), written sample by
+        sample.
 
     Returns
     -------
@@ -108,18 +110,18 @@ def sample_loop(step, slots, n_samples, cs, cp, ps, pp, noise, bound, rec):
             status = STATUS_BOUND
         # (3) delay line, amplifier, plant over [t_k, t_{k+1})
         level = _plant_apply(ps, pp, u_cmd) if status == STATUS_OK else ps[PS_LEVEL]
-        rec[k, R_Y] = y_true
-        rec[k, R_Y_MEAS] = y_m
-        rec[k, R_Y_D] = cs[s_y_d]
-        rec[k, R_U_CMD] = u_cmd
-        rec[k, R_U] = level
-        rec[k, R_U_DOT] = cs[s_u_dot]
-        rec[k, R_H] = h
-        rec[k, R_X] = x
-        rec[k, R_X_HAT] = cs[s_x_hat]
-        rec[k, R_H_HAT] = cs[s_h_hat]
-        rec[k, R_XI] = cs[s_xi]
-        rec[k, R_H_D] = cs[s_h_d]
+        rec[R_Y, k] = y_true
+        rec[R_Y_MEAS, k] = y_m
+        rec[R_Y_D, k] = cs[s_y_d]
+        rec[R_U_CMD, k] = u_cmd
+        rec[R_U, k] = level
+        rec[R_U_DOT, k] = cs[s_u_dot]
+        rec[R_H, k] = h
+        rec[R_X, k] = x
+        rec[R_X_HAT, k] = cs[s_x_hat]
+        rec[R_H_HAT, k] = cs[s_h_hat]
+        rec[R_XI, k] = cs[s_xi]
+        rec[R_H_D, k] = cs[s_h_d]
         if status != STATUS_OK:
             break
     return n_done, status

@@ -134,7 +134,7 @@ def operating_point(model, gains, sample_time, delay_samples, plant=None, t_op=0
     # (the same bits, tests/test_digital.py; 5 µs a sample from Python, about 180 loops a
     # tuning: benchmarks/tune_speed.py)
     n_done, status = SK.simulate_law(n, ctrl.state, ctrl.pack, stage.ps, stage.pp,
-                                     stage.noise, math.inf, np.empty((n, DK.N_REC)))
+                                     stage.noise, math.inf, DK.new_record(n))
     if n_done != n or status != DK.STATUS_OK:
         raise PiezoloopError(f"the loop of the operating point stopped at sample {n_done} of "
                              f"{n}: a non-finite state")

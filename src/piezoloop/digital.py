@@ -1409,8 +1409,9 @@ def limit_cycle(t, err, metrics_from=2.0, f_min=LIMIT_CYCLE_HZ, exclude_hz=None,
         e = (periods - periods.mean(axis=0)).ravel()
     else:
         e = e[e.size - 2 ** int(math.log2(e.size)):]   # a power of two: a fast FFT
+    from scipy import fft as sfft   # numpy's pocketfft, the same bits, 0.7x its time here
     w, w_sum = _hann(e.size)
-    spec = np.abs(np.fft.rfft((e - e.mean()) * w)) * 2.0 / w_sum
+    spec = sfft.rfft((e - e.mean()) * w)
     f = np.fft.rfftfreq(e.size, dt)
     band = f >= f_min
     if exclude_hz:
@@ -1422,8 +1423,14 @@ def limit_cycle(t, err, metrics_from=2.0, f_min=LIMIT_CYCLE_HZ, exclude_hz=None,
         band &= ~((harmonic >= 1) & (np.abs(f - harmonic * reference_hz) <= 3.0 * df))
     if not band.any():
         return None, None
-    i = np.argmax(spec[band])
-    return float(spec[band][i]), float(f[band][i])
+    # the largest |X| of the band, its first bin: found on |X|^2 (a complex abs is a hypot,
+    # 2.5x the time), then |X| (the same bits as before) on the bins within rounding of it
+    spec, f = spec[band], f[band]
+    power = spec.real * spec.real + spec.imag * spec.imag
+    near = np.flatnonzero(power >= power.max() * (1.0 - 1e-12))
+    amp = np.abs(spec[near]) * 2.0 / w_sum
+    i = int(np.argmax(amp))
+    return float(amp[i]), float(f[near[i]])
 
 
 SAMPLED_PLANT_KINDS = {cls: M.KERNEL_KIND[cls.kind] for cls in M.KINDS.values()

@@ -299,7 +299,7 @@ def _kernel_job(sc, reference, t_end, substeps, bound):
     pp, ps = plant_record(sc.plant, sc.sample_time, sc.delay_samples, sc.amplifier, sc.sensor,
                           sc.modes, sc.creep, sc.disturbance, sc.initial, substeps, model=sc.model)
     ctrl = controller_for(sc, reference)
-    rec = np.empty((n, DK.N_REC))
+    rec = DK.new_record(n)
     args = (n, ctrl.state, ctrl.pack, ps, pp, sc.sensor.noise(n), float(bound), rec)
     return LOOP_ENTRY[ctrl.family], args, ctrl
 
@@ -307,23 +307,23 @@ def _kernel_job(sc, reference, t_end, substeps, bound):
 def _wrap(sc, rec, n_done, status, metrics_from, reference=None, faults=None):
     """The :class:`~piezoloop.result.Result` of the driver's record (its first ``n_done``
     rows): the core metrics of both loops, plus the limit-cycle ones."""
-    rec = rec[:n_done]
+    rec = rec[:, :n_done]
     t = np.arange(n_done) * sc.sample_time
     divergence = None
     if status != DK.STATUS_OK:
         divergence = Divergence(time_s=float(t[-1]), reason=("non-finite state"
                                 if status == DK.STATUS_NONFINITE else "state beyond bound"),
-                                state={"y": float(rec[-1, DK.R_Y]), "h": float(rec[-1, DK.R_H]),
-                                       "u": float(rec[-1, DK.R_U_CMD])})
-    y, y_d = rec[:, DK.R_Y], rec[:, DK.R_Y_D]
-    metrics = compute_metrics(sc, t, y, y_d, rec[:, DK.R_U], rec[:, DK.R_U_DOT], divergence,
+                                state={"y": float(rec[DK.R_Y, -1]), "h": float(rec[DK.R_H, -1]),
+                                       "u": float(rec[DK.R_U_CMD, -1])})
+    y, y_d = rec[DK.R_Y], rec[DK.R_Y_D]
+    metrics = compute_metrics(sc, t, y, y_d, rec[DK.R_U], rec[DK.R_U_DOT], divergence,
                               metrics_from)
     # where the dither (C7) acts it is a commanded 500 Hz line, not a limit cycle
     # (the published laws and the baselines have none)
     lo, hi = (_dither_band(sc.model, sc.gains)
               if sc.family == "digital" and sc.controller not in PRINTED_LAW_KINDS
               else (math.inf, math.inf))
-    h_hat = np.abs(rec[:, DK.R_H_HAT])
+    h_hat = np.abs(rec[DK.R_H_HAT])
     dither_s = float(np.count_nonzero((h_hat > lo) & (h_hat < hi)) * sc.sample_time)
     exclude = sc.gains.dither_hz if dither_s > 0 else None
     amp, f = ((None, None) if divergence
@@ -336,12 +336,12 @@ def _wrap(sc, rec, n_done, status, metrics_from, reference=None, faults=None):
     metrics.update(limit_cycle_um=amp, limit_cycle_hz=f, dither_s=dither_s,
                    oscillating=oscillating, sample_time_s=sc.sample_time,
                    delay_samples=sc.delay_samples)
-    return Result(scenario=sc, t=t, y=y, y_d=y_d, u=rec[:, DK.R_U], u_dot=rec[:, DK.R_U_DOT],
-                  x=rec[:, DK.R_X], h=rec[:, DK.R_H], x_hat=rec[:, DK.R_X_HAT],
-                  h_hat=rec[:, DK.R_H_HAT], h_d=rec[:, DK.R_H_D], xi=rec[:, DK.R_XI],
+    return Result(scenario=sc, t=t, y=y, y_d=y_d, u=rec[DK.R_U], u_dot=rec[DK.R_U_DOT],
+                  x=rec[DK.R_X], h=rec[DK.R_H], x_hat=rec[DK.R_X_HAT],
+                  h_hat=rec[DK.R_H_HAT], h_d=rec[DK.R_H_D], xi=rec[DK.R_XI],
                   metrics=metrics, divergence=divergence,
                   stats={"solver": "sampled", "samples": n_done},
-                  y_meas=rec[:, DK.R_Y_MEAS], u_cmd=rec[:, DK.R_U_CMD], faults=faults)
+                  y_meas=rec[DK.R_Y_MEAS], u_cmd=rec[DK.R_U_CMD], faults=faults)
 
 
 def _run(sc, reference, t_end, substeps, bound, metrics_from):
