@@ -345,3 +345,25 @@ def test_a_zero_divisor_in_a_law_gives_a_non_finite_rate_not_an_exception():
     assert math.isinf(u_dot) and math.isfinite(h_d)
     with pytest.raises(ZeroDivisionError):
         K.corrected_law.py_func(*args)
+
+
+def test_a_borrowed_view_is_the_array_itself_in_compiled_code_and_in_python():
+    """``_jit.borrowed`` (the sampled driver's views without reference counts): writes
+    through the view reach the array, reads see its values, the shapes are the same; in
+    Python (a kernel's ``py_func``) it returns the array."""
+    from numba import njit
+    from piezoloop._jit import borrowed
+
+    @njit(cache=False)
+    def through_view(a, b):
+        v = borrowed(a)
+        w = borrowed(b)
+        for i in range(v.shape[0]):
+            v[i] = 2.0 * v[i] + w[i, 1]
+        return v.shape[0], w.shape[0], w.shape[1], w[2, 0]
+
+    a = np.arange(5.0)
+    b = np.arange(15.0).reshape(5, 3)
+    assert through_view(a, b) == (5, 5, 3, 6.0)
+    np.testing.assert_array_equal(a, 2.0 * np.arange(5.0) + b[:, 1])
+    assert borrowed(a) is a

@@ -39,7 +39,7 @@ from typing import NamedTuple
 import numpy as np
 from numba import njit
 
-from ._jit import LEAF
+from ._jit import LEAF, borrowed
 from ._kernels import (INLINE, JIT, LawGains, LawModel, bouc_wen_rate,  # noqa: F401
                        corrected_law, plant_advance, published_law, sgn)
 
@@ -816,6 +816,20 @@ def _make_plant_of():
 _plant_of = _make_plant_of()
 
 
+def _make_plant_borrowed():
+    fields = ", ".join(f"borrowed(pp.{f})" if Plant.__annotations__[f] is np.ndarray
+                       else f"pp.{f}" for f in Plant._fields)
+    names = {"Plant": Plant, "borrowed": borrowed}
+    exec(f"def plant_borrowed(pp):\n    return Plant({fields})\n", names)
+    fn = names["plant_borrowed"]
+    fn.__doc__ = ("The :class:`Plant` record ``pp`` with its array as a view without a "
+                  "reference count (``_jit.borrowed``), for a driver's loop.")
+    return njit(**dict(INLINE, cache=False))(fn)   # generated: no source file to cache against
+
+
+plant_borrowed = _make_plant_borrowed()
+
+
 @njit(**JIT)
 def plant_apply(ps, v, mat, u_cmd):
     """:func:`_plant_apply` as a separately compiled entry point (Python callers; ``v``
@@ -1456,6 +1470,7 @@ def _controller_step(cs, cp, y, u_applied):
 @njit(**JIT)
 def controller_steps(cs, cp, y, u_applied, out):
     """:func:`controller_step` over arrays ``y``, ``u_applied`` into ``out`` (benchmarks)."""
+    cs, cp = borrowed(cs), borrowed(cp)   # no count updates around each step's call
     for i in range(y.shape[0]):
         out[i] = _controller_step(cs, cp, y[i], u_applied[i])
 

@@ -8,8 +8,9 @@ doing so (docs/architecture.md, "Compilation").
 
 import os
 
-from numba import njit
+from numba import njit, types
 from numba.core import config as _numba_config
+from numba.extending import intrinsic, overload
 from numba.core.registry import cpu_target as _cpu_target
 
 # LLVM's CPU model for piezoloop's kernels (docs/performance.md, "The CPU model LLVM tunes
@@ -73,6 +74,46 @@ LEAF = dict(JIT, forceinline=True)
 # assigned 0) is typed for ``Literal[int](0)``: one signature, and one compilation of
 # the callee, per constant, beside the ``int64`` one a loop index gives. The drivers
 # pass ``np.int64(k)`` where they mean a plain index (_kernels._rhs_row's row).
+
+
+def borrowed(arr):
+    """A view of the C-contiguous array ``arr`` without its reference count: the same
+    data, shape and type, with no owner (a NULL meminfo). In Python (a kernel's
+    ``py_func``, ``NUMBA_DISABLE_JIT``) it is ``arr`` itself.
+
+    numba increments and decrements an array's reference count around the uses of it by
+    a called function, and its pruning pass removes such a pair only where the two sit in
+    one basic block or a simple diamond (numba issues #2345 and #2350). In a loop over
+    samples whose callees branch (the controller's step, the plant's advance) the pairs
+    stay: each is a locked read-modify-write of the count (14 of them added 36 ns, 1.3x, to
+    a 116 ns chain of arithmetic here: ``benchmarks/refcount_cost.py``). On a view with no
+    owner numba's increment and decrement are a test of a null pointer and a branch.
+    The caller must keep ``arr`` itself alive for as long as the view is used (a driver's
+    argument is held by its caller for the whole call) and never return or store the
+    view.
+    """
+    return arr
+
+
+@intrinsic
+def _borrowed(typingctx, arr):
+    if not (isinstance(arr, types.Array) and arr.layout == "C"):
+        return None
+
+    def codegen(context, builder, signature, args):
+        src = context.make_array(arr)(context, builder, value=args[0])
+        out = context.make_array(arr)(context, builder)
+        context.populate_array(out, data=src.data, shape=src.shape, strides=src.strides,
+                               itemsize=src.itemsize, meminfo=None)
+        return out._getvalue()
+
+    return arr(arr), codegen
+
+
+@overload(borrowed, jit_options=dict(cache=False, forceinline=True))
+def _borrowed_overload(arr):
+    if isinstance(arr, types.Array) and arr.layout == "C":
+        return lambda arr: _borrowed(arr)
 
 
 @njit(**INLINE)

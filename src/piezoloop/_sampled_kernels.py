@@ -40,8 +40,9 @@ from . import _digital_kernels as DK
 from ._digital_kernels import (
     PS_H, PS_LEVEL, PS_S, R_H, R_H_D, R_H_HAT, R_U, R_U_CMD, R_U_DOT, R_X, R_X_HAT, R_XI, R_Y,
     R_Y_D, R_Y_MEAS, STATUS_BOUND, STATUS_NONFINITE, STATUS_OK, _plant_apply, _plant_measure,
-    _plant_output,
+    _plant_output, plant_borrowed,
 )
+from ._jit import borrowed
 from ._kernels import JIT
 
 _DRIVER = dict(JIT, cache=False)   # compiled into each cached entry below (see the docstring)
@@ -95,6 +96,14 @@ def sample_loop(step, slots, n_samples, cs, cp, ps, pp, noise, bound, rec):
     status = STATUS_OK
     n_done = 0
     s_y_d, s_u_dot, s_x_hat, s_h_hat, s_xi, s_h_d = slots
+    # views without reference counts (``_jit.borrowed``): no locked count update around
+    # the step's and the plant's uses of the arrays at every sample
+    cs = borrowed(cs)
+    cp = borrowed(cp)
+    ps = borrowed(ps)
+    pp = plant_borrowed(pp)
+    noise = borrowed(noise)
+    rec = borrowed(rec)
     for k in range(n_samples):
         # (1) sensor
         y_true = _plant_output(ps, pp, 0)
@@ -131,6 +140,7 @@ def sample_loop(step, slots, n_samples, cs, cp, ps, pp, noise, bound, rec):
 def sample_steps(step, cs, cp, y, u_applied, out):
     """``out[i] = step(cs, cp, y[i], u_applied[i])`` over the arrays (a controller's
     ``steps``: a recorded measurement sequence in one call)."""
+    cs, cp = borrowed(cs), borrowed(cp)   # no count updates around each step's call
     for i in range(y.shape[0]):
         out[i] = step(cs, cp, y[i], u_applied[i])
 
