@@ -44,6 +44,7 @@ import numpy as np
 from numba import njit
 
 from . import _digital_kernels as DK
+from ._jit import borrowed
 from ._kernels import (INLINE, JIT, LawGains, LawModel, _observer, bouc_wen_rate,
                        bouc_wen_record, corrected_law, signal_eval)
 
@@ -1038,6 +1039,11 @@ def integrate_hand_digital(z, n_samples, n_obj, hand, dsc, ps, pp, cs, cp, fm, n
     """
     Ts = pp[0].Ts
     o_ref = DK.CP_REF
+    # views without reference counts (``_jit.borrowed``): no locked count update around
+    # the fingers' steps and plant advances at every sample
+    z, dsc, ps, cs, cp = borrowed(z), borrowed(dsc), borrowed(ps), borrowed(cs), borrowed(cp)
+    fm, noise = borrowed(fm), borrowed(noise)
+    rec_t, rec_z, rec_o = borrowed(rec_t), borrowed(rec_z), borrowed(rec_o)
     out = np.zeros((N_FINGERS, N_O))
     res = np.zeros(N_FINGERS)
     x0 = np.zeros(N_FINGERS)
