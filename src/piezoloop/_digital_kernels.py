@@ -209,7 +209,7 @@ N_REC = 12
 def new_record(n):
     """An empty record of ``n`` samples for the sampled drivers, ``(N_REC, n)``: each
     quantity contiguous, so the Result's columns and the metrics read contiguous arrays
-    (strided columns of an ``(n, N_REC)`` record made ``sampled._wrap`` 3x slower)."""
+    (strided columns of an ``(n, N_REC)`` record made ``sampled._wrap`` 2x slower)."""
     return np.empty((N_REC, n))
 
 

@@ -56,7 +56,7 @@ integral, the PI output c) in the record's (y_d, u_dot, x_hat, h_hat, xi, h_d) c
 
 @njit(**_DRIVER)
 def sample_loop(step, slots, n_samples, cs, cp, ps, pp, noise, bound, rec):
-    """Closed sampled-data loop over ``n_samples`` samples; one record row per sample.
+    """Closed sampled-data loop over ``n_samples`` samples; one record column per sample.
 
     Parameters
     ----------
