@@ -460,6 +460,33 @@ def test_the_references_harmonics_are_not_a_limit_cycle_but_a_line_between_them_
     assert amp == pytest.approx(0.003, rel=0.16) and f == pytest.approx(730.0, abs=1.0)
 
 
+def test_the_limit_cycle_line_is_the_largest_bin_of_the_windowed_spectrum():
+    """``limit_cycle`` picks its line on |X|^2, then |X| among the bins within rounding of
+    the largest: the same (amplitude, frequency) as the argmax of numpy's |rfft| of the
+    Hann-windowed error over the band (the formula it replaced), for noise with lines; an
+    error with a NaN sample gives a NaN amplitude, not an exception; all zeros give 0."""
+    rng = np.random.default_rng(7)
+    n = 2 ** 14
+    t = np.arange(n) * 1e-4
+    for _ in range(20):
+        e = rng.normal(scale=10.0 ** rng.uniform(-4, -1), size=n)
+        for f_line in rng.uniform(50.0, 4000.0, size=3):
+            e += rng.uniform(0.0, 0.01) * np.sin(2 * np.pi * f_line * t + rng.uniform(0, 6))
+        w = np.hanning(n)
+        spec = np.abs(np.fft.rfft((e - e.mean()) * w)) * 2.0 / w.sum()
+        freq = np.fft.rfftfreq(n, 1e-4)
+        band = freq >= digital.LIMIT_CYCLE_HZ
+        k = np.argmax(spec[band])
+        assert digital.limit_cycle(t, e, 0.0) == (spec[band][k], freq[band][k])
+    bad = e.copy()
+    bad[5000] = np.nan
+    with np.errstate(invalid="ignore"):
+        amp, f = digital.limit_cycle(t, bad, 0.0)
+    assert math.isnan(amp) and f >= digital.LIMIT_CYCLE_HZ
+    amp, f = digital.limit_cycle(t, np.zeros(n), 0.0)
+    assert amp == 0.0 and f >= digital.LIMIT_CYCLE_HZ
+
+
 @pytest.mark.parametrize("n_periods, offset", [(5, 0.5), (2, 0.5), (2, 0.2), (9, 0.1)])
 def test_dense_harmonics_are_averaged_out_and_a_line_between_them_is_kept(n_periods, offset):
     """A 10 Hz reference's harmonics 10 Hz apart in a short window (4 bins apart at

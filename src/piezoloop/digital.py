@@ -1427,7 +1427,9 @@ def limit_cycle(t, err, metrics_from=2.0, f_min=LIMIT_CYCLE_HZ, exclude_hz=None,
     # 2.5x the time), then |X| (the same bits as before) on the bins within rounding of it
     spec, f = spec[band], f[band]
     power = spec.real * spec.real + spec.imag * spec.imag
-    near = np.flatnonzero(power >= power.max() * (1.0 - 1e-12))
+    top = power.max()
+    near = (np.flatnonzero(power >= top * (1.0 - 1e-12)) if math.isfinite(top)
+            else np.arange(power.size))   # a NaN or inf bin: np.argmax's choice, as before
     amp = np.abs(spec[near]) * 2.0 / w_sum
     i = int(np.argmax(amp))
     return float(amp[i]), float(f[near[i]])

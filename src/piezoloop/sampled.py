@@ -306,7 +306,7 @@ def _kernel_job(sc, reference, t_end, substeps, bound):
 
 def _wrap(sc, rec, n_done, status, metrics_from, reference=None, faults=None):
     """The :class:`~piezoloop.result.Result` of the driver's record (its first ``n_done``
-    rows): the core metrics of both loops, plus the limit-cycle ones."""
+    samples): the core metrics of both loops, plus the limit-cycle ones."""
     rec = rec[:, :n_done]
     t = np.arange(n_done) * sc.sample_time
     divergence = None
